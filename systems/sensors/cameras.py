@@ -1,0 +1,242 @@
+"""The AR.Drone's two cameras as Drake RgbdSensors rendered by VTK (EGL).
+
+Lenses (Parrot AR.Drone 2.0 specifications):
+
+* forward camera: HD sensor with a 92 deg *diagonal* wide-angle lens, streamed
+  at 640x360 (16:9) and 30 Hz;
+* downward (vertical) camera: QVGA 320x240 at 60 Hz with a 64 deg diagonal
+  lens.
+
+Drake's ``CameraInfo(width, height, fov_y)`` takes the *vertical* field of
+view. For a pinhole with square pixels the focal length in pixels is
+``f = (diag_px / 2) / tan(fov_diag / 2)`` with ``diag_px = hypot(w, h)``, and
+``fov_y = 2 atan(h / (2 f))``. This gives
+
+* forward: f = 354.6 px, fov_y = 53.8 deg (fov_x = 84.1 deg);
+* downward: f = 320.1 px, fov_y = 41.1 deg (fov_x = 53.1 deg).
+
+The wide-angle lens's radial distortion is not modelled (the renderer is an
+ideal pinhole), as PTAM and tum_ardrone rectify the image first.
+
+Camera frame C (Drake's convention): +z along the optical axis, +x to the
+image right, +y to the image bottom. Pixel (u, v) of a point ``p_C`` is
+``u = fx x/z + cx``, ``v = fy y/z + cy`` with ``cx = w/2 - 0.5`` ... see
+:func:`project`. Mounts on the body frame B (x forward, y left, z up):
+
+* forward camera looks along body +x, image up = body +z:
+  ``X_BC = RigidTransform(RollPitchYaw(-pi/2, 0, -pi/2), p_BC)``;
+* downward camera looks along body -z, image up = body +x:
+  ``X_BC = RigidTransform(RollPitchYaw(pi, 0, -pi/2), p_BC)``.
+
+Typical use::
+
+    add_renderer(scene_graph)
+    drone = add_drone_geometry(builder, scene_graph, plant.GetOutputPort("state"))
+    camera = add_camera(builder, scene_graph, drone.frame_id, FORWARD_CAMERA)
+    camera.color_image_output_port()   # ImageRgba8U at 30 Hz
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
+
+DEFAULT_RENDERER = "vtk"
+
+# Camera orientations in the body frame (see module docstring).
+R_BC_FORWARD = RollPitchYaw(-math.pi / 2, 0.0, -math.pi / 2)
+R_BC_DOWNWARD = RollPitchYaw(math.pi, 0.0, -math.pi / 2)
+
+
+def vertical_fov_from_diagonal(fov_diagonal: float, width: int,
+                               height: int) -> float:
+    """fov_y [rad] of a square-pixel pinhole from its diagonal fov [rad]."""
+    f = 0.5 * math.hypot(width, height) / math.tan(0.5 * fov_diagonal)
+    return 2.0 * math.atan(0.5 * height / f)
+
+
+@dataclass(frozen=True)
+class CameraParams:
+    """An ideal pinhole camera and its mount on the drone body.
+
+    ``fov_y`` is the vertical field of view [rad]; ``p_BC`` the optical
+    centre in the body frame [m]; ``rpy_BC`` the orientation of the camera
+    frame C in B (Drake camera frame: +z optical axis, +y image down).
+    """
+
+    name: str
+    width: int
+    height: int
+    fov_y: float  # [rad]
+    rate: float  # frames per second [Hz]
+    p_BC: tuple[float, float, float]
+    rpy_BC: tuple[float, float, float]
+    near: float = 0.05  # clipping range [m]
+    far: float = 30.0
+    depth_min: float = 0.1  # depth image range [m]
+    depth_max: float = 20.0
+
+    def __post_init__(self):
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"CameraParams({self.name}): width and height "
+                             "must be > 0")
+        if not 0.0 < self.fov_y < math.pi:
+            raise ValueError(f"CameraParams({self.name}).fov_y must be in "
+                             "(0, pi) rad")
+        if not self.rate > 0:
+            raise ValueError(f"CameraParams({self.name}).rate must be > 0")
+        if not 0 < self.near < self.far:
+            raise ValueError(f"CameraParams({self.name}): need 0 < near < far")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate
+
+    @property
+    def focal_length(self) -> float:
+        """f = fx = fy [px]."""
+        return 0.5 * self.height / math.tan(0.5 * self.fov_y)
+
+    @property
+    def fov_x(self) -> float:
+        return 2.0 * math.atan(0.5 * self.width / self.focal_length)
+
+    @property
+    def X_BC(self) -> RigidTransform:
+        return RigidTransform(RollPitchYaw(*self.rpy_BC), list(self.p_BC))
+
+    def camera_info(self) -> CameraInfo:
+        return CameraInfo(self.width, self.height, self.fov_y)
+
+    def intrinsic_matrix(self) -> np.ndarray:
+        """K (3x3), the same as ``camera_info().intrinsic_matrix()``."""
+        return np.array(self.camera_info().intrinsic_matrix(), dtype=float)
+
+
+FORWARD_CAMERA = CameraParams(
+    name="forward",
+    width=640,
+    height=360,
+    fov_y=vertical_fov_from_diagonal(math.radians(92.0), 640, 360),
+    rate=30.0,
+    p_BC=(0.20, 0.0, 0.0),  # lens in the nose of the hull, ahead of rotors
+    rpy_BC=(-math.pi / 2, 0.0, -math.pi / 2),
+)
+
+DOWNWARD_CAMERA = CameraParams(
+    name="downward",
+    width=320,
+    height=240,
+    fov_y=vertical_fov_from_diagonal(math.radians(64.0), 320, 240),
+    rate=60.0,
+    p_BC=(0.0, 0.0, -0.04),  # under the hull
+    rpy_BC=(math.pi, 0.0, -math.pi / 2),
+)
+
+
+def add_renderer(scene_graph: SceneGraph, name: str = DEFAULT_RENDERER, *,
+                 clear_rgb: tuple[float, float, float] = (0.8, 0.9, 1.0),
+                 ) -> str:
+    """Adds a headless RenderEngineVtk (EGL backend) named ``name`` unless one
+    of that name exists. Returns the name."""
+    if not scene_graph.HasRenderer(name):
+        params = RenderEngineVtkParams(backend="EGL")
+        params.default_clear_color = list(clear_rgb)
+        scene_graph.AddRenderer(name, MakeRenderEngineVtk(params))
+    return name
+
+
+def render_cameras(params: CameraParams, renderer: str = DEFAULT_RENDERER):
+    """(ColorRenderCamera, DepthRenderCamera) for ``params``."""
+    core = RenderCameraCore(renderer, params.camera_info(),
+                            ClippingRange(params.near, params.far),
+                            RigidTransform())
+    color = ColorRenderCamera(core, show_window=False)
+    depth = DepthRenderCamera(core, DepthRange(params.depth_min,
+                                               params.depth_max))
+    return color, depth
+
+
+def add_camera(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    frame_id,
+    params: CameraParams,
+    name: str | None = None,
+    *,
+    renderer: str = DEFAULT_RENDERER,
+    render_label_image: bool = False,
+) -> RgbdSensorDiscrete:
+    """Adds an RgbdSensorDiscrete at ``params.rate`` mounted at
+    ``params.X_BC`` on SceneGraph frame ``frame_id`` and connects its query
+    port. Adds the VTK renderer if missing.
+
+    Output ports (Drake names): ``color_image`` (ImageRgba8U),
+    ``depth_image_32f``, ``depth_image_16u``, ``label_image`` (only if
+    ``render_label_image``), ``body_pose_in_world``, ``image_time``.
+    """
+    add_renderer(scene_graph, renderer)
+    color, depth = render_cameras(params, renderer)
+    sensor = RgbdSensor(frame_id, params.X_BC, color, depth)
+    discrete = builder.AddNamedSystem(
+        name or f"{params.name}_camera",
+        RgbdSensorDiscrete(sensor, params.period, render_label_image))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    discrete.query_object_input_port())
+    return discrete
+
+
+# --- pinhole helpers used by the vision code --------------------------------
+
+def project(params: CameraParams, p_C) -> np.ndarray:
+    """Pixel coordinates (N, 2) [u right, v down] of points p_C (N, 3) in the
+    camera frame, u = fx x/z + cx, v = fy y/z + cy (Drake's K)."""
+    K = params.intrinsic_matrix()
+    p = np.atleast_2d(np.asarray(p_C, dtype=float))
+    uv = (K @ p.T).T
+    return uv[:, :2] / uv[:, 2:3]
+
+
+def back_project(params: CameraParams, uv, depth) -> np.ndarray:
+    """Points p_C (N, 3) of pixels ``uv`` (N, 2) at optical depths ``depth``."""
+    K = params.intrinsic_matrix()
+    uv = np.atleast_2d(np.asarray(uv, dtype=float))
+    z = np.broadcast_to(np.asarray(depth, dtype=float), (uv.shape[0],))
+    x = (uv[:, 0] - K[0, 2]) / K[0, 0] * z
+    y = (uv[:, 1] - K[1, 2]) / K[1, 1] * z
+    return np.column_stack([x, y, z])
+
+
+def world_to_camera(X_WB: RigidTransform, params: CameraParams,
+                    p_W) -> np.ndarray:
+    """Points (N, 3) from world W to camera C of a camera on body pose X_WB."""
+    X_CW = (X_WB @ params.X_BC).inverse()
+    p = np.atleast_2d(np.asarray(p_W, dtype=float))
+    return (X_CW.rotation().matrix() @ p.T).T + X_CW.translation()
+
+
+def image_to_array(image) -> np.ndarray:
+    """An ImageRgba8U as a (h, w, 3) uint8 RGB numpy array (a copy)."""
+    return np.array(image.data[:, :, :3], copy=True)
+
+
+def image_to_gray(image) -> np.ndarray:
+    """An ImageRgba8U as a (h, w) uint8 gray array (ITU-R 601 luma)."""
+    import cv2
+
+    return cv2.cvtColor(np.asarray(image.data[:, :, :3]), cv2.COLOR_RGB2GRAY)

@@ -1,0 +1,112 @@
+"""Camera intrinsics and mounting: a known point projects where the pinhole
+model says, in the rendered image."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.geometry import (
+    Box,
+    GeometryFrame,
+    GeometryInstance,
+    PerceptionProperties,
+    Rgba,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+import systems.sensors.cameras as dut
+from systems.plants.drone_geometry import add_drone_geometry
+
+
+def test_fov_from_diagonal_matches_spec():
+    for cam, diag in ((dut.FORWARD_CAMERA, 92.0), (dut.DOWNWARD_CAMERA, 64.0)):
+        f = cam.focal_length
+        half_diag_px = 0.5 * math.hypot(cam.width, cam.height)
+        assert math.degrees(2 * math.atan(half_diag_px / f)) == pytest.approx(
+            diag, abs=1e-9)
+    assert (dut.FORWARD_CAMERA.width, dut.FORWARD_CAMERA.height) == (640, 360)
+    assert (dut.DOWNWARD_CAMERA.width, dut.DOWNWARD_CAMERA.height) == (320, 240)
+    assert dut.FORWARD_CAMERA.rate == 30.0
+    assert dut.DOWNWARD_CAMERA.rate == 60.0
+    # The 16:9 forward lens: about 54 deg vertical, 84 deg horizontal.
+    assert math.degrees(dut.FORWARD_CAMERA.fov_y) == pytest.approx(53.8, abs=0.2)
+
+
+def test_intrinsic_matrix_matches_drake_camera_info():
+    cam = dut.FORWARD_CAMERA
+    K = cam.intrinsic_matrix()
+    assert K[0, 0] == pytest.approx(cam.focal_length)
+    assert K[1, 1] == pytest.approx(cam.focal_length)
+    # Drake puts the principal point at (w/2 - 0.5, h/2 - 0.5).
+    uv = dut.project(cam, [[0.0, 0.0, 2.0]])
+    np.testing.assert_allclose(uv[0], [K[0, 2], K[1, 2]])
+    p = dut.back_project(cam, [[100.0, 50.0]], 3.0)
+    np.testing.assert_allclose(dut.project(cam, p)[0], [100.0, 50.0])
+
+
+def test_mounts_point_along_body_axes():
+    fwd = dut.FORWARD_CAMERA.X_BC.rotation().matrix()
+    down = dut.DOWNWARD_CAMERA.X_BC.rotation().matrix()
+    np.testing.assert_allclose(fwd[:, 2], [1, 0, 0], atol=1e-12)  # optical
+    np.testing.assert_allclose(fwd[:, 1], [0, 0, -1], atol=1e-12)  # image down
+    np.testing.assert_allclose(down[:, 2], [0, 0, -1], atol=1e-12)
+    np.testing.assert_allclose(down[:, 1], [-1, 0, 0], atol=1e-12)  # up = fwd
+
+
+def _render_marker(cam, state, p_W_marker):
+    """Renders a small red cube at p_W_marker seen by ``cam`` on a drone at
+    ``state``; returns the rendered RGB image."""
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    dut.add_renderer(scene_graph)
+    source = scene_graph.RegisterSource("marker")
+    instance = GeometryInstance(RigidTransform(p_W_marker), Box(0.04, 0.04, 0.04),
+                                "marker")
+    props = PerceptionProperties()
+    props.AddProperty("phong", "diffuse", Rgba(1, 0, 0, 1))
+    instance.set_perception_properties(props)
+    scene_graph.RegisterAnchoredGeometry(source, instance)
+    state_source = builder.AddSystem(ConstantVectorSource(state))
+    drone = add_drone_geometry(builder, scene_graph,
+                               state_source.get_output_port())
+    camera = dut.add_camera(builder, scene_graph, drone.frame_id, cam)
+    builder.ExportOutput(camera.color_image_output_port(), "color")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    diagram.ForcedPublish(context)
+    simulator_ctx = context
+    # The discrete sensor holds the image sampled at t=0 after an update.
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(diagram, simulator_ctx)
+    simulator.AdvanceTo(1e-4)
+    image = diagram.GetOutputPort("color").Eval(simulator.get_context())
+    return dut.image_to_array(image)
+
+
+@pytest.mark.parametrize("cam", [dut.FORWARD_CAMERA, dut.DOWNWARD_CAMERA],
+                         ids=["forward", "downward"])
+def test_rendered_marker_lands_on_pinhole_projection(cam):
+    state = np.zeros(12)
+    state[:6] = [0.3, -0.2, 1.5, 0.05, -0.08, 0.4]  # tilted, yawed drone
+    from systems.plants.drone_geometry import pose_from_state
+
+    X_WB = pose_from_state(state)
+    # A point 2.5 m ahead along the optical axis, offset in the image.
+    p_C = np.array([0.35, -0.2, 2.5]) if cam.name == "forward" else np.array(
+        [0.2, 0.15, 1.2])
+    X_WC = X_WB @ cam.X_BC
+    p_W = X_WC.multiply(p_C)
+    expected_uv = dut.project(cam, p_C)[0]
+    np.testing.assert_allclose(dut.world_to_camera(X_WB, cam, p_W)[0], p_C,
+                               atol=1e-12)
+    rgb = _render_marker(cam, state, p_W)
+    assert rgb.shape == (cam.height, cam.width, 3)
+    red = (rgb[:, :, 0] > 150) & (rgb[:, :, 1] < 80) & (rgb[:, :, 2] < 80)
+    assert red.sum() > 4, "the marker is not in the image"
+    v, u = np.nonzero(red)
+    assert u.mean() == pytest.approx(expected_uv[0], abs=1.5)
+    assert v.mean() == pytest.approx(expected_uv[1], abs=1.5)
