@@ -1,0 +1,76 @@
+"""uavlab.config: YAML + dotted overrides into typed frozen dataclasses."""
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import pytest
+
+from uavlab import config as dut
+
+
+@dataclass(frozen=True)
+class Inner:
+    shape: Literal["circle", "lemniscate"] = "circle"
+    radius: float = 1.0
+    center: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def __post_init__(self):
+        dut.require(self.radius > 0, "radius", "must be > 0 m")
+
+
+@dataclass(frozen=True)
+class Outer:
+    duration: float = 10.0
+    seed: int = 0
+    feedback: bool = True
+    reference: Inner = field(default_factory=Inner)
+
+
+def test_defaults_and_overrides():
+    c = dut.load_config(Outer, overrides=["reference.shape=lemniscate",
+                                          "reference.center=[1, 2, 3]",
+                                          "feedback=false"], seed=7)
+    assert c.reference.shape == "lemniscate"
+    assert c.reference.center == (1.0, 2.0, 3.0)
+    assert c.feedback is False and c.seed == 7 and c.duration == 10.0
+
+
+def test_yaml_file_then_override(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("duration: 3\nreference:\n  radius: 2.5\n")
+    c = dut.load_config(Outer, f, ["reference.radius=4"])
+    assert c.duration == 3.0 and c.reference.radius == 4.0
+    assert c.reference.shape == "circle"
+
+
+@pytest.mark.parametrize("override, field, words", [
+    ("reference.shape=square", "reference.shape", "circle|lemniscate"),
+    ("reference.radius=-1", "reference.radius", "must be > 0"),
+    ("reference.radius=abc", "reference.radius", "expected a number"),
+    ("reference.colour=red", "reference.colour", "unknown field"),
+    ("seed=1.5", "seed", "integer"),
+    ("feedback=maybe", "feedback", "true|false"),
+    ("reference.center=[1,2]", "reference.center", "expected 3"),
+])
+def test_bad_values_name_the_field(override, field, words):
+    with pytest.raises(dut.ConfigError) as e:
+        dut.load_config(Outer, overrides=[override])
+    assert e.value.field == field
+    assert words in str(e.value)
+    assert "\n" not in str(e.value)
+
+
+def test_round_trip_to_dict():
+    c = dut.load_config(Outer, overrides=["reference.radius=3"])
+    assert dut.load_config(Outer, overrides=[]) != c
+    again = dut._build(Outer, dut.to_dict(c))
+    assert again == c
+
+
+def test_missing_file_and_bad_yaml(tmp_path):
+    with pytest.raises(dut.ConfigError, match="file not found"):
+        dut.load_config(Outer, tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration: [1,\n")
+    with pytest.raises(dut.ConfigError, match="not valid YAML"):
+        dut.load_config(Outer, bad)

@@ -1,0 +1,79 @@
+"""What a scenario is: a config type, a diagram builder and its reports.
+
+A scenario module (``scenarios/<name>.py``) defines one `Scenario`:
+
+- ``config_type``: a frozen dataclass with the thesis's defaults and the
+  top-level fields ``duration`` and ``seed``;
+- ``build(config, session) -> BuiltRun``: the diagram (made by the builder in
+  ``diagrams/``), its `SignalRecorder` and a divergence check;
+- ``metrics(config, log) -> {name: {"value", "thesis", "unit"}}``;
+- ``plots(config, log, folder) -> [paths]`` and ``replay(config, log,
+  replay)``: the thesis's figures and the Meshcat scene.
+
+`uavlab.runner` does the rest: configuration, simulation, files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+
+@dataclass
+class Session:
+    """What the runner tells a scenario about this run."""
+
+    out_dir: Any = None  # pathlib.Path of the run folder
+    live: bool = False  # paced at real time with a browser attached
+    meshcat: Any = None  # pydrake.geometry.Meshcat in live mode, else None
+    quiet: bool = False  # no progress bar
+
+
+@dataclass
+class BuiltRun:
+    """A built diagram ready to simulate."""
+
+    diagram: Any
+    recorder: Any  # uavlab.recording.SignalRecorder
+    check: Callable | None = None  # root_context -> reason | None
+    # root_context -> None: set initial conditions after the context exists.
+    initialize: Callable | None = None
+    # root_context -> {"group/signal": array}: data no port logs (abstract).
+    collect: Callable | None = None
+    # t -> None, after every chunk of simulated time (live input polling).
+    on_chunk: Callable | None = None
+    handles: Any = None  # the builder's handles, for tests and notebooks
+
+
+def _no_plots(config, log, folder):
+    return []
+
+
+def _no_replay(config, log, replay):
+    return None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One thesis experiment, runnable headless."""
+
+    name: str
+    description: str
+    config_type: type
+    build: Callable[[Any, Session], BuiltRun]
+    metrics: Callable[[Any, dict], dict]
+    plots: Callable = _no_plots
+    replay: Callable = _no_replay
+    thesis_reference: str = ""  # the thesis's section/figures
+    extra: dict = field(default_factory=dict)
+
+    def main(self, argv=None) -> int:
+        """``python -m scenarios.<name> [options]``: the same as
+        ``uavlab run <name> [options]``."""
+        from uavlab.cli import main as cli_main
+
+        import sys
+
+        args = list(sys.argv[1:] if argv is None else argv)
+        code = cli_main(["run", self.name, *args])
+        raise SystemExit(code)

@@ -1,0 +1,141 @@
+"""Running a diagram: chunked advance, progress bar, divergence stop.
+
+`simulate` advances a Drake `Simulator` in chunks so that a long run shows
+progress on stderr and a diverging run is stopped close to where it went
+wrong, with a message that says when and which signal (`SimulationDiverged`).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+
+from pydrake.systems.analysis import Simulator
+
+
+class SimulationDiverged(RuntimeError):
+    """The simulation left the physically meaningful region; stopped."""
+
+
+@dataclass(frozen=True)
+class TruthLimits:
+    """What counts as diverged for a flying vehicle's 12-state."""
+
+    max_tilt: float = math.pi / 2  # roll or pitch past 90 deg [rad]
+    min_altitude: float = -0.05  # below the ground plane z=0 [m]
+    max_distance: float = 1e4  # from the origin [m]
+
+
+def check_state(state, limits: TruthLimits = TruthLimits(),
+                name: str = "truth") -> str | None:
+    """The reason a 12-state `[x y z φ θ ψ ...]` is diverged, else None."""
+    labels = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz",
+              "roll rate", "pitch rate", "yaw rate")
+    for i, v in enumerate(state):
+        if not math.isfinite(v):
+            return f"{name} {labels[i] if i < 12 else i} is {v}"
+    for i, label in ((3, "roll"), (4, "pitch")):
+        if abs(state[i]) > limits.max_tilt:
+            return (f"{name} {label} = {math.degrees(state[i]):.1f} deg, past "
+                    f"{math.degrees(limits.max_tilt):.0f} deg")
+    if state[2] < limits.min_altitude:
+        return (f"{name} z = {state[2]:.3f} m: ground penetration (below "
+                f"{limits.min_altitude} m)")
+    if max(abs(state[0]), abs(state[1]), abs(state[2])) > limits.max_distance:
+        return f"{name} position beyond {limits.max_distance} m"
+    return None
+
+
+def truth_check(system, port_name: str = "state",
+                limits: TruthLimits = TruthLimits(), name: str = "truth"):
+    """A `check` for `simulate` reading a 12-state output port of `system`."""
+    port = system.GetOutputPort(port_name)
+
+    def check(root_context):
+        context = system.GetMyContextFromRoot(root_context)
+        return check_state(port.Eval(context), limits, name)
+
+    return check
+
+
+class _Progress:
+    """A one-line progress bar on stderr, shown once a run takes > 2 s."""
+
+    def __init__(self, label: str | None, duration: float):
+        self.label = label
+        self.duration = duration
+        self.start = time.perf_counter()
+        self.shown = False
+
+    def update(self, t: float) -> None:
+        if self.label is None:
+            return
+        elapsed = time.perf_counter() - self.start
+        if elapsed < 2.0 and not self.shown:
+            return
+        self.shown = True
+        frac = min(1.0, t / self.duration) if self.duration > 0 else 1.0
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        rate = t / elapsed if elapsed > 0 else float("inf")
+        sys.stderr.write(
+            f"\r{self.label} [{bar}] {t:7.1f}/{self.duration:.1f} s "
+            f"({rate:.1f}x real time)")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def simulate(diagram, duration: float, *, context=None, check=None,
+             progress_label: str | None = None, chunk: float = 0.5,
+             realtime_rate: float = 0.0, on_chunk=None) -> Simulator:
+    """Simulates `diagram` for `duration` seconds and returns the simulator.
+
+    `check(root_context)` runs after every `chunk` of simulated time and
+    returns a reason string when the run has diverged; the run then stops
+    with `SimulationDiverged`. An exception raised inside a system is
+    re-raised as `SimulationDiverged` naming the time it happened.
+    `realtime_rate` > 0 paces the run (live mode); `on_chunk(t)` is called
+    after each chunk (live mode's polling of user input).
+    """
+    simulator = Simulator(diagram, context)
+    if realtime_rate > 0:
+        simulator.set_target_realtime_rate(realtime_rate)
+    simulator.Initialize()
+    root = simulator.get_context()
+    progress = _Progress(progress_label, duration)
+    t = root.get_time()
+    end = t + duration
+    try:
+        if check is not None:
+            reason = check(root)
+            if reason:
+                raise SimulationDiverged(f"at t = {t:.3f} s: {reason}")
+        while t < end - 1e-12:
+            target = min(end, t + chunk)
+            try:
+                simulator.AdvanceTo(target)
+            except SimulationDiverged:
+                raise
+            except (RuntimeError, ValueError, ArithmeticError) as e:
+                now = root.get_time()
+                first = str(e).strip().splitlines()[0] if str(e) else type(e)
+                raise SimulationDiverged(
+                    f"between t = {t:.3f} s and {target:.3f} s (last state at "
+                    f"{now:.3f} s): {first}") from e
+            t = root.get_time()
+            if check is not None:
+                reason = check(root)
+                if reason:
+                    raise SimulationDiverged(
+                        f"at t = {t:.3f} s (checked every {chunk} s): {reason}")
+            if on_chunk is not None:
+                on_chunk(t)
+            progress.update(t)
+    finally:
+        progress.close()
+    return simulator
