@@ -1,0 +1,63 @@
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import BasicVector
+
+import systems.vision.relative_position as dut
+
+
+def test_inverts_the_pinhole_projection_of_known_points():
+    params = dut.RelativePositionParams(
+        face_diameter=0.16,
+        intrinsics=dut.Intrinsics(fx=354.6, fy=360.0, cx=319.5, cy=179.5))
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        p = (rng.uniform(-1, 1), rng.uniform(0.8, 4.0), rng.uniform(-0.6, 0.6))
+        # Project by hand with (5.4) (image rows grow downwards).
+        x_im = 354.6 * p[0] / p[1] + 319.5
+        y_im = 179.5 - 360.0 * p[2] / p[1]
+        d = 354.6 * 0.16 / p[1]
+        assert dut.face_circle(*p, params) == pytest.approx((x_im, y_im, d))
+        assert dut.relative_position(x_im, y_im, d, params) == pytest.approx(p)
+
+
+def test_depth_is_inverse_in_the_diameter():
+    params = dut.RelativePositionParams()
+    y1 = dut.relative_position(319.5, 179.5, 20.0, params)[1]
+    y2 = dut.relative_position(319.5, 179.5, 40.0, params)[1]
+    assert y1 == pytest.approx(2 * y2)
+    assert y1 == pytest.approx(354.6 * 0.16 / 20.0)
+
+
+def test_signs_right_and_up_are_positive():
+    params = dut.RelativePositionParams()
+    x, _, z = dut.relative_position(400.0, 100.0, 30.0, params)
+    assert x > 0 and z > 0
+
+
+def test_bad_diameter_gives_nan():
+    params = dut.RelativePositionParams()
+    assert all(math.isnan(v) for v in dut.relative_position(1, 1, 0, params))
+    assert all(math.isnan(v)
+               for v in dut.relative_position(1, 1, math.nan, params))
+
+
+def test_camera_to_thesis_axes():
+    # Drake camera frame: x right, y down, z forward.
+    assert dut.camera_to_thesis([0.1, -0.2, 2.0]) == pytest.approx(
+        [0.1, 2.0, 0.2])
+
+
+def test_system_port_contract_and_value():
+    params = dut.RelativePositionParams()
+    system = dut.RelativePositionEstimator(params)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("face_circle").FixValue(context, [350.0, 150.0, 30.0])
+    out = system.GetOutputPort("relative_position").Eval(context)
+    assert out == pytest.approx(dut.relative_position(350, 150, 30, params))
+
+
+def test_bad_params_are_rejected():
+    with pytest.raises(ValueError, match="face_diameter"):
+        dut.RelativePositionParams(face_diameter=0.0)
