@@ -52,9 +52,16 @@ from pydrake.geometry import (
     RenderEngineVtkParams,
     SceneGraph,
 )
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.sensors import CameraInfo, RgbdSensor, RgbdSensorDiscrete
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.sensors import (
+    CameraInfo,
+    ImageRgba8U,
+    RgbdSensor,
+    RgbdSensorDiscrete,
+)
 
 DEFAULT_RENDERER = "vtk"
 
@@ -199,6 +206,63 @@ def add_camera(
     builder.Connect(scene_graph.get_query_output_port(),
                     discrete.query_object_input_port())
     return discrete
+
+
+class ColorCamera(Diagram):
+    """A colour-only camera: an RgbdSensor sampled by a ZeroOrderHold at
+    ``params.rate``, so that only the colour image is rendered each tick
+    (RgbdSensorDiscrete also renders depth: ~8 ms more per 640x360 frame).
+
+    .. pydrake_system::
+        name: ColorCamera
+        input_ports:
+        - query_object
+        output_ports:
+        - color_image
+        - body_pose_in_world
+
+    ``color_image`` (ImageRgba8U) holds the frame taken at the last tick
+    ``k / rate``; ``body_pose_in_world`` is the live pose of the camera.
+    """
+
+    def __init__(self, frame_id, params: CameraParams, *,
+                 renderer: str = DEFAULT_RENDERER):
+        super().__init__()
+        builder = DiagramBuilder()
+        color, depth = render_cameras(params, renderer)
+        sensor = builder.AddNamedSystem(
+            "sensor", RgbdSensor(frame_id, params.X_BC, color, depth))
+        hold = builder.AddNamedSystem("hold", ZeroOrderHold(
+            params.period,
+            AbstractValue.Make(ImageRgba8U(params.width, params.height))))
+        builder.Connect(sensor.color_image_output_port(),
+                        hold.get_input_port())
+        builder.ExportInput(sensor.query_object_input_port(), "query_object")
+        builder.ExportOutput(hold.get_output_port(), "color_image")
+        builder.ExportOutput(sensor.body_pose_in_world_output_port(),
+                             "body_pose_in_world")
+        builder.BuildInto(self)
+        self.params = params
+
+
+def add_color_camera(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    frame_id,
+    params: CameraParams,
+    name: str | None = None,
+    *,
+    renderer: str = DEFAULT_RENDERER,
+) -> ColorCamera:
+    """Like :func:`add_camera` but renders only the colour image (faster);
+    output port ``"color_image"``."""
+    add_renderer(scene_graph, renderer)
+    camera = builder.AddNamedSystem(name or f"{params.name}_camera",
+                                    ColorCamera(frame_id, params,
+                                                renderer=renderer))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    camera.GetInputPort("query_object"))
+    return camera
 
 
 # --- pinhole helpers used by the vision code --------------------------------

@@ -14,6 +14,7 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
@@ -56,7 +57,7 @@ def test_mounts_point_along_body_axes():
     np.testing.assert_allclose(down[:, 1], [-1, 0, 0], atol=1e-12)  # up = fwd
 
 
-def _render_marker(cam, state, p_W_marker):
+def _render_marker(cam, state, p_W_marker, color_only=False):
     """Renders a small red cube at p_W_marker seen by ``cam`` on a drone at
     ``state``; returns the rendered RGB image."""
     builder = DiagramBuilder()
@@ -72,24 +73,26 @@ def _render_marker(cam, state, p_W_marker):
     state_source = builder.AddSystem(ConstantVectorSource(state))
     drone = add_drone_geometry(builder, scene_graph,
                                state_source.get_output_port())
-    camera = dut.add_camera(builder, scene_graph, drone.frame_id, cam)
-    builder.ExportOutput(camera.color_image_output_port(), "color")
+    if color_only:
+        camera = dut.add_color_camera(builder, scene_graph, drone.frame_id,
+                                      cam)
+        builder.ExportOutput(camera.GetOutputPort("color_image"), "color")
+    else:
+        camera = dut.add_camera(builder, scene_graph, drone.frame_id, cam)
+        builder.ExportOutput(camera.color_image_output_port(), "color")
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    diagram.ForcedPublish(context)
-    simulator_ctx = context
     # The discrete sensor holds the image sampled at t=0 after an update.
-    from pydrake.systems.analysis import Simulator
-
-    simulator = Simulator(diagram, simulator_ctx)
+    simulator = Simulator(diagram, context)
     simulator.AdvanceTo(1e-4)
     image = diagram.GetOutputPort("color").Eval(simulator.get_context())
     return dut.image_to_array(image)
 
 
-@pytest.mark.parametrize("cam", [dut.FORWARD_CAMERA, dut.DOWNWARD_CAMERA],
-                         ids=["forward", "downward"])
-def test_rendered_marker_lands_on_pinhole_projection(cam):
+@pytest.mark.parametrize("cam,color_only", [
+    (dut.FORWARD_CAMERA, False), (dut.DOWNWARD_CAMERA, False),
+    (dut.FORWARD_CAMERA, True)], ids=["forward", "downward", "color_only"])
+def test_rendered_marker_lands_on_pinhole_projection(cam, color_only):
     state = np.zeros(12)
     state[:6] = [0.3, -0.2, 1.5, 0.05, -0.08, 0.4]  # tilted, yawed drone
     from systems.plants.drone_geometry import pose_from_state
@@ -103,7 +106,7 @@ def test_rendered_marker_lands_on_pinhole_projection(cam):
     expected_uv = dut.project(cam, p_C)[0]
     np.testing.assert_allclose(dut.world_to_camera(X_WB, cam, p_W)[0], p_C,
                                atol=1e-12)
-    rgb = _render_marker(cam, state, p_W)
+    rgb = _render_marker(cam, state, p_W, color_only)
     assert rgb.shape == (cam.height, cam.width, 3)
     red = (rgb[:, :, 0] > 150) & (rgb[:, :, 1] < 80) & (rgb[:, :, 2] < 80)
     assert red.sum() > 4, "the marker is not in the image"
