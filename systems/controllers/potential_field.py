@@ -1,0 +1,121 @@
+"""Frontal collision avoidance by a repulsive potential, (4.23)-(4.25).
+
+    F_rep = 0                                   if d > d_s
+    F_rep = -k_rep (1/d - 1/d_s) (1/d^2)        if d <= d_s          (4.23)
+
+``F_rep -> -inf`` as ``d -> 0``, so it is saturated at ``-max_angle`` (the
+thesis: "F_rep is saturated at a maximum value"). It is added to the
+sliding-mode attitude command on the axis that moves the drone along its
+camera's optical axis, (4.24)-(4.25). The thesis writes it on phi_d because
+its map frame has y as the depth axis; in this project's body frame (x
+forward, the forward camera's axis, see ``systems/sensors/cameras.py``) a
+positive pitch accelerates the drone forward (R e3 ~ (s theta, -s phi, 1)
+at psi = 0, (4.19)), so the same push away from the obstacle is
+``theta_d + F_rep`` (F_rep <= 0). ``axis="roll"`` keeps the thesis's literal
+form for a camera looking along body -y.
+
+``CollisionAvoidance`` is a thin stateless adapter between the sliding-mode
+controller's ``"command"`` (4: phi_d, theta_d, zdot_d, psidot_d, the
+AR.Drone's inputs) and the plant: it passes the command through and adds
+F_rep computed from the obstacle distance when that estimate is valid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from pydrake.systems.framework import LeafSystem
+
+
+@dataclass(frozen=True)
+class PotentialFieldParams:
+    """(4.23) gains; ``k_rep`` and ``d_s`` from Table 4.1."""
+
+    k_rep: float = 4.0  # repulsive gain [rad m^3], Table 4.1
+    safe_distance: float = 5.0  # d_s [m], Table 4.1
+    max_angle: float = 0.35  # saturation |F_rep| <= this [rad] (~20 deg)
+    min_distance: float = 0.05  # d clipped here (F_rep finite) [m]
+    axis: Literal["pitch", "roll"] = "pitch"  # command entry F_rep is added to
+    enabled: bool = True  # False: the command passes through unchanged
+
+    def __post_init__(self):
+        if not self.k_rep >= 0:
+            raise ValueError("PotentialFieldParams.k_rep must be >= 0")
+        if not self.safe_distance > 0:
+            raise ValueError("PotentialFieldParams.safe_distance must be > 0 m")
+        if not self.max_angle > 0:
+            raise ValueError("PotentialFieldParams.max_angle must be > 0 rad")
+        if not 0 < self.min_distance < self.safe_distance:
+            raise ValueError("PotentialFieldParams.min_distance must be in "
+                             "(0, safe_distance)")
+        if self.axis not in ("pitch", "roll"):
+            raise ValueError("PotentialFieldParams.axis must be pitch|roll")
+
+
+def repulsive_force(d: float, gain: float, safe_distance: float) -> float:
+    """(4.23) unsaturated: 0 beyond d_s, -gain (1/d - 1/d_s) / d^2 inside.
+
+    ``d`` must be > 0. Also the repulsive term of the haptic law (4.27)
+    (with ``gain = h_rep``, sign as the caller's axis needs).
+    """
+    if d > safe_distance:
+        return 0.0
+    return -gain * (1.0 / d - 1.0 / safe_distance) / (d * d)
+
+
+def saturated_repulsion(d: float, params: PotentialFieldParams) -> float:
+    """(4.23) saturated at ``-max_angle``; NaN or d beyond d_s gives 0."""
+    if not math.isfinite(d) or d > params.safe_distance:
+        return 0.0
+    f = repulsive_force(max(d, params.min_distance), params.k_rep,
+                        params.safe_distance)
+    return max(f, -params.max_angle)
+
+
+class CollisionAvoidance(LeafSystem):
+    """Adds the saturated repulsion (4.23) to the attitude command, (4.24).
+
+    .. pydrake_system::
+        name: CollisionAvoidance
+        input_ports:
+        - command
+        - distance
+        - valid
+        output_ports:
+        - command
+        - repulsive_force
+
+    ``command`` in/out (4): ``[phi_d, theta_d, zdot_d, psidot_d]``;
+    ``distance`` (1) [m] and ``valid`` (1, 0/1) from ``ObstacleDistance``
+    (``valid`` optional: unconnected means valid); ``repulsive_force``
+    (1) [rad] the F_rep added.
+    """
+
+    def __init__(self, params: PotentialFieldParams = PotentialFieldParams()):
+        super().__init__()
+        self._params = params
+        self._index = 1 if params.axis == "pitch" else 0
+        self._command_in = self.DeclareVectorInputPort("command", 4)
+        self._distance = self.DeclareVectorInputPort("distance", 1)
+        self._valid = self.DeclareVectorInputPort("valid", 1)
+        self.DeclareVectorOutputPort("command", 4, self._calc_command)
+        self.DeclareVectorOutputPort("repulsive_force", 1, self._calc_force)
+
+    def _force(self, context) -> float:
+        if not self._params.enabled:
+            return 0.0
+        if self._valid.HasValue(context) and self._valid.Eval(context)[0] < 0.5:
+            return 0.0
+        return saturated_repulsion(float(self._distance.Eval(context)[0]),
+                                   self._params)
+
+    def _calc_command(self, context, output):
+        u = self._command_in.Eval(context)
+        out = output.get_mutable_value()
+        out[:] = u
+        out[self._index] += self._force(context)
+
+    def _calc_force(self, context, output):
+        output.SetAtIndex(0, self._force(context))
