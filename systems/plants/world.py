@@ -43,6 +43,7 @@ from pydrake.geometry import (
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 TEXTURE_VERSION = 3  # bump when make_texture changes (invalidates caches)
 
@@ -329,3 +330,47 @@ class World:
                 MakePhongIllustrationProperties(rgba))
             scene_graph.RegisterAnchoredGeometry(source_id, instance)
         return source_id
+
+
+class WorldDistance(LeafSystem):
+    """Ground-truth obstacle distances of the room at a fixed rate.
+
+    .. pydrake_system::
+        name: WorldDistance
+        input_ports:
+        - state
+        output_ports:
+        - distance
+        - valid
+        - wall_distance
+
+    ``state`` (12) the true drone state; ``distance`` (1): the exact
+    horizontal distance from the drone's centre along its heading to the
+    first face (:meth:`World.frontal_distance`), the truth twin of (4.22);
+    ``valid`` (1) always 1; ``wall_distance`` (1): distance to the front
+    wall's plane (:meth:`World.wall_face_distance`).
+    """
+
+    def __init__(self, world: World, rate: float = 30.0):
+        super().__init__()
+        self._world = world
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self._held = self.DeclareDiscreteState(BasicVector([50.0, 50.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "distance", 1, lambda c, o: o.SetAtIndex(
+                0, c.get_discrete_state(self._held).GetAtIndex(0)),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "valid", 1, lambda c, o: o.SetAtIndex(0, 1.0),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareVectorOutputPort(
+            "wall_distance", 1, lambda c, o: o.SetAtIndex(
+                0, c.get_discrete_state(self._held).GetAtIndex(1)),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        x = self._state.Eval(context)
+        discrete_state.get_mutable_vector(self._held).SetFromVector([
+            self._world.frontal_distance(x, float(x[5])),
+            self._world.wall_face_distance(x)])

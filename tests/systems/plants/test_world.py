@@ -91,3 +91,19 @@ def test_rendered_wall_has_corners_and_moves_with_offset():
     gray = cv2.cvtColor(frames[0], cv2.COLOR_RGB2GRAY)
     assert len(cv2.FastFeatureDetector_create(20).detect(gray)) > 200
     assert np.mean(np.abs(frames[0].astype(int) - frames[1])) > 10
+
+
+def test_world_distance_system_holds_exact_distances():
+    world = dut.World(dut.WorldParams(wall_distance=2.0, obstacles=()))
+    system = dut.WorldDistance(world)
+    context = system.CreateDefaultContext()
+    state = np.zeros(12)
+    state[:3] = [0.5, 0.3, 1.0]
+    state[5] = 0.2
+    system.GetInputPort("state").FixValue(context, state)
+    context.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(context))
+    assert system.GetOutputPort("distance").Eval(context)[0] == pytest.approx(
+        1.5 / math.cos(0.2))
+    assert system.GetOutputPort("wall_distance").Eval(context)[0] == (
+        pytest.approx(1.5))
+    assert system.GetOutputPort("valid").Eval(context)[0] == 1.0
