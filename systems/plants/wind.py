@@ -1,0 +1,149 @@
+"""Gusty wind force on the airframe, the external perturbation w of Fig. 3-3.
+
+w(t) = mean + turbulence + gusts, in world coordinates [N]:
+
+- ``mean``: a constant force (steady wind times drag);
+- turbulence: first-order Gauss-Markov per axis (``turbulence_std``,
+  ``turbulence_tau_s``; vertical scaled by ``vertical_scale``);
+- gusts: Poisson arrivals (``gust_rate_hz``), each a "1 - cos" pulse of
+  random horizontal direction, amplitude uniform in [0.5, 1] x
+  ``gust_amplitude`` and duration uniform in ``gust_duration_s``.
+
+The sum is clipped to ``max_force`` in norm, so ||w|| <= m a holds with a
+known a, as the sliding-mode analysis (4.13)-(4.17) assumes. Output
+``force`` (3) feeds the plant's ``external_force`` port.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from systems.sensors.noise import (
+    CounterNoise,
+    gauss_markov_coefficients,
+    nonnegative,
+    positive,
+)
+from uavlab.config import require
+
+
+@dataclass(frozen=True)
+class WindParams:
+    """Seeded, bounded gusty force (Fig. 3-3)."""
+
+    rate_hz: float = 100.0
+    mean: tuple[float, float, float] = (0.4, -0.2, 0.0)  # N
+    turbulence_std: float = 0.3  # N
+    turbulence_tau_s: float = 2.0
+    vertical_scale: float = 0.3
+    gust_rate_hz: float = 1.0 / 20.0
+    gust_amplitude: float = 1.2  # N
+    gust_duration_s: tuple[float, float] = (2.0, 6.0)
+    max_force: float = 2.0  # N, the bound m a of (4.13)
+    seed: int = 7
+
+    def __post_init__(self):
+        positive("rate_hz", self.rate_hz)
+        require(len(self.mean) == 3, "mean", "must have 3 components [N]")
+        for name in ("turbulence_std", "vertical_scale", "gust_rate_hz",
+                     "gust_amplitude"):
+            nonnegative(name, getattr(self, name))
+        positive("turbulence_tau_s", self.turbulence_tau_s)
+        positive("max_force", self.max_force)
+        require(
+            len(self.gust_duration_s) == 2
+            and 0 < self.gust_duration_s[0] <= self.gust_duration_s[1],
+            "gust_duration_s",
+            "must be [shortest, longest] with 0 < shortest <= longest",
+        )
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class GustyWindModel:
+    """Numerical core; ``step(state, k)`` -> (force, next state).
+
+    ``state`` (7): turbulence (3), the current gust's start time, duration
+    and peak force (x, y) packed as [t0, T, fx, fy].
+    """
+
+    STATE_SIZE = 7
+
+    def __init__(self, params: WindParams):
+        self.params = params
+        dt = params.period
+        self.dt = dt
+        self.a, self.s = gauss_markov_coefficients(
+            dt, params.turbulence_tau_s, params.turbulence_std
+        )
+        self.scale = np.array([1.0, 1.0, params.vertical_scale])
+        self.mean = np.array(params.mean, dtype=float)
+        self.p_gust = 1.0 - math.exp(-params.gust_rate_hz * dt)
+        self.normals = CounterNoise(params.seed, 701, 3)
+        self.uniforms = CounterNoise(params.seed, 702, 4, kind="uniform")
+
+    def initial_state(self) -> np.ndarray:
+        s = np.zeros(self.STATE_SIZE)
+        s[3] = -1.0  # no gust running
+        return s
+
+    def step(self, state, k):
+        p = self.params
+        t = k * self.dt
+        turb = state[0:3]
+        t0, dur, gx, gy = state[3], state[4], state[5], state[6]
+        u = self.uniforms.row(k)
+        if not (t0 >= 0 and t < t0 + dur) and u[0] < self.p_gust:
+            t0 = t
+            lo, hi = p.gust_duration_s
+            dur = lo + (hi - lo) * u[1]
+            amp = p.gust_amplitude * (0.5 + 0.5 * u[2])
+            ang = 2.0 * math.pi * u[3]
+            gx, gy = amp * math.cos(ang), amp * math.sin(ang)
+        force = self.mean + turb * self.scale
+        if t0 >= 0 and t < t0 + dur:
+            shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / dur))
+            force = force + np.array([gx * shape, gy * shape, 0.0])
+        norm = float(np.linalg.norm(force))
+        if norm > p.max_force:
+            force = force * (p.max_force / norm)
+        new_turb = self.a * turb + self.s * self.normals.row(k)
+        return force, np.concatenate([new_turb, [t0, dur, gx, gy]])
+
+
+class GustyWind(LeafSystem):
+    """Wind force source at 100 Hz (zero-order hold between ticks).
+
+    .. pydrake_system::
+        name: GustyWind
+        output_ports:
+        - force
+    """
+
+    def __init__(self, params: WindParams = WindParams()):
+        super().__init__()
+        self.params = params
+        self.model = GustyWindModel(params)
+        self._force = self.DeclareDiscreteState(3)
+        self._model_state = self.DeclareDiscreteState(
+            self.model.initial_state()
+        )
+        self._tick = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("force", self._force)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            params.period, 0.0, self._update
+        )
+
+    def _update(self, context, discrete_state):
+        k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
+        s = context.get_discrete_state(self._model_state).value()
+        force, s_new = self.model.step(s, k)
+        discrete_state.set_value(self._force, force)
+        discrete_state.set_value(self._model_state, s_new)
+        discrete_state.set_value(self._tick, [k + 1])
