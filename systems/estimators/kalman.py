@@ -193,11 +193,14 @@ class FaceTracker(LeafSystem):
         output_ports:
         - face_circle
         - tracker_state
+        - predicted_circle
         - status
 
     ``detections``: abstract, an (N, 3) float array of circles
     ``(x_im, y_im, d)`` [px] (``FaceDetection``'s output). ``face_circle``
     (3): the tracked chi; ``tracker_state`` (6): [chi, V];
+    ``predicted_circle`` (4): [chi predicted one period ahead, acquired],
+    the region of interest for the next detection pass;
     ``status`` (3): [acquired (0/1), I_lost, case of (5.2)].
 
     Discrete state (one vector): x (6), P (36), I_lost, acquired, case.
@@ -224,6 +227,9 @@ class FaceTracker(LeafSystem):
             "tracker_state", 6, self._calc_state,
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclareVectorOutputPort(
+            "predicted_circle", 4, self._calc_predicted,
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
             "status", 3, self._calc_status,
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
 
@@ -246,6 +252,12 @@ class FaceTracker(LeafSystem):
     def _calc_state(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._state)
                              .get_value()[0:6])
+
+    def _calc_predicted(self, context, output: BasicVector):
+        s = context.get_discrete_state(self._state).get_value()
+        T = self._params.period
+        output.SetFromVector([s[0] + T * s[3], s[1] + T * s[4],
+                              s[2] + T * s[5], s[43]])
 
     def _calc_status(self, context, output: BasicVector):
         s = context.get_discrete_state(self._state).get_value()

@@ -1,0 +1,292 @@
+"""Face detection on the forward camera's frames, Fig. 5-3.
+
+The pipeline of Fig. 5-3: colour -> grey scale -> blur (against white noise
+and the false positives it causes) -> contrast normalisation -> the OpenCV
+Haar cascade (Viola-Jones, [75]) -> every detection as a circle ``(x_im,
+y_im, d)`` [px]: the centre of the cascade's square box and its side.
+
+Choices, measured on rendered frames of the walker's face (numbers from
+``bench/face.py`` and ``tests/systems/vision/test_face_detection.py``, 640x360
+frames, f = 354.6 px, d_f = 0.16 m; one core busy with other work):
+
+* normalisation: ``none`` by default. The thesis equalises the histogram,
+  but on a frame that is mostly flat wall equalisation stretches the few
+  grey levels of the background and the cascade misses the face at 2 m
+  (global ``equalizeHist``: 0 of the 3 test distances found at full frame,
+  see the bench); CLAHE or ``none`` find it. Inside a region of interest
+  around the track (below) equalisation is local and harmless, and
+  ``equalize`` stays selectable.
+* region of interest (ROI): a full-frame pass (scaleFactor 1.1, 2 threads)
+  costs ~25-60 ms, too slow for 30 Hz in real time next to a 7-10 ms render.
+  Once the tracker holds a face, the detector searches only a square of
+  ``roi_scale`` x the predicted diameter around the predicted centre, with
+  window sizes bounded to ``size_bounds`` x the diameter and the crop
+  scaled so that the face is ``target_size`` px: ~1-3 ms a pass. The
+  upscaling also finds faces too small for the cascade's 20x20 window at
+  full frame (3 m: ~19 px). While no face is tracked, a full frame pass runs
+  every ``acquire_every`` passes (acquisition).
+* rate: ``rate`` passes per second (15 Hz by default, every other camera
+  frame; the thesis published at 6 Hz). See the bench for quality vs rate.
+
+Image noise (``noise_std`` grey levels, Gaussian, seeded per frame from
+``seed`` and the frame time) is added to the pixels the detector reads: the
+noise the thesis's blur step is for.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+EMPTY = np.zeros((0, 3))
+
+
+@dataclass(frozen=True)
+class FaceDetectionParams:
+    """Tuning of the Fig. 5-3 pipeline (see the module docstring for the
+    measurements behind the defaults)."""
+
+    cascade: str = "haarcascade_frontalface_alt2.xml"
+    scale_factor: float = 1.1
+    min_neighbors: int = 3
+    blur: int = 3  # Gaussian kernel side [px], odd; 0 = no blur
+    normalization: Literal["none", "equalize", "clahe"] = "none"
+    clahe_clip: float = 2.0
+    min_size: int = 20  # smallest full-frame window [px]
+    rate: float = 15.0  # detection passes per second [Hz]
+    roi: bool = True  # search around the track when one is held
+    roi_scale: float = 4.0  # ROI side / predicted diameter
+    roi_min: int = 48  # smallest ROI side [px]
+    size_bounds: tuple[float, float] = (0.6, 1.6)  # x predicted diameter
+    target_size: float = 40.0  # face size in the scaled ROI [px]
+    max_upscale: float = 3.0
+    acquire_every: int = 1  # full-frame pass every n passes while lost
+    noise_std: float = 0.0  # image noise [grey levels]
+    seed: int = 0
+
+    def __post_init__(self):
+        if not self.scale_factor > 1.0:
+            raise ValueError("FaceDetectionParams.scale_factor must be > 1")
+        if self.blur < 0 or (self.blur and self.blur % 2 == 0):
+            raise ValueError("FaceDetectionParams.blur must be 0 or odd")
+        if not self.rate > 0:
+            raise ValueError("FaceDetectionParams.rate must be > 0 [Hz]")
+        lo, hi = self.size_bounds
+        if not 0 < lo < 1 < hi:
+            raise ValueError("FaceDetectionParams.size_bounds must satisfy "
+                             "0 < low < 1 < high")
+        if self.roi_scale < 2 * hi:
+            raise ValueError("FaceDetectionParams.roi_scale must be >= 2 x "
+                             "size_bounds[1]")
+        if self.acquire_every < 1:
+            raise ValueError("FaceDetectionParams.acquire_every must be >= 1")
+        if self.noise_std < 0:
+            raise ValueError("FaceDetectionParams.noise_std must be >= 0")
+        if self.normalization not in ("none", "equalize", "clahe"):
+            raise ValueError("FaceDetectionParams.normalization must be "
+                             "none|equalize|clahe")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate
+
+
+@functools.lru_cache(maxsize=4)
+def _cascade(name: str):
+    import cv2
+
+    cascade = cv2.CascadeClassifier(cv2.data.haarcascades + name)
+    if cascade.empty():
+        raise ValueError(f"FaceDetectionParams.cascade: {name!r} is not an "
+                         "OpenCV Haar cascade in cv2.data.haarcascades")
+    return cascade
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """(h, w) uint8 grey from an RGB(A) or grey uint8 array (ITU-R 601)."""
+    import cv2
+
+    if image.ndim == 2:
+        return image
+    code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
+    return cv2.cvtColor(np.ascontiguousarray(image), code)
+
+
+def preprocess(gray: np.ndarray, params: FaceDetectionParams,
+               rng: np.random.Generator | None = None) -> np.ndarray:
+    """Noise (if any), blur and contrast normalisation of Fig. 5-3."""
+    import cv2
+
+    if params.noise_std > 0 and rng is not None:
+        noisy = gray + rng.normal(0.0, params.noise_std, gray.shape)
+        gray = np.clip(noisy, 0, 255).astype(np.uint8)
+    if params.blur:
+        gray = cv2.GaussianBlur(gray, (params.blur, params.blur), 0)
+    if params.normalization == "equalize":
+        gray = cv2.equalizeHist(gray)
+    elif params.normalization == "clahe":
+        gray = cv2.createCLAHE(params.clahe_clip, (8, 8)).apply(gray)
+    return gray
+
+
+def _boxes_to_circles(boxes, scale: float, x0: float, y0: float):
+    if len(boxes) == 0:
+        return EMPTY.copy()
+    b = np.asarray(boxes, dtype=float).reshape(-1, 4)
+    d = b[:, 2] / scale
+    return np.column_stack([x0 + (b[:, 0] + 0.5 * b[:, 2]) / scale,
+                            y0 + (b[:, 1] + 0.5 * b[:, 3]) / scale, d])
+
+
+def detect_full_frame(gray: np.ndarray, params: FaceDetectionParams,
+                      rng=None, upscale: float = 1.0) -> np.ndarray:
+    """Every face on the whole frame as circles (N, 3) [px]."""
+    import cv2
+
+    image = preprocess(gray, params, rng)
+    if upscale != 1.0:
+        image = cv2.resize(image, None, fx=upscale, fy=upscale,
+                           interpolation=cv2.INTER_LINEAR)
+    boxes = _cascade(params.cascade).detectMultiScale(
+        image, params.scale_factor, params.min_neighbors,
+        minSize=(params.min_size, params.min_size))
+    return _boxes_to_circles(boxes, upscale, 0.0, 0.0)
+
+
+def roi_window(center_x: float, center_y: float, diameter: float,
+               params: FaceDetectionParams, width: int, height: int):
+    """(x0, y0, x1, y1) integer ROI around a predicted face, clipped to the
+    image, or None if it falls outside."""
+    half = 0.5 * max(params.roi_scale * diameter, params.roi_min)
+    x0 = max(int(center_x - half), 0)
+    y0 = max(int(center_y - half), 0)
+    x1 = min(int(center_x + half) + 1, width)
+    y1 = min(int(center_y + half) + 1, height)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    return x0, y0, x1, y1
+
+
+def detect_in_roi(gray: np.ndarray, center_x: float, center_y: float,
+                  diameter: float, params: FaceDetectionParams,
+                  rng=None) -> np.ndarray:
+    """Faces near a predicted circle: the ROI scaled so the face is
+    ``target_size`` px, windows bounded by ``size_bounds``."""
+    import cv2
+
+    h, w = gray.shape
+    window = roi_window(center_x, center_y, diameter, params, w, h)
+    if window is None or not diameter > 0:
+        return EMPTY.copy()
+    x0, y0, x1, y1 = window
+    scale = min(max(params.target_size / diameter, 1.0), params.max_upscale)
+    image = preprocess(gray[y0:y1, x0:x1], params, rng)
+    if scale != 1.0:
+        image = cv2.resize(image, None, fx=scale, fy=scale,
+                           interpolation=cv2.INTER_LINEAR)
+    lo, hi = params.size_bounds
+    min_px = max(int(lo * diameter * scale), 20)
+    max_px = max(int(math.ceil(hi * diameter * scale)), min_px + 1)
+    boxes = _cascade(params.cascade).detectMultiScale(
+        image, params.scale_factor, params.min_neighbors,
+        minSize=(min_px, min_px), maxSize=(max_px, max_px))
+    return _boxes_to_circles(boxes, scale, x0, y0)
+
+
+def frame_rng(params: FaceDetectionParams, t: float) -> np.random.Generator:
+    """The noise generator of the frame at time t: seeded by (seed, frame
+    index), so the same seed gives the same images, bit for bit."""
+    return np.random.default_rng([params.seed, int(round(t * 1e4))])
+
+
+class FaceDetection(LeafSystem):
+    """The Fig. 5-3 detector at ``params.rate``.
+
+    .. pydrake_system::
+        name: FaceDetection
+        input_ports:
+        - color_image
+        - predicted_circle (optional)
+        output_ports:
+        - detections
+        - detection_count
+        - searched_roi
+
+    ``color_image``: ImageRgba8U (the forward camera). ``predicted_circle``
+    (4): ``[x_im, y_im, d, valid]`` from the face tracker; while valid (and
+    ``params.roi``) only the ROI around it is searched; unconnected means
+    full frame every pass. ``detections``: abstract (N, 3) circles [px];
+    ``detection_count`` (1); ``searched_roi`` (5): ``[x0, y0, x1, y1,
+    full_frame]`` of the last pass. Abstract state holds the last pass's
+    result; the update at the detection rate reads the image.
+    """
+
+    def __init__(self, params: FaceDetectionParams = FaceDetectionParams(), *,
+                 offset: float = 0.0):
+        super().__init__()
+        self._params = params
+        _cascade(params.cascade)  # fail early on a bad name
+        from pydrake.systems.sensors import ImageRgba8U
+
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U()))
+        self._predicted = self.DeclareVectorInputPort("predicted_circle", 4)
+        # State: (detections (N, 3), roi (5,), pass counter).
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make((EMPTY.copy(), np.zeros(5), 0)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(params.period, offset,
+                                                    self._update)
+        ticket = {self.abstract_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort(
+            "detections", lambda: AbstractValue.Make(EMPTY.copy()),
+            self._calc_detections, prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("detection_count", 1, self._calc_count,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("searched_roi", 5, self._calc_roi,
+                                     prerequisites_of_calc=ticket)
+
+    def _update(self, context, state):
+        p = self._params
+        _, _, count = context.get_abstract_state(self._state).get_value()
+        image = self._image.Eval(context)
+        rgba = image.data
+        if rgba.size == 0:
+            result = (EMPTY.copy(), np.zeros(5), count + 1)
+        else:
+            gray = to_gray(rgba)
+            rng = frame_rng(p, context.get_time()) if p.noise_std else None
+            hint = (self._predicted.Eval(context)
+                    if self._predicted.HasValue(context) else None)
+            h, w = gray.shape
+            window = None
+            if (p.roi and hint is not None and hint[3] > 0.5
+                    and np.all(np.isfinite(hint[:3]))):
+                window = roi_window(hint[0], hint[1], hint[2], p, w, h)
+            if window is not None:
+                found = detect_in_roi(gray, hint[0], hint[1], hint[2], p, rng)
+                roi = np.array([*window, 0.0], dtype=float)
+            elif count % p.acquire_every == 0 or hint is None:
+                found = detect_full_frame(gray, p, rng)
+                roi = np.array([0, 0, w, h, 1.0], dtype=float)
+            else:
+                found, roi = EMPTY.copy(), np.zeros(5)
+            result = (found, roi, count + 1)
+        state.get_mutable_abstract_state(int(self._state)).set_value(result)
+
+    def _calc_detections(self, context, output):
+        output.set_value(context.get_abstract_state(self._state)
+                         .get_value()[0])
+
+    def _calc_count(self, context, output: BasicVector):
+        output.SetAtIndex(0, float(len(
+            context.get_abstract_state(self._state).get_value()[0])))
+
+    def _calc_roi(self, context, output: BasicVector):
+        output.SetFromVector(context.get_abstract_state(self._state)
+                             .get_value()[1])
