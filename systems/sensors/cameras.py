@@ -54,7 +54,7 @@ from pydrake.geometry import (
 )
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ZeroOrderHold
 from pydrake.systems.sensors import (
     CameraInfo,
@@ -304,3 +304,62 @@ def image_to_gray(image) -> np.ndarray:
     import cv2
 
     return cv2.cvtColor(np.asarray(image.data[:, :, :3]), cv2.COLOR_RGB2GRAY)
+
+
+class ImageSnapshots(LeafSystem):
+    """Saves a few camera frames as PNG, with optional keypoints drawn.
+
+    .. pydrake_system::
+        name: ImageSnapshots
+        input_ports:
+        - color_image
+        - keypoints (optional)
+        - keypoint_tracked (optional)
+
+    At each time in ``times`` (a publish event) the ``color_image``
+    (ImageRgba8U) is written to ``folder/<prefix>_<t>.png``; if connected,
+    ``keypoints`` (abstract ``np.ndarray`` (N, 2) pixels) are drawn as
+    circles, green where ``keypoint_tracked`` (abstract bool (N,)) is true
+    (a map point was found there) and yellow otherwise. Side effects only
+    (files); no state.
+    """
+
+    def __init__(self, folder, times, *, prefix: str = "frame"):
+        super().__init__()
+        from pathlib import Path
+
+        self._folder = Path(folder)
+        self._prefix = prefix
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U(1, 1)))
+        self._keypoints = self.DeclareAbstractInputPort(
+            "keypoints", AbstractValue.Make(np.zeros((0, 2))))
+        self._tracked = self.DeclareAbstractInputPort(
+            "keypoint_tracked", AbstractValue.Make(np.zeros(0, bool)))
+        for t in sorted(float(t) for t in times):
+            self.DeclarePeriodicPublishEvent(1e9, t, self._save)
+
+    def _save(self, context):
+        import cv2
+
+        rgb = np.ascontiguousarray(
+            np.asarray(self._image.Eval(context).data)[:, :, :3])
+        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        if self._keypoints.HasValue(context):
+            pts = np.asarray(self._keypoints.Eval(context)).reshape(-1, 2)
+            tracked = (np.asarray(self._tracked.Eval(context), bool)
+                       if self._tracked.HasValue(context)
+                       else np.zeros(len(pts), bool))
+            if tracked.shape[0] != pts.shape[0]:
+                tracked = np.zeros(len(pts), bool)
+            for (u, v), ok in zip(pts, tracked):
+                cv2.circle(bgr, (int(round(u)), int(round(v))), 3,
+                           (0, 220, 0) if ok else (0, 220, 255), 1,
+                           cv2.LINE_AA)
+            cv2.putText(bgr, f"t={context.get_time():.1f}s  "
+                        f"{int(tracked.sum())}/{len(pts)} tracked", (8, 18),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+        self._folder.mkdir(parents=True, exist_ok=True)
+        path = self._folder / f"{self._prefix}_{context.get_time():06.2f}.png"
+        cv2.imwrite(str(path), bgr)

@@ -113,3 +113,29 @@ def test_rendered_marker_lands_on_pinhole_projection(cam, color_only):
     v, u = np.nonzero(red)
     assert u.mean() == pytest.approx(expected_uv[0], abs=1.5)
     assert v.mean() == pytest.approx(expected_uv[1], abs=1.5)
+
+
+def test_snapshots_written_with_keypoints(tmp_path):
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.sensors import ImageRgba8U
+
+    system = dut.ImageSnapshots(tmp_path, [0.5, 1.0], prefix="f")
+    context = system.CreateDefaultContext()
+    image = ImageRgba8U(64, 48)
+    image.mutable_data[:] = 40
+    system.GetInputPort("color_image").FixValue(context, image)
+    system.GetInputPort("keypoints").FixValue(
+        context, AbstractValue.Make(np.array([[10.0, 10.0], [30.0, 20.0]])))
+    system.GetInputPort("keypoint_tracked").FixValue(
+        context, AbstractValue.Make(np.array([True, False])))
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(1.2)
+    files = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert files == ["f_000.50.png", "f_001.00.png"]
+    import cv2
+
+    bgr = cv2.imread(str(tmp_path / files[0]))
+    patch = bgr[5:16, 5:16].astype(int)  # around the tracked keypoint
+    assert (patch[:, :, 1] - patch[:, :, 2]).max() > 100  # green ring
+    patch = bgr[15:26, 25:36].astype(int)  # the untracked one: yellow
+    assert ((patch[:, :, 1] > 150) & (patch[:, :, 2] > 150)).any()
