@@ -1,0 +1,199 @@
+"""Feature front-end of the PTAM-like monocular SLAM: ORB keypoints and matching.
+
+PTAM [46] tracks FAST corners with patch search; the thesis uses PTAM through
+tum_ardrone [28, 29]. Here the corners are OpenCV ORB (oriented FAST + rotated
+BRIEF), matched by Hamming distance either globally (map initialisation,
+relocalisation, keyframe triangulation) or guided by the projection of the map
+into the predicted camera pose (frame-to-map tracking).
+
+Everything here is plain numpy / cv2 so it can be unit-tested and benchmarked
+without a Drake diagram.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# popcount of every byte value, for Hamming distances between ORB descriptors.
+_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.uint8)
+
+
+@dataclass(frozen=True)
+class OrbParams:
+    """ORB detector settings (OpenCV names); defaults tuned for 640x360."""
+
+    n_features: int = 800  # keypoints kept per frame
+    scale_factor: float = 1.2  # pyramid ratio between levels
+    n_levels: int = 4  # pyramid levels (fewer is faster)
+    fast_threshold: int = 12  # FAST intensity threshold (rendered textures)
+    edge_threshold: int = 19  # border without features [px]
+    min_contrast: float = 4.0  # std of gray levels below which a frame is
+    #                            textureless and no extraction is attempted
+
+    def __post_init__(self):
+        if self.n_features < 10:
+            raise ValueError("OrbParams.n_features must be >= 10")
+        if not 1.0 < self.scale_factor < 2.0:
+            raise ValueError("OrbParams.scale_factor must be in (1, 2)")
+        if self.n_levels < 1:
+            raise ValueError("OrbParams.n_levels must be >= 1")
+
+
+@dataclass
+class FeatureFrame:
+    """Keypoints of one image: pixel coordinates, pyramid level, descriptors."""
+
+    xy: np.ndarray  # (N, 2) float64 pixel coordinates (u right, v down)
+    octave: np.ndarray  # (N,) int pyramid level of each keypoint
+    descriptors: np.ndarray  # (N, 32) uint8 ORB descriptors
+
+    def __len__(self) -> int:
+        return self.xy.shape[0]
+
+    @staticmethod
+    def empty() -> "FeatureFrame":
+        return FeatureFrame(
+            np.zeros((0, 2)),
+            np.zeros(0, dtype=np.int32),
+            np.zeros((0, 32), dtype=np.uint8),
+        )
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """uint8 gray image from gray, RGB or RGBA (Drake ImageRgba8U) arrays."""
+    import cv2
+
+    image = np.asarray(image)
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 2:
+        gray = image
+    elif image.shape[2] == 4:
+        gray = cv2.cvtColor(image, cv2.COLOR_RGBA2GRAY)
+    elif image.shape[2] == 3:
+        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    else:
+        raise ValueError(f"image must be HxW, HxWx3 or HxWx4, got {image.shape}")
+    if gray.dtype != np.uint8:
+        gray = np.clip(gray, 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(gray)
+
+
+class OrbExtractor:
+    """Wraps a cv2.ORB detector (configuration only, no state between frames)."""
+
+    def __init__(self, params: OrbParams = OrbParams()):
+        import cv2
+
+        self.params = params
+        self._orb = cv2.ORB_create(
+            nfeatures=params.n_features,
+            scaleFactor=params.scale_factor,
+            nlevels=params.n_levels,
+            edgeThreshold=params.edge_threshold,
+            patchSize=max(params.edge_threshold, 11),
+            fastThreshold=params.fast_threshold,
+        )
+        self.level_scale = params.scale_factor ** np.arange(params.n_levels)
+
+    def extract(self, gray: np.ndarray) -> FeatureFrame:
+        """ORB keypoints of a gray image; empty for a black/textureless frame."""
+        if gray.size == 0 or float(gray.std()) < self.params.min_contrast:
+            return FeatureFrame.empty()
+        keypoints, descriptors = self._orb.detectAndCompute(gray, None)
+        if descriptors is None or len(keypoints) == 0:
+            return FeatureFrame.empty()
+        xy = np.array([k.pt for k in keypoints], dtype=np.float64)
+        octave = np.array([k.octave for k in keypoints], dtype=np.int32)
+        return FeatureFrame(xy, octave, descriptors)
+
+
+def hamming(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise Hamming distance between two (N, 32) uint8 descriptor arrays."""
+    return _POPCOUNT[np.bitwise_xor(a, b)].sum(axis=1, dtype=np.int32)
+
+
+def unique_best(
+    query: np.ndarray, train: np.ndarray, dist: np.ndarray
+) -> np.ndarray:
+    """Indices of candidate pairs kept so each query and each train index is
+    used once, keeping the smallest distance (greedy, vectorised)."""
+    if dist.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    order = np.argsort(dist, kind="stable")
+    _, first_q = np.unique(query[order], return_index=True)
+    keep = order[first_q]
+    keep = keep[np.argsort(dist[keep], kind="stable")]
+    _, first_t = np.unique(train[keep], return_index=True)
+    return np.sort(keep[first_t])
+
+
+def match_descriptors(
+    desc_a: np.ndarray,
+    desc_b: np.ndarray,
+    *,
+    max_distance: int = 64,
+    ratio: float = 0.8,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Global brute-force Hamming matching with Lowe's ratio test.
+
+    Returns index arrays (ia, ib), one-to-one, distance <= max_distance.
+    """
+    import cv2
+
+    if len(desc_a) < 2 or len(desc_b) < 2:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
+    pairs = matcher.knnMatch(desc_a, desc_b, k=2)
+    ia, ib, d = [], [], []
+    for p in pairs:
+        if len(p) < 2:
+            continue
+        m, n = p
+        if m.distance <= max_distance and m.distance < ratio * n.distance:
+            ia.append(m.queryIdx)
+            ib.append(m.trainIdx)
+            d.append(m.distance)
+    ia = np.array(ia, dtype=np.int64)
+    ib = np.array(ib, dtype=np.int64)
+    keep = unique_best(ia, ib, np.array(d))
+    return ia[keep], ib[keep]
+
+
+def match_by_projection(
+    projected_xy: np.ndarray,
+    point_descriptors: np.ndarray,
+    frame: FeatureFrame,
+    *,
+    radius: float,
+    max_distance: int = 64,
+    max_candidates: int = 10,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Guided matching: each projected map point against the (at most
+    `max_candidates` nearest) frame keypoints within `radius` pixels (PTAM's
+    fixed-range search), keeping the best Hamming distance.
+
+    Returns (point_index, keypoint_index) one-to-one.
+    """
+    from scipy.spatial import cKDTree
+
+    empty = np.zeros(0, dtype=np.int64)
+    if len(frame) == 0 or len(projected_xy) == 0:
+        return empty, empty
+    k = int(min(max_candidates, len(frame)))
+    dist_px, ti = cKDTree(frame.xy).query(
+        projected_xy, k=k, distance_upper_bound=radius)
+    ti = np.asarray(ti).reshape(len(projected_xy), k)
+    dist_px = np.asarray(dist_px).reshape(len(projected_xy), k)
+    hit = np.isfinite(dist_px)
+    if not hit.any():
+        return empty, empty
+    qi = np.nonzero(hit)[0]
+    ti = ti[hit]
+    dist = hamming(point_descriptors[qi], frame.descriptors[ti])
+    ok = dist <= max_distance
+    qi, ti, dist = qi[ok], ti[ok], dist[ok]
+    keep = unique_best(qi, ti, dist)
+    return qi[keep], ti[keep]

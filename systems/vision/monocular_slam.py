@@ -1,0 +1,570 @@
+"""PTAM-like monocular SLAM (section 4.2; PTAM [46] as used by tum_ardrone [28, 29]).
+
+Tracking and mapping on real (rendered) images, without Drake in the core:
+
+- features: ORB keypoints (`systems.vision.features`);
+- map initialisation: two views with enough parallax, essential matrix
+  (5-point RANSAC) + `cv2.recoverPose`, triangulated inliers; the map frame M
+  is the first view's camera frame and the map unit is PTAM's convention that
+  the initial stereo baseline is `init_baseline` (0.1) map units;
+- tracking: constant-velocity pose prediction, guided matching of the
+  projected map points in a coarse then a fine search radius, PnP-RANSAC and
+  Levenberg-Marquardt refinement; a tracking-quality flag good / weak / lost
+  from the number and fraction of map points found (PTAM's criterion);
+- keyframes when the camera is farther from every keyframe than
+  `kf_distance_ratio` times the median scene depth (PTAM's criterion) or the
+  overlap with the map drops (fewer tracked points than `kf_overlap_ratio` of
+  the last keyframe's); map growth by triangulating new ORB matches between
+  the new keyframe and its neighbours, epipolar- and parallax-checked;
+- relocalisation when lost: global descriptor matching against the map +
+  PnP-RANSAC; after `reinit_after_lost_frames` lost frames the map is dropped
+  and a new one initialised (its `map_id` increments).
+
+Camera convention: OpenCV (x right, y down, z forward). The pose of camera C in
+the map M is returned as (R_MC, p_MC), p_MC up to the map's unknown scale.
+The sparse map (N x 3, frame M) feeds the obstacle distance (4.22).
+
+The mutable part is a `SlamState` (plain numpy arrays and small lists, cheap to
+copy), so that a Drake system can hold it in its Context; `MonocularSlam`
+holds only the configuration.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from systems.vision.features import (
+    FeatureFrame,
+    OrbExtractor,
+    OrbParams,
+    match_by_projection,
+    match_descriptors,
+    to_gray,
+)
+
+
+class Tracking(IntEnum):
+    """Tracking quality, as PTAM's good / dodgy / lost."""
+
+    LOST = 0  # no pose this frame (also: not initialised yet)
+    WEAK = 1  # pose found from few points; no keyframe is added
+    GOOD = 2
+
+
+@dataclass(frozen=True)
+class MonocularSlamParams:
+    """PTAM-like SLAM settings. Pixel values are for a 640x360 image."""
+
+    orb: OrbParams = field(default_factory=OrbParams)
+    # --- map initialisation (two views)
+    init_min_matches: int = 80  # ORB matches with the reference view
+    init_min_disparity_px: float = 40.0  # median disparity before trying
+    init_min_points: int = 50  # triangulated points to accept a map
+    init_min_parallax_deg: float = 3.0  # median ray angle to accept a map
+    init_baseline: float = 0.1  # PTAM: first baseline := 0.1 map units
+    init_max_frames: int = 90  # the reference view is replaced after this
+    essential_threshold_px: float = 1.0  # RANSAC threshold of E
+    # --- tracking
+    coarse_radius_px: float = 30.0  # search window around the prediction
+    fine_radius_px: float = 5.0  # after the coarse pose
+    max_hamming: int = 64  # ORB distance for a match (of 256 bits)
+    pnp_reprojection_px: float = 3.0  # RANSAC inlier threshold
+    inlier_reprojection_px: float = 2.5  # final inlier threshold
+    good_min_points: int = 40  # GOOD needs this many points found ...
+    good_min_ratio: float = 0.3  # ... and this fraction of those visible
+    weak_min_points: int = 15  # fewer found points -> LOST
+    # --- keyframes and mapping
+    kf_distance_ratio: float = 0.1  # PTAM: distance / median depth
+    kf_overlap_ratio: float = 0.6  # tracked / tracked at last keyframe
+    kf_min_interval: int = 5  # frames between keyframes
+    kf_neighbours: int = 2  # keyframes triangulated against
+    max_keyframes: int = 80  # oldest keyframe dropped beyond (points stay)
+    triangulation_max_hamming: int = 50
+    epipolar_threshold_px: float = 2.0
+    min_parallax_deg: float = 2.0  # new map points need this ray angle
+    cull_min_tries: int = 20  # cull a point tried this often ...
+    cull_min_ratio: float = 0.15  # ... and found in fewer than this fraction
+    # --- relocalisation / reinitialisation
+    reloc_min_inliers: int = 25
+    reinit_after_lost_frames: int = 60  # 2 s at 30 Hz
+
+    def __post_init__(self):
+        positive = (
+            "init_min_matches", "init_min_points", "init_baseline",
+            "coarse_radius_px", "fine_radius_px", "pnp_reprojection_px",
+            "good_min_points", "weak_min_points", "kf_min_interval",
+            "max_keyframes", "reloc_min_inliers", "reinit_after_lost_frames",
+        )
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MonocularSlamParams.{name} must be > 0")
+        if self.weak_min_points > self.good_min_points:
+            raise ValueError(
+                "MonocularSlamParams.weak_min_points must be <= good_min_points"
+            )
+
+
+@dataclass
+class Keyframe:
+    """A keyframe: its pose (x_C = R_CM x_M + t_CM), features, map links."""
+
+    R_CM: np.ndarray
+    t_CM: np.ndarray
+    features: FeatureFrame
+    point_ids: np.ndarray  # (N,) map point of each keypoint, -1 if none
+    time: float
+
+    @property
+    def center(self) -> np.ndarray:
+        return -self.R_CM.T @ self.t_CM
+
+
+@dataclass
+class SlamState:
+    """Everything the SLAM changes from frame to frame (copyable)."""
+
+    map_id: int = 0  # increments at every (re)initialisation
+    initialized: bool = False
+    tracking: int = int(Tracking.LOST)
+    frame_index: int = 0
+    lost_frames: int = 0
+    frames_since_kf: int = 0
+    last_kf_tracked: int = 0
+    # two-view initialisation
+    reference: FeatureFrame | None = None
+    reference_time: float = float("nan")
+    reference_age: int = 0
+    map_origin_time: float = float("nan")  # time of the view defining M
+    # map
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    point_descriptors: np.ndarray = field(
+        default_factory=lambda: np.zeros((0, 32), np.uint8))
+    point_found: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    point_tried: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    point_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    keyframes: list = field(default_factory=list)
+    # pose of the last tracked frame and the one before (motion model)
+    R_CM: np.ndarray = field(default_factory=lambda: np.eye(3))
+    t_CM: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R_CM_prev: np.ndarray = field(default_factory=lambda: np.eye(3))
+    t_CM_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # last frame, for drawing
+    keypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    keypoint_tracked: np.ndarray = field(
+        default_factory=lambda: np.zeros(0, bool))
+
+    def map_points(self) -> np.ndarray:
+        """The valid sparse map points, (N, 3) in the map frame M."""
+        return self.points[self.point_valid]
+
+
+@dataclass
+class SlamResult:
+    """What one processed frame yields."""
+
+    tracking: Tracking
+    R_MC: np.ndarray  # camera orientation in the map frame
+    p_MC: np.ndarray  # camera position in the map frame (map units)
+    map_id: int
+    n_tracked: int  # map points found in this frame
+    new_keyframe: bool
+    timings_ms: dict  # "extract", "track", "map"
+
+
+def _rodrigues(R: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.ascontiguousarray(R))[0].ravel()
+
+
+def _matrix(rvec: np.ndarray) -> np.ndarray:
+    import cv2
+
+    return cv2.Rodrigues(np.asarray(rvec, float).reshape(3, 1))[0]
+
+
+class MonocularSlam:
+    """PTAM-like tracker and mapper; see the module docstring.
+
+    Args:
+        K: 3x3 pinhole intrinsics of the (undistorted) camera.
+        image_size: (width, height) in pixels.
+        params: MonocularSlamParams.
+    """
+
+    def __init__(self, K, image_size, params: MonocularSlamParams = None):
+        self.params = params if params is not None else MonocularSlamParams()
+        self.K = np.asarray(K, dtype=np.float64).reshape(3, 3)
+        self.K_inv = np.linalg.inv(self.K)
+        self.width, self.height = int(image_size[0]), int(image_size[1])
+        self.extractor = OrbExtractor(self.params.orb)
+        self._fx, self._fy = self.K[0, 0], self.K[1, 1]
+        self._cx, self._cy = self.K[0, 2], self.K[1, 2]
+
+    # ------------------------------------------------------------ public API
+    def new_state(self) -> SlamState:
+        return SlamState()
+
+    def process(self, state: SlamState, image, t: float) -> SlamResult:
+        """Run extraction, tracking and mapping on one frame (mutates state)."""
+        t0 = time.perf_counter()
+        frame = self.extract(image)
+        t1 = time.perf_counter()
+        tracked = self.track(state, frame, t)
+        t2 = time.perf_counter()
+        new_kf = self.update_map(state, frame, tracked, t)
+        t3 = time.perf_counter()
+        state.frame_index += 1
+        R_MC = state.R_CM.T
+        return SlamResult(
+            tracking=Tracking(state.tracking),
+            R_MC=R_MC,
+            p_MC=-R_MC @ state.t_CM,
+            map_id=state.map_id,
+            n_tracked=0 if tracked is None else len(tracked[0]),
+            new_keyframe=new_kf,
+            timings_ms={
+                "extract": 1e3 * (t1 - t0),
+                "track": 1e3 * (t2 - t1),
+                "map": 1e3 * (t3 - t2),
+            },
+        )
+
+    def extract(self, image) -> FeatureFrame:
+        """Stage 1: ORB keypoints of an RGBA/RGB/gray image."""
+        return self.extractor.extract(to_gray(image))
+
+    def track(self, state: SlamState, frame: FeatureFrame, t: float):
+        """Stage 2: pose of this frame; sets state.tracking.
+
+        Returns (point_ids, keypoint_ids) of the map points found, or None.
+        """
+        p = self.params
+        state.keypoints = frame.xy
+        state.keypoint_tracked = np.zeros(len(frame), bool)
+        if not state.initialized:
+            return self._initialise(state, frame, t)
+        if state.tracking == Tracking.LOST:
+            guess = self._relocalise(state, frame)
+        else:
+            guess = self._predict(state)
+        found = None if guess is None else self._track_from(state, frame, *guess)
+        if found is None:
+            state.tracking = int(Tracking.LOST)
+            state.lost_frames += 1
+            if state.lost_frames >= p.reinit_after_lost_frames:
+                self._reset_map(state)
+            return None
+        R, t_vec, pid, kid, n_visible = found
+        n = len(pid)
+        if n >= p.good_min_points and n >= p.good_min_ratio * n_visible:
+            state.tracking = int(Tracking.GOOD)
+        else:
+            state.tracking = int(Tracking.WEAK)
+        state.lost_frames = 0
+        state.R_CM_prev, state.t_CM_prev = state.R_CM, state.t_CM
+        state.R_CM, state.t_CM = R, t_vec
+        state.point_found[pid] += 1
+        state.keypoint_tracked[kid] = True
+        return pid, kid
+
+    def update_map(self, state: SlamState, frame: FeatureFrame, tracked,
+                   t: float) -> bool:
+        """Stage 3: keyframe decision, map growth and culling."""
+        p = self.params
+        state.frames_since_kf += 1
+        if tracked is None or state.tracking != Tracking.GOOD:
+            return False
+        if state.frames_since_kf < p.kf_min_interval:
+            return False
+        pid, kid = tracked
+        center = -state.R_CM.T @ state.t_CM
+        dists = [np.linalg.norm(center - kf.center) for kf in state.keyframes]
+        depth = np.median((state.points[pid] @ state.R_CM.T + state.t_CM)[:, 2])
+        far = min(dists) > p.kf_distance_ratio * depth
+        low_overlap = len(pid) < p.kf_overlap_ratio * state.last_kf_tracked
+        if not (far or low_overlap):
+            return False
+        self._add_keyframe(state, frame, pid, kid, t)
+        self._cull(state)
+        return True
+
+    # ------------------------------------------------------ initialisation
+    def _initialise(self, state: SlamState, frame: FeatureFrame, t: float):
+        import cv2
+
+        p = self.params
+        state.tracking = int(Tracking.LOST)
+        if len(frame) < p.init_min_matches:
+            return None
+        if state.reference is None:
+            self._set_reference(state, frame, t)
+            return None
+        state.reference_age += 1
+        ref = state.reference
+        ia, ib = match_descriptors(ref.descriptors, frame.descriptors,
+                                   max_distance=p.triangulation_max_hamming)
+        if len(ia) < p.init_min_matches:
+            if state.reference_age > p.init_max_frames or len(ia) < 0.2 * len(
+                    ref):
+                self._set_reference(state, frame, t)
+            return None
+        x0, x1 = ref.xy[ia], frame.xy[ib]
+        if np.median(np.linalg.norm(x1 - x0, axis=1)) < p.init_min_disparity_px:
+            return None
+        E, mask = cv2.findEssentialMat(x0, x1, self.K, cv2.RANSAC, 0.999,
+                                       p.essential_threshold_px)
+        if E is None or E.shape[0] < 3:
+            return None
+        _, R, t_vec, mask = cv2.recoverPose(E[:3], x0, x1, self.K,
+                                            mask=mask.copy())
+        t_vec = t_vec.ravel()
+        inl = np.flatnonzero(mask.ravel() > 0)
+        X, ok, parallax = self._triangulate(np.eye(3), np.zeros(3), R, t_vec,
+                                            x0[inl], x1[inl])
+        if ok.sum() < p.init_min_points or np.median(
+                parallax[ok]) < p.init_min_parallax_deg:
+            if state.reference_age > p.init_max_frames:
+                self._set_reference(state, frame, t)
+            return None
+        scale = p.init_baseline / np.linalg.norm(t_vec)
+        X, t_vec = X[ok] * scale, t_vec * scale
+        ka, kb = ia[inl[ok]], ib[inl[ok]]
+        ids = self._add_points(state, X, frame.descriptors[kb])
+        kf0 = Keyframe(np.eye(3), np.zeros(3), ref,
+                       -np.ones(len(ref), np.int64), state.reference_time)
+        kf1 = Keyframe(R, t_vec, frame, -np.ones(len(frame), np.int64), t)
+        kf0.point_ids[ka] = ids
+        kf1.point_ids[kb] = ids
+        state.keyframes = [kf0, kf1]
+        state.initialized = True
+        state.map_id += 1
+        state.map_origin_time = state.reference_time
+        state.reference = None
+        state.tracking = int(Tracking.GOOD)
+        state.lost_frames = 0
+        state.frames_since_kf = 0
+        state.last_kf_tracked = len(ids)
+        state.R_CM_prev, state.t_CM_prev = R, t_vec
+        state.R_CM, state.t_CM = R, t_vec
+        state.keypoint_tracked[kb] = True
+        return ids, kb
+
+    def _set_reference(self, state, frame, t):
+        state.reference = frame
+        state.reference_time = float(t)
+        state.reference_age = 0
+
+    def _reset_map(self, state: SlamState):
+        """Drop the map; a new one is initialised (reinitialisation)."""
+        fresh = SlamState()
+        fresh.map_id = state.map_id
+        fresh.frame_index = state.frame_index
+        fresh.keypoints, fresh.keypoint_tracked = (state.keypoints,
+                                                   state.keypoint_tracked)
+        state.__dict__.update(fresh.__dict__)
+
+    # ------------------------------------------------------------ tracking
+    def _predict(self, state):
+        """Constant-velocity motion model on SE(3)."""
+        R_d = state.R_CM @ state.R_CM_prev.T
+        t_d = state.t_CM - R_d @ state.t_CM_prev
+        return R_d @ state.R_CM, R_d @ state.t_CM + t_d
+
+    def _project(self, state, R, t_vec, ids):
+        Xc = state.points[ids] @ R.T + t_vec
+        z = Xc[:, 2]
+        ok = z > 1e-6
+        zs = np.where(ok, z, 1.0)
+        uv = np.column_stack((self._fx * Xc[:, 0] / zs + self._cx,
+                              self._fy * Xc[:, 1] / zs + self._cy))
+        ok &= (uv[:, 0] >= 0) & (uv[:, 0] < self.width)
+        ok &= (uv[:, 1] >= 0) & (uv[:, 1] < self.height)
+        return uv, ok
+
+    def _track_from(self, state, frame, R, t_vec):
+        """Guided matching around the guessed pose, PnP-RANSAC, LM refine."""
+        import cv2
+
+        p = self.params
+        if len(frame) < p.weak_min_points:
+            return None
+        valid = np.flatnonzero(state.point_valid)
+        uv, vis = self._project(state, R, t_vec, valid)
+        ids = valid[vis]
+        if len(ids) < p.weak_min_points:
+            return None
+        pi, ki = match_by_projection(uv[vis], state.point_descriptors[ids],
+                                     frame, radius=p.coarse_radius_px,
+                                     max_distance=p.max_hamming)
+        if len(pi) < p.weak_min_points:
+            return None
+        obj = state.points[ids[pi]]
+        img = frame.xy[ki]
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            obj, img, self.K, None, _rodrigues(R).reshape(3, 1),
+            t_vec.reshape(3, 1).copy(), useExtrinsicGuess=True,
+            iterationsCount=60, reprojectionError=p.pnp_reprojection_px,
+            confidence=0.99, flags=cv2.SOLVEPNP_ITERATIVE)
+        if not ok or inliers is None or len(inliers) < p.weak_min_points:
+            return None
+        R, t_vec = _matrix(rvec), tvec.ravel()
+        # fine pass: re-project with the coarse pose, small window, refine
+        uv, vis = self._project(state, R, t_vec, valid)
+        ids = valid[vis]
+        state.point_tried[ids] += 1
+        pi, ki = match_by_projection(uv[vis], state.point_descriptors[ids],
+                                     frame, radius=p.fine_radius_px,
+                                     max_distance=p.max_hamming)
+        if len(pi) < p.weak_min_points:
+            return None
+        pid, kid = ids[pi], ki
+        for _ in range(2):
+            rvec, tvec = cv2.solvePnPRefineLM(
+                state.points[pid], frame.xy[kid], self.K, None,
+                rvec.copy(), tvec.copy())
+            err = self._reprojection_error(state.points[pid], frame.xy[kid],
+                                           _matrix(rvec), tvec.ravel())
+            keep = err < p.inlier_reprojection_px
+            if keep.sum() < p.weak_min_points:
+                return None
+            done = keep.all()
+            pid, kid = pid[keep], kid[keep]
+            if done:
+                break
+        return _matrix(rvec), tvec.ravel(), pid, kid, len(ids)
+
+    def _reprojection_error(self, X, xy, R, t_vec):
+        Xc = X @ R.T + t_vec
+        z = np.maximum(Xc[:, 2], 1e-9)
+        u = self._fx * Xc[:, 0] / z + self._cx
+        v = self._fy * Xc[:, 1] / z + self._cy
+        e = np.hypot(u - xy[:, 0], v - xy[:, 1])
+        return np.where(Xc[:, 2] > 0, e, np.inf)
+
+    def _relocalise(self, state, frame):
+        """Global matching against the map + PnP-RANSAC: a pose guess or None."""
+        import cv2
+
+        p = self.params
+        valid = np.flatnonzero(state.point_valid)
+        if len(frame) < p.reloc_min_inliers or len(valid) < p.reloc_min_inliers:
+            return None
+        ia, ib = match_descriptors(frame.descriptors,
+                                   state.point_descriptors[valid],
+                                   max_distance=p.max_hamming, ratio=0.85)
+        if len(ia) < p.reloc_min_inliers:
+            return None
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            state.points[valid[ib]], frame.xy[ia], self.K, None,
+            iterationsCount=300, reprojectionError=4.0, confidence=0.999,
+            flags=cv2.SOLVEPNP_AP3P)
+        if not ok or inliers is None or len(inliers) < p.reloc_min_inliers:
+            return None
+        R, t_vec = _matrix(rvec), tvec.ravel()
+        # start the motion model from rest at the relocalised pose
+        state.R_CM, state.t_CM = R, t_vec
+        state.R_CM_prev, state.t_CM_prev = R, t_vec
+        return R, t_vec
+
+    # ------------------------------------------------------------- mapping
+    def _add_points(self, state, X, descriptors) -> np.ndarray:
+        n0 = len(state.points)
+        n = len(X)
+        state.points = np.vstack((state.points, X))
+        state.point_descriptors = np.vstack((state.point_descriptors,
+                                             descriptors))
+        state.point_found = np.concatenate((state.point_found,
+                                            np.ones(n, int)))
+        state.point_tried = np.concatenate((state.point_tried,
+                                            np.ones(n, int)))
+        state.point_valid = np.concatenate((state.point_valid,
+                                            np.ones(n, bool)))
+        return np.arange(n0, n0 + n)
+
+    def _triangulate(self, R0, t0, R1, t1, x0, x1):
+        """Linear triangulation + cheirality, reprojection, parallax checks."""
+        import cv2
+
+        p = self.params
+        P0 = self.K @ np.column_stack((R0, t0))
+        P1 = self.K @ np.column_stack((R1, t1))
+        Xh = cv2.triangulatePoints(P0, P1, x0.T.astype(np.float64),
+                                   x1.T.astype(np.float64))
+        w = Xh[3]
+        w = np.where(np.abs(w) < 1e-12, 1e-12, w)
+        X = (Xh[:3] / w).T
+        e0 = self._reprojection_error(X, x0, R0, t0)
+        e1 = self._reprojection_error(X, x1, R1, t1)
+        c0, c1 = -R0.T @ t0, -R1.T @ t1
+        r0, r1 = X - c0, X - c1
+        cos = (r0 * r1).sum(1) / np.maximum(
+            np.linalg.norm(r0, axis=1) * np.linalg.norm(r1, axis=1), 1e-12)
+        parallax = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+        thr = 2.0 * p.epipolar_threshold_px
+        ok = (e0 < thr) & (e1 < thr) & (parallax >= p.min_parallax_deg)
+        return X, ok, parallax
+
+    def _add_keyframe(self, state, frame, pid, kid, t):
+        p = self.params
+        kf = Keyframe(state.R_CM.copy(), state.t_CM.copy(), frame,
+                      -np.ones(len(frame), np.int64), t)
+        kf.point_ids[kid] = pid
+        center = kf.center
+        last = state.keyframes[-1]
+        others = sorted(state.keyframes[:-1],
+                        key=lambda k: np.linalg.norm(k.center - center))
+        for old in [last] + others[: p.kf_neighbours - 1]:
+            self._triangulate_new(state, kf, old)
+        state.keyframes.append(kf)
+        if len(state.keyframes) > p.max_keyframes:
+            state.keyframes.pop(0)
+        state.frames_since_kf = 0
+        state.last_kf_tracked = int((kf.point_ids >= 0).sum())
+
+    def _triangulate_new(self, state, new: Keyframe, old: Keyframe):
+        """New map points from unmatched keypoints of two keyframes."""
+        p = self.params
+        a = np.flatnonzero(new.point_ids < 0)
+        b = np.flatnonzero(old.point_ids < 0)
+        if len(a) < 8 or len(b) < 8:
+            return
+        ia, ib = match_descriptors(new.features.descriptors[a],
+                                   old.features.descriptors[b],
+                                   max_distance=p.triangulation_max_hamming)
+        if len(ia) < 8:
+            return
+        ia, ib = a[ia], b[ib]
+        x_new, x_old = new.features.xy[ia], old.features.xy[ib]
+        # epipolar distance of the new keypoint to the old one's line
+        R_rel = new.R_CM @ old.R_CM.T
+        t_rel = new.t_CM - R_rel @ old.t_CM
+        tx = np.array([[0, -t_rel[2], t_rel[1]], [t_rel[2], 0, -t_rel[0]],
+                       [-t_rel[1], t_rel[0], 0]])
+        F = self.K_inv.T @ tx @ R_rel @ self.K_inv
+        h_old = np.column_stack((x_old, np.ones(len(x_old))))
+        h_new = np.column_stack((x_new, np.ones(len(x_new))))
+        lines = h_old @ F.T
+        d = np.abs((lines * h_new).sum(1)) / np.maximum(
+            np.hypot(lines[:, 0], lines[:, 1]), 1e-12)
+        ep = d < p.epipolar_threshold_px
+        if ep.sum() < 8:
+            return
+        ia, ib = ia[ep], ib[ep]
+        X, ok, _ = self._triangulate(old.R_CM, old.t_CM, new.R_CM, new.t_CM,
+                                     old.features.xy[ib], new.features.xy[ia])
+        if ok.sum() == 0:
+            return
+        ids = self._add_points(state, X[ok], new.features.descriptors[ia[ok]])
+        new.point_ids[ia[ok]] = ids
+        old.point_ids[ib[ok]] = ids
+
+    def _cull(self, state):
+        p = self.params
+        bad = (state.point_tried >= p.cull_min_tries) & (
+            state.point_found < p.cull_min_ratio * state.point_tried)
+        state.point_valid &= ~bad

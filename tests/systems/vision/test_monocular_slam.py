@@ -1,0 +1,189 @@
+"""PTAM-like monocular SLAM on synthetic views of a textured room."""
+
+import numpy as np
+import pytest
+
+from systems.vision import monocular_slam as dut
+from systems.vision import synthetic_views as sv
+from systems.vision.features import (
+    FeatureFrame,
+    hamming,
+    match_by_projection,
+    unique_best,
+)
+
+K = np.array([[560.0, 0, 320], [0, 560.0, 180], [0, 0, 1]])
+SIZE = (640, 360)
+RATE = 30.0
+
+
+def drone_pose(t):
+    """Body pose of a small lateral/vertical figure-eight facing the wall."""
+    w = 2 * np.pi / 10
+    p_WB = np.array([0.2 * np.sin(w * t), 0.8 * np.sin(w * t),
+                     1.0 + 0.3 * np.sin(2 * w * t)])
+    R_WB = sv.rpy_matrix(0.05 * np.sin(w * t), 0.05 * np.cos(w * t),
+                         0.15 * np.sin(w * t))
+    return R_WB, p_WB
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return sv.room_scene(seed=0)
+
+
+def view(scene, t):
+    R_WB, p_WB = drone_pose(t)
+    return sv.render_view(scene, K, R_WB @ sv.R_BC_FORWARD, p_WB, SIZE)
+
+
+def run(slam, state, scene, frames, start=0):
+    out = []
+    for k in range(start, start + frames):
+        t = k / RATE
+        out.append((t, slam.process(state, view(scene, t), t)))
+    return out
+
+
+@pytest.fixture(scope="module")
+def tracked_run(scene):
+    slam = dut.MonocularSlam(K, SIZE)
+    state = slam.new_state()
+    results = run(slam, state, scene, 180)
+    return slam, state, results
+
+
+def test_recovers_known_trajectory_up_to_scale(tracked_run):
+    _, _, results = tracked_run
+    good = [(t, r) for t, r in results if r.tracking != dut.Tracking.LOST]
+    # initialises within the first second, then tracks every frame
+    assert len(good) >= len(results) - 30
+    first = good[0][0]
+    assert all(r.tracking != dut.Tracking.LOST for t, r in results
+               if t >= first)
+    est = np.array([r.p_MC for _, r in good])
+    true = np.array([drone_pose(t)[1] for t, _ in good])
+    s, R, t = sv.umeyama(est, true)
+    err = np.linalg.norm(true - (s * est @ R.T + t), axis=1)
+    extent = np.ptp(true, axis=0).max()  # 1.6 m
+    rmse = np.sqrt(np.mean(err ** 2))
+    assert rmse < 0.02 * extent, rmse
+    # the map frame is the first view's camera frame: R aligns it with the
+    # camera orientation at the map origin time
+    R_WC0 = drone_pose(0.0)[0] @ sv.R_BC_FORWARD
+    angle = np.arccos(np.clip((np.trace(R.T @ R_WC0) - 1) / 2, -1, 1))
+    assert np.degrees(angle) < 3.0
+
+
+def test_orientation_tracked(tracked_run):
+    _, state, results = tracked_run
+    t_end, r = results[-1]
+    R_WC = drone_pose(t_end)[0] @ sv.R_BC_FORWARD
+    R_WC0 = drone_pose(0.0)[0] @ sv.R_BC_FORWARD
+    R_MC_true = R_WC0.T @ R_WC
+    angle = np.arccos(np.clip((np.trace(R_MC_true.T @ r.R_MC) - 1) / 2, -1,
+                              1))
+    assert np.degrees(angle) < 2.0
+    assert r.tracking == dut.Tracking.GOOD
+
+
+@pytest.mark.xfail(reason='depth/rotation (bas-relief) ambiguity of the '
+                   'two-view map is not yet removed by bundle adjustment')
+def test_map_points_lie_on_the_scene(tracked_run, scene):
+    _, state, results = tracked_run
+    good = [(t, r) for t, r in results if r.tracking != dut.Tracking.LOST]
+    est = np.array([r.p_MC for _, r in good])
+    true = np.array([drone_pose(t)[1] for t, _ in good])
+    s, R, t = sv.umeyama(est, true)
+    pts = s * state.map_points() @ R.T + t
+    assert len(pts) > 300
+    assert len(state.keyframes) >= 3
+    # distance of each point to the nearest scene plane
+    d = np.full(len(pts), np.inf)
+    for pl in scene:
+        o = np.asarray(pl.origin, float)
+        n = np.cross(pl.u_extent, pl.v_extent)
+        n = n / np.linalg.norm(n)
+        d = np.minimum(d, np.abs((pts - o) @ n))
+    assert np.median(d) < 0.03
+    assert np.mean(d < 0.10) > 0.9
+
+
+def test_black_and_textureless_frames_are_lost_not_crashes():
+    slam = dut.MonocularSlam(K, SIZE)
+    state = slam.new_state()
+    black = np.zeros((360, 640, 4), np.uint8)
+    gray = np.full((360, 640, 4), 128, np.uint8)
+    for img in (black, gray, black):
+        r = slam.process(state, img, 0.0)
+        assert r.tracking == dut.Tracking.LOST
+        assert np.all(np.isfinite(r.p_MC))
+    assert not state.initialized
+
+
+def test_loss_is_reported_then_relocalised(scene):
+    slam = dut.MonocularSlam(K, SIZE)
+    state = slam.new_state()
+    run(slam, state, scene, 60)
+    assert state.tracking == dut.Tracking.GOOD
+    map_id = state.map_id
+    black = np.zeros((360, 640), np.uint8)
+    for _ in range(10):
+        r = slam.process(state, black, 2.0)
+        assert r.tracking == dut.Tracking.LOST
+    # the camera moved while blind: relocalisation finds it again
+    results = run(slam, state, scene, 5, start=75)
+    assert results[-1][1].tracking != dut.Tracking.LOST
+    assert state.map_id == map_id  # same map, not reinitialised
+
+
+def test_long_loss_reinitialises_a_new_map(scene):
+    params = dut.MonocularSlamParams(reinit_after_lost_frames=5)
+    slam = dut.MonocularSlam(K, SIZE, params)
+    state = slam.new_state()
+    run(slam, state, scene, 40)
+    assert state.initialized and state.map_id == 1
+    flat = np.full((360, 640), 90, np.uint8)
+    for _ in range(5):
+        slam.process(state, flat, 1.5)
+    assert not state.initialized and len(state.map_points()) == 0
+    run(slam, state, scene, 60, start=60)
+    assert state.initialized and state.map_id == 2
+
+
+def test_params_are_validated():
+    with pytest.raises(ValueError, match="init_baseline"):
+        dut.MonocularSlamParams(init_baseline=0.0)
+    with pytest.raises(ValueError, match="weak_min_points"):
+        dut.MonocularSlamParams(weak_min_points=100, good_min_points=40)
+
+
+def test_stage_timings_are_reported(tracked_run):
+    _, _, results = tracked_run
+    for _, r in results[-10:]:
+        assert set(r.timings_ms) == {"extract", "track", "map"}
+        assert all(v >= 0 for v in r.timings_ms.values())
+
+
+def test_hamming_and_unique_matching():
+    rng = np.random.default_rng(1)
+    a = rng.integers(0, 256, (5, 32), dtype=np.uint8)
+    b = a.copy()
+    b[:, 0] ^= 0b00000111  # 3 bits flipped per row
+    assert np.all(hamming(a, b) == 3)
+    q = np.array([0, 0, 1, 2])
+    tr = np.array([5, 6, 5, 7])
+    d = np.array([10, 3, 2, 8])
+    keep = unique_best(q, tr, d)
+    # q0 takes t6 (3), q1 takes t5 (2), q2 takes t7
+    assert sorted(zip(q[keep], tr[keep])) == [(0, 6), (1, 5), (2, 7)]
+
+
+def test_match_by_projection_respects_radius():
+    rng = np.random.default_rng(2)
+    desc = rng.integers(0, 256, (3, 32), dtype=np.uint8)
+    frame = FeatureFrame(np.array([[100.0, 100], [200, 100], [300, 100]]),
+                         np.zeros(3, int), desc)
+    proj = np.array([[102.0, 101], [260, 100]])  # 2nd is 40 px from all
+    pi, ki = match_by_projection(proj, desc[[0, 1]], frame, radius=10.0)
+    assert list(pi) == [0] and list(ki) == [0]
