@@ -1,0 +1,167 @@
+"""uavlab.sweep on a toy scenario: Dask runs, failures, resume, summary."""
+
+import csv
+import json
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from tests.uavlab.test_runner import Climber
+from uavlab import sweep as dut
+from uavlab.cli import main as cli_main
+from uavlab.recording import SignalRecorder
+from uavlab.runner import load_log
+from uavlab.scenario import BuiltRun, Scenario
+from uavlab.simulate import truth_check
+
+
+@dataclass(frozen=True)
+class FlakyConfig:
+    duration: float = 1.0
+    seed: int = 0
+    rate: float = 1.0
+    fail_seed: int = -1  # building this seed raises
+
+
+def build(config, session):
+    if config.seed == config.fail_seed:
+        raise RuntimeError(f"toy failure for seed {config.seed}")
+    rng = np.random.default_rng(config.seed)
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(
+        Climber(config.rate * (1.0 + 0.2 * rng.standard_normal()), 0.0))
+    rec = SignalRecorder(builder)
+    rec.add("truth", plant.GetOutputPort("state"),
+            {"position": slice(0, 3), "rpy": slice(3, 6),
+             "velocity": slice(6, 9)}, period=0.1)
+    return BuiltRun(builder.Build(), rec, check=truth_check(plant))
+
+
+def metrics(config, log):
+    return {"final_z": {"value": float(log["truth/position"][-1, 2]),
+                        "thesis": 1.0, "unit": "m"}}
+
+
+FLAKY = Scenario("flaky-toy", "a climbing point that fails on demand",
+                 FlakyConfig, build, metrics)
+SPEC = "tests.uavlab.test_sweep:FLAKY"
+
+
+def test_parse_seeds_and_grid():
+    assert dut.parse_seeds("1-3,7,2") == [1, 2, 3, 7]
+    assert dut.parse_seeds("5") == [5]
+    with pytest.raises(Exception, match="--seeds"):
+        dut.parse_seeds("3-1")
+    with pytest.raises(Exception, match="--seeds"):
+        dut.parse_seeds("a-b")
+    grid = dut.parse_grid(["a=1,2", "b.c=[0,1],x"])
+    assert grid == [{"a": "1", "b.c": "[0,1]"}, {"a": "1", "b.c": "x"},
+                    {"a": "2", "b.c": "[0,1]"}, {"a": "2", "b.c": "x"}]
+    assert dut.parse_grid([]) == [{}]
+    with pytest.raises(Exception, match="--grid"):
+        dut.parse_grid(["novalues"])
+
+
+def test_describe_matches_numpy():
+    values = [3.0, 1.0, 2.0, 10.0, None, float("nan")]
+    s = dut.describe(values)
+    finite = np.array([3.0, 1.0, 2.0, 10.0])
+    assert s["n"] == 4
+    assert s["mean"] == pytest.approx(finite.mean())
+    assert s["std"] == pytest.approx(finite.std(ddof=1))
+    assert s["median"] == pytest.approx(2.5)
+    assert s["p2_5"] == pytest.approx(np.percentile(finite, 2.5))
+    assert s["p97_5"] == pytest.approx(np.percentile(finite, 97.5))
+
+
+def _final_z_from_logs(out_dir, run_ids):
+    return [float(load_log(out_dir / "runs" / rid)["truth/position"][-1, 2])
+            for rid in run_ids]
+
+
+def test_dask_sweep_two_workers_failure_reported_others_finish(tmp_path):
+    result = dut.run_sweep(SPEC, seeds="1-3", overrides=["fail_seed=2"],
+                           workers=2, out=tmp_path, quiet=True)
+    status = {r["seed"]: r["status"] for r in result.records}
+    assert status == {1: "ok", 2: "failed", 3: "ok"}
+    failed = result.failed[0]
+    assert "RuntimeError" in failed["error"] and "seed 2" in failed["error"]
+    assert "toy failure" in failed["traceback"]
+    # The summary is over the two finished runs, computed from their logs.
+    z = _final_z_from_logs(tmp_path, ["seed0001", "seed0003"])
+    assert z[0] != z[1]  # the seed changes the run
+    stats = result.summary["all"]["metrics"]["final_z"]
+    assert stats["n"] == 2
+    assert stats["mean"] == pytest.approx(np.mean(z))
+    assert stats["std"] == pytest.approx(np.std(z, ddof=1))
+    assert result.summary["all"]["runs"] == {"ok": 2, "diverged": 0,
+                                             "failed": 1}
+    with open(tmp_path / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert float(rows[0]["final_z"]) == pytest.approx(z[0])
+    assert rows[1]["final_z"] == "" and "seed 2" in rows[1]["error"]
+    info = json.loads((tmp_path / "sweep.json").read_text())
+    assert info["workers"] == 2 and info["counts"]["failed"] == 1
+    assert info["runs_per_minute"] > 0
+    assert (tmp_path / "boxplots.png").stat().st_size > 0
+    assert (tmp_path / "summary.csv").is_file()
+    assert json.loads((tmp_path / "results.json").read_text())[1][
+        "status"] == "failed"
+
+
+def test_resume_skips_finished_runs(tmp_path):
+    first = dut.run_sweep(SPEC, seeds="1-2", workers=0, out=tmp_path,
+                          quiet=True, box_plots=False)
+    assert first.runs_executed == 2
+    marker = tmp_path / "runs" / "seed0001" / dut.MARKER
+    stamp = marker.stat().st_mtime_ns
+    second = dut.run_sweep(SPEC, seeds="1-4", workers=0, out=tmp_path,
+                           quiet=True, box_plots=False)
+    assert second.skipped == 2 and second.runs_executed == 2
+    assert marker.stat().st_mtime_ns == stamp  # not run again
+    assert [r["status"] for r in second.records] == ["ok"] * 4
+    assert second.summary["all"]["metrics"]["final_z"]["n"] == 4
+    # Different overrides: the old runs do not count as finished.
+    third = dut.run_sweep(SPEC, seeds="1-2", overrides=["rate=2"],
+                          workers=0, out=tmp_path, quiet=True,
+                          box_plots=False)
+    assert third.skipped == 0 and third.runs_executed == 2
+
+
+def test_failed_runs_are_retried_on_resume(tmp_path):
+    dut.run_sweep(SPEC, seeds="1-2", overrides=["fail_seed=2"], workers=0,
+                  out=tmp_path, quiet=True, box_plots=False)
+    again = dut.run_sweep(SPEC, seeds="1-2", overrides=["fail_seed=2"],
+                          workers=0, out=tmp_path, quiet=True,
+                          box_plots=False)
+    assert again.skipped == 1 and again.runs_executed == 1
+    assert again.records[1]["status"] == "failed"
+
+
+def test_grid_groups_the_summary(tmp_path):
+    result = dut.run_sweep(SPEC, seeds="1-2", grid=["rate=0.5,2.0"],
+                           workers=0, out=tmp_path, quiet=True,
+                           box_plots=False)
+    assert len(result.records) == 4
+    assert set(result.summary) == {"rate=0.5", "rate=2.0", "all"}
+    low = result.summary["rate=0.5"]["metrics"]["final_z"]
+    high = result.summary["rate=2.0"]["metrics"]["final_z"]
+    assert low["n"] == high["n"] == 2
+    assert high["mean"] == pytest.approx(4.0 * low["mean"])
+    assert (tmp_path / "runs" / "rate=2.0_seed0002" / "log.npz").is_file()
+
+
+def test_cli_exit_codes(tmp_path, capsys):
+    code = cli_main(["sweep", SPEC, "--seeds", "1-2", "--workers", "0",
+                     "--set", "fail_seed=1", "--out", str(tmp_path / "a"),
+                     "--quiet"])
+    assert code == 1
+    assert "failed seed0001" in capsys.readouterr().err
+    code = cli_main(["sweep", SPEC, "--seeds", "1", "--workers", "0",
+                     "--set", "rate=fast", "--out", str(tmp_path / "b")])
+    assert code == 2
+    assert "rate" in capsys.readouterr().err
+    assert not (tmp_path / "b" / "runs").exists()

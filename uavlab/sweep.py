@@ -1,0 +1,754 @@
+"""Monte Carlo sweeps: many seeded runs of one scenario in parallel on Dask.
+
+``uavlab sweep <scenario> --seeds 1-100 [--duration S] [--set k=v]
+[--grid key=v1,v2,...] [--workers N] [--scheduler ADDRESS] [--out DIR]``
+
+Each run is an ordinary `uavlab.runner.run_scenario` call in a Dask worker
+process (a `distributed.LocalCluster` with ``threads_per_worker=1`` by
+default; ``--scheduler`` uses an existing cluster), writing its own folder
+``<out>/runs/<run_id>/``. The sweep folder then holds:
+
+| file | what |
+| --- | --- |
+| ``sweep.json`` | what was swept, the worker count, wall time, runs/minute |
+| ``results.csv``, ``results.json`` (``results.parquet`` with pyarrow) | one row per run: id, status (ok, diverged, failed), seed, grid values, run_seconds (the whole run in its worker), error, every metric's value |
+| ``summary.json``, ``summary.csv`` | per grid point and metric: n, mean, std, median, the central 95 % interval of the runs (2.5 and 97.5 percentiles), min, max, the thesis's value |
+| ``boxplots.png`` | one box plot per metric (one box per grid point) |
+
+A run that raises is recorded as ``failed`` with its error and traceback and
+the sweep goes on. Every finished run leaves ``sweep_run.json`` (its
+record) in its folder: sweeping again into the same ``--out`` skips the runs
+whose marker matches (same scenario, seed, overrides, duration) and redoes
+the rest (failed runs included).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib
+import itertools
+import json
+import logging
+import math
+import os
+import re
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+from uavlab.config import ConfigError
+
+MARKER = "sweep_run.json"  # a finished run's record, in its folder
+STATUSES = ("ok", "diverged", "failed")
+# Per-worker environment: one BLAS/OpenMP thread, headless matplotlib.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+
+
+# ---------------------------------------------------------------- parsing
+
+def parse_seeds(text: str) -> list[int]:
+    """``"1-100"``, ``"1,4,9-12"`` or ``"7"`` -> sorted unique seeds."""
+    seeds: set[int] = set()
+    for part in str(text).split(","):
+        part = part.strip()
+        m = re.fullmatch(r"(-?\d+)(?:\s*-\s*(-?\d+))?", part)
+        if not m:
+            raise ConfigError("--seeds", f"got {part!r}; expected N, A-B or "
+                              "a comma-separated list of them")
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) is not None else lo
+        if hi < lo:
+            raise ConfigError("--seeds", f"range {part!r} is empty (end "
+                              "before start)")
+        seeds.update(range(lo, hi + 1))
+    if not seeds:
+        raise ConfigError("--seeds", "no seeds given")
+    return sorted(seeds)
+
+
+def _split_values(raw: str) -> list[str]:
+    """Splits on commas outside brackets: ``1,[0,1],3`` -> 3 values."""
+    values, depth, current = [], 0, ""
+    for ch in raw:
+        if ch in "[{(":
+            depth += 1
+        elif ch in "]})":
+            depth -= 1
+        if ch == "," and depth == 0:
+            values.append(current.strip())
+            current = ""
+        else:
+            current += ch
+    values.append(current.strip())
+    return [v for v in values if v != ""]
+
+
+def parse_grid(items) -> list[dict[str, str]]:
+    """``["a=1,2", "b=x,y"]`` -> the 4 points of the Cartesian product, each
+    ``{key: value_text}`` (values are parsed later, as ``--set`` values)."""
+    axes = []
+    for item in items or ():
+        if "=" not in item:
+            raise ConfigError("--grid", f"got {item!r}; expected "
+                              "key=v1,v2,...")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        values = _split_values(raw)
+        if not key or not values:
+            raise ConfigError("--grid", f"got {item!r}; expected "
+                              "key=v1,v2,...")
+        if any(key == k for k, _ in axes):
+            raise ConfigError("--grid", f"key '{key}' given twice")
+        axes.append((key, values))
+    if not axes:
+        return [{}]
+    keys = [k for k, _ in axes]
+    return [dict(zip(keys, combo))
+            for combo in itertools.product(*[v for _, v in axes])]
+
+
+def _label(point: dict) -> str:
+    """A grid point as ``key=value,key=value`` ('all' without a grid)."""
+    return ",".join(f"{k}={v}" for k, v in point.items()) or "all"
+
+
+def _run_id(point: dict, seed: int) -> str:
+    stem = "_".join(f"{k}={v}" for k, v in point.items())
+    stem = re.sub(r"[^\w.=+-]+", "-", stem).strip("-")
+    return f"{stem}_seed{seed:04d}" if stem else f"seed{seed:04d}"
+
+
+# ------------------------------------------------------------ one run
+
+@dataclass(frozen=True)
+class RunTask:
+    """Everything a worker needs for one run (plain, picklable data)."""
+
+    scenario: str  # a scenario name, or "package.module:ATTRIBUTE"
+    run_id: str
+    seed: int
+    grid: dict
+    overrides: tuple  # --set overrides, then the grid point's
+    duration: float | None
+    config_path: str | None
+    out_dir: str
+    plots: bool = False
+
+    def identity(self) -> dict:
+        """What a finished run must match to be skipped on resume."""
+        return {"scenario": self.scenario, "seed": self.seed,
+                "overrides": list(self.overrides),
+                "duration": self.duration, "config_path": self.config_path}
+
+
+def resolve_scenario(spec):
+    """A `Scenario` from its name (``gps-fusion``) or ``module:ATTRIBUTE``."""
+    from uavlab.runner import get_scenario
+    from uavlab.scenario import Scenario
+
+    if isinstance(spec, Scenario):
+        return spec
+    if ":" in spec:
+        module_name, _, attr = spec.partition(":")
+        scenario = getattr(importlib.import_module(module_name), attr, None)
+        if not isinstance(scenario, Scenario):
+            raise ConfigError("scenario", f"{spec} is not a Scenario")
+        return scenario
+    return get_scenario(spec)
+
+
+def _metric_values(metrics: dict) -> dict:
+    """``{name: {"value", "unit", "thesis"}}`` with JSON-safe values."""
+    out = {}
+    for name, m in metrics.items():
+        m = m if isinstance(m, dict) else {"value": m}
+        value = m.get("value")
+        if isinstance(value, (bool, np.bool_)):
+            value = float(value)
+        elif isinstance(value, (int, float, np.integer, np.floating)):
+            value = float(value)
+            if not math.isfinite(value):
+                value = None
+        elif value is not None and not isinstance(value, str):
+            value = str(value)
+        thesis = m.get("thesis")
+        if isinstance(thesis, (np.integer, np.floating)):
+            thesis = float(thesis)
+        out[name] = {"value": value, "unit": m.get("unit", ""),
+                     "thesis": thesis}
+    return out
+
+
+def _write_json_atomic(path: Path, data) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def run_one(task: RunTask) -> dict:
+    """Runs one task and returns its record; never raises.
+
+    The record is also written as the run folder's `MARKER`.
+    """
+    started = time.time()
+    t0 = time.perf_counter()
+    record = {"run_id": task.run_id, "seed": task.seed,
+              "grid": dict(task.grid), "status": "failed", "error": "",
+              "traceback": "", "metrics": {}, "wall_time": None,
+              "pid": os.getpid(), "started": started,
+              "identity": task.identity()}
+    out_dir = Path(task.out_dir)
+    try:
+        from uavlab.runner import run_scenario
+
+        out_dir.mkdir(parents=True, exist_ok=True)
+        scenario = resolve_scenario(task.scenario)
+        result = run_scenario(
+            scenario, config_path=task.config_path,
+            overrides=list(task.overrides), seed=task.seed,
+            duration=task.duration, out=out_dir, plots=task.plots,
+            replay=False, quiet=True)
+        record["metrics"] = _metric_values(result.metrics)
+        if result.diverged:
+            record["status"] = "diverged"
+            record["error"] = str(result.diverged)
+        else:
+            record["status"] = "ok"
+    except BaseException as e:  # noqa: BLE001 - a run must not stop a sweep
+        if isinstance(e, KeyboardInterrupt):
+            raise
+        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        record["error"] = f"{type(e).__name__}: {first}"
+        record["traceback"] = traceback.format_exc()
+    record["wall_time"] = time.perf_counter() - t0
+    record["finished"] = time.time()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        _write_json_atomic(out_dir / MARKER, record)
+    except OSError:
+        pass
+    return record
+
+
+def finished_record(task: RunTask) -> dict | None:
+    """The record of `task` if a previous sweep finished it (ok or
+    diverged) with the same identity, else None."""
+    path = Path(task.out_dir) / MARKER
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if record.get("status") not in ("ok", "diverged"):
+        return None
+    if record.get("identity") != task.identity():
+        return None
+    return record
+
+
+# ------------------------------------------------------------ the sweep
+
+class _Progress:
+    """``sweep NAME [#####-----] 40/100 (2 failed) 3.1 runs/min ETA 19:20``
+    on stderr, one line updated in place."""
+
+    def __init__(self, label, total, skipped, enabled=True):
+        self.label, self.total, self.skipped = label, total, skipped
+        self.done = skipped
+        self.failed = 0
+        self.start = time.perf_counter()
+        self.enabled = enabled
+        self.shown = False
+
+    def update(self, record) -> None:
+        self.done += 1
+        if record["status"] == "failed":
+            self.failed += 1
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        ran = self.done - self.skipped
+        rate = 60.0 * ran / elapsed if elapsed > 0 else 0.0
+        left = self.total - self.done
+        eta = left / rate * 60.0 if rate > 0 else float("nan")
+        frac = self.done / self.total if self.total else 1.0
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        eta_text = (f"{int(eta // 60)}:{int(eta % 60):02d}"
+                    if math.isfinite(eta) else "-")
+        failed = f" ({self.failed} failed)" if self.failed else ""
+        sys.stderr.write(f"\rsweep {self.label} [{bar}] {self.done}/"
+                         f"{self.total}{failed} {rate:.1f} runs/min "
+                         f"ETA {eta_text}  ")
+        sys.stderr.flush()
+        self.shown = True
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+@dataclass
+class SweepResult:
+    out_dir: Path
+    records: list  # one per task, in task order
+    summary: dict  # {grid label: {metric: stats}}
+    elapsed: float  # wall time of the runs (cluster start excluded) [s]
+    runs_executed: int  # runs actually run (not skipped on resume)
+    skipped: int
+    workers: int | None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list:
+        return [r for r in self.records if r["status"] == "failed"]
+
+    @property
+    def runs_per_minute(self) -> float:
+        return (60.0 * self.runs_executed / self.elapsed
+                if self.elapsed > 0 else float("nan"))
+
+
+def make_tasks(scenario: str, seeds, grid_points, *, overrides=(),
+               duration=None, config_path=None, out_dir: Path,
+               plots=False) -> list[RunTask]:
+    tasks = []
+    for point in grid_points:
+        grid_overrides = tuple(f"{k}={v}" for k, v in point.items())
+        for seed in seeds:
+            run_id = _run_id(point, seed)
+            tasks.append(RunTask(
+                scenario=scenario, run_id=run_id, seed=int(seed),
+                grid=dict(point),
+                overrides=tuple(overrides) + grid_overrides,
+                duration=duration,
+                config_path=str(config_path) if config_path else None,
+                out_dir=str(out_dir / "runs" / run_id), plots=plots))
+    return tasks
+
+
+def _check_configs(scenario, tasks) -> None:
+    """Resolves one configuration per grid point before anything runs, so a
+    bad ``--set``/``--grid`` value is one ConfigError, not 100 failures."""
+    from uavlab.runner import resolve_config
+
+    seen = set()
+    for task in tasks:
+        if task.overrides in seen:
+            continue
+        seen.add(task.overrides)
+        resolve_config(scenario, task.config_path, list(task.overrides),
+                       task.seed, task.duration)
+
+
+def _start_cluster(workers: int):
+    from distributed import Client, LocalCluster
+    import dask
+
+    dask.config.set({"distributed.scheduler.allowed-failures": 1})
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                           processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+    return cluster, Client(cluster)
+
+
+def _dead_worker_record(task: RunTask, error: BaseException) -> dict:
+    first = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    record = {"run_id": task.run_id, "seed": task.seed,
+              "grid": dict(task.grid), "status": "failed",
+              "error": f"worker lost: {type(error).__name__}: {first}",
+              "traceback": "", "metrics": {}, "wall_time": None,
+              "identity": task.identity()}
+    try:
+        Path(task.out_dir).mkdir(parents=True, exist_ok=True)
+        _write_json_atomic(Path(task.out_dir) / MARKER, record)
+    except OSError:
+        pass
+    return record
+
+
+def run_sweep(scenario, *, seeds, grid=(), overrides=(), duration=None,
+              config_path=None, workers=None, scheduler=None, out=None,
+              plots=False, quiet=False, box_plots=True) -> SweepResult:
+    """Runs every (grid point, seed) and writes the sweep folder.
+
+    `scenario` is a name or ``"module:ATTRIBUTE"`` (workers import it);
+    `workers` = 0 runs in this process without Dask (debugging).
+    Raises ConfigError for a bad configuration before anything runs.
+    """
+    spec = scenario if isinstance(scenario, str) else None
+    if spec is None:
+        raise ConfigError("scenario", "pass a scenario name or "
+                          "'module:ATTRIBUTE' (workers import it)")
+    scenario_obj = resolve_scenario(spec)
+    seeds = parse_seeds(seeds) if isinstance(seeds, str) else list(seeds)
+    grid_points = parse_grid(grid)
+    if workers is None:
+        workers = max(1, os.cpu_count() or 1)
+    if workers < 0:
+        raise ConfigError("--workers", "must be >= 0 (0: no Dask)")
+    if out is None:
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        out = Path("runs") / "sweeps" / scenario_obj.name / stamp
+    out_dir = Path(out)
+    tasks = make_tasks(spec, seeds, grid_points, overrides=overrides,
+                       duration=duration, config_path=config_path,
+                       out_dir=out_dir, plots=plots)
+    _check_configs(scenario_obj, tasks)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    records: dict[str, dict] = {}
+    todo = []
+    for task in tasks:
+        previous = finished_record(task)
+        if previous is not None:
+            records[task.run_id] = previous
+        else:
+            todo.append(task)
+    skipped = len(tasks) - len(todo)
+    progress = _Progress(scenario_obj.name, len(tasks), skipped,
+                         enabled=not quiet)
+    info = {"scenario": scenario_obj.name, "scenario_spec": spec,
+            "seeds": seeds, "grid": grid_points,
+            "overrides": list(overrides), "duration": duration,
+            "config_path": str(config_path) if config_path else None,
+            "runs": len(tasks), "skipped_finished": skipped,
+            "workers": None if scheduler else workers,
+            "scheduler": scheduler,
+            "started": datetime.now().isoformat(timespec="seconds")}
+    t_cluster = time.perf_counter()
+    cluster = client = None
+    elapsed = 0.0
+    try:
+        if todo and (scheduler or workers > 0):
+            if scheduler:
+                from distributed import Client
+
+                client = Client(scheduler)
+            else:
+                cluster, client = _start_cluster(workers)
+        info["cluster_start_s"] = time.perf_counter() - t_cluster
+        t_runs = time.perf_counter()
+        progress.start = t_runs
+        if client is None:
+            for task in todo:
+                record = run_one(task)
+                records[task.run_id] = record
+                progress.update(record)
+        else:
+            from distributed import as_completed
+
+            futures = {}
+            for task in todo:
+                fut = client.submit(run_one, task, pure=False,
+                                    key=f"uavlab-run-{task.run_id}-"
+                                        f"{time.time_ns()}")
+                futures[fut] = task
+            for fut in as_completed(list(futures)):
+                task = futures[fut]
+                try:
+                    record = fut.result()
+                except Exception as e:  # a worker died (segfault, OOM)
+                    record = _dead_worker_record(task, e)
+                records[task.run_id] = record
+                progress.update(record)
+        elapsed = time.perf_counter() - t_runs
+    finally:
+        progress.close()
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+    ordered = [records[t.run_id] for t in tasks]
+    result = SweepResult(out_dir, ordered, {}, elapsed, len(todo), skipped,
+                         info["workers"], info)
+    result.summary = summarize(ordered, grid_points)
+    info.update({"finished": datetime.now().isoformat(timespec="seconds"),
+                 "elapsed_s": elapsed, "runs_executed": len(todo),
+                 "runs_per_minute": (result.runs_per_minute
+                                     if len(todo) else None),
+                 "counts": {s: sum(r["status"] == s for r in ordered)
+                            for s in STATUSES}})
+    write_results(out_dir, ordered, grid_points)
+    write_summary(out_dir, result.summary)
+    if box_plots:
+        plot_boxes(out_dir / "boxplots.png", ordered, grid_points,
+                   title=f"{scenario_obj.name}: {len(seeds)} seeds")
+    _write_json_atomic(out_dir / "sweep.json", _json_safe(info))
+    return result
+
+
+# ------------------------------------------------------------ aggregation
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def metric_names(records) -> list[str]:
+    """Every metric name in first-seen order."""
+    names: list[str] = []
+    for r in records:
+        for name in r.get("metrics", {}):
+            if name not in names:
+                names.append(name)
+    return names
+
+
+def _numeric_metrics(records) -> list[str]:
+    return [n for n in metric_names(records)
+            if any(isinstance(r["metrics"].get(n, {}).get("value"), float)
+                   for r in records)]
+
+
+def describe(values) -> dict:
+    """n, mean, std (ddof 1), median, the 2.5/97.5 percentiles (the central
+    95 % of the runs), min and max of finite `values`."""
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)],
+                   float)
+    if v.size == 0:
+        return {"n": 0, "mean": None, "std": None, "median": None,
+                "p2_5": None, "p97_5": None, "min": None, "max": None}
+    return {"n": int(v.size), "mean": float(v.mean()),
+            "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "median": float(np.median(v)),
+            "p2_5": float(np.percentile(v, 2.5)),
+            "p97_5": float(np.percentile(v, 97.5)),
+            "min": float(v.min()), "max": float(v.max())}
+
+
+def summarize(records, grid_points) -> dict:
+    """``{grid label: {"runs": counts, "metrics": {name: stats}}}`` over the
+    runs that finished ``ok`` (diverged runs have no metrics but are
+    counted); with a grid, an ``all`` entry pools every point."""
+    labels = [_label(p) for p in grid_points]
+    groups = {label: [r for r in records if _label(r["grid"]) == label]
+              for label in labels}
+    if len(labels) > 1:
+        groups["all"] = list(records)
+    names = _numeric_metrics(records)
+    summary = {}
+    for label, rs in groups.items():
+        ok = [r for r in rs if r["status"] == "ok"]
+        stats = {}
+        for name in names:
+            values = [r["metrics"].get(name, {}).get("value") for r in ok]
+            values = [v for v in values if isinstance(v, float)]
+            first = next((r["metrics"][name] for r in ok
+                          if name in r["metrics"]), {})
+            stats[name] = {**describe(values), "unit": first.get("unit", ""),
+                           "thesis": first.get("thesis")}
+        summary[label] = {
+            "runs": {s: sum(r["status"] == s for r in rs) for s in STATUSES},
+            "metrics": stats}
+    return summary
+
+
+def _table_rows(records, grid_points):
+    grid_keys = list(grid_points[0].keys()) if grid_points else []
+    names = metric_names(records)
+    header = (["run_id", "status", "seed"] + grid_keys
+              + ["run_seconds", "error"] + names)
+    rows = []
+    for r in records:
+        row = {"run_id": r["run_id"], "status": r["status"],
+               "seed": r["seed"], "run_seconds": r.get("wall_time"),
+               "error": r.get("error", "")}
+        for k in grid_keys:
+            row[k] = r["grid"].get(k)
+        for n in names:
+            row[n] = r["metrics"].get(n, {}).get("value")
+        rows.append(row)
+    return header, rows
+
+
+def write_results(out_dir: Path, records, grid_points) -> list[Path]:
+    """``results.csv`` and ``results.json`` (and ``results.parquet`` when
+    pyarrow is importable): one row per run."""
+    header, rows = _table_rows(records, grid_points)
+    paths = [out_dir / "results.csv", out_dir / "results.json"]
+    with open(paths[0], "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=header)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: ("" if v is None else v)
+                             for k, v in row.items()})
+    slim = [{k: v for k, v in r.items() if k != "identity"}
+            for r in records]
+    paths[1].write_text(json.dumps(_json_safe(slim), indent=1) + "\n")
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return paths
+    columns = {h: [row.get(h) for row in rows] for h in header}
+    columns = {h: ([None if v is None else str(v) for v in col]
+                   if any(isinstance(v, str) for v in col if v is not None)
+                   and h not in ("run_id", "status", "error") else col)
+               for h, col in columns.items()}
+    pq.write_table(pa.table(columns), out_dir / "results.parquet")
+    paths.append(out_dir / "results.parquet")
+    return paths
+
+
+def write_summary(out_dir: Path, summary: dict) -> list[Path]:
+    paths = [out_dir / "summary.json", out_dir / "summary.csv"]
+    paths[0].write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    fields = ["group", "metric", "unit", "n", "mean", "std", "median",
+              "p2_5", "p97_5", "min", "max", "thesis"]
+    with open(paths[1], "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        for label, entry in summary.items():
+            for name, s in entry["metrics"].items():
+                row = {"group": label, "metric": name, **s}
+                writer.writerow({k: ("" if row.get(k) is None else row[k])
+                                 for k in fields})
+    return paths
+
+
+def format_summary(summary: dict) -> str:
+    """A text table: metric, n, mean ± std, median, 95 % interval, thesis."""
+    lines = []
+    for label, entry in summary.items():
+        counts = entry["runs"]
+        lines.append(f"[{label}] ok {counts['ok']}, diverged "
+                     f"{counts['diverged']}, failed {counts['failed']}")
+        if not entry["metrics"]:
+            continue
+        width = max(len(n) for n in entry["metrics"])
+        lines.append(f"  {'metric':<{width}}  {'n':>4}  {'mean':>10}  "
+                     f"{'std':>9}  {'median':>10}  {'95% interval':>23}  "
+                     f"{'thesis':>8}  unit")
+
+        def f(v, w=10):
+            return f"{v:>{w}.4g}" if isinstance(v, (int, float)) else \
+                f"{'-':>{w}}"
+
+        for name, s in entry["metrics"].items():
+            interval = (f"[{s['p2_5']:.4g}, {s['p97_5']:.4g}]"
+                        if s["n"] else "-")
+            lines.append(f"  {name:<{width}}  {s['n']:>4}  {f(s['mean'])}  "
+                         f"{f(s['std'], 9)}  {f(s['median'])}  "
+                         f"{interval:>23}  {f(s['thesis'], 8)}  {s['unit']}")
+    return "\n".join(lines)
+
+
+def plot_boxes(path: Path, records, grid_points, title="") -> Path | None:
+    """One box plot per numeric metric over the ``ok`` runs, one box per
+    grid point, the thesis's value as a dashed line where it has one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n in _numeric_metrics(records) if n != "diverged"]
+    if not names:
+        return None
+    labels = [_label(p) for p in grid_points]
+    ncols = min(3, len(names))
+    nrows = int(math.ceil(len(names) / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols,
+                                                    3.3 * nrows),
+                             squeeze=False)
+    ok = [r for r in records if r["status"] == "ok"]
+    for ax, name in zip(axes.flat, names):
+        data, ticks = [], []
+        for label in labels:
+            vals = [r["metrics"].get(name, {}).get("value") for r in ok
+                    if _label(r["grid"]) == label]
+            vals = [v for v in vals if isinstance(v, float)
+                    and math.isfinite(v)]
+            data.append(vals if vals else [np.nan])
+            ticks.append(label if len(label) < 24 else label[:22] + "..")
+        ax.boxplot(data, showmeans=True)
+        ax.set_xticks(range(1, len(ticks) + 1), ticks,
+                      rotation=20 if len(ticks) > 1 else 0, fontsize=8)
+        first = next((r["metrics"][name] for r in ok
+                      if name in r["metrics"]), {})
+        unit = first.get("unit", "")
+        thesis = first.get("thesis")
+        if isinstance(thesis, (int, float)) and math.isfinite(thesis):
+            ax.axhline(thesis, ls="--", color="tab:red", lw=1,
+                       label="thesis")
+            ax.legend(fontsize=7, loc="best")
+        ax.set_title(name, fontsize=10)
+        ax.set_ylabel(unit)
+        ax.grid(True, axis="y", alpha=0.3)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    counts = {s: sum(r["status"] == s for r in records) for s in STATUSES}
+    fig.suptitle(f"{title} (ok {counts['ok']}, diverged "
+                 f"{counts['diverged']}, failed {counts['failed']})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+# ------------------------------------------------------------ command line
+
+def add_parser(subparsers) -> None:
+    """Adds ``uavlab sweep`` to the CLI (called by `uavlab.cli`)."""
+    from uavlab.cli import add_run_options
+
+    p = subparsers.add_parser(
+        "sweep", help="Monte Carlo sweep of one scenario on Dask",
+        description="Runs one scenario for many seeds (and grid points) in "
+                    "parallel with Dask and writes a results table, a "
+                    "summary and box plots. Exit 0 when every run finished "
+                    "(ok or diverged), 1 when some failed (recorded with "
+                    "their error), 2 for a bad configuration.")
+    p.add_argument("scenario")
+    add_run_options(p)
+    p.add_argument("--seeds", default="1-10", metavar="LIST",
+                   help="seeds: 1-100, 1,5,9 or a mix (default 1-10)")
+    p.add_argument("--grid", action="append", default=[],
+                   metavar="KEY=V1,V2,...",
+                   help="sweep a config value too (repeatable: the "
+                        "Cartesian product)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local Dask worker processes (default: one per "
+                        "core; 0: no Dask, in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="use an existing Dask scheduler, e.g. "
+                        "tcp://host:8786")
+    p.add_argument("--out", metavar="DIR",
+                   help="sweep folder (sweeping again into it resumes)")
+    p.add_argument("--plots", action="store_true",
+                   help="also write every run's plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    result = run_sweep(
+        args.scenario, seeds=args.seeds, grid=args.grid,
+        overrides=args.overrides, duration=args.duration,
+        config_path=args.config, workers=args.workers,
+        scheduler=args.scheduler, out=args.out, plots=args.plots,
+        quiet=args.quiet)
+    print(format_summary(result.summary))
+    if result.skipped:
+        print(f"resumed: {result.skipped} finished runs skipped")
+    if result.runs_executed:
+        print(f"{result.runs_executed} runs in {result.elapsed:.1f} s: "
+              f"{result.runs_per_minute:.2f} runs/min")
+    for r in result.failed:
+        print(f"failed {r['run_id']}: {r['error']}", file=sys.stderr)
+    print(f"wrote {result.out_dir}")
+    return 1 if result.failed else 0
