@@ -1,0 +1,290 @@
+"""2-sliding-mode trajectory tracking, (4.3)-(4.21), and super-twisting.
+
+Time-scale separation (4.3.1): the translational loop computes the virtual
+control u = (T R e3)_d, a desired thrust vector, and the desired angles are
+extracted from it, (4.18)-(4.21), for an inner attitude loop (the embedded
+PD of the outdoor quadrotor, the AR.Drone's firmware).
+
+Twisting, (4.4)-(4.7), with the switching function sigma = e + k1 int(e),
+e = xi - xi_d:
+
+    u = m (g e3 + xi_dd_d - k1 e_dot - r1 Sgn(sigma) - r2 Sgn(sigma_dot)
+           - k2 sigma_dot)
+
+(The thesis prints "-k1 xi_bar"; the term that cancels k1 xi_bar_dot in
+(4.5) is -k1 e_dot, used here.) Sgn is replaced by the high-gain saturation
+of (4.28), sat(s / epsilon). Convergence under ||w|| <= m a needs r2 > a and
+r1 > r2 + a, (4.13)-(4.17).
+
+Super-twisting (proposed in 4.5.1 and 7.3 against chattering), on the
+relative-degree-one surface s = sigma_dot + c sigma:
+
+    u = m (g e3 + xi_dd_d - k1 e_dot - c sigma_dot
+           - lambda |s|^(1/2) sat(s/eps) + v),   v_dot = -alpha sat(s/eps)
+
+so that s_dot = -lambda |s|^(1/2) sgn(s) + v + w/m: continuous control,
+finite-time convergence if |d(w/m)/dt| <= L with lambda = 1.5 sqrt(L),
+alpha = 1.1 L (Levant's classical choice).
+
+Two adapters read the same core: ``attitude_command`` (T, phi_d, theta_d,
+psi_d) for the outdoor quadrotor's attitude controller and
+``ardrone_command`` (phi_d, theta_d, zdot_d, psidot_d) for the AR.Drone,
+with the repulsive term of (4.24) entering through ``angle_offset``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from systems.sensors.noise import nonnegative, positive
+from uavlab.config import require
+
+
+def _three(name, value):
+    require(len(value) == 3 and all(v >= 0 for v in value), name,
+            "must be 3 non-negative numbers (x, y, z)")
+
+
+@dataclass(frozen=True)
+class TwistingGains:
+    """Gains of (4.4)-(4.6), (4.28); x, y from Table 4.1, z the same.
+
+    r1, r2 are not listed in Table 4.1 ("small gains have been chosen in the
+    discontinuous terms"): they are chosen for the outdoor wind bound
+    a = max ||w|| / m = 2 N / 1.38 kg = 1.45 m/s^2, r2 > a, r1 > r2 + a.
+    """
+
+    k1: tuple[float, float, float] = (2.0, 2.0, 2.0)  # Table 4.1 [1/s]
+    k2: tuple[float, float, float] = (25.0, 25.0, 25.0)  # Table 4.1 [1/s]
+    r1: float = 3.5  # [m/s^2], > r2 + a (4.17)
+    r2: float = 1.6  # [m/s^2], > a (4.13)
+    epsilon: float = 0.5  # Table 4.1, saturation width of (4.28) [m]
+
+    def __post_init__(self):
+        _three("k1", self.k1)
+        _three("k2", self.k2)
+        nonnegative("r1", self.r1)
+        nonnegative("r2", self.r2)
+        positive("epsilon", self.epsilon)
+
+    def satisfies_convergence(self, a: float) -> bool:
+        """r2 > a and r1 > r2 + a, (4.13)-(4.17)."""
+        return self.r2 > a and self.r1 > self.r2 + a
+
+
+@dataclass(frozen=True)
+class SuperTwistingGains:
+    """Super-twisting gains; lambda = 1.5 sqrt(L), alpha = 1.1 L, L = 1.5."""
+
+    k1: tuple[float, float, float] = (2.0, 2.0, 2.0)  # Table 4.1 [1/s]
+    c: tuple[float, float, float] = (1.5, 1.5, 1.5)  # s = sigma_dot + c sigma
+    lam: float = 1.85  # 1.5 sqrt(L) [m^0.5/s^1.5]
+    alpha: float = 1.65  # 1.1 L [m/s^3]
+    epsilon: float = 0.05  # boundary layer of sgn(s) [m/s]
+
+    def __post_init__(self):
+        _three("k1", self.k1)
+        _three("c", self.c)
+        nonnegative("lam", self.lam)
+        nonnegative("alpha", self.alpha)
+        positive("epsilon", self.epsilon)
+
+
+@dataclass(frozen=True)
+class SlidingModeParams:
+    """Controller configuration; ``mass`` and ``gravity`` of the airframe."""
+
+    law: Literal["twisting", "super_twisting"] = "twisting"
+    twisting: TwistingGains = field(default_factory=TwistingGains)
+    super_twisting: SuperTwistingGains = field(
+        default_factory=SuperTwistingGains
+    )
+    rate_hz: float = 100.0  # control loop, ch. 2
+    mass: float = 1.38  # outdoor quadrotor, ch. 2.1.1
+    gravity: float = 9.81
+    yaw_d: float = 0.0  # the constant psi_d of (4.20)
+    max_tilt: float = 0.5  # clamp on phi_d, theta_d [rad]
+    max_thrust_to_weight: float = 2.0
+    integral_limit: float = 5.0  # anti-windup on int(e) [m s]
+    ardrone_vz_time_constant: float = 0.25  # AR.Drone vertical loop [s]
+    yaw_rate_gain: float = 1.0  # psidot_d = -gain (psi - psi_d) [1/s]
+
+    def __post_init__(self):
+        positive("rate_hz", self.rate_hz)
+        positive("mass", self.mass)
+        positive("gravity", self.gravity)
+        require(0 < self.max_tilt < math.pi / 2, "max_tilt",
+                "must be in (0, pi/2) rad")
+        positive("max_thrust_to_weight", self.max_thrust_to_weight)
+        positive("integral_limit", self.integral_limit)
+        positive("ardrone_vz_time_constant", self.ardrone_vz_time_constant)
+        nonnegative("yaw_rate_gain", self.yaw_rate_gain)
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+def sat_sign(s: float, epsilon: float) -> float:
+    """High-gain saturation replacing sgn, (4.28): sat(s / epsilon)."""
+    v = s / epsilon
+    return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
+
+
+def twisting_control(e, e_dot, e_int, acc_d, gains: TwistingGains,
+                     mass: float, gravity: float):
+    """Virtual control u = (T R e3)_d of (4.6) with (4.28); plain floats.
+
+    ``e``, ``e_dot``: position and velocity error xi - xi_d (3 each);
+    ``e_int``: int(e) dt; ``acc_d``: reference acceleration. Returns a list.
+    """
+    u = [0.0, 0.0, 0.0]
+    for i in range(3):
+        k1, k2 = gains.k1[i], gains.k2[i]
+        sigma = e[i] + k1 * e_int[i]  # (4.4)
+        sigma_dot = e_dot[i] + k1 * e[i]
+        a = (acc_d[i] - k1 * e_dot[i]
+             - gains.r1 * sat_sign(sigma, gains.epsilon)
+             - gains.r2 * sat_sign(sigma_dot, gains.epsilon)
+             - k2 * sigma_dot)
+        u[i] = mass * (a + (gravity if i == 2 else 0.0))
+    return u
+
+
+def super_twisting_control(e, e_dot, e_int, v, acc_d,
+                           gains: SuperTwistingGains, mass: float,
+                           gravity: float):
+    """Super-twisting virtual control and the derivative of its integral v.
+
+    Returns ``(u, v_dot)`` (lists of 3).
+    """
+    u = [0.0, 0.0, 0.0]
+    v_dot = [0.0, 0.0, 0.0]
+    for i in range(3):
+        k1, c = gains.k1[i], gains.c[i]
+        sigma = e[i] + k1 * e_int[i]
+        sigma_dot = e_dot[i] + k1 * e[i]
+        s = sigma_dot + c * sigma
+        sg = sat_sign(s, gains.epsilon)
+        a = (acc_d[i] - k1 * e_dot[i] - c * sigma_dot
+             - gains.lam * math.sqrt(abs(s)) * sg + v[i])
+        u[i] = mass * (a + (gravity if i == 2 else 0.0))
+        v_dot[i] = -gains.alpha * sg
+    return u, v_dot
+
+
+def desired_attitude(u, psi_d: float, max_tilt: float, max_thrust: float):
+    """(T_d, phi_d, theta_d) from u = (T R e3)_d, (4.18)-(4.21).
+
+    R_d e3 = u / T_d with T_d = ||u||; the arcsin arguments are clipped to
+    [-1, 1] and the angles to +-max_tilt; T_d is clipped to [0, max_thrust].
+    """
+    ux, uy, uz = u
+    t_d = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if t_d < 1e-9:
+        return 0.0, 0.0, 0.0
+    rx, ry = ux / t_d, uy / t_d
+    sp, cp = math.sin(psi_d), math.cos(psi_d)
+    phi = math.asin(max(-1.0, min(1.0, rx * sp - ry * cp)))  # (4.20)
+    arg = (rx * cp + ry * sp) / max(math.cos(phi), 1e-9)
+    theta = math.asin(max(-1.0, min(1.0, arg)))  # (4.21)
+    if uz <= 0.0:  # asked to push down: level and cut the thrust
+        return 0.0, 0.0, 0.0
+    phi = max(-max_tilt, min(max_tilt, phi))
+    theta = max(-max_tilt, min(max_tilt, theta))
+    return min(t_d, max_thrust), phi, theta
+
+
+class SlidingModeController(LeafSystem):
+    """Trajectory tracking by 2-sliding modes, (4.4)-(4.21), at 100 Hz.
+
+    .. pydrake_system::
+        name: SlidingModeController
+        input_ports:
+        - estimated_state
+        - reference
+        - angle_offset (optional)
+        output_ports:
+        - attitude_command
+        - ardrone_command
+        - virtual_control
+
+    ``estimated_state``: the 12-state (truth or an estimate); ``reference``:
+    (9) position, velocity, acceleration; ``angle_offset`` (2): added to
+    (phi_d, theta_d) after extraction, e.g. the repulsive force of (4.24).
+    ``attitude_command`` = (T_d [N], phi_d, theta_d, psi_d);
+    ``ardrone_command`` = (phi_d, theta_d, zdot_d, psidot_d) with
+    zdot_d = zdot + tau_vz (u_z / m - g) (the AR.Drone's vertical-speed loop
+    then yields the vertical acceleration u_z / m - g) and
+    psidot_d = -k (psi - psi_d); ``virtual_control`` = u (3) [N].
+    State: int(e) (3), the super-twisting integral v (3), the outputs.
+    """
+
+    def __init__(self, params: SlidingModeParams = SlidingModeParams()):
+        super().__init__()
+        self.params = params
+        p = params
+        self.dt = p.period
+        self.max_thrust = p.max_thrust_to_weight * p.mass * p.gravity
+        self._x = self.DeclareVectorInputPort("estimated_state", 12)
+        self._ref = self.DeclareVectorInputPort("reference", 9)
+        self._offset = self.DeclareVectorInputPort("angle_offset", 2)
+        self._int = self.DeclareDiscreteState(3)
+        self._v = self.DeclareDiscreteState(3)
+        hover = [p.mass * p.gravity, 0.0, 0.0, p.yaw_d]
+        self._att = self.DeclareDiscreteState(np.array(hover))
+        self._ardrone = self.DeclareDiscreteState(4)
+        self._u = self.DeclareDiscreteState(np.array([0, 0, hover[0]]))
+        self.DeclareStateOutputPort("attitude_command", self._att)
+        self.DeclareStateOutputPort("ardrone_command", self._ardrone)
+        self.DeclareStateOutputPort("virtual_control", self._u)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        p = self.params
+        x = self._x.Eval(context)
+        ref = self._ref.Eval(context)
+        e = [float(x[i] - ref[i]) for i in range(3)]
+        e_dot = [float(x[6 + i] - ref[3 + i]) for i in range(3)]
+        acc_d = [float(ref[6 + i]) for i in range(3)]
+        e_int = context.get_discrete_state(self._int).value()
+        if not (all(math.isfinite(a) for a in e + e_dot)):
+            return  # NaN feedback: hold the last command, state untouched
+        if p.law == "twisting":
+            u = twisting_control(e, e_dot, e_int, acc_d, p.twisting,
+                                 p.mass, p.gravity)
+        else:
+            v = context.get_discrete_state(self._v).value()
+            u, v_dot = super_twisting_control(
+                e, e_dot, e_int, v, acc_d, p.super_twisting, p.mass,
+                p.gravity,
+            )
+            discrete_state.set_value(
+                self._v, [v[i] + self.dt * v_dot[i] for i in range(3)]
+            )
+        lim = p.integral_limit
+        discrete_state.set_value(
+            self._int,
+            [max(-lim, min(lim, e_int[i] + self.dt * e[i]))
+             for i in range(3)],
+        )
+        t_d, phi, theta = desired_attitude(u, p.yaw_d, p.max_tilt,
+                                           self.max_thrust)
+        if self._offset.HasValue(context):
+            off = self._offset.Eval(context)
+            phi += float(off[0])
+            theta += float(off[1])
+        discrete_state.set_value(self._att, [t_d, phi, theta, p.yaw_d])
+        zdot_d = float(x[8]) + p.ardrone_vz_time_constant * (
+            u[2] / p.mass - p.gravity
+        )
+        psidot_d = -p.yaw_rate_gain * math.remainder(
+            float(x[5]) - p.yaw_d, 2 * math.pi
+        )
+        discrete_state.set_value(self._ardrone, [phi, theta, zdot_d, psidot_d])
+        discrete_state.set_value(self._u, u)
