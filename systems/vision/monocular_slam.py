@@ -37,6 +37,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from systems.vision.bundle_adjustment import bundle_adjust
 from systems.vision.features import (
     FeatureFrame,
     OrbExtractor,
@@ -86,6 +87,10 @@ class MonocularSlamParams:
     triangulation_max_hamming: int = 50
     epipolar_threshold_px: float = 2.0
     min_parallax_deg: float = 2.0  # new map points need this ray angle
+    ba_window: int = 5  # newest keyframes refined by local bundle adjustment
+    ba_max_fixed: int = 8  # older keyframes held fixed in it (most recent)
+    ba_iterations: int = 5  # Levenberg-Marquardt steps per keyframe
+    ba_outlier_px: float = 4.0  # observations dropped after the adjustment
     cull_min_tries: int = 20  # cull a point tried this often ...
     cull_min_ratio: float = 0.15  # ... and found in fewer than this fraction
     # --- relocalisation / reinitialisation
@@ -523,6 +528,7 @@ class MonocularSlam:
         state.keyframes.append(kf)
         if len(state.keyframes) > p.max_keyframes:
             state.keyframes.pop(0)
+        self._local_bundle_adjustment(state)
         state.frames_since_kf = 0
         state.last_kf_tracked = int((kf.point_ids >= 0).sum())
 
@@ -562,6 +568,69 @@ class MonocularSlam:
         ids = self._add_points(state, X[ok], new.features.descriptors[ia[ok]])
         new.point_ids[ia[ok]] = ids
         old.point_ids[ib[ok]] = ids
+
+    def _local_bundle_adjustment(self, state: SlamState):
+        """PTAM's local BA: the newest keyframes and the points they see,
+        with older keyframes that see those points held fixed."""
+        p = self.params
+        kfs = state.keyframes
+        window = list(range(max(0, len(kfs) - p.ba_window), len(kfs)))
+        seen = np.unique(np.concatenate([
+            kfs[i].point_ids[kfs[i].point_ids >= 0] for i in window]))
+        seen = seen[state.point_valid[seen]]
+        if len(seen) < 10:
+            return
+        in_ba = np.zeros(len(state.points), bool)
+        in_ba[seen] = True
+        fixed = [i for i in range(window[0] - 1, -1, -1)
+                 if in_ba[kfs[i].point_ids[kfs[i].point_ids >= 0]].any()]
+        fixed = sorted(fixed[: p.ba_max_fixed])
+        anchor = None
+        if len(fixed) < 2:
+            if window[0] == 0:  # the map's first keyframe is the gauge
+                window = window[1:]
+                fixed = [0]
+            c0, c1 = kfs[fixed[0]].center, kfs[window[0]].center
+            anchor = (0, len(fixed), float(np.linalg.norm(c1 - c0)))
+        cams = fixed + window
+        cam, kp, pid = [], [], []
+        for slot, i in enumerate(cams):
+            ids = kfs[i].point_ids
+            k = np.flatnonzero(ids >= 0)
+            k = k[in_ba[ids[k]]]
+            cam.append(np.full(len(k), slot))
+            kp.append(k)
+            pid.append(ids[k])
+        cam = np.concatenate(cam)
+        pid_all = np.concatenate(pid)
+        uv = np.concatenate([kfs[i].features.xy[k] for i, k in zip(cams, kp)])
+        local = np.searchsorted(seen, pid_all)
+        res = bundle_adjust(
+            self.K,
+            np.stack([kfs[i].R_CM for i in cams]),
+            np.stack([kfs[i].t_CM for i in cams]),
+            state.points[seen], cam, local, uv,
+            np.arange(len(cams)) < len(fixed),
+            iterations=p.ba_iterations, scale_anchor=anchor)
+        if not res.final_cost < res.initial_cost:
+            return
+        state.points[seen] = res.points
+        for slot, i in enumerate(cams):
+            kfs[i].R_CM, kfs[i].t_CM = res.R[slot], res.t[slot]
+        # drop outlier observations
+        bad = res.residual_px > p.ba_outlier_px
+        offset = 0
+        for i, k in zip(cams, kp):
+            b = bad[offset:offset + len(k)]
+            kfs[i].point_ids[k[b]] = -1
+            offset += len(k)
+        # the current pose is the newest keyframe's: move the motion model too
+        newest = kfs[-1]
+        R_d = newest.R_CM @ state.R_CM.T
+        t_d = newest.t_CM - R_d @ state.t_CM
+        state.R_CM, state.t_CM = newest.R_CM.copy(), newest.t_CM.copy()
+        state.R_CM_prev = R_d @ state.R_CM_prev
+        state.t_CM_prev = R_d @ state.t_CM_prev + t_d
 
     def _cull(self, state):
         p = self.params
