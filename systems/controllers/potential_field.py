@@ -14,10 +14,13 @@ at psi = 0, (4.19)), so the same push away from the obstacle is
 ``theta_d + F_rep`` (F_rep <= 0). ``axis="roll"`` keeps the thesis's literal
 form for a camera looking along body -y.
 
-``CollisionAvoidance`` is a thin stateless adapter between the sliding-mode
-controller's ``"command"`` (4: phi_d, theta_d, zdot_d, psidot_d, the
-AR.Drone's inputs) and the plant: it passes the command through and adds
-F_rep computed from the obstacle distance when that estimate is valid.
+``CollisionAvoidance`` is a thin stateless system computing F_rep from the
+obstacle distance when that estimate is valid. Its ``"angle_offset"`` (2:
+added to phi_d, theta_d) feeds the ``angle_offset`` input of
+``systems.controllers.sliding_mode.SlidingModeController``, which adds it
+after the angle extraction (4.20)-(4.21), i.e. (4.24)-(4.25). For any other
+controller, its ``"command"`` output adds F_rep to an AR.Drone command
+(4: phi_d, theta_d, zdot_d, psidot_d) passed through it.
 """
 
 from __future__ import annotations
@@ -80,28 +83,35 @@ class CollisionAvoidance(LeafSystem):
     .. pydrake_system::
         name: CollisionAvoidance
         input_ports:
-        - command
         - distance
-        - valid
+        - valid (optional)
+        - command (optional)
         output_ports:
-        - command
+        - angle_offset
         - repulsive_force
+        - command
 
-    ``command`` in/out (4): ``[phi_d, theta_d, zdot_d, psidot_d]``;
     ``distance`` (1) [m] and ``valid`` (1, 0/1) from ``ObstacleDistance``
-    (``valid`` optional: unconnected means valid); ``repulsive_force``
-    (1) [rad] the F_rep added.
+    (``valid`` unconnected means valid); ``angle_offset`` (2): (F_rep, 0)
+    or (0, F_rep) on (phi_d, theta_d) by ``axis``; ``repulsive_force``
+    (1) [rad] the F_rep; ``command`` in/out (4): ``[phi_d, theta_d, zdot_d,
+    psidot_d]`` with F_rep added (only if the command input is connected).
     """
 
     def __init__(self, params: PotentialFieldParams = PotentialFieldParams()):
         super().__init__()
         self._params = params
         self._index = 1 if params.axis == "pitch" else 0
-        self._command_in = self.DeclareVectorInputPort("command", 4)
         self._distance = self.DeclareVectorInputPort("distance", 1)
         self._valid = self.DeclareVectorInputPort("valid", 1)
-        self.DeclareVectorOutputPort("command", 4, self._calc_command)
+        self._command_in = self.DeclareVectorInputPort("command", 4)
+        self.DeclareVectorOutputPort("angle_offset", 2, self._calc_offset)
         self.DeclareVectorOutputPort("repulsive_force", 1, self._calc_force)
+        self.DeclareVectorOutputPort("command", 4, self._calc_command)
+
+    @property
+    def params(self) -> PotentialFieldParams:
+        return self._params
 
     def _force(self, context) -> float:
         if not self._params.enabled:
@@ -116,6 +126,11 @@ class CollisionAvoidance(LeafSystem):
         out = output.get_mutable_value()
         out[:] = u
         out[self._index] += self._force(context)
+
+    def _calc_offset(self, context, output):
+        out = output.get_mutable_value()
+        out[:] = 0.0
+        out[self._index] = self._force(context)
 
     def _calc_force(self, context, output):
         output.SetAtIndex(0, self._force(context))

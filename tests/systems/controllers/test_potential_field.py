@@ -40,8 +40,15 @@ def _eval(system, command, distance, valid=None):
     system.GetInputPort("distance").FixValue(context, [distance])
     if valid is not None:
         system.GetInputPort("valid").FixValue(context, [valid])
-    return (system.GetOutputPort("command").Eval(context).copy(),
-            system.GetOutputPort("repulsive_force").Eval(context)[0])
+    offset = system.GetOutputPort("angle_offset").Eval(context)
+    f = system.GetOutputPort("repulsive_force").Eval(context)[0]
+    np.testing.assert_allclose(offset, [f, 0] if system_axis(system) == 0
+                               else [0, f])
+    return system.GetOutputPort("command").Eval(context).copy(), f
+
+
+def system_axis(system):
+    return 0 if system.params.axis == "roll" else 1
 
 
 def test_system_adds_force_to_pitch_only_when_valid():
