@@ -31,6 +31,8 @@ from typing import Literal
 
 from pydrake.systems.framework import LeafSystem
 
+from uavlab.config import require
+
 
 @dataclass(frozen=True)
 class PotentialFieldParams:
@@ -44,17 +46,12 @@ class PotentialFieldParams:
     enabled: bool = True  # False: the command passes through unchanged
 
     def __post_init__(self):
-        if not self.k_rep >= 0:
-            raise ValueError("PotentialFieldParams.k_rep must be >= 0")
-        if not self.safe_distance > 0:
-            raise ValueError("PotentialFieldParams.safe_distance must be > 0 m")
-        if not self.max_angle > 0:
-            raise ValueError("PotentialFieldParams.max_angle must be > 0 rad")
-        if not 0 < self.min_distance < self.safe_distance:
-            raise ValueError("PotentialFieldParams.min_distance must be in "
-                             "(0, safe_distance)")
-        if self.axis not in ("pitch", "roll"):
-            raise ValueError("PotentialFieldParams.axis must be pitch|roll")
+        require(self.k_rep >= 0, "k_rep", "must be >= 0")
+        require(self.safe_distance > 0, "safe_distance", "must be > 0 m")
+        require(self.max_angle > 0, "max_angle", "must be > 0 rad")
+        require(0 < self.min_distance < self.safe_distance, "min_distance",
+                "must be in (0, safe_distance) m")
+        require(self.axis in ("pitch", "roll"), "axis", "must be pitch|roll")
 
 
 def repulsive_force(d: float, gain: float, safe_distance: float) -> float:

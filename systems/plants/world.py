@@ -45,6 +45,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import require
+
 TEXTURE_VERSION = 3  # bump when make_texture changes (invalidates caches)
 
 
@@ -188,14 +190,12 @@ class WorldParams:
     seed: int = 7
 
     def __post_init__(self):
-        if not self.wall_distance > 0:
-            raise ValueError("WorldParams.wall_distance must be > 0 m")
-        if not self.room_half_width > 0.5:
-            raise ValueError("WorldParams.room_half_width must be > 0.5 m")
-        if not self.back_distance > 0:
-            raise ValueError("WorldParams.back_distance must be > 0 m")
-        if not (self.texel > 0 and self.floor_texel > 0):
-            raise ValueError("WorldParams.texel must be > 0 m")
+        require(self.wall_distance > 0, "wall_distance", "must be > 0 m")
+        require(self.room_half_width > 0.5, "room_half_width",
+                "must be > 0.5 m")
+        require(self.back_distance > 0, "back_distance", "must be > 0 m")
+        require(self.texel > 0 and self.floor_texel > 0, "texel",
+                "must be > 0 m")
 
 
 @dataclass(frozen=True)

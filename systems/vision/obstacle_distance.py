@@ -32,6 +32,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import require
+
 
 @dataclass(frozen=True)
 class ObstacleDistanceParams:
@@ -45,18 +47,13 @@ class ObstacleDistanceParams:
     rate: float = 30.0  # update rate [Hz] (the forward camera's)
 
     def __post_init__(self):
-        if not self.epsilon > 0:
-            raise ValueError("ObstacleDistanceParams.epsilon must be > 0 m")
-        if self.min_points < 1:
-            raise ValueError("ObstacleDistanceParams.min_points must be >= 1")
-        if not 0 <= self.forward_min < self.max_range:
-            raise ValueError("ObstacleDistanceParams: need 0 <= forward_min "
-                             "< max_range")
-        if self.statistic not in ("mean", "median"):
-            raise ValueError("ObstacleDistanceParams.statistic must be "
-                             "mean|median")
-        if not self.rate > 0:
-            raise ValueError("ObstacleDistanceParams.rate must be > 0 Hz")
+        require(self.epsilon > 0, "epsilon", "must be > 0 m")
+        require(self.min_points >= 1, "min_points", "must be >= 1")
+        require(0 <= self.forward_min < self.max_range, "forward_min",
+                "must be >= 0 and < max_range")
+        require(self.statistic in ("mean", "median"), "statistic",
+                "must be mean|median")
+        require(self.rate > 0, "rate", "must be > 0 Hz")
 
 
 def window_points(points, position, yaw: float,
