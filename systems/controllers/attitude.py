@@ -1,0 +1,133 @@
+"""Embedded PD attitude stabilisation and PD altitude regulation, ch. 2.1.
+
+The outdoor platform's DSP "is programmed in C for automatic attitude
+stabilization using a linear PD controller", and altitude and its estimated
+speed "are used for automatic altitude regulation using a PD control"
+(ch. 2.1.1). For the rigid body (1.3)-(1.4) this is
+
+    tau_phi   = k_p,att (phi_d - phi)     - k_d,att phid
+    tau_theta = k_p,att (theta_d - theta) - k_d,att thetad
+    tau_psi   = k_p,psi wrap(psi_d - psi) - k_d,psi psid
+    T = m (g - k_p,z (z - z_d) - k_d,z (zd - zd_d)) / (cos phi cos theta)
+
+the thrust compensated by 1/(cos phi cos theta) so that its vertical part
+stays m g plus the PD term when the airframe tilts. ``zd_d`` is the
+set-point's own rate (the take-off/landing ramps of
+:mod:`systems.controllers.flight_modes`; 0 for a fixed altitude), fed
+forward so that ramps are followed without lag.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from systems.plants.quadrotor import QuadrotorParams
+
+
+@dataclass(frozen=True)
+class AttitudeGains:
+    """Embedded PD gains (physical units) and the DSP loop rate.
+
+    The thesis tunes them online and gives no values; the defaults place
+    the roll/pitch loop at ~15 rad/s with damping 0.8 and yaw at ~6 rad/s
+    for the outdoor platform's estimated inertia, altitude at 2 rad/s with
+    damping 0.9 (k_p,z = w^2, k_d,z = 2 zeta w, per unit mass).
+    k_p_att [N m/rad], k_d_att [N m s/rad]: roll and pitch.
+    k_p_psi [N m/rad], k_d_psi [N m s/rad]: yaw.
+    k_p_z [1/s^2], k_d_z [1/s]: altitude.
+    max_thrust_to_weight: motor saturation.
+    max_tilt_compensation: the 1/(cos phi cos theta) factor is capped (at
+        ~60 deg of combined tilt) so a tumbling airframe does not ask for
+        unbounded thrust.
+    period: the DSP loop, at the IMU's 150 Hz (ch. 2.1.1) [s].
+    """
+
+    k_p_att: float = 3.6
+    k_d_att: float = 0.384
+    k_p_psi: float = 1.08
+    k_d_psi: float = 0.324
+    k_p_z: float = 4.0
+    k_d_z: float = 3.6
+    max_thrust_to_weight: float = 2.0
+    max_tilt_compensation: float = 2.0
+    period: float = 1.0 / 150.0
+
+    def __post_init__(self):
+        for name in ("k_p_att", "k_d_att", "k_p_psi", "k_d_psi", "k_p_z",
+                     "k_d_z", "period"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"AttitudeGains.{name} must be > 0")
+        if not self.max_thrust_to_weight > 1:
+            raise ValueError("AttitudeGains.max_thrust_to_weight must be > 1")
+        if not self.max_tilt_compensation >= 1:
+            raise ValueError("AttitudeGains.max_tilt_compensation must be >= 1")
+
+
+def attitude_altitude_pd(state, setpoint, gains: AttitudeGains,
+                         mass: float, gravity: float):
+    """``(T, tau_phi, tau_theta, tau_psi)`` of the embedded PD, plain floats.
+
+    setpoint: ``[phi_d, theta_d, psi_d, z_d, zd_d]``.
+    """
+    g = gains
+    phi, theta, psi = state[3], state[4], state[5]
+    phi_d, theta_d, psi_d, z_d, zd_d = setpoint
+    tau_phi = g.k_p_att * (phi_d - phi) - g.k_d_att * state[9]
+    tau_theta = g.k_p_att * (theta_d - theta) - g.k_d_att * state[10]
+    tau_psi = (g.k_p_psi * math.remainder(psi_d - psi, 2.0 * math.pi)
+               - g.k_d_psi * state[11])
+    comp = math.cos(phi) * math.cos(theta)
+    comp = 1.0 / comp if comp > 1.0 / g.max_tilt_compensation else (
+        g.max_tilt_compensation)
+    thrust = mass * (gravity - g.k_p_z * (state[2] - z_d)
+                     - g.k_d_z * (state[8] - zd_d)) * comp
+    t_max = g.max_thrust_to_weight * mass * gravity
+    thrust = 0.0 if thrust < 0.0 else (t_max if thrust > t_max else thrust)
+    return thrust, tau_phi, tau_theta, tau_psi
+
+
+class AttitudeAltitudeController(LeafSystem):
+    """The outdoor platform's embedded PD loops (ch. 2.1), discrete 150 Hz.
+
+    The output is held in discrete state, refreshed every ``gains.period``
+    (one DSP period of delay). A state or set-point with a NaN is rejected
+    and the previous output held.
+
+    .. pydrake_system::
+        name: AttitudeAltitudeController
+        input_ports:
+        - state (12)
+        - setpoint (5: phi_d, theta_d, psi_d [rad], z_d [m], zd_d [m/s])
+        output_ports:
+        - thrust_torque (4: T [N], tau_phi, tau_theta, tau_psi [N m])
+    """
+
+    def __init__(self, gains: AttitudeGains = AttitudeGains(),
+                 params: QuadrotorParams = QuadrotorParams()):
+        super().__init__()
+        self.gains = gains
+        self.params = params
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self._setpoint = self.DeclareVectorInputPort("setpoint", 5)
+        self.DeclareDiscreteState(4)
+        self.DeclarePeriodicDiscreteUpdateEvent(gains.period, 0.0,
+                                                self._update)
+        self.DeclareVectorOutputPort(
+            "thrust_torque", 4, self._copy,
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        x = self._state.Eval(context)
+        sp = self._setpoint.Eval(context)
+        if np.isnan(x).any() or np.isnan(sp).any():
+            return  # hold the previous output
+        discrete_state.set_value(np.array(attitude_altitude_pd(
+            x.tolist(), sp.tolist(), self.gains, self.params.mass,
+            self.params.gravity)))
+
+    def _copy(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value())
