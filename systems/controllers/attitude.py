@@ -26,6 +26,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.plants.quadrotor import QuadrotorParams
+from uavlab.config import require
 
 
 @dataclass(frozen=True)
@@ -57,18 +58,30 @@ class AttitudeGains:
     period: float = 1.0 / 150.0
 
     def __post_init__(self):
-        for name in ("k_p_att", "k_d_att", "k_p_psi", "k_d_psi", "k_p_z",
-                     "k_d_z", "period"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"AttitudeGains.{name} must be > 0")
-        if not self.max_thrust_to_weight > 1:
-            raise ValueError("AttitudeGains.max_thrust_to_weight must be > 1")
-        if not self.max_tilt_compensation >= 1:
-            raise ValueError("AttitudeGains.max_tilt_compensation must be >= 1")
+        for name in (
+            "k_p_att",
+            "k_d_att",
+            "k_p_psi",
+            "k_d_psi",
+            "k_p_z",
+            "k_d_z",
+            "period",
+        ):
+            value = getattr(self, name)
+            require(value > 0, name, f"must be > 0, got {value}")
+        require(
+            self.max_thrust_to_weight > 1, "max_thrust_to_weight", "must be > 1"
+        )
+        require(
+            self.max_tilt_compensation >= 1,
+            "max_tilt_compensation",
+            "must be >= 1",
+        )
 
 
-def attitude_altitude_pd(state, setpoint, gains: AttitudeGains,
-                         mass: float, gravity: float):
+def attitude_altitude_pd(
+    state, setpoint, gains: AttitudeGains, mass: float, gravity: float
+):
     """``(T, tau_phi, tau_theta, tau_psi)`` of the embedded PD, plain floats.
 
     setpoint: ``[phi_d, theta_d, psi_d, z_d, zd_d]``.
@@ -78,13 +91,21 @@ def attitude_altitude_pd(state, setpoint, gains: AttitudeGains,
     phi_d, theta_d, psi_d, z_d, zd_d = setpoint
     tau_phi = g.k_p_att * (phi_d - phi) - g.k_d_att * state[9]
     tau_theta = g.k_p_att * (theta_d - theta) - g.k_d_att * state[10]
-    tau_psi = (g.k_p_psi * math.remainder(psi_d - psi, 2.0 * math.pi)
-               - g.k_d_psi * state[11])
+    tau_psi = (
+        g.k_p_psi * math.remainder(psi_d - psi, 2.0 * math.pi)
+        - g.k_d_psi * state[11]
+    )
     comp = math.cos(phi) * math.cos(theta)
-    comp = 1.0 / comp if comp > 1.0 / g.max_tilt_compensation else (
-        g.max_tilt_compensation)
-    thrust = mass * (gravity - g.k_p_z * (state[2] - z_d)
-                     - g.k_d_z * (state[8] - zd_d)) * comp
+    comp = (
+        1.0 / comp
+        if comp > 1.0 / g.max_tilt_compensation
+        else (g.max_tilt_compensation)
+    )
+    thrust = (
+        mass
+        * (gravity - g.k_p_z * (state[2] - z_d) - g.k_d_z * (state[8] - zd_d))
+        * comp
+    )
     t_max = g.max_thrust_to_weight * mass * gravity
     thrust = 0.0 if thrust < 0.0 else (t_max if thrust > t_max else thrust)
     return thrust, tau_phi, tau_theta, tau_psi
@@ -106,28 +127,41 @@ class AttitudeAltitudeController(LeafSystem):
         - thrust_torque (4: T [N], tau_phi, tau_theta, tau_psi [N m])
     """
 
-    def __init__(self, gains: AttitudeGains = AttitudeGains(),
-                 params: QuadrotorParams = QuadrotorParams()):
+    def __init__(
+        self,
+        gains: AttitudeGains = AttitudeGains(),
+        params: QuadrotorParams | None = None,
+    ):
         super().__init__()
         self.gains = gains
-        self.params = params
+        self.params = QuadrotorParams() if params is None else params
         self._state = self.DeclareVectorInputPort("state", 12)
         self._setpoint = self.DeclareVectorInputPort("setpoint", 5)
         self.DeclareDiscreteState(4)
-        self.DeclarePeriodicDiscreteUpdateEvent(gains.period, 0.0,
-                                                self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(gains.period, 0.0, self._update)
         self.DeclareVectorOutputPort(
-            "thrust_torque", 4, self._copy,
-            prerequisites_of_calc={self.xd_ticket()})
+            "thrust_torque",
+            4,
+            self._copy,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
 
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
         sp = self._setpoint.Eval(context)
         if np.isnan(x).any() or np.isnan(sp).any():
             return  # hold the previous output
-        discrete_state.set_value(np.array(attitude_altitude_pd(
-            x.tolist(), sp.tolist(), self.gains, self.params.mass,
-            self.params.gravity)))
+        discrete_state.set_value(
+            np.array(
+                attitude_altitude_pd(
+                    x.tolist(),
+                    sp.tolist(),
+                    self.gains,
+                    self.params.mass,
+                    self.params.gravity,
+                )
+            )
+        )
 
     def _copy(self, context, output):
         output.SetFromVector(context.get_discrete_state_vector().value())

@@ -30,9 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from uavlab.config import require
+
 LANDED, TAKEOFF, MISSION, LANDING = 0, 1, 2, 3
-MODE_NAMES = {LANDED: "landed", TAKEOFF: "takeoff", MISSION: "mission",
-              LANDING: "landing"}
+MODE_NAMES = {
+    LANDED: "landed",
+    TAKEOFF: "takeoff",
+    MISSION: "mission",
+    LANDING: "landing",
+}
 
 
 @dataclass(frozen=True)
@@ -61,20 +67,37 @@ class FlightModeParams:
     period: float = 0.01
 
     def __post_init__(self):
-        for name in ("hover_altitude", "climb_rate", "descent_rate",
-                     "flare_rate", "flare_height", "touchdown_height",
-                     "period"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"FlightModeParams.{name} must be > 0")
-        if not self.landed_setpoint < 0:
-            raise ValueError("FlightModeParams.landed_setpoint must be < 0")
-        if not 0 <= self.takeoff_time < self.land_time:
-            raise ValueError("FlightModeParams needs 0 <= takeoff_time < "
-                             "land_time")
+        for name in (
+            "hover_altitude",
+            "climb_rate",
+            "descent_rate",
+            "flare_rate",
+            "flare_height",
+            "touchdown_height",
+            "period",
+        ):
+            value = getattr(self, name)
+            require(value > 0, name, f"must be > 0, got {value}")
+        require(
+            self.landed_setpoint < 0,
+            "landed_setpoint",
+            "must be < 0 (below the floor)",
+        )
+        require(
+            0 <= self.takeoff_time < self.land_time,
+            "takeoff_time",
+            f"must be >= 0 and < land_time ({self.land_time})",
+        )
 
 
-def flight_mode_step(mode: int, z_d: float, t: float, z: float,
-                     mission_z: float, params: FlightModeParams):
+def flight_mode_step(
+    mode: int,
+    z_d: float,
+    t: float,
+    z: float,
+    mission_z: float,
+    params: FlightModeParams,
+):
     """One manager update: ``(mode, z_d, zd_d)`` after ``params.period``.
 
     ``mission_z``: the mission's altitude set-point (hover_altitude without
@@ -129,16 +152,20 @@ class FlightModeManager(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 12)
         self._mission = self.DeclareVectorInputPort("mission_setpoint", 4)
         self._xd = self.DeclareDiscreteState(
-            np.array([LANDED, params.landed_setpoint, 0.0, 0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
-                                                self._update)
+            np.array([LANDED, params.landed_setpoint, 0.0, 0.0])
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            params.period, 0.0, self._update
+        )
         self.DeclareVectorOutputPort(
-            "setpoint", 5, self._calc_setpoint,
-            prerequisites_of_calc={self.xd_ticket(),
-                                   self._mission.ticket()})
+            "setpoint",
+            5,
+            self._calc_setpoint,
+            prerequisites_of_calc={self.xd_ticket(), self._mission.ticket()},
+        )
         self.DeclareVectorOutputPort(
-            "mode", 1, self._calc_mode,
-            prerequisites_of_calc={self.xd_ticket()})
+            "mode", 1, self._calc_mode, prerequisites_of_calc={self.xd_ticket()}
+        )
 
     def _update(self, context, discrete_state):
         mode, z_d, _, psi_hold = context.get_discrete_state_vector().value()
@@ -152,15 +179,19 @@ class FlightModeManager(LeafSystem):
         else:
             mission_z = self.params.hover_altitude
         new_mode, z_d, zd_d = flight_mode_step(
-            int(mode), float(z_d), context.get_time(), float(x[2]),
-            mission_z, self.params)
+            int(mode),
+            float(z_d),
+            context.get_time(),
+            float(x[2]),
+            mission_z,
+            self.params,
+        )
         if int(mode) == LANDED:
             psi_hold = float(x[5])
         discrete_state.set_value(np.array([new_mode, z_d, zd_d, psi_hold]))
 
     def _calc_setpoint(self, context, output):
-        mode, z_d, zd_d, psi_hold = (
-            context.get_discrete_state_vector().value())
+        mode, z_d, zd_d, psi_hold = context.get_discrete_state_vector().value()
         if mode != LANDED and self._mission.HasValue(context):
             m = self._mission.Eval(context)
             output.SetFromVector([m[0], m[1], m[2], z_d, zd_d])

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from uavlab.config import require
+
 
 @dataclass(frozen=True)
 class PDGains:
@@ -66,13 +68,21 @@ class PDGains:
     period: float = 0.01
 
     def __post_init__(self):
-        for name in ("k_px", "k_py", "k_dx", "k_dy", "k_pz", "k_dz",
-                     "k_ppsi", "k_dpsi"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"PDGains.{name} must be >= 0")
+        for name in (
+            "k_px",
+            "k_py",
+            "k_dx",
+            "k_dy",
+            "k_pz",
+            "k_dz",
+            "k_ppsi",
+            "k_dpsi",
+        ):
+            value = getattr(self, name)
+            require(value >= 0, name, f"must be >= 0, got {value}")
         for name in ("gravity", "max_tilt", "period"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"PDGains.{name} must be > 0")
+            value = getattr(self, name)
+            require(value > 0, name, f"must be > 0, got {value}")
 
 
 def _wrap(a: float) -> float:
@@ -87,10 +97,16 @@ def pd_position_command(state, reference, gains: PDGains):
     g = gains
     x, y, z, psi = state[0], state[1], state[2], state[5]
     xd, yd, zd, psid = state[6], state[7], state[8], state[11]
-    ux = reference[6] - g.k_px * (x - reference[0]) - g.k_dx * (
-        xd - reference[3])
-    uy = reference[7] - g.k_py * (y - reference[1]) - g.k_dy * (
-        yd - reference[4])
+    ux = (
+        reference[6]
+        - g.k_px * (x - reference[0])
+        - g.k_dx * (xd - reference[3])
+    )
+    uy = (
+        reference[7]
+        - g.k_py * (y - reference[1])
+        - g.k_dy * (yd - reference[4])
+    )
     t_over_m = g.gravity + reference[8]
     if t_over_m < 0.5 * g.gravity:
         t_over_m = 0.5 * g.gravity
@@ -100,8 +116,11 @@ def pd_position_command(state, reference, gains: PDGains):
     lim = g.max_tilt
     phi_d = -lim if phi_d < -lim else (lim if phi_d > lim else phi_d)
     theta_d = -lim if theta_d < -lim else (lim if theta_d > lim else theta_d)
-    zdot_d = reference[5] - g.k_pz * (z - reference[2]) - g.k_dz * (
-        zd - reference[5])
+    zdot_d = (
+        reference[5]
+        - g.k_pz * (z - reference[2])
+        - g.k_dz * (zd - reference[5])
+    )
     psidot_d = -g.k_ppsi * _wrap(psi - g.psi_d) - g.k_dpsi * psid
     return phi_d, theta_d, zdot_d, psidot_d
 
@@ -129,19 +148,19 @@ class PDPositionController(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 12)
         self._reference = self.DeclareVectorInputPort("reference", 9)
         self.DeclareDiscreteState(4)
-        self.DeclarePeriodicDiscreteUpdateEvent(gains.period, 0.0,
-                                                self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(gains.period, 0.0, self._update)
         self.DeclareVectorOutputPort(
-            "command", 4, self._copy,
-            prerequisites_of_calc={self.xd_ticket()})
+            "command", 4, self._copy, prerequisites_of_calc={self.xd_ticket()}
+        )
 
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
         r = self._reference.Eval(context)
         if np.isnan(x).any() or np.isnan(r).any():
             return  # hold the previous command
-        discrete_state.set_value(np.array(pd_position_command(
-            x.tolist(), r.tolist(), self.gains)))
+        discrete_state.set_value(
+            np.array(pd_position_command(x.tolist(), r.tolist(), self.gains))
+        )
 
     def _copy(self, context, output):
         output.SetFromVector(context.get_discrete_state_vector().value())

@@ -1,4 +1,4 @@
-"""Parrot AR.Drone: rigid body (1.3)-(1.6) plus its internal autopilot, ch. 2.2.1.
+"""Parrot AR.Drone: rigid body (1.3)-(1.6) and its internal autopilot (2.2.1).
 
 The AR.Drone's firmware closes roll, pitch, vertical-speed and yaw-rate loops
 and takes ``u = [phi_d, theta_d, zdot_d, psidot_d]`` (ch. 2.2.1, 5.4) sent by
@@ -13,7 +13,8 @@ costs one Python callback per 10 ms.
 Autopilot model (the firmware is closed; a standard cascaded design tuned to
 the drone's observed responses):
 
-* roll/pitch: PD on the Euler angles, torque = I (w^2 (a_d - a) - 2 zeta w a_dot)
+* roll/pitch: PD on the Euler angles,
+  torque = I (w^2 (a_d - a) - 2 zeta w a_dot)
   with w = ``attitude_frequency``, zeta = ``attitude_damping``: a 2nd-order
   response reaching 90 % of a step in ~0.25 s with < 2 % overshoot;
 * yaw rate: torque = Izz (psidot_d - psidot) / ``yaw_rate_time_constant``;
@@ -35,6 +36,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.plants.quadrotor import QuadrotorParams, rk4_step
+from uavlab.config import require
 
 
 @dataclass(frozen=True)
@@ -81,27 +83,48 @@ class ArDroneParams:
     ground: bool = True
 
     def __post_init__(self):
-        positive = ("mass", "gravity", "euler_angle_max", "control_vz_max",
-                    "control_yaw", "altitude_max", "command_period",
-                    "attitude_frequency", "attitude_damping",
-                    "yaw_rate_time_constant", "vz_time_constant",
-                    "arm_length")
+        positive = (
+            "mass",
+            "gravity",
+            "euler_angle_max",
+            "control_vz_max",
+            "control_yaw",
+            "altitude_max",
+            "command_period",
+            "attitude_frequency",
+            "attitude_damping",
+            "yaw_rate_time_constant",
+            "vz_time_constant",
+            "arm_length",
+        )
         for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"ArDroneParams.{name} must be > 0")
-        if self.euler_angle_max > 0.52:
-            raise ValueError("ArDroneParams.euler_angle_max must be <= 0.52 "
-                             "rad (the firmware's 30 deg)")
-        if self.substeps < 1:
-            raise ValueError("ArDroneParams.substeps must be >= 1")
-        if not self.max_thrust_to_weight > 1:
-            raise ValueError("ArDroneParams.max_thrust_to_weight must be > 1")
+            value = getattr(self, name)
+            require(value > 0, name, f"must be > 0, got {value}")
+        require(
+            self.euler_angle_max <= 0.52,
+            "euler_angle_max",
+            "must be <= 0.52 rad (the firmware's 30 deg), got "
+            f"{self.euler_angle_max}",
+        )
+        require(self.substeps >= 1, "substeps", "must be >= 1")
+        require(
+            len(self.inertia) == 3 and all(i > 0 for i in self.inertia),
+            "inertia",
+            "must be three positive moments (Ixx, Iyy, Izz)",
+        )
+        require(
+            self.max_thrust_to_weight > 1, "max_thrust_to_weight", "must be > 1"
+        )
 
     def body(self) -> QuadrotorParams:
         """The rigid body as quadrotor-core parameters."""
-        return QuadrotorParams(mass=self.mass, inertia=self.inertia,
-                               arm_length=self.arm_length,
-                               gravity=self.gravity, ground=self.ground)
+        return QuadrotorParams(
+            mass=self.mass,
+            inertia=self.inertia,
+            arm_length=self.arm_length,
+            gravity=self.gravity,
+            ground=self.ground,
+        )
 
 
 def clip_command(command, params: ArDroneParams):
@@ -112,12 +135,16 @@ def clip_command(command, params: ArDroneParams):
     a, vz, r = params.euler_angle_max, params.control_vz_max, params.control_yaw
 
     def clip(v, lim):
-        if v != v:  # NaN
+        if math.isnan(v):
             return 0.0
         return -lim if v < -lim else (lim if v > lim else v)
 
-    return (clip(command[0], a), clip(command[1], a), clip(command[2], vz),
-            clip(command[3], r))
+    return (
+        clip(command[0], a),
+        clip(command[1], a),
+        clip(command[2], vz),
+        clip(command[3], r),
+    )
 
 
 class ArDroneModel:
@@ -140,7 +167,7 @@ class ArDroneModel:
         self._tmax = params.max_thrust_to_weight * params.mass * params.gravity
 
     def autopilot(self, state, command):
-        """Thrust and body torques of the internal loops for a clipped command."""
+        """Thrust and body torques of the inner loops for a clipped command."""
         phi, theta = state[3], state[4]
         phi_d, theta_d, vz_d, r_d = command
         ceiling = 2.0 * (self.params.altitude_max - state[2])
@@ -167,8 +194,7 @@ class ArDroneModel:
         x = state
         for _ in range(self.params.substeps):
             thrust, torque = self.autopilot(x, cmd)
-            x = rk4_step(x, thrust, torque, force_ext, (0.0, 0.0, 0.0),
-                         body, h)
+            x = rk4_step(x, thrust, torque, force_ext, (0.0, 0.0, 0.0), body, h)
         return x
 
 
@@ -178,29 +204,37 @@ class ArDrone(LeafSystem):
     .. pydrake_system::
         name: ArDrone
         input_ports:
-        - command (4: phi_d [rad], theta_d [rad], zdot_d [m/s], psidot_d [rad/s])
+        - command (4: phi_d, theta_d [rad], zdot_d [m/s], psidot_d [rad/s])
         - external_force (3, world [N]; optional, zero when unconnected)
         output_ports:
         - state (12)
     """
 
-    def __init__(self, params: ArDroneParams = ArDroneParams(),
-                 initial_state=None):
+    def __init__(
+        self, params: ArDroneParams = ArDroneParams(), initial_state=None
+    ):
         super().__init__()
         self.params = params
         self.model = ArDroneModel(params)
-        x0 = np.zeros(12) if initial_state is None else np.asarray(
-            initial_state, dtype=float)
+        x0 = (
+            np.zeros(12)
+            if initial_state is None
+            else np.asarray(initial_state, dtype=float)
+        )
         if x0.shape != (12,):
             raise ValueError("ArDrone.initial_state must have 12 values")
         self._command = self.DeclareVectorInputPort("command", 4)
         self._force = self.DeclareVectorInputPort("external_force", 3)
         self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            params.command_period, 0.0, self._update)
+            params.command_period, 0.0, self._update
+        )
         self.DeclareVectorOutputPort(
-            "state", 12, self._copy_state,
-            prerequisites_of_calc={self.xd_ticket()})
+            "state",
+            12,
+            self._copy_state,
+            prerequisites_of_calc={self.xd_ticket()},
+        )
 
     def set_initial_state(self, context, x0):
         context.SetDiscreteState(np.asarray(x0, dtype=float))
@@ -208,8 +242,11 @@ class ArDrone(LeafSystem):
     def _update(self, context, discrete_state):
         x = context.get_discrete_state_vector().value().tolist()
         u = self._command.Eval(context).tolist()
-        fe = (self._force.Eval(context).tolist()
-              if self._force.HasValue(context) else (0.0, 0.0, 0.0))
+        fe = (
+            self._force.Eval(context).tolist()
+            if self._force.HasValue(context)
+            else (0.0, 0.0, 0.0)
+        )
         discrete_state.set_value(np.array(self.model.step(x, u, fe)))
 
     def _copy_state(self, context, output):

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import require
+
 
 @dataclass(frozen=True)
 class QuadrotorParams:
@@ -74,16 +76,23 @@ class QuadrotorParams:
     ground_penalty_frequency: float = 300.0
 
     def __post_init__(self):
-        if not self.mass > 0:
-            raise ValueError(f"QuadrotorParams.mass must be > 0, got {self.mass}")
-        if len(self.inertia) != 3 or not all(i > 0 for i in self.inertia):
-            raise ValueError(
-                "QuadrotorParams.inertia must be three positive moments "
-                f"(Ixx, Iyy, Izz), got {self.inertia}")
-        for name in ("arm_length", "k_m", "b", "gravity",
-                     "ground_time_constant", "ground_penalty_frequency"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"QuadrotorParams.{name} must be > 0")
+        for name in (
+            "mass",
+            "arm_length",
+            "k_m",
+            "b",
+            "gravity",
+            "ground_time_constant",
+            "ground_penalty_frequency",
+        ):
+            value = getattr(self, name)
+            require(value > 0, name, f"must be > 0, got {value}")
+        require(
+            len(self.inertia) == 3 and all(i > 0 for i in self.inertia),
+            "inertia",
+            "must be three positive moments (Ixx, Iyy, Izz), "
+            f"got {self.inertia}",
+        )
 
     @property
     def weight(self) -> float:
@@ -105,14 +114,23 @@ def mix_rotor_forces(f, arm_length: float, b: float):
     arm l about each axis.
     """
     f0, f1, f2, f3 = f
-    return (f0 + f1 + f2 + f3,
-            arm_length * (f0 - f1 + f2 - f3),
-            arm_length * (f0 - f1 - f2 + f3),
-            b * (f0 + f1 - f2 - f3))
+    return (
+        f0 + f1 + f2 + f3,
+        arm_length * (f0 - f1 + f2 - f3),
+        arm_length * (f0 - f1 - f2 + f3),
+        b * (f0 + f1 - f2 - f3),
+    )
 
 
-def quadrotor_derivatives(state, thrust, torque, force_ext, torque_ext,
-                          params: QuadrotorParams, penalty: bool = True):
+def quadrotor_derivatives(
+    state,
+    thrust,
+    torque,
+    force_ext,
+    torque_ext,
+    params: QuadrotorParams,
+    penalty: bool = True,
+):
     """Time derivative of the 12-state, (1.3)-(1.6), as a list of floats.
 
     state: 12 floats; thrust: T [N] along body z; torque: (tau_phi,
@@ -123,7 +141,7 @@ def quadrotor_derivatives(state, thrust, torque, force_ext, torque_ext,
     off and projects instead, since the stiff penalty would make a fixed
     step unstable).
     """
-    (x, y, z, phi, theta, psi, xd, yd, zd, phid, thetad, psid) = state
+    (_x, _y, z, phi, theta, psi, xd, yd, zd, phid, thetad, psid) = state
     m = params.mass
     ixx, iyy, izz = params.inertia
     cphi, sphi = math.cos(phi), math.sin(phi)
@@ -146,10 +164,18 @@ def quadrotor_derivatives(state, thrust, torque, force_ext, torque_ext,
     rd = (torque[2] + torque_ext[2] + (ixx - iyy) * p * q) / izz
     # Invert d/dt (1.6): Omega_dot = W Phi_dd + W_dot Phi_d.
     a = pd + cth * thetad * psid
-    bq = (qd + sphi * phid * thetad + sth * sphi * thetad * psid
-          - cth * cphi * phid * psid)
-    cr = (rd + cphi * phid * thetad + sth * cphi * thetad * psid
-          + cth * sphi * phid * psid)
+    bq = (
+        qd
+        + sphi * phid * thetad
+        + sth * sphi * thetad * psid
+        - cth * cphi * phid * psid
+    )
+    cr = (
+        rd
+        + cphi * phid * thetad
+        + sth * cphi * thetad * psid
+        + cth * sphi * phid * psid
+    )
     psidd = (sphi * bq + cphi * cr) / cth
     thetadd = cphi * bq - sphi * cr
     phidd = a + sth * psidd
@@ -168,12 +194,31 @@ def quadrotor_derivatives(state, thrust, torque, force_ext, torque_ext,
         if penalty and z < 0.0:
             w = params.ground_penalty_frequency
             zdd += max(0.0, -w * w * z - 2.0 * w * zd)
-    return [xd, yd, zd, phid, thetad, psid,
-            xdd, ydd, zdd, phidd, thetadd, psidd]
+    return [
+        xd,
+        yd,
+        zd,
+        phid,
+        thetad,
+        psid,
+        xdd,
+        ydd,
+        zdd,
+        phidd,
+        thetadd,
+        psidd,
+    ]
 
 
-def rk4_step(state, thrust, torque, force_ext, torque_ext,
-             params: QuadrotorParams, h: float):
+def rk4_step(
+    state,
+    thrust,
+    torque,
+    force_ext,
+    torque_ext,
+    params: QuadrotorParams,
+    h: float,
+):
     """One RK4 step of :func:`quadrotor_derivatives` with inputs held.
 
     With ``params.ground`` the result is projected onto z >= 0 (a body that
@@ -189,8 +234,10 @@ def rk4_step(state, thrust, torque, force_ext, torque_ext,
     s4 = [s + h * d for s, d in zip(state, k3)]
     k4 = f(s4, thrust, torque, force_ext, torque_ext, params, False)
     h6 = h / 6.0
-    out = [s + h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
-           for s, d1, d2, d3, d4 in zip(state, k1, k2, k3, k4)]
+    out = [
+        s + h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+        for s, d1, d2, d3, d4 in zip(state, k1, k2, k3, k4)
+    ]
     if params.ground and out[2] < 0.0:
         out[2] = 0.0
         if out[8] < 0.0:
@@ -218,15 +265,22 @@ class QuadrotorPlant(LeafSystem):
         - state (12)
     """
 
-    def __init__(self, params: QuadrotorParams = QuadrotorParams(),
-                 time_step: float = 0.0, initial_state=None):
+    def __init__(
+        self,
+        params: QuadrotorParams = QuadrotorParams(),
+        time_step: float = 0.0,
+        initial_state=None,
+    ):
         super().__init__()
         if time_step < 0:
             raise ValueError("QuadrotorPlant.time_step must be >= 0")
         self.params = params
         self.time_step = float(time_step)
-        x0 = np.zeros(12) if initial_state is None else np.asarray(
-            initial_state, dtype=float)
+        x0 = (
+            np.zeros(12)
+            if initial_state is None
+            else np.asarray(initial_state, dtype=float)
+        )
         if x0.shape != (12,):
             raise ValueError("QuadrotorPlant.initial_state must have 12 values")
         self._thrust_torque = self.DeclareVectorInputPort("thrust_torque", 4)
@@ -235,15 +289,22 @@ class QuadrotorPlant(LeafSystem):
         if self.time_step == 0.0:
             self.DeclareContinuousState(BasicVector(x0), 6, 6, 0)
             self.DeclareVectorOutputPort(
-                "state", 12, self._copy_continuous,
-                prerequisites_of_calc={self.xc_ticket()})
+                "state",
+                12,
+                self._copy_continuous,
+                prerequisites_of_calc={self.xc_ticket()},
+            )
         else:
             self._xd_index = self.DeclareDiscreteState(x0)
             self.DeclarePeriodicDiscreteUpdateEvent(
-                self.time_step, 0.0, self._discrete_update)
+                self.time_step, 0.0, self._discrete_update
+            )
             self.DeclareVectorOutputPort(
-                "state", 12, self._copy_discrete,
-                prerequisites_of_calc={self.xd_ticket()})
+                "state",
+                12,
+                self._copy_discrete,
+                prerequisites_of_calc={self.xd_ticket()},
+            )
 
     def set_initial_state(self, context, x0):
         """Write a 12-state into ``context`` (continuous or discrete)."""
@@ -254,27 +315,38 @@ class QuadrotorPlant(LeafSystem):
 
     def _inputs(self, context):
         u = self._thrust_torque.Eval(context)
-        fe = (self._force.Eval(context).tolist()
-              if self._force.HasValue(context) else _ZERO3)
-        te = (self._torque.Eval(context).tolist()
-              if self._torque.HasValue(context) else _ZERO3)
+        fe = (
+            self._force.Eval(context).tolist()
+            if self._force.HasValue(context)
+            else _ZERO3
+        )
+        te = (
+            self._torque.Eval(context).tolist()
+            if self._torque.HasValue(context)
+            else _ZERO3
+        )
         return float(u[0]), (float(u[1]), float(u[2]), float(u[3])), fe, te
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         x = context.get_continuous_state_vector().CopyToVector().tolist()
         thrust, torque, fe, te = self._inputs(context)
         derivatives.get_mutable_vector().SetFromVector(
-            quadrotor_derivatives(x, thrust, torque, fe, te, self.params))
+            quadrotor_derivatives(x, thrust, torque, fe, te, self.params)
+        )
 
     def _discrete_update(self, context, discrete_state):
         x = context.get_discrete_state_vector().value().tolist()
         thrust, torque, fe, te = self._inputs(context)
-        discrete_state.set_value(np.array(rk4_step(
-            x, thrust, torque, fe, te, self.params, self.time_step)))
+        discrete_state.set_value(
+            np.array(
+                rk4_step(x, thrust, torque, fe, te, self.params, self.time_step)
+            )
+        )
 
     def _copy_continuous(self, context, output):
         output.SetFromVector(
-            context.get_continuous_state_vector().CopyToVector())
+            context.get_continuous_state_vector().CopyToVector()
+        )
 
     def _copy_discrete(self, context, output):
         output.SetFromVector(context.get_discrete_state_vector().value())
@@ -300,4 +372,5 @@ class RotorMixer(LeafSystem):
     def _calc(self, context, output):
         f = self._rotor_forces.Eval(context).tolist()
         output.SetFromVector(
-            mix_rotor_forces(f, self.params.arm_length, self.params.b))
+            mix_rotor_forces(f, self.params.arm_length, self.params.b)
+        )

@@ -12,23 +12,29 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from uavlab.config import ConfigError
-
 from systems.references.base import ReferenceSource, smooth_start
 from systems.references.circle import Circle
 from systems.references.hold import Hold
 from systems.references.lemniscate import Lemniscate
 from systems.references.spiral import Spiral
 from systems.references.waypoints import Waypoints, square_corners
+from uavlab.config import ConfigError, require
 
 __all__ = [
-    "Circle", "Hold", "Lemniscate", "ReferenceConfig", "ReferenceSource",
-    "Spiral", "TimeShifted", "Waypoints", "make_reference", "smooth_start",
+    "Circle",
+    "Hold",
+    "Lemniscate",
+    "ReferenceConfig",
+    "ReferenceSource",
+    "Spiral",
+    "TimeShifted",
+    "Waypoints",
+    "make_reference",
+    "smooth_start",
     "square_corners",
 ]
 
-Shape = Literal["hold", "circle", "lemniscate", "spiral", "square",
-                "waypoints"]
+Shape = Literal["hold", "circle", "lemniscate", "spiral", "square", "waypoints"]
 
 
 @dataclass(frozen=True)
@@ -69,16 +75,22 @@ class ReferenceConfig:
 
     def __post_init__(self):
         for name in ("radius", "size", "period", "segment_time"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(name, f"must be > 0, got {getattr(self, name)}")
-        for name in ("spiral_growth", "ramp_time", "start_time",
-                     "dwell_time"):
-            if not getattr(self, name) >= 0:
-                raise ConfigError(name, f"must be >= 0, got {getattr(self, name)}")
-        if self.altitude < 0:
-            raise ConfigError("altitude", f"must be >= 0, got {self.altitude}")
-        if self.shape == "waypoints" and len(self.waypoints) < 1:
-            raise ConfigError("waypoints", "needs at least one (x, y, z)")
+            value = getattr(self, name)
+            require(value > 0, name, f"must be > 0, got {value}")
+        for name in (
+            "spiral_growth",
+            "ramp_time",
+            "start_time",
+            "dwell_time",
+            "altitude",
+        ):
+            value = getattr(self, name)
+            require(value >= 0, name, f"must be >= 0, got {value}")
+        require(
+            self.shape != "waypoints" or len(self.waypoints) >= 1,
+            "waypoints",
+            "needs at least one (x, y, z)",
+        )
 
 
 class TimeShifted:
@@ -101,18 +113,30 @@ def make_reference(config: ReferenceConfig):
     if c.shape == "hold":
         ref = Hold((c.center[0], c.center[1], c.altitude))
     elif c.shape == "circle":
-        ref = Circle(c.center, c.radius, c.period, c.altitude, c.rotation,
-                     c.ramp_time)
+        ref = Circle(
+            c.center, c.radius, c.period, c.altitude, c.rotation, c.ramp_time
+        )
     elif c.shape == "lemniscate":
-        ref = Lemniscate(c.center, c.size, c.period, c.altitude, c.rotation,
-                         c.ramp_time)
+        ref = Lemniscate(
+            c.center, c.size, c.period, c.altitude, c.rotation, c.ramp_time
+        )
     elif c.shape == "spiral":
-        ref = Spiral(c.center, c.radius, c.spiral_growth, c.period,
-                     c.altitude, c.rotation, c.ramp_time)
+        ref = Spiral(
+            c.center,
+            c.radius,
+            c.spiral_growth,
+            c.period,
+            c.altitude,
+            c.rotation,
+            c.ramp_time,
+        )
     elif c.shape == "square":
-        ref = Waypoints(square_corners(c.center, c.size, c.altitude,
-                                       c.rotation),
-                        c.segment_time, c.dwell_time, c.loop)
+        ref = Waypoints(
+            square_corners(c.center, c.size, c.altitude, c.rotation),
+            c.segment_time,
+            c.dwell_time,
+            c.loop,
+        )
     elif c.shape == "waypoints":
         ref = Waypoints(c.waypoints, c.segment_time, c.dwell_time, c.loop)
     else:  # unreachable through load_config (Literal check)

@@ -27,8 +27,11 @@ def smooth_start(t: float, ramp_time: float):
     if t >= T:
         return t - 0.5 * T, 1.0, 0.0
     u = t / T
-    return (T * (u ** 3 - 0.5 * u ** 4), 3.0 * u * u - 2.0 * u ** 3,
-            (6.0 * u - 6.0 * u * u) / T)
+    return (
+        T * (u**3 - 0.5 * u**4),
+        3.0 * u * u - 2.0 * u**3,
+        (6.0 * u - 6.0 * u * u) / T,
+    )
 
 
 class PlanarShape:
@@ -39,8 +42,9 @@ class PlanarShape:
     offsets by ``rotation`` [rad] about z and adds the centre and altitude.
     """
 
-    def __init__(self, center=(0.0, 0.0), altitude: float = 1.0,
-                 rotation: float = 0.0):
+    def __init__(
+        self, center=(0.0, 0.0), altitude: float = 1.0, rotation: float = 0.0
+    ):
         self.center = (float(center[0]), float(center[1]))
         self.altitude = float(altitude)
         self.rotation = float(rotation)
@@ -53,10 +57,15 @@ class PlanarShape:
     def evaluate(self, t: float):
         x, y, xd, yd, xdd, ydd = self._local(t)
         c, s = self._c, self._s
-        return ((self.center[0] + c * x - s * y,
-                 self.center[1] + s * x + c * y, self.altitude),
-                (c * xd - s * yd, s * xd + c * yd, 0.0),
-                (c * xdd - s * ydd, s * xdd + c * ydd, 0.0))
+        return (
+            (
+                self.center[0] + c * x - s * y,
+                self.center[1] + s * x + c * y,
+                self.altitude,
+            ),
+            (c * xd - s * yd, s * xd + c * yd, 0.0),
+            (c * xdd - s * ydd, s * xdd + c * ydd, 0.0),
+        )
 
 
 class ReferenceSource(LeafSystem):
@@ -72,8 +81,11 @@ class ReferenceSource(LeafSystem):
         super().__init__()
         self.reference = reference
         self.DeclareVectorOutputPort(
-            "reference", 9, self._calc,
-            prerequisites_of_calc={self.time_ticket()})
+            "reference",
+            9,
+            self._calc,
+            prerequisites_of_calc={self.time_ticket()},
+        )
 
     def _calc(self, context, output):
         p, v, a = self.reference.evaluate(context.get_time())

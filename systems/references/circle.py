@@ -14,13 +14,20 @@ class Circle(PlanarShape):
     speed in from rest (:func:`smooth_start`).
     """
 
-    def __init__(self, center=(0.0, 0.0), radius: float = 1.0,
-                 period: float = 10.0, altitude: float = 1.0,
-                 rotation: float = 0.0, ramp_time: float = 0.0):
+    def __init__(
+        self,
+        center=(0.0, 0.0),
+        radius: float = 1.0,
+        period: float = 10.0,
+        altitude: float = 1.0,
+        rotation: float = 0.0,
+        ramp_time: float = 0.0,
+    ):
         super().__init__(center, altitude, rotation)
         if not radius > 0 or not period > 0 or ramp_time < 0:
-            raise ValueError("Circle needs radius > 0, period > 0, "
-                             "ramp_time >= 0")
+            raise ValueError(
+                "Circle needs radius > 0, period > 0, ramp_time >= 0"
+            )
         self.radius = float(radius)
         self.period = float(period)
         self.ramp_time = float(ramp_time)
@@ -31,7 +38,11 @@ class Circle(PlanarShape):
         w, r = self._w, self.radius
         th, thd, thdd = w * s, w * sd, w * sdd
         c, sn = math.cos(th), math.sin(th)
-        return (r * c, r * sn,
-                -r * sn * thd, r * c * thd,
-                -r * c * thd * thd - r * sn * thdd,
-                -r * sn * thd * thd + r * c * thdd)
+        return (
+            r * c,
+            r * sn,
+            -r * sn * thd,
+            r * c * thd,
+            -r * c * thd * thd - r * sn * thdd,
+            -r * sn * thd * thd + r * c * thdd,
+        )

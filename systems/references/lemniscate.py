@@ -20,13 +20,20 @@ from systems.references.base import PlanarShape, smooth_start
 
 
 class Lemniscate(PlanarShape):
-    def __init__(self, center=(0.0, 0.0), size: float = 3.0,
-                 period: float = 20.0, altitude: float = 1.0,
-                 rotation: float = 0.0, ramp_time: float = 0.0):
+    def __init__(
+        self,
+        center=(0.0, 0.0),
+        size: float = 3.0,
+        period: float = 20.0,
+        altitude: float = 1.0,
+        rotation: float = 0.0,
+        ramp_time: float = 0.0,
+    ):
         super().__init__(center, altitude, rotation)
         if not size > 0 or not period > 0 or ramp_time < 0:
-            raise ValueError("Lemniscate needs size > 0, period > 0, "
-                             "ramp_time >= 0")
+            raise ValueError(
+                "Lemniscate needs size > 0, period > 0, ramp_time >= 0"
+            )
         self.size = float(size)
         self.period = float(period)
         self.ramp_time = float(ramp_time)

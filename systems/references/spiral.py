@@ -22,14 +22,22 @@ from systems.references.base import PlanarShape, smooth_start
 
 
 class Spiral(PlanarShape):
-    def __init__(self, center=(0.0, 0.0), radius: float = 1.0,
-                 growth: float = 0.5, period: float = 30.0,
-                 altitude: float = 3.0, rotation: float = 0.0,
-                 ramp_time: float = 0.0):
+    def __init__(
+        self,
+        center=(0.0, 0.0),
+        radius: float = 1.0,
+        growth: float = 0.5,
+        period: float = 30.0,
+        altitude: float = 3.0,
+        rotation: float = 0.0,
+        ramp_time: float = 0.0,
+    ):
         super().__init__(center, altitude, rotation)
         if radius < 0 or growth < 0 or not period > 0 or ramp_time < 0:
-            raise ValueError("Spiral needs radius >= 0, growth >= 0, "
-                             "period > 0, ramp_time >= 0")
+            raise ValueError(
+                "Spiral needs radius >= 0, growth >= 0, "
+                "period > 0, ramp_time >= 0"
+            )
         self.radius = float(radius)
         self.growth = float(growth)
         self.period = float(period)
@@ -43,10 +51,11 @@ class Spiral(PlanarShape):
         th, thd, thdd = w * s, w * sd, w * sdd
         r, rd, rdd = self.radius + k * th, k * thd, k * thdd
         c, sn = math.cos(th), math.sin(th)
-        return (r * c, r * sn,
-                rd * c - r * sn * thd,
-                rd * sn + r * c * thd,
-                rdd * c - 2.0 * rd * sn * thd - r * c * thd * thd
-                - r * sn * thdd,
-                rdd * sn + 2.0 * rd * c * thd - r * sn * thd * thd
-                + r * c * thdd)
+        return (
+            r * c,
+            r * sn,
+            rd * c - r * sn * thd,
+            rd * sn + r * c * thd,
+            rdd * c - 2.0 * rd * sn * thd - r * c * thd * thd - r * sn * thdd,
+            rdd * sn + 2.0 * rd * c * thd - r * sn * thd * thd + r * c * thdd,
+        )

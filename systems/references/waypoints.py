@@ -19,22 +19,30 @@ import math
 def min_jerk(u: float):
     """s, ds/du, d2s/du2 of the minimum-jerk profile on u in [0, 1]."""
     u2 = u * u
-    return (u2 * u * (10.0 - 15.0 * u + 6.0 * u2),
-            30.0 * u2 * (1.0 - 2.0 * u + u2),
-            60.0 * u * (1.0 - 3.0 * u + 2.0 * u2))
+    return (
+        u2 * u * (10.0 - 15.0 * u + 6.0 * u2),
+        30.0 * u2 * (1.0 - 2.0 * u + u2),
+        60.0 * u * (1.0 - 3.0 * u + 2.0 * u2),
+    )
 
 
 class Waypoints:
     """Rest-to-rest minimum-jerk segments between 3D waypoints."""
 
-    def __init__(self, points, segment_time: float = 3.0,
-                 dwell_time: float = 4.0, loop: bool = True):
+    def __init__(
+        self,
+        points,
+        segment_time: float = 3.0,
+        dwell_time: float = 4.0,
+        loop: bool = True,
+    ):
         pts = [tuple(float(v) for v in p) for p in points]
         if len(pts) < 1 or any(len(p) != 3 for p in pts):
             raise ValueError("Waypoints.points must be one or more (x, y, z)")
         if not segment_time > 0 or dwell_time < 0:
-            raise ValueError("Waypoints needs segment_time > 0, "
-                             "dwell_time >= 0")
+            raise ValueError(
+                "Waypoints needs segment_time > 0, dwell_time >= 0"
+            )
         self.points = pts
         self.segment_time = float(segment_time)
         self.dwell_time = float(dwell_time)
@@ -65,16 +73,24 @@ class Waypoints:
         sd /= T
         sdd /= T * T
         d = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2])
-        return ((p0[0] + s * d[0], p0[1] + s * d[1], p0[2] + s * d[2]),
-                (sd * d[0], sd * d[1], sd * d[2]),
-                (sdd * d[0], sdd * d[1], sdd * d[2]))
+        return (
+            (p0[0] + s * d[0], p0[1] + s * d[1], p0[2] + s * d[2]),
+            (sd * d[0], sd * d[1], sd * d[2]),
+            (sdd * d[0], sdd * d[1], sdd * d[2]),
+        )
 
 
-def square_corners(center=(0.0, 0.0), size: float = 2.0,
-                   altitude: float = 0.8, rotation: float = 0.0):
+def square_corners(
+    center=(0.0, 0.0),
+    size: float = 2.0,
+    altitude: float = 0.8,
+    rotation: float = 0.0,
+):
     """The four corners of a ``size`` square (ch. 6.4: 2 m at 0.8 m),
     counter-clockwise from the (-, -) corner, rotated about its centre."""
     h = 0.5 * size
     c, s = math.cos(rotation), math.sin(rotation)
-    return [(center[0] + c * x - s * y, center[1] + s * x + c * y, altitude)
-            for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))]
+    return [
+        (center[0] + c * x - s * y, center[1] + s * x + c * y, altitude)
+        for x, y in ((-h, -h), (h, -h), (h, h), (-h, h))
+    ]

@@ -21,46 +21,60 @@ def _state(z=1.0, phi=0.0, theta=0.0, psi=0.0, zd=0.0):
 
 
 def test_hover_at_setpoint_gives_weight_and_no_torque():
-    out = dut.attitude_altitude_pd(_state(), (0, 0, 0, 1.0, 0.0), G, P.mass,
-                                   P.gravity)
+    out = dut.attitude_altitude_pd(
+        _state(), (0, 0, 0, 1.0, 0.0), G, P.mass, P.gravity
+    )
     assert out == pytest.approx((P.weight, 0.0, 0.0, 0.0))
 
 
 def test_thrust_compensates_tilt():
     phi, theta = 0.2, -0.15
-    T, *_ = dut.attitude_altitude_pd(_state(phi=phi, theta=theta),
-                                     (phi, theta, 0, 1.0, 0.0), G, P.mass,
-                                     P.gravity)
+    T, *_ = dut.attitude_altitude_pd(
+        _state(phi=phi, theta=theta),
+        (phi, theta, 0, 1.0, 0.0),
+        G,
+        P.mass,
+        P.gravity,
+    )
     assert T * math.cos(phi) * math.cos(theta) == pytest.approx(P.weight)
 
 
 def test_altitude_pd_terms_and_yaw_wrap():
     T, _, _, tau_psi = dut.attitude_altitude_pd(
         _state(z=0.8, zd=0.1, psi=math.radians(170)),
-        (0, 0, math.radians(-170), 1.0, 0.3), G, P.mass, P.gravity)
-    assert T == pytest.approx(P.mass * (P.gravity + G.k_p_z * 0.2
-                                        + G.k_d_z * 0.2))
+        (0, 0, math.radians(-170), 1.0, 0.3),
+        G,
+        P.mass,
+        P.gravity,
+    )
+    assert T == pytest.approx(
+        P.mass * (P.gravity + G.k_p_z * 0.2 + G.k_d_z * 0.2)
+    )
     # From 170 deg to -170 deg the short way is +20 deg.
     assert tau_psi == pytest.approx(G.k_p_psi * math.radians(20))
 
 
 def test_thrust_saturates():
-    T, *_ = dut.attitude_altitude_pd(_state(z=-50.0), (0, 0, 0, 1.0, 0.0), G,
-                                     P.mass, P.gravity)
+    T, *_ = dut.attitude_altitude_pd(
+        _state(z=-50.0), (0, 0, 0, 1.0, 0.0), G, P.mass, P.gravity
+    )
     assert T == pytest.approx(G.max_thrust_to_weight * P.weight)
-    T, *_ = dut.attitude_altitude_pd(_state(z=50.0), (0, 0, 0, 1.0, 0.0), G,
-                                     P.mass, P.gravity)
+    T, *_ = dut.attitude_altitude_pd(
+        _state(z=50.0), (0, 0, 0, 1.0, 0.0), G, P.mass, P.gravity
+    )
     assert T == 0.0
 
 
 def _loop(setpoint, x0):
     builder = DiagramBuilder()
-    plant = builder.AddSystem(QuadrotorPlant(P, time_step=0.005,
-                                             initial_state=x0))
+    plant = builder.AddSystem(
+        QuadrotorPlant(P, time_step=0.005, initial_state=x0)
+    )
     ctrl = builder.AddSystem(dut.AttitudeAltitudeController(G, P))
     builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("state"))
-    builder.Connect(ctrl.GetOutputPort("thrust_torque"),
-                    plant.GetInputPort("thrust_torque"))
+    builder.Connect(
+        ctrl.GetOutputPort("thrust_torque"), plant.GetInputPort("thrust_torque")
+    )
     builder.ExportInput(ctrl.GetInputPort("setpoint"), "setpoint")
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
@@ -88,14 +102,16 @@ def test_nan_state_holds_output():
     ctrl.GetInputPort("state").FixValue(ctx, np.array(_state(z=0.5)))
     ctrl.GetInputPort("setpoint").FixValue(ctx, np.array([0, 0, 0, 1.0, 0]))
     ctx.SetDiscreteState(
-        ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value())
+        ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value()
+    )
     good = ctrl.GetOutputPort("thrust_torque").Eval(ctx).copy()
     assert good[0] > P.weight
     bad = _state()
     bad[3] = math.nan
     ctrl.GetInputPort("state").FixValue(ctx, np.array(bad))
     np.testing.assert_array_equal(
-        ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value(), good)
+        ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().value(), good
+    )
 
 
 def test_ports():

@@ -26,7 +26,11 @@ def _ref(x=0.0, y=0.0, z=1.0, v=(0.0, 0.0, 0.0), a=(0.0, 0.0, 0.0)):
 
 def test_zero_error_zero_command():
     assert dut.pd_position_command(_state(1, 2, 3), _ref(1, 2, 3), G) == (
-        0.0, 0.0, 0.0, 0.0)
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    )
 
 
 @pytest.mark.parametrize("psi", [0.0, 0.7, math.pi / 2, -2.5])
@@ -56,8 +60,7 @@ def test_sign_convention_at_zero_yaw():
 def test_feedforward_is_the_small_angle_inverse():
     a = (0.5, -0.3, 0.0)
     psi = 0.4
-    phi, theta, _, _ = dut.pd_position_command(_state(psi=psi),
-                                               _ref(a=a), G)
+    phi, theta, _, _ = dut.pd_position_command(_state(psi=psi), _ref(a=a), G)
     # Small-angle (1.3): xdd = g (c psi theta + s psi phi), etc.
     c, s = math.cos(psi), math.sin(psi)
     assert G.gravity * (c * theta + s * phi) == pytest.approx(a[0])
@@ -66,12 +69,14 @@ def test_feedforward_is_the_small_angle_inverse():
 
 def test_altitude_and_yaw_laws():
     _, _, zdot, psidot = dut.pd_position_command(
-        _state(z=1.0, psi=0.3), _ref(z=1.5, v=(0.0, 0.0, 0.2)), G)
+        _state(z=1.0, psi=0.3), _ref(z=1.5, v=(0.0, 0.0, 0.2)), G
+    )
     assert zdot == pytest.approx(0.2 + G.k_pz * 0.5)
     assert psidot == pytest.approx(-G.k_ppsi * 0.3)
     # Yaw error wraps: 350 deg is -10 deg.
     _, _, _, psidot = dut.pd_position_command(
-        _state(psi=math.radians(350)), _ref(), G)
+        _state(psi=math.radians(350)), _ref(), G
+    )
     assert psidot == pytest.approx(G.k_ppsi * math.radians(10))
 
 
@@ -81,25 +86,29 @@ def _closed_loop(reference, x0):
     ctrl = builder.AddSystem(dut.PDPositionController(G))
     source = builder.AddSystem(ReferenceSource(reference))
     builder.Connect(drone.GetOutputPort("state"), ctrl.GetInputPort("state"))
-    builder.Connect(source.GetOutputPort("reference"),
-                    ctrl.GetInputPort("reference"))
-    builder.Connect(ctrl.GetOutputPort("command"),
-                    drone.GetInputPort("command"))
+    builder.Connect(
+        source.GetOutputPort("reference"), ctrl.GetInputPort("reference")
+    )
+    builder.Connect(
+        ctrl.GetOutputPort("command"), drone.GetInputPort("command")
+    )
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     sim = Simulator(diagram, ctx)
 
     def state():
         return drone.GetOutputPort("state").Eval(
-            drone.GetMyContextFromRoot(ctx))
+            drone.GetMyContextFromRoot(ctx)
+        )
 
     return sim, state
 
 
 def test_closed_loop_converges_on_a_step():
     x0 = np.array(_state(z=1.0, psi=1.0))
-    ref = make_reference(ReferenceConfig(shape="hold", center=(1.0, -1.0),
-                                         altitude=1.5))
+    ref = make_reference(
+        ReferenceConfig(shape="hold", center=(1.0, -1.0), altitude=1.5)
+    )
     sim, state = _closed_loop(ref, x0)
     sim.AdvanceTo(2.0)
     assert np.linalg.norm(state()[:2] - [1.0, -1.0]) < 1.0  # on its way
@@ -110,9 +119,15 @@ def test_closed_loop_converges_on_a_step():
 
 
 def test_closed_loop_tracks_a_circle():
-    ref = make_reference(ReferenceConfig(shape="circle", center=(-1.0, 0.0),
-                                         radius=1.0, period=10.0,
-                                         ramp_time=5.0))
+    ref = make_reference(
+        ReferenceConfig(
+            shape="circle",
+            center=(-1.0, 0.0),
+            radius=1.0,
+            period=10.0,
+            ramp_time=5.0,
+        )
+    )
     sim, state = _closed_loop(ref, np.array(_state(z=1.0)))
     errors = []
     for k in range(1, 31):

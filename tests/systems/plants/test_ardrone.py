@@ -36,10 +36,11 @@ def test_mass_and_body_reuse_the_quadrotor_core():
 
 
 @pytest.mark.parametrize("name,command,index,t90_max,overshoot", STEPS)
-def test_autopilot_tracks_steps_within_limits(name, command, index, t90_max,
-                                              overshoot):
+def test_autopilot_tracks_steps_within_limits(
+    name, command, index, t90_max, overshoot
+):
     model = dut.ArDroneModel(P)
-    target = [c for c in command if c != 0.0][0]
+    target = next(c for c in command if c != 0.0)
     x, t90, peak = list(HOVER), None, 0.0
     for k in range(1, 301):
         x = model.step(x, command)
@@ -65,13 +66,20 @@ def test_limits_clip_commands():
         x = model.step(x, (0.0, 0.0, 0.0, 10.0))
     assert x[11] == pytest.approx(P.control_yaw, rel=1e-3)
     assert dut.clip_command((0.5, -0.5, -3.0, -9.0), P) == (
-        P.euler_angle_max, -P.euler_angle_max, -P.control_vz_max,
-        -P.control_yaw)
+        P.euler_angle_max,
+        -P.euler_angle_max,
+        -P.control_vz_max,
+        -P.control_yaw,
+    )
 
 
 def test_nan_command_is_safe():
     assert dut.clip_command((math.nan, 0.1, math.nan, math.nan), P) == (
-        0.0, 0.1, 0.0, 0.0)
+        0.0,
+        0.1,
+        0.0,
+        0.0,
+    )
 
 
 def test_altitude_ceiling():
@@ -125,8 +133,9 @@ def test_system_matches_model_and_takes_external_force():
     x = list(x0)
     for _ in range(10):
         x = model.step(x, u.tolist(), f.tolist())
-    np.testing.assert_allclose(drone.GetOutputPort("state").Eval(ctx), x,
-                               atol=1e-14)
+    np.testing.assert_allclose(
+        drone.GetOutputPort("state").Eval(ctx), x, atol=1e-14
+    )
     # The 1 m/s^2 push shows in x (no tilt toward x was commanded).
     x_no_wind = list(x0)
     for _ in range(10):

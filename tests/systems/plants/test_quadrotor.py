@@ -15,15 +15,18 @@ from systems.plants import quadrotor as dut
 FREE = dut.QuadrotorParams(ground=False)
 
 
-def _fix(plant, context, thrust, torque=(0.0, 0.0, 0.0), force=None,
-         ext_torque=None):
+def _fix(
+    plant, context, thrust, torque=(0.0, 0.0, 0.0), force=None, ext_torque=None
+):
     plant.GetInputPort("thrust_torque").FixValue(
-        context, np.array([thrust, *torque]))
+        context, np.array([thrust, *torque])
+    )
     if force is not None:
         plant.GetInputPort("external_force").FixValue(context, np.array(force))
     if ext_torque is not None:
         plant.GetInputPort("external_torque").FixValue(
-            context, np.array(ext_torque))
+            context, np.array(ext_torque)
+        )
 
 
 def _state(plant, context):
@@ -102,13 +105,15 @@ def test_positive_pitch_accelerates_forward_positive_roll_to_minus_y():
     p = FREE
     x = [0.0] * 12
     x[4] = 0.1
-    d = dut.quadrotor_derivatives(x, p.weight, (0, 0, 0), (0, 0, 0),
-                                  (0, 0, 0), p)
+    d = dut.quadrotor_derivatives(
+        x, p.weight, (0, 0, 0), (0, 0, 0), (0, 0, 0), p
+    )
     assert d[6] == pytest.approx(p.gravity * math.sin(0.1))
     x = [0.0] * 12
     x[3] = 0.1
-    d = dut.quadrotor_derivatives(x, p.weight, (0, 0, 0), (0, 0, 0),
-                                  (0, 0, 0), p)
+    d = dut.quadrotor_derivatives(
+        x, p.weight, (0, 0, 0), (0, 0, 0), (0, 0, 0), p
+    )
     assert d[7] == pytest.approx(-p.gravity * math.sin(0.1))
 
 
@@ -116,8 +121,13 @@ def test_external_force_and_torque():
     p = FREE
     plant = dut.QuadrotorPlant(p)
     ctx = plant.CreateDefaultContext()
-    _fix(plant, ctx, p.weight, force=[0.69, -1.38, 0.0],
-         ext_torque=[0.0, 0.0, 0.03])
+    _fix(
+        plant,
+        ctx,
+        p.weight,
+        force=[0.69, -1.38, 0.0],
+        ext_torque=[0.0, 0.0, 0.03],
+    )
     d = plant.EvalTimeDerivatives(ctx).CopyToVector()
     np.testing.assert_allclose(d[6:9], [0.5, -1.0, 0.0], atol=1e-12)
     assert d[11] == pytest.approx(0.03 / p.inertia[2])
@@ -170,9 +180,15 @@ def test_rotor_model_and_mixer():
     f = np.array([1.0, 2.0, 3.0, 4.5])
     mixer.GetInputPort("rotor_forces").FixValue(ctx, f)
     out = mixer.GetOutputPort("thrust_torque").Eval(ctx)
-    l, b = p.arm_length, p.b
-    M = np.array([[1, 1, 1, 1], [l, -l, l, -l], [l, -l, -l, l],
-                  [b, b, -b, -b]])
+    arm, b = p.arm_length, p.b
+    M = np.array(
+        [
+            [1, 1, 1, 1],
+            [arm, -arm, arm, -arm],
+            [arm, -arm, -arm, arm],
+            [b, b, -b, -b],
+        ]
+    )
     np.testing.assert_allclose(out, M @ f)
 
 
@@ -181,8 +197,9 @@ def test_matches_drake_quadrotor_plant():
     m, L, kF, kM = 0.775, 0.15, 1.0, 0.0245
     inertia = np.diag([0.0015, 0.0025, 0.0035])
     drake_plant_params = (m, L, inertia, kF, kM)
-    params = dut.QuadrotorParams(mass=m, inertia=(0.0015, 0.0025, 0.0035),
-                                 gravity=9.81, ground=False)
+    params = dut.QuadrotorParams(
+        mass=m, inertia=(0.0015, 0.0025, 0.0035), gravity=9.81, ground=False
+    )
     builder = DiagramBuilder()
     ref = builder.AddSystem(DrakeQuadrotorPlant(*drake_plant_params))
     ours = builder.AddSystem(dut.QuadrotorPlant(params, time_step=0.0))
@@ -191,18 +208,22 @@ def test_matches_drake_quadrotor_plant():
     rng = np.random.default_rng(0)
     hover = m * 9.81 / 4
     u = hover + 0.004 * rng.standard_normal((4, times.size))
-    source = builder.AddSystem(TrajectorySource(
-        PiecewisePolynomial.CubicShapePreserving(times, u)))
+    source = builder.AddSystem(
+        TrajectorySource(PiecewisePolynomial.CubicShapePreserving(times, u))
+    )
     # Drake's own mixing (quadrotor_plant.cc): '+' layout.
-    mix = np.array([[kF, kF, kF, kF],
-                    [0.0, L * kF, 0.0, -L * kF],
-                    [-L * kF, 0.0, L * kF, 0.0],
-                    [kM, -kM, kM, -kM]])
+    mix = np.array(
+        [
+            [kF, kF, kF, kF],
+            [0.0, L * kF, 0.0, -L * kF],
+            [-L * kF, 0.0, L * kF, 0.0],
+            [kM, -kM, kM, -kM],
+        ]
+    )
     gain = builder.AddSystem(MatrixGain(mix))
     builder.Connect(source.get_output_port(), ref.get_input_port(0))
     builder.Connect(source.get_output_port(), gain.get_input_port())
-    builder.Connect(gain.get_output_port(),
-                    ours.GetInputPort("thrust_torque"))
+    builder.Connect(gain.get_output_port(), ours.GetInputPort("thrust_torque"))
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     x0 = np.zeros(12)
