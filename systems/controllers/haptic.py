@@ -13,11 +13,14 @@ the handle forward flies forward, pushing it left flies left.
 
 Units (Table 4.1 made consistent).
 
-- (4.26): the handle position is in metres (±5 cm of travel) and the gains
-  k_h [1/m] give the AR.Drone SDK's normalised command in [-1, 1] (the
-  ``cmd_vel`` of the ROS driver the thesis used); the drone turns it into an
-  angle or a climb rate with its ``euler_angle_max`` and ``control_vz_max``
-  settings. Full travel, 5 cm, is 0.72 of the maximum tilt with k_hy = 14.3.
+- (4.26) in SI as printed: the handle position in metres (±5 cm of travel),
+  k_hy = 14.3 rad/m, k_hx = 12.7 rad/m, k_hz = 18.2 (m/s)/m. The command is
+  clipped to the AR.Drone's limits (``euler_angle_max`` 0.21 rad,
+  ``control_vz_max`` 0.7 m/s, as its firmware does), so the tilt saturates
+  at 1.5 cm of travel and the climb rate at 3.8 cm. (Reading the gains as
+  giving the SDK's normalised [-1, 1] command instead, full tilt would need
+  7 cm, beyond the 5 cm of travel, and the feedback could not make the
+  drone brake hard enough: the fast attempt of 4.5.2 then reaches the wall.)
 - (4.27): k_p = 100 N/m as printed (5 N at the edge of the workspace). The
   printed k_d = 500 taken as N s/m would give the 0.15 kg handle a time
   constant m/k_d = 0.3 ms, far below the 10 ms haptic loop, and the
@@ -39,6 +42,9 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.controllers.potential_field import (
+    repulsive_force as potential_repulsion,
+)
 from uavlab.config import ConfigError
 
 
@@ -46,11 +52,11 @@ from uavlab.config import ConfigError
 class HapticTeleopParams:
     """Gains of (4.26)-(4.27); defaults from Table 4.1 (see module doc)."""
 
-    k_pitch: float = 14.3  # x_h -> θ_d, the thesis's k_hy [1/m]
-    k_roll: float = 12.7  # y_h -> φ_d, the thesis's k_hx [1/m]
-    k_climb: float = 18.2  # z_h -> ż_d, the thesis's k_hz [1/m]
+    k_pitch: float = 14.3  # x_h -> θ_d, the thesis's k_hy [rad/m]
+    k_roll: float = 12.7  # y_h -> φ_d, the thesis's k_hx [rad/m]
+    k_climb: float = 18.2  # z_h -> ż_d, the thesis's k_hz [(m/s)/m]
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # off_x,y,z [m]
-    max_tilt: float = 0.21  # AR.Drone euler_angle_max [rad] (SDK default)
+    max_tilt: float = 0.21  # AR.Drone euler_angle_max [rad] (ArDroneParams)
     max_climb_rate: float = 0.7  # AR.Drone control_vz_max [m/s]
     k_p: tuple[float, float, float] = (100.0, 100.0, 100.0)  # [N/m]
     k_d: tuple[float, float, float] = (5.0, 5.0, 5.0)  # [N s/m], see doc
@@ -81,33 +87,32 @@ class HapticTeleopParams:
             raise ConfigError("min_distance", "must be < safe_distance")
 
 
-def _clip1(u: float) -> float:
-    return -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
+def _clip(u: float, limit: float) -> float:
+    return -limit if u < -limit else (limit if u > limit else u)
 
 
 def teleop_command(handle_position, params: HapticTeleopParams):
-    """(4.26): handle position [m] -> (φ_d [rad], θ_d [rad], ż_d [m/s]).
-
-    The normalised command k_h (p_h - off) is clipped to [-1, 1] as the
-    AR.Drone clips it, then scaled by the drone's limits.
-    """
+    """(4.26): handle position [m] -> (φ_d [rad], θ_d [rad], ż_d [m/s]),
+    clipped to the AR.Drone's tilt and climb-rate limits."""
     off = params.offset
-    pitch = _clip1(params.k_pitch * (handle_position[0] - off[0]))
-    roll = _clip1(params.k_roll * (handle_position[1] - off[1]))
-    climb = _clip1(params.k_climb * (handle_position[2] - off[2]))
-    return (-roll * params.max_tilt, pitch * params.max_tilt,
-            climb * params.max_climb_rate)
+    tilt = params.max_tilt
+    theta_d = _clip(params.k_pitch * (handle_position[0] - off[0]), tilt)
+    phi_d = _clip(-params.k_roll * (handle_position[1] - off[1]), tilt)
+    zdot_d = _clip(params.k_climb * (handle_position[2] - off[2]),
+                   params.max_climb_rate)
+    return (phi_d, theta_d, zdot_d)
 
 
 def repulsive_force(d: float, h_rep: float, safe_distance: float) -> float:
     """The magnitude of the repulsive term of (4.27), >= 0 [N].
 
     Zero beyond d_s, h_rep (1/d - 1/d_s) / d^2 inside; it pushes the handle
-    away from the obstacle (toward -x_h for a frontal wall).
+    away from the obstacle (toward -x_h for a frontal wall). The potential
+    of (4.23) with gain h_rep.
     """
     if not d < safe_distance:
         return 0.0
-    return h_rep * (1.0 / d - 1.0 / safe_distance) / (d * d)
+    return -potential_repulsion(d, h_rep, safe_distance)
 
 
 def feedback_force(position, velocity, distance, params: HapticTeleopParams):

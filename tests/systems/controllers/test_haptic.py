@@ -33,20 +33,20 @@ def test_mapping_signs_and_gains_of_4_26():
     # Pushing forward pitches nose down (+θ accelerates toward +x with
     # R = Rz Ry Rx); pushing left rolls so as to move toward +y (-φ);
     # lifting climbs.
-    phi, theta, zdot = dut.teleop_command([0.02, 0.0, 0.0], PARAMS)
-    assert theta == pytest.approx(14.3 * 0.02 * PARAMS.max_tilt)
+    phi, theta, zdot = dut.teleop_command([0.01, 0.0, 0.0], PARAMS)
+    assert theta == pytest.approx(14.3 * 0.01)  # rad per metre of travel
     assert phi == 0.0 and zdot == 0.0
-    phi, theta, zdot = dut.teleop_command([0.0, 0.02, 0.0], PARAMS)
-    assert phi == pytest.approx(-12.7 * 0.02 * PARAMS.max_tilt)
+    phi, theta, zdot = dut.teleop_command([0.0, 0.01, 0.0], PARAMS)
+    assert phi == pytest.approx(-12.7 * 0.01)
     phi, theta, zdot = dut.teleop_command([0.0, 0.0, -0.02], PARAMS)
-    assert zdot == pytest.approx(-18.2 * 0.02 * PARAMS.max_climb_rate)
+    assert zdot == pytest.approx(-18.2 * 0.02)
     # Centred: hover. The offsets move the centre.
     assert dut.teleop_command([0.0, 0.0, 0.0], PARAMS) == (0.0, 0.0, 0.0)
     shifted = dut.HapticTeleopParams(offset=(0.01, 0.0, 0.0))
     assert dut.teleop_command([0.01, 0.0, 0.0], shifted)[1] == 0.0
-    # Beyond full scale the command is clipped to the drone's limits.
-    big = dut.HapticTeleopParams(k_pitch=100.0)
-    assert dut.teleop_command([0.05, 0, 0], big)[1] == big.max_tilt
+    # Past 1.5 cm the tilt is clipped to the drone's limit, as is the climb.
+    assert dut.teleop_command([0.05, -0.05, 0.05], PARAMS) == (
+        PARAMS.max_tilt, PARAMS.max_tilt, PARAMS.max_climb_rate)
 
 
 def test_repulsive_force_is_zero_beyond_ds_and_grows_toward_the_wall():
