@@ -1,0 +1,379 @@
+"""Metric pose from monocular SLAM + IMU + ultrasonic + optic flow (section 4.2).
+
+The thesis localises the AR.Drone with PTAM fused with the inertial and
+altitude measurements by "an EKF and a scale estimator" [28, 29]. This is
+that fusion for the project's sensors:
+
+- EKF state x = [p_W (3), v_W (3), b_psi] (position and velocity of the body
+  in the world, the IMU's yaw bias); roll, pitch and yaw come from the IMU
+  (yaw corrected by b_psi). Constant-velocity prediction with white
+  acceleration noise.
+- optic flow (body-frame horizontal velocity): h = [R(phi, theta, psi)^T v]_xy,
+  psi = psi_imu - b_psi;
+- ultrasonic range (flat ground, slant range): h = z / (cos phi cos theta);
+- visual pose: the map frame M is the camera frame of the SLAM's first
+  view; at (re)initialisation it is anchored with the filter's own estimate
+  at that view's time (`map_origin_time`; at take-off the drone's pose is
+  known, as in tum_ardrone), R_WM = R_WC R_MC^T. The camera position in the
+  world is then p_WC = p_WM + lambda R_WM p_MC with the metric scale lambda of
+  `systems.estimators.scale_estimator` (pairs of visual vs dead-reckoned
+  displacements), and the body position p_WB = p_WC - R_WB p_BC updates the
+  filter; its yaw corrects b_psi. A visual pose refers to its image's time:
+  the innovation is taken against the filter's estimate at that time (kept in
+  a short history) and applied now (delayed-measurement update).
+- tracking lost: no visual update; the filter continues on optic flow and
+  the altimeter (dead reckoning), and says so (`visual_valid` = 0).
+
+The numerical core `VisualEkf` works on a copyable `VisualEkfState`; the
+LeafSystem adapter `VisualEkfSystem` is at the end of the module.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from systems.estimators.scale_estimator import (
+    ScaleEstimator,
+    ScaleEstimatorParams,
+    ScaleState,
+)
+
+# forward camera orientation in the body frame (DESIGN.md)
+_R_BC_FORWARD = (-math.pi / 2, 0.0, -math.pi / 2)
+
+
+def rotation_rpy(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), (1.5)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def rpy_of(R: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of rotation_rpy (pitch in (-pi/2, pi/2))."""
+    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
+    roll = math.atan2(R[2, 1], R[2, 2])
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    return roll, pitch, yaw
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class VisualEkfParams:
+    """Noise figures (1 sigma) and the camera mount; defaults match the
+    project's sensor models (ImuParams, OpticFlowParams, UltrasonicParams)."""
+
+    rate_hz: float = 60.0  # filter rate = optic-flow rate
+    altimeter_rate_hz: float = 20.0  # ultrasonic (LV-EZ4)
+    accel_std: float = 1.5  # white acceleration of the model [m/s^2]
+    yaw_bias_walk: float = 0.002  # yaw-bias random walk [rad/sqrt(s)]
+    optic_flow_std: float = 0.1  # OpticFlowParams.noise_std [m/s]
+    altimeter_std: float = 0.021  # UltrasonicParams.declared_std() [m]
+    visual_position_std: float = 0.03  # scaled visual position [m]
+    visual_yaw_std: float = 0.02  # [rad]
+    visual_gate: float = 25.0  # chi-square (3 dof) gate of visual updates
+    visual_gate_patience: int = 30  # frames refused before a jump is taken
+    anchor_frames: int = 30  # R_WM averaged over the first frames of a map
+    initial_position_std: float = 0.02  # the take-off pose is known [m]
+    initial_velocity_std: float = 0.05
+    initial_yaw_bias_std: float = 0.01  # [rad]
+    p_BC: tuple = (0.20, 0.0, 0.0)  # camera in body, FORWARD_CAMERA
+    rpy_BC: tuple = _R_BC_FORWARD
+    pair_min_interval_s: float = 0.3  # scale pairs span at least this ...
+    pair_max_interval_s: float = 3.0  # ... and at most this (then restart)
+    visual_timeout_s: float = 0.5  # visual_valid = 0 after this without one
+    history_s: float = 6.0  # estimates kept for delayed updates / anchoring
+    scale: ScaleEstimatorParams = field(default_factory=ScaleEstimatorParams)
+
+    def __post_init__(self):
+        for name in ("rate_hz", "altimeter_rate_hz", "accel_std",
+                     "optic_flow_std", "altimeter_std", "visual_position_std",
+                     "visual_yaw_std", "visual_gate", "initial_position_std",
+                     "pair_max_interval_s", "history_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"VisualEkfParams.{name} must be > 0")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass
+class VisualMeasurement:
+    """One SLAM output, in the SLAM's map frame M (map units)."""
+
+    time: float  # time the image was taken
+    p_MC: np.ndarray  # camera position in M
+    R_MC: np.ndarray  # camera orientation in M
+    map_id: int
+    map_origin_time: float  # time of the view that defines M
+    good: bool  # tracking good (weak or lost poses are not fused)
+
+
+@dataclass
+class VisualEkfState:
+    """Everything the filter changes (copyable)."""
+
+    x: np.ndarray  # [p (3), v (3), b_psi]
+    P: np.ndarray  # 7x7
+    t: float = 0.0
+    tick: int = 0
+    p_dr: np.ndarray = field(default_factory=lambda: np.zeros(3))  # dead
+    #                               reckoning (optic flow + altimeter only)
+    # history ring (time, p_est, rpy_est, p_dr) for delayed updates
+    hist_t: np.ndarray = None
+    hist_p: np.ndarray = None
+    hist_rpy: np.ndarray = None
+    hist_dr: np.ndarray = None
+    # map anchoring
+    map_id: int = 0
+    anchored: bool = False
+    p_WM: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R_WM: np.ndarray = field(default_factory=lambda: np.eye(3))
+    anchor_count: int = 0  # frames averaged into R_WM so far
+    anchor_rpy: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    scale: ScaleState = field(default_factory=ScaleState)
+    pair_t: float = math.nan  # start of the current scale pair
+    pair_visual: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    pair_dr: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    last_visual_time: float = -math.inf  # last image fused
+    last_frame_time: float = -math.inf  # last image seen (fused or not)
+    dr_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rpy: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    yaw0: float = 0.0  # true yaw at take-off
+    yaw_initialized: bool = False
+    rejected: int = 0  # visual updates refused by the gate in a row
+
+    @property
+    def scale_value(self) -> float:
+        return self.scale.scale
+
+
+class VisualEkf:
+    """The fusion core; see the module docstring."""
+
+    def __init__(self, params: VisualEkfParams = None):
+        self.params = params if params is not None else VisualEkfParams()
+        p = self.params
+        self.p_BC = np.asarray(p.p_BC, float)
+        self.R_BC = rotation_rpy(*p.rpy_BC)
+        self.scale_estimator = ScaleEstimator(p.scale)
+        self._alt_every = max(1, round(p.rate_hz / p.altimeter_rate_hz))
+        self._n_hist = int(math.ceil(p.history_s * p.rate_hz)) + 1
+        self._R_of = np.diag([p.optic_flow_std ** 2] * 2)
+        self._R_vis = np.diag([p.visual_position_std ** 2] * 3
+                              + [p.visual_yaw_std ** 2])
+
+    def new_state(self, position=(0.0, 0.0, 0.0), yaw: float = 0.0,
+                  t: float = 0.0) -> VisualEkfState:
+        """Filter at the known take-off pose; yaw is the true initial yaw
+        (the IMU yaw bias is estimated against it)."""
+        p = self.params
+        x = np.zeros(7)
+        x[:3] = position
+        P = np.diag([p.initial_position_std ** 2] * 3
+                    + [p.initial_velocity_std ** 2] * 3
+                    + [p.initial_yaw_bias_std ** 2])
+        n = self._n_hist
+        s = VisualEkfState(x=x, P=P, t=float(t))
+        s.p_dr = np.array(position, float)
+        s.hist_t = np.full(n, -math.inf)
+        s.hist_p = np.zeros((n, 3))
+        s.hist_rpy = np.zeros((n, 3))
+        s.hist_dr = np.zeros((n, 3))
+        s.rpy = np.array([0.0, 0.0, yaw])
+        s.yaw0 = float(yaw)
+        return s
+
+    # -------------------------------------------------------------- steps
+    def step(self, s: VisualEkfState, t: float, rpy_imu, velocity_body,
+             altitude: float, visual: VisualMeasurement | None = None):
+        """One filter tick at time t (the optic-flow rate)."""
+        self.predict(s, t)
+        rpy_imu = np.asarray(rpy_imu, float)
+        if not s.yaw_initialized and np.all(np.isfinite(rpy_imu)):
+            s.x[6] = _wrap(rpy_imu[2] - s.yaw0)  # yaw known at take-off
+            s.yaw_initialized = True
+        if np.all(np.isfinite(rpy_imu)):
+            s.rpy = np.array([rpy_imu[0], rpy_imu[1],
+                              _wrap(rpy_imu[2] - s.x[6])])
+        vb = np.asarray(velocity_body, float)
+        if np.all(np.isfinite(vb)) and np.all(np.isfinite(rpy_imu)):
+            self.update_optic_flow(s, vb, rpy_imu)
+        if (s.tick % self._alt_every == 0 and altitude is not None
+                and math.isfinite(altitude)):
+            self.update_altimeter(s, float(altitude))
+        self._record(s)
+        if visual is not None and visual.time > s.last_frame_time:
+            s.last_frame_time = visual.time
+            self.update_visual(s, visual)
+        s.tick += 1
+
+    def predict(self, s: VisualEkfState, t: float):
+        dt = float(t) - s.t
+        if dt <= 0:
+            return
+        p = self.params
+        x = s.x
+        x[:3] += dt * x[3:6]
+        F = np.eye(7)
+        F[0, 3] = F[1, 4] = F[2, 5] = dt
+        q = p.accel_std ** 2
+        Q = np.zeros((7, 7))
+        for i in range(3):
+            Q[i, i] = q * dt ** 4 / 4
+            Q[i, i + 3] = Q[i + 3, i] = q * dt ** 3 / 2
+            Q[i + 3, i + 3] = q * dt ** 2
+        Q[6, 6] = p.yaw_bias_walk ** 2 * dt
+        s.P = F @ s.P @ F.T + Q
+        # dead reckoning: the world velocity from the flow, z from altimeter
+        s.p_dr[:2] += dt * s.dr_velocity[:2]
+        s.t = float(t)
+
+    def _update(self, s, y, H, R, angle_rows=()):
+        S = H @ s.P @ H.T + R
+        K = s.P @ H.T @ np.linalg.inv(S)
+        s.x += K @ y
+        I_KH = np.eye(7) - K @ H
+        s.P = I_KH @ s.P @ I_KH.T + K @ R @ K.T  # Joseph form
+        s.P = 0.5 * (s.P + s.P.T)
+        return S
+
+    def update_optic_flow(self, s: VisualEkfState, v_body, rpy_imu):
+        psi = rpy_imu[2] - s.x[6]
+        R = rotation_rpy(rpy_imu[0], rpy_imu[1], psi)
+        v = s.x[3:6]
+        h = (R.T @ v)[:2]
+        H = np.zeros((2, 7))
+        H[:, 3:6] = R.T[:2]
+        ez_v = np.array([-v[1], v[0], 0.0])  # [e_z]x v
+        H[:, 6] = (R.T @ ez_v)[:2]  # d h / d b_psi
+        self._update(s, np.asarray(v_body[:2]) - h, H, self._R_of)
+        # dead-reckoning velocity: the flow with the filter's vertical speed
+        vb = (v_body[0], v_body[1])
+        vz = s.x[5]
+        vbz = (vz - R[2, 0] * vb[0] - R[2, 1] * vb[1]) / max(R[2, 2], 0.2)
+        s.dr_velocity = R @ np.array([vb[0], vb[1], vbz])
+
+    def update_altimeter(self, s: VisualEkfState, slant_range: float):
+        c = math.cos(s.rpy[0]) * math.cos(s.rpy[1])
+        c = max(c, 0.2)
+        H = np.zeros((1, 7))
+        H[0, 2] = 1.0 / c
+        y = np.array([slant_range - s.x[2] / c])
+        self._update(s, y, H, np.array([[self.params.altimeter_std ** 2]]))
+        s.p_dr[2] = slant_range * c
+
+    def _record(self, s: VisualEkfState):
+        k = s.tick % self._n_hist
+        s.hist_t[k] = s.t
+        s.hist_p[k] = s.x[:3]
+        s.hist_rpy[k] = s.rpy
+        s.hist_dr[k] = s.p_dr
+
+    def _lookup(self, s: VisualEkfState, t: float):
+        """(p_est, rpy, p_dr) nearest to time t in the history."""
+        k = int(np.argmin(np.abs(s.hist_t - t)))
+        return s.hist_p[k], s.hist_rpy[k], s.hist_dr[k]
+
+    def _camera(self, p_WB, rpy):
+        R_WB = rotation_rpy(*rpy)
+        return p_WB + R_WB @ self.p_BC, R_WB @ self.R_BC
+
+    def update_visual(self, s: VisualEkfState, m: VisualMeasurement):
+        p = self.params
+        if not m.good or not np.all(np.isfinite(m.p_MC)):
+            s.pair_t = math.nan  # a pair needs continuous tracking
+            return
+        p_est, rpy, dr = self._lookup(s, m.time)
+        p_WC_est, R_WC_est = self._camera(p_est, rpy)
+        if m.map_id != s.map_id or not s.anchored:
+            self._anchor(s, m, R_WC_est)
+        elif s.anchor_count < p.anchor_frames:
+            self._refine_anchor(s, m, R_WC_est)
+        averaging = s.anchor_count < p.anchor_frames
+        v_W = s.R_WM @ m.p_MC  # visual position, world axes, map units
+        dr_C = self._camera(dr, rpy)[0]
+        if math.isnan(s.pair_t):
+            s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
+        elif m.time - s.pair_t >= p.pair_min_interval_s:
+            if m.time - s.pair_t <= p.pair_max_interval_s:
+                self.scale_estimator.add_pair(s.scale, v_W - s.pair_visual,
+                                              dr_C - s.pair_dr)
+            s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
+        lam = s.scale.scale
+        if not math.isfinite(lam):
+            return
+        p_WC = s.p_WM + lam * v_W
+        R_WC = s.R_WM @ m.R_MC
+        R_WB = R_WC @ self.R_BC.T
+        z_p = p_WC - R_WB @ self.p_BC
+        yaw_vis = math.atan2(R_WB[1, 0], R_WB[0, 0])
+        y = np.concatenate((z_p - p_est, [_wrap(yaw_vis - rpy[2])]))
+        H = np.zeros((4, 7))
+        H[:3, :3] = np.eye(3)
+        H[3, 6] = -1.0  # yaw = psi_imu - b
+        R = self._R_vis
+        if averaging:  # R_WM's yaw comes from the IMU yaw: no yaw update yet
+            y, H, R = y[:3], H[:3], R[:3, :3]
+        S = H[:3] @ s.P @ H[:3].T + R[:3, :3]
+        if float(y[:3] @ np.linalg.solve(S, y[:3])) > p.visual_gate:
+            s.rejected += 1
+            if s.rejected < p.visual_gate_patience:  # lasting jump: accept
+                return
+        s.rejected = 0
+        self._update(s, y, H, R)
+        s.last_visual_time = m.time
+
+    def _anchor(self, s: VisualEkfState, m: VisualMeasurement, R_WC_est):
+        """A new map: its origin is the camera at map_origin_time."""
+        p0, rpy0, dr0 = self._lookup(s, m.map_origin_time)
+        s.R_WM = R_WC_est @ m.R_MC.T
+        s.p_WM = self._camera(p0, rpy0)[0]
+        s.map_id = m.map_id
+        s.anchored = True
+        s.anchor_count = 1
+        s.anchor_rpy = np.array(rpy_of(s.R_WM))
+        s.scale = self.scale_estimator.new_state()
+        s.rejected = 0
+        # the initial baseline is the first scale pair
+        p_now, rpy_now, dr_now = self._lookup(s, m.time)
+        self.scale_estimator.add_pair(
+            s.scale, s.R_WM @ m.p_MC,
+            self._camera(dr_now, rpy_now)[0] - self._camera(dr0, rpy0)[0])
+        s.pair_t = math.nan
+
+    def _refine_anchor(self, s: VisualEkfState, m: VisualMeasurement,
+                       R_WC_est):
+        """Average the map's orientation over its first frames: a single IMU
+        sample's noise would tilt the whole map."""
+        sample = np.array(rpy_of(R_WC_est @ m.R_MC.T))
+        d = sample - s.anchor_rpy
+        d[2] = _wrap(d[2])
+        s.anchor_count += 1
+        s.anchor_rpy = s.anchor_rpy + d / s.anchor_count
+        s.R_WM = rotation_rpy(*s.anchor_rpy)
+
+    # ---------------------------------------------------------- outputs
+    def visual_valid(self, s: VisualEkfState) -> bool:
+        return s.t - s.last_visual_time <= self.params.visual_timeout_s
+
+    def map_to_world(self, s: VisualEkfState, points_M) -> np.ndarray:
+        """Map points (N, 3) in M to metric world points (empty if the
+        scale is not known yet)."""
+        pts = np.asarray(points_M, float).reshape(-1, 3)
+        lam = s.scale.scale
+        if not s.anchored or not math.isfinite(lam):
+            return np.zeros((0, 3))
+        return s.p_WM + lam * pts @ s.R_WM.T
