@@ -245,3 +245,23 @@ def test_matches_drake_quadrotor_plant():
     print(f"max |drake - ours| = {max_diff:.2e}, motion {max_motion:.2f}")
     assert max_diff < 1e-6
     assert max_motion > 0.5  # the comparison covers a real manoeuvre
+
+
+def test_discrete_rk4_agrees_with_continuous():
+    """The fixed-step RK4 plant (5 ms) follows the continuous one closely."""
+    x0 = np.zeros(12)
+    x0[2] = 5.0
+    x0[3:6] = [0.05, -0.05, 0.2]
+    x0[9:12] = [0.3, -0.2, 0.1]
+    states = []
+    for time_step in (0.0, 0.005):
+        plant = dut.QuadrotorPlant(FREE, time_step=time_step, initial_state=x0)
+        ctx = plant.CreateDefaultContext()
+        _fix(plant, ctx, 1.02 * FREE.weight, (0.001, -0.0005, 0.002))
+        sim = Simulator(plant, ctx)
+        if time_step == 0.0:
+            sim.get_mutable_integrator().set_target_accuracy(1e-10)
+        sim.AdvanceTo(2.0)
+        states.append(_state(plant, ctx).copy())
+    assert np.max(np.abs(states[0] - states[1])) < 1e-6
+    assert np.max(np.abs(states[0] - x0)) > 0.1
