@@ -1,0 +1,296 @@
+"""uavlab.live without a browser: Meshcat's slider, button and gamepad API
+driven from the test (sliders set, clicks and gamepad injected as the
+browser's websocket messages)."""
+
+from dataclasses import dataclass
+
+import msgpack
+import numpy as np
+import pytest
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from systems.controllers.pd import PDGains
+from systems.plants.ardrone import ArDrone
+from systems.references import Hold, ReferenceSource
+from uavlab import live as dut
+from uavlab.config import ConfigError
+from uavlab.recording import SignalRecorder
+from uavlab.runner import load_log, run_scenario
+from uavlab.scenario import BuiltRun, Scenario
+
+PERIOD = 0.01
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    return Meshcat()
+
+
+def click(meshcat, name):
+    meshcat._InjectWebsocketMessage(
+        msgpack.packb({"type": "button", "name": name}))
+
+
+def gamepad(meshcat, axes):
+    """A browser gamepad message; no axes: the pad is released."""
+    pad = {"button_values": [0.0] * 4, "axes": list(axes)}
+    if axes:
+        pad["index"] = 0
+    meshcat._InjectWebsocketMessage(msgpack.packb(
+        {"type": "gamepad", "name": "", "gamepad": pad}))
+
+
+@dataclass(frozen=True)
+class ToyGains:
+    kp: float = 1.0
+    offset: float = 0.0
+
+
+def toy_law(state, reference, gains):
+    return [gains.kp * (reference[0] - state[0]) + gains.offset, 0.0, 0.0,
+            0.0]
+
+
+def _toy_diagram(meshcat, **kwargs):
+    builder = DiagramBuilder()
+    params = builder.AddSystem(dut.LiveParameters(
+        meshcat, sliders=[dut.LiveSlider("kp", 0.0, 5.0, 1.0, step=0.1)],
+        selectors=[dut.LiveSelector("law", ("a", "b"))],
+        buttons=[dut.LiveButton("Jump", sets=(("kp", 4.0), ("law", 1)))],
+        period=PERIOD, **kwargs))
+    law = builder.AddSystem(dut.TunableLaw(
+        [dut.ControlLaw("a", toy_law, ToyGains()),
+         dut.ControlLaw("b", toy_law, ToyGains(offset=100.0))],
+        ["kp"], period=PERIOD))
+    state = builder.AddSystem(ConstantVectorSource(np.zeros(12)))
+    ref = builder.AddSystem(ConstantVectorSource([2.0] + [0.0] * 8))
+    builder.Connect(state.get_output_port(), law.GetInputPort("state"))
+    builder.Connect(ref.get_output_port(), law.GetInputPort("reference"))
+    builder.Connect(params.GetOutputPort("values"),
+                    law.GetInputPort("gains"))
+    builder.Connect(params.GetOutputPort("selections"),
+                    law.GetInputPort("law"))
+    diagram = builder.Build()
+    return diagram, params, law
+
+
+def _command(diagram, law, simulator):
+    ctx = law.GetMyContextFromRoot(simulator.get_context())
+    return law.GetOutputPort("command").Eval(ctx)
+
+
+def test_slider_change_takes_effect_within_one_control_period(meshcat):
+    diagram, params, law = _toy_diagram(meshcat, pilot=None)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.2049)
+    assert _command(diagram, law, simulator)[0] == pytest.approx(2.0)
+    meshcat.SetSliderValue("kp", 3.0)  # the user moves the slider
+    t_change = simulator.get_context().get_time()
+    simulator.AdvanceTo(t_change + PERIOD)
+    assert _command(diagram, law, simulator)[0] == pytest.approx(6.0)
+    rows = params.changes(simulator.get_context())
+    assert len(rows) == 1
+    t, index, value = rows[0]
+    assert params.names[index] == "kp" and value == pytest.approx(3.0)
+    assert t_change < t <= t_change + PERIOD + 1e-9
+
+
+def test_button_sets_values_and_switches_the_law(meshcat):
+    diagram, params, law = _toy_diagram(meshcat, pilot=None)
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(0.105)
+    click(meshcat, "Jump")
+    simulator.AdvanceTo(0.105 + PERIOD)
+    # kp = 4 and law b (offset 100): 4 * 2 + 100.
+    assert _command(diagram, law, simulator)[0] == pytest.approx(108.0)
+    assert meshcat.GetSliderValue("kp") == pytest.approx(4.0)
+    log = params.collect(simulator.get_context())
+    changed = {str(log["live/names"][i]): v for i, v in
+               zip(log["live/parameter_index"], log["live/value"])}
+    assert changed == {"Jump": 1.0, "kp": 4.0, "law": 1.0}
+    assert np.all(log["live/t"] == pytest.approx(0.11))
+    t, v = dut.value_history(log, "kp", 1.0)
+    assert list(v) == [1.0, 4.0] and t[0] == 0.0
+
+
+def _pilot_diagram(meshcat, pilot=dut.PilotParams()):
+    builder = DiagramBuilder()
+    params = builder.AddSystem(dut.LiveParameters(meshcat, pilot=pilot,
+                                                  period=PERIOD))
+    auto = builder.AddSystem(ConstantVectorSource([0.01, 0.02, 0.03, 0.04]))
+    switch = builder.AddSystem(dut.CommandSwitch(4))
+    builder.Connect(auto.get_output_port(),
+                    switch.GetInputPort("auto_command"))
+    builder.Connect(params.GetOutputPort("pilot_command"),
+                    switch.GetInputPort("pilot_command"))
+    builder.Connect(params.GetOutputPort("manual"),
+                    switch.GetInputPort("manual"))
+    return builder.Build(), params, switch
+
+
+def test_keyboard_pilot_and_manual_toggle(meshcat):
+    diagram, params, switch = _pilot_diagram(meshcat)
+    simulator = Simulator(diagram)
+    ctx = switch.GetMyContextFromRoot(simulator.get_context())
+    out = switch.GetOutputPort("command")
+    simulator.AdvanceTo(0.055)  # mid-period: no event on the boundary
+    np.testing.assert_allclose(out.Eval(ctx), [0.01, 0.02, 0.03, 0.04])
+    # Two presses of W (a pilot slider's increment key) and M (manual).
+    meshcat.SetSliderValue(dut.PILOT_NAMES[1], 2 * 0.21 / 5)
+    click(meshcat, dut.MANUAL_BUTTON)
+    simulator.AdvanceTo(0.055 + PERIOD)
+    np.testing.assert_allclose(out.Eval(ctx), [0.0, 0.084, 0.0, 0.0],
+                               atol=1e-9)
+    click(meshcat, dut.CENTER_BUTTON)
+    simulator.AdvanceTo(0.055 + 3 * PERIOD)
+    np.testing.assert_allclose(out.Eval(ctx), [0, 0, 0, 0], atol=1e-12)
+    click(meshcat, dut.MANUAL_BUTTON)  # back to autonomous flight
+    simulator.AdvanceTo(0.055 + 4 * PERIOD)
+    np.testing.assert_allclose(out.Eval(ctx), [0.01, 0.02, 0.03, 0.04])
+    names = [params.names[i] for _, i, _ in
+             params.changes(simulator.get_context())]
+    assert names.count("manual") == 2
+
+
+def test_gamepad_takes_over(meshcat):
+    pilot = dut.PilotParams()
+    diagram, params, switch = _pilot_diagram(meshcat, pilot)
+    simulator = Simulator(diagram)
+    ctx = switch.GetMyContextFromRoot(simulator.get_context())
+    simulator.AdvanceTo(0.055)  # mid-period: no event on the boundary
+    gamepad(meshcat, [0.0, -1.0, 0.5, 0.05])  # full climb, half roll right
+    simulator.AdvanceTo(0.055 + PERIOD)
+    np.testing.assert_allclose(
+        switch.GetOutputPort("command").Eval(ctx),
+        [0.5 * pilot.max_tilt, 0.0, pilot.max_climb_rate, 0.0], atol=1e-12)
+    gamepad(meshcat, [])  # released: the keyboard sliders fly again
+    click(meshcat, dut.MANUAL_BUTTON)
+    simulator.AdvanceTo(0.055 + 2 * PERIOD)
+    np.testing.assert_allclose(
+        switch.GetOutputPort("command").Eval(ctx), [0.01, 0.02, 0.03, 0.04])
+
+
+def test_gamepad_mapping_signs():
+    p = dut.PilotParams(deadzone=0.1)
+    assert dut.gamepad_command([0.05, 0.0, -0.09, 0.0], p) is None
+    roll, pitch, climb, yaw = dut.gamepad_command([1.0, 1.0, -1.0, -1.0], p)
+    assert roll == -p.max_tilt  # right stick left: roll left
+    assert pitch == p.max_tilt  # right stick up: forward
+    assert climb == -p.max_climb_rate  # left stick down: sink
+    assert yaw == -p.max_yaw_rate  # left stick right: yaw right
+
+
+def test_bad_specs_name_the_field(meshcat):
+    with pytest.raises(ConfigError, match="kp.value"):
+        dut.LiveSlider("kp", 0.0, 1.0, 2.0)
+    with pytest.raises(ConfigError, match="Go.sets"):
+        dut.LiveParameters(meshcat, buttons=[dut.LiveButton(
+            "Go", sets=(("nothing", 1.0),))], pilot=None)
+
+
+def test_live_plot_window_and_drawing(meshcat):
+    builder = DiagramBuilder()
+    from pydrake.systems.primitives import Sine
+
+    sine = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([1.0, 1.0]),
+                                  np.zeros(2)))
+    plot = builder.AddSystem(dut.LivePlot(
+        meshcat, title="toy", size=2, signals={"a": 0, "b": 1}, window=1.0,
+        sample_period=0.05))
+    builder.Connect(sine.get_output_port(0), plot.GetInputPort("signal"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(2.0)
+    t, values = plot.window_data(
+        plot.GetMyContextFromRoot(simulator.get_context()))
+    assert len(t) == plot.samples == 21  # a full 1 s window at 20 Hz
+    assert t[-1] - t[0] == pytest.approx(1.0)
+    assert 2.0 - 0.05 - 1e-9 <= t[-1] <= 2.0
+    np.testing.assert_allclose(values[:, 1], 2.0 * np.sin(t), atol=1e-9)
+    assert meshcat.HasPath("/live_plots/toy/signal1")
+    assert meshcat.HasPath("/live_plots/toy/grid")
+    assert meshcat.GetSliderValue(plot.readout_names[1]) == pytest.approx(
+        2.0 * np.sin(t[-1]), abs=1e-3)
+    u, v = dut.plot_polyline(t, values[:, 0], t[-1], window=1.0, lo=-1.0,
+                             hi=1.0, width=4.0, height=2.0)
+    assert u[0] == pytest.approx(0.0) and u[-1] == pytest.approx(4.0)
+    assert np.all((v >= 0) & (v <= 2.0))
+    assert dut.nice_ticks(-0.3, 1.7) == pytest.approx([0.0, 0.5, 1.0, 1.5])
+
+
+def test_tracking_ground_station_flies_lands_and_retunes(meshcat):
+    builder = DiagramBuilder()
+    drone = builder.AddSystem(ArDrone(initial_state=[0, 0, 1.0] + [0] * 9))
+    ref = builder.AddSystem(ReferenceSource(Hold((0.5, 0.0, 1.0))))
+    station = dut.add_tracking_ground_station(
+        builder, meshcat, state_port=drone.GetOutputPort("state"),
+        reference_port=ref.GetOutputPort("reference"),
+        command_port=drone.GetInputPort("command"), gains=PDGains())
+    simulator = Simulator(builder.Build())
+    root = simulator.get_context()
+    state = drone.GetOutputPort("state")
+    dctx = drone.GetMyContextFromRoot(root)
+    simulator.AdvanceTo(6.0)
+    np.testing.assert_allclose(state.Eval(dctx)[:3], [0.5, 0.0, 1.0],
+                               atol=0.1)
+    meshcat.SetSliderValue("reference offset z [m]", 0.5)
+    simulator.AdvanceTo(12.0)
+    assert state.Eval(dctx)[2] == pytest.approx(1.5, abs=0.1)
+    click(meshcat, "Land (L)")
+    simulator.AdvanceTo(20.0)
+    assert state.Eval(dctx)[2] < 0.1
+    # A gain slider reaches the controller: k_px = 0 removes the x action.
+    meshcat.SetSliderValue("flight (0 landed, 1 flying)", 1)
+    meshcat.SetSliderValue("k_px", 0.0)
+    simulator.AdvanceTo(20.0 + 2 * PERIOD)
+    law_ctx = station.controller.GetMyContextFromRoot(root)
+    gains = station.controller.GetInputPort("gains").Eval(law_ctx)
+    assert gains[list(dut.TRACKING_GAINS).index("k_px")] == 0.0
+    log = station.collect(root)
+    names = [str(log["live/names"][i]) for i in log["live/parameter_index"]]
+    assert names[:3] == ["reference offset z [m]", "Land (L)", "flight"]
+    assert sorted(names[3:]) == ["flight", "k_px"]  # the same poll
+    assert list(np.diff(log["live/t"]) >= 0) == [True] * 4
+
+
+@dataclass(frozen=True)
+class LiveToyConfig:
+    duration: float = 1.0
+    seed: int = 0
+
+
+def _live_toy_build(config, session):
+    """A toy scenario that opts in to the ground station when live."""
+    builder = DiagramBuilder()
+    assert session.live and session.meshcat is not None
+    params = builder.AddSystem(dut.LiveParameters(
+        session.meshcat, sliders=[dut.LiveSlider("rate", 0.0, 2.0, 0.0)],
+        pilot=None, period=PERIOD))
+    rec = SignalRecorder(builder)
+    rec.add("gain", params.GetOutputPort("values"), {"rate": 0},
+            period=PERIOD)
+
+    def on_chunk(t):  # the user, half a second in
+        session.meshcat.SetSliderValue("rate", 1.5)
+
+    return BuiltRun(builder.Build(), rec, collect=params.collect,
+                    on_chunk=on_chunk)
+
+
+def test_live_run_logs_the_change_in_the_run_folder(meshcat, tmp_path):
+    toy = Scenario("live-toy", "", LiveToyConfig, _live_toy_build,
+                   lambda config, log: {})
+    result = run_scenario(toy, out=tmp_path, live=True, meshcat=meshcat,
+                          quiet=True, replay=False, plots=False)
+    assert result.metrics["wall_time"]["value"] >= 0.9  # paced
+    log = load_log(tmp_path)
+    assert list(log["live/names"]) == ["rate"]
+    assert log["live/value"].tolist() == [1.5]
+    t_change = log["live/t"][0]
+    assert 0.5 - 1e-9 <= t_change <= 0.5 + PERIOD + 1e-9
+    rate = log["gain/rate"]
+    assert np.all(rate[log["gain/t"] < t_change] == 0.0)
+    # A sample logged at t_change itself was published before the update.
+    assert np.all(rate[log["gain/t"] > t_change] == 1.5)

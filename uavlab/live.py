@@ -1,0 +1,845 @@
+"""The live ground station (ch. 2.1.2 and 2.2.2, Figs. 2-3 and 2-4).
+
+``uavlab run <scenario> --live`` paces the simulation at real time and
+serves a Meshcat page (the runner makes the `Meshcat` and hands it to the
+scenario as ``session.meshcat``). This module gives a scenario what the
+thesis's Qt ground station and ROS nodes gave, as Drake systems it wires
+when ``session.live`` is true:
+
+- `LiveParameters`: the parameter-tuning tab (Fig. 2-3, ``rqt_reconfigure``)
+  and the command buttons. Meshcat sliders (gains, reference offsets),
+  selectors (operation mode, control law: integer sliders with a key each
+  way) and buttons (take-off, landing: a button sets sliders/selectors) are
+  polled in a periodic event at the control rate, so a change reaches the
+  output ports, and the controller, within one control period. Every change
+  is logged with its simulated time: the run's log gets ``live/t``,
+  ``live/parameter_index``, ``live/value`` (one row per change) and
+  ``live/names`` (what an index means).
+- Manual piloting, the joystick node's safety fallback: keyboard keys nudge
+  four pilot sliders (A/D roll, W/S pitch, R/F climb rate, Q/E yaw rate,
+  Space centres them, M toggles manual/auto); a browser gamepad (standard
+  mapping, mode 2: left stick climb/yaw, right stick pitch/roll) overrides
+  them and, when a stick leaves its dead zone, takes over (manual on).
+  `CommandSwitch` passes the pilot's command to the drone while manual.
+- `LivePlot`: the real-time plots tab (Fig. 2-4, ``rqt_plot``). Meshcat has
+  no plot widget, so a rolling window of chosen signals is drawn as 3-D
+  polylines on a vertical panel beside the flight area (time along world x,
+  value along world z, auto-scaled; grey grid lines at the scale's nice
+  ticks), redrawn at 10 Hz, and each signal's current value is shown in a
+  read-out slider in the control panel (named "plot <title>: <signal>",
+  with the signal's colour in its name).
+- `LiveReference`, `TunableLaw`: a reference shifted by live offsets and
+  grounded while landed; a pure control law ``law(state, reference,
+  gains)`` whose dataclass gains are overridden by live values, with a
+  control-law index to switch laws on the fly.
+- `add_tracking_ground_station`: all of the above wired around an AR.Drone
+  trajectory-tracking loop (PD (5.13)-(5.15)); the ``tracking`` scenario's
+  live mode is one call to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Cylinder, Rgba, Sphere
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.framework import LeafSystem
+
+from uavlab.config import ConfigError
+
+
+# ------------------------------------------------------------------ specs
+
+@dataclass(frozen=True)
+class LiveSlider:
+    """A tunable value: a Meshcat slider (keys optional, e.g. 'KeyJ')."""
+
+    name: str
+    min: float
+    max: float
+    value: float
+    step: float = 0.01
+    decrement_key: str = ""
+    increment_key: str = ""
+
+    def __post_init__(self):
+        if not self.max > self.min:
+            raise ConfigError(f"live.{self.name}.max", "must be > min")
+        if not self.min <= self.value <= self.max:
+            raise ConfigError(f"live.{self.name}.value",
+                              f"must be within [{self.min}, {self.max}]")
+        if not self.step > 0:
+            raise ConfigError(f"live.{self.name}.step", "must be > 0")
+
+
+@dataclass(frozen=True)
+class LiveSelector:
+    """A choice among named options (operation mode, control law), shown
+    as an integer slider; keys step it down/up."""
+
+    name: str
+    choices: tuple[str, ...]
+    initial: int = 0
+    decrement_key: str = ""
+    increment_key: str = ""
+
+    def __post_init__(self):
+        if len(self.choices) < 1:
+            raise ConfigError(f"live.{self.name}.choices", "needs >= 1")
+        if not 0 <= self.initial < len(self.choices):
+            raise ConfigError(f"live.{self.name}.initial",
+                              f"must be within [0, {len(self.choices) - 1}]")
+
+    @property
+    def label(self) -> str:
+        return f"{self.name} (" + ", ".join(
+            f"{i} {c}" for i, c in enumerate(self.choices)) + ")"
+
+
+@dataclass(frozen=True)
+class LiveButton:
+    """A command button; each click counts, and sets the named sliders or
+    selectors to the given values (take-off: ``(("flight", 1),)``)."""
+
+    name: str
+    keycode: str = ""
+    sets: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class PilotParams:
+    """Manual piloting limits: a full stick is the AR.Drone's limit
+    (`systems.plants.ardrone.ArDroneParams`, the ROS driver's defaults).
+
+    max_tilt: roll/pitch command at full stick [rad] (0.21 rad, 12 deg).
+    max_climb_rate: climb command at full stick [m/s] (0.7).
+    max_yaw_rate: yaw-rate command at full stick [rad/s] (1.75, 100 deg/s).
+    keyboard_steps: key presses from centre to a full stick.
+    deadzone: gamepad stick dead zone (fraction of full stick).
+    gamepad_takes_over: a stick out of its dead zone switches to manual.
+    """
+
+    max_tilt: float = 0.21
+    max_climb_rate: float = 0.7
+    max_yaw_rate: float = 1.75
+    keyboard_steps: int = 5
+    deadzone: float = 0.1
+    gamepad_takes_over: bool = True
+
+    def __post_init__(self):
+        for name in ("max_tilt", "max_climb_rate", "max_yaw_rate"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"pilot.{name}", "must be > 0")
+        if self.keyboard_steps < 1:
+            raise ConfigError("pilot.keyboard_steps", "must be >= 1")
+        if not 0 <= self.deadzone < 1:
+            raise ConfigError("pilot.deadzone", "must be within [0, 1)")
+
+
+PILOT_NAMES = ("pilot roll [rad]", "pilot pitch [rad]",
+               "pilot climb rate [m/s]", "pilot yaw rate [rad/s]")
+# (decrement, increment) keys of the four pilot sliders: A/D roll right,
+# W/S pitch forward, R/F climb, Q/E yaw left (positive psi_dot).
+PILOT_KEYS = (("KeyA", "KeyD"), ("KeyS", "KeyW"), ("KeyF", "KeyR"),
+              ("KeyE", "KeyQ"))
+MANUAL_BUTTON = "Manual / auto (M)"
+CENTER_BUTTON = "Center sticks (Space)"
+
+
+def gamepad_command(axes, pilot: PilotParams):
+    """``(phi_d, theta_d, zdot_d, psidot_d)`` from standard-mapping gamepad
+    axes (mode 2), or None when every stick is in its dead zone."""
+    if len(axes) < 4:
+        return None
+
+    def dz(a):
+        a = max(-1.0, min(1.0, float(a)))
+        return 0.0 if abs(a) < pilot.deadzone else a
+
+    lx, ly, rx, ry = (dz(a) for a in axes[:4])
+    if lx == 0.0 and ly == 0.0 and rx == 0.0 and ry == 0.0:
+        return None
+    return (rx * pilot.max_tilt,  # right: roll right (phi > 0 flies -y)
+            -ry * pilot.max_tilt,  # up: pitch forward (theta > 0)
+            -ly * pilot.max_climb_rate,  # up: climb
+            -lx * pilot.max_yaw_rate)  # right: yaw right (psi_dot < 0)
+
+
+# ------------------------------------------------------ LiveParameters
+
+class LiveParameters(LeafSystem):
+    """Meshcat controls polled at the control rate; every change logged.
+
+    .. pydrake_system::
+        name: LiveParameters
+        output_ports:
+        - values (one per slider, in order)
+        - selections (one index per selector)
+        - button_clicks (clicks per button; with a pilot, the manual and
+          centre buttons last)
+        - pilot_command (4: phi_d, theta_d, zdot_d, psidot_d)
+        - manual (1: 1 while the pilot flies)
+
+    The current values live in the discrete state (updated by a periodic
+    unrestricted event every `period`); the log of changes, a tuple of
+    ``(t, index, value)``, in an abstract state. `names` says what each
+    index is: sliders, selectors, buttons, then the pilot's four axes and
+    ``manual``.
+    """
+
+    def __init__(self, meshcat, *, sliders: Sequence[LiveSlider] = (),
+                 selectors: Sequence[LiveSelector] = (),
+                 buttons: Sequence[LiveButton] = (),
+                 pilot: PilotParams | None = PilotParams(),
+                 period: float = 0.01):
+        super().__init__()
+        if not period > 0:
+            raise ConfigError("live.period", "must be > 0")
+        self._meshcat = meshcat
+        self.sliders = tuple(sliders)
+        self.selectors = tuple(selectors)
+        self.pilot = pilot
+        buttons = tuple(buttons)
+        if pilot is not None:
+            buttons += (LiveButton(MANUAL_BUTTON, "KeyM"),
+                        LiveButton(CENTER_BUTTON, "Space"))
+        self.buttons = buttons
+        names = ([s.name for s in self.sliders]
+                 + [s.name for s in self.selectors]
+                 + [b.name for b in self.buttons])
+        if pilot is not None:
+            names += list(PILOT_NAMES) + ["manual"]
+        if len(set(names)) != len(names):
+            raise ConfigError("live", "slider, selector and button names "
+                              "must be unique")
+        self.names = tuple(names)
+        ns, nsel, nb = len(self.sliders), len(self.selectors), len(buttons)
+        self._i_sel, self._i_btn = ns, ns + nsel
+        self._i_pilot = ns + nsel + nb
+        self._i_manual = self._i_pilot + 4
+        self._index = {n: i for i, n in enumerate(self.names)}
+        self._labels = ([s.name for s in self.sliders]
+                        + [s.label for s in self.selectors])
+        for button in buttons:
+            for target, _ in button.sets:
+                if target not in self._index or \
+                        self._index[target] >= self._i_btn:
+                    raise ConfigError(f"live.{button.name}.sets",
+                                      f"'{target}' is no slider or selector")
+        initial = ([s.value for s in self.sliders]
+                   + [float(s.initial) for s in self.selectors]
+                   + [0.0] * nb)
+        if pilot is not None:
+            initial += [0.0] * 5
+        self._initial = np.array(initial, float)
+        self._add_controls()
+        # State: current values (+ the pilot command last logged, 4).
+        self.DeclareDiscreteState(np.concatenate(
+            [self._initial, np.zeros(4 if pilot else 0)]))
+        self.DeclareAbstractState(AbstractValue.Make(()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._poll)
+        ticket = {self.xd_ticket()}
+        for name, start, size in (
+                ("values", 0, ns), ("selections", self._i_sel, nsel),
+                ("button_clicks", self._i_btn, nb),
+                ("pilot_command", self._i_pilot, 4 if pilot else 0),
+                ("manual", self._i_manual, 1 if pilot else 0)):
+            if name in ("pilot_command", "manual") and pilot is None:
+                continue
+            self.DeclareVectorOutputPort(
+                name, size, self._slice_output(start, size),
+                prerequisites_of_calc=ticket)
+
+    # -- browser controls
+    def _add_controls(self) -> None:
+        mc = self._meshcat
+        for s in self.sliders:
+            mc.DeleteSlider(s.name, strict=False)
+            mc.AddSlider(s.name, s.min, s.max, s.step, s.value,
+                         s.decrement_key, s.increment_key)
+        for s in self.selectors:
+            mc.DeleteSlider(s.label, strict=False)
+            mc.AddSlider(s.label, 0.0, float(len(s.choices) - 1), 1.0,
+                         float(s.initial), s.decrement_key, s.increment_key)
+        for b in self.buttons:
+            mc.DeleteButton(b.name, strict=False)
+            mc.AddButton(b.name, b.keycode)
+        if self.pilot is not None:
+            limits = (self.pilot.max_tilt, self.pilot.max_tilt,
+                      self.pilot.max_climb_rate, self.pilot.max_yaw_rate)
+            for name, lim, (dec, inc) in zip(PILOT_NAMES, limits,
+                                             PILOT_KEYS):
+                mc.DeleteSlider(name, strict=False)
+                mc.AddSlider(name, -lim, lim, lim / self.pilot.keyboard_steps,
+                             0.0, dec, inc)
+
+    def _slice_output(self, start, size):
+        def calc(context, output):
+            output.SetFromVector(
+                context.get_discrete_state_vector().value()[start:start
+                                                            + size])
+        return calc
+
+    # -- the periodic poll
+    def _poll(self, context, state):
+        mc = self._meshcat
+        t = context.get_time()
+        x = context.get_discrete_state_vector().value().copy()
+        changes = []
+
+        def change(i, v):
+            if x[i] != v:
+                x[i] = v
+                changes.append((t, i, float(v)))
+
+        for i, s in enumerate(self.sliders):
+            change(i, mc.GetSliderValue(s.name))
+        for j, s in enumerate(self.selectors):
+            v = mc.GetSliderValue(s.label)
+            change(self._i_sel + j,
+                   float(min(len(s.choices) - 1, max(0, round(v)))))
+        for k, b in enumerate(self.buttons):
+            clicks = mc.GetButtonClicks(b.name)
+            i = self._i_btn + k
+            if clicks == x[i]:
+                continue
+            change(i, float(clicks))
+            for target, value in b.sets:
+                j = self._index[target]
+                label = self._labels[j]
+                change(j, mc.SetSliderValue(label, float(value)))
+            if b.name == MANUAL_BUTTON:
+                change(self._i_manual, 1.0 - x[self._i_manual])
+            elif b.name == CENTER_BUTTON:
+                for name in PILOT_NAMES:
+                    mc.SetSliderValue(name, 0.0)
+        if self.pilot is not None:
+            self._poll_pilot(mc, t, x, changes, change)
+        state.get_mutable_discrete_state().get_mutable_vector(0) \
+            .SetFromVector(x)
+        if changes:
+            log = context.get_abstract_state(0).get_value()
+            state.get_mutable_abstract_state(0).set_value(
+                log + tuple(changes))
+
+    def _poll_pilot(self, mc, t, x, changes, change):
+        p0, logged0 = self._i_pilot, len(self._initial)
+        pad = mc.GetGamepad()
+        command = (gamepad_command(pad.axes, self.pilot)
+                   if pad.index is not None else None)
+        if command is None:
+            for a, name in enumerate(PILOT_NAMES):
+                change(p0 + a, mc.GetSliderValue(name))
+                x[logged0 + a] = x[p0 + a]
+            return
+        if self.pilot.gamepad_takes_over:
+            change(self._i_manual, 1.0)
+        limits = (self.pilot.max_tilt, self.pilot.max_tilt,
+                  self.pilot.max_climb_rate, self.pilot.max_yaw_rate)
+        for a, v in enumerate(command):
+            x[p0 + a] = v
+            # A stick moves continuously: log a change of > 2 % of full.
+            if abs(v - x[logged0 + a]) > 0.02 * limits[a]:
+                x[logged0 + a] = v
+                changes.append((t, p0 + a, float(v)))
+
+    # -- after the run
+    def changes(self, root_context) -> tuple:
+        """``((t, index, value), ...)`` of this run so far."""
+        context = self.GetMyContextFromRoot(root_context)
+        return context.get_abstract_state(0).get_value()
+
+    def collect(self, root_context) -> dict:
+        """The ``live/*`` log group (see the module docstring)."""
+        rows = self.changes(root_context)
+        return {
+            "live/t": np.array([r[0] for r in rows], float),
+            "live/parameter_index": np.array([r[1] for r in rows], int),
+            "live/value": np.array([r[2] for r in rows], float),
+            "live/names": np.array(self.names, dtype=str),
+        }
+
+
+def value_history(log: dict, name: str, initial: float):
+    """``(t, value)`` of one live control from a run's log: its initial
+    value at t = 0 and each logged change."""
+    names = list(log["live/names"])
+    i = names.index(name)
+    mask = np.asarray(log["live/parameter_index"]) == i
+    t = np.concatenate([[0.0], np.asarray(log["live/t"])[mask]])
+    v = np.concatenate([[initial], np.asarray(log["live/value"])[mask]])
+    return t, v
+
+
+# ------------------------------------------------------ small adapters
+
+class CommandSwitch(LeafSystem):
+    """The safety fallback: the pilot's command while ``manual`` > 0.5,
+    else the autonomous one.
+
+    .. pydrake_system::
+        name: CommandSwitch
+        input_ports:
+        - auto_command
+        - pilot_command
+        - manual
+        output_ports:
+        - command
+    """
+
+    def __init__(self, size: int = 4):
+        super().__init__()
+        self._auto = self.DeclareVectorInputPort("auto_command", size)
+        self._pilot = self.DeclareVectorInputPort("pilot_command", size)
+        self._manual = self.DeclareVectorInputPort("manual", 1)
+        self.DeclareVectorOutputPort("command", size, self._calc)
+
+    def _calc(self, context, output):
+        manual = self._manual.Eval(context)[0] > 0.5
+        port = self._pilot if manual else self._auto
+        output.SetFromVector(port.Eval(context))
+
+
+class LiveReference(LeafSystem):
+    """A 9-reference shifted by a live position offset; while ``flying``
+    is < 0.5 (landed) its altitude is `ground` and its vertical velocity
+    and acceleration zero, so take-off and landing are a step of the
+    altitude reference (the AR.Drone's own routines climb/sink at its
+    vertical-speed limit).
+
+    .. pydrake_system::
+        name: LiveReference
+        input_ports:
+        - reference (9)
+        - offset (3)
+        - flying (1)
+        output_ports:
+        - reference (9)
+    """
+
+    def __init__(self, ground: float = 0.0):
+        super().__init__()
+        self.ground = float(ground)
+        self._reference = self.DeclareVectorInputPort("reference", 9)
+        self._offset = self.DeclareVectorInputPort("offset", 3)
+        self._flying = self.DeclareVectorInputPort("flying", 1)
+        self.DeclareVectorOutputPort("reference", 9, self._calc)
+
+    def _calc(self, context, output):
+        r = self._reference.Eval(context).copy()
+        r[0:3] += self._offset.Eval(context)
+        if self._flying.Eval(context)[0] < 0.5:
+            r[2] = self.ground
+            r[5] = r[8] = 0.0
+        output.SetFromVector(r)
+
+
+@dataclass(frozen=True)
+class ControlLaw:
+    """A pure law ``law(state, reference, gains) -> command`` (floats) and
+    its gains dataclass, e.g. ``pd_position_command`` and `PDGains`."""
+
+    name: str
+    law: Callable
+    gains: object
+
+
+class TunableLaw(LeafSystem):
+    """Pure control laws with live gains, switched by a law index.
+
+    Every `period` (the control rate) the chosen law is evaluated on the
+    sampled state and reference with its gains dataclass's `tunable`
+    fields replaced by the ``gains`` input (the live sliders); the command
+    is held in discrete state, like the laws' own LeafSystems. A NaN state
+    or reference holds the previous command.
+
+    .. pydrake_system::
+        name: TunableLaw
+        input_ports:
+        - state (12)
+        - reference (9)
+        - gains (one per tunable field)
+        - law (1: index into `laws`)
+        output_ports:
+        - command
+    """
+
+    def __init__(self, laws: Sequence[ControlLaw], tunable: Sequence[str],
+                 *, command_size: int = 4, period: float = 0.01):
+        super().__init__()
+        self.laws = tuple(laws)
+        self.tunable = tuple(tunable)
+        if not self.laws:
+            raise ConfigError("live.laws", "needs at least one control law")
+        for law in self.laws:
+            missing = [f for f in self.tunable
+                       if not hasattr(law.gains, f)]
+            if missing:
+                raise ConfigError(f"live.{law.name}",
+                                  f"gains have no field {missing[0]}")
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self._reference = self.DeclareVectorInputPort("reference", 9)
+        self._gains = self.DeclareVectorInputPort("gains", len(self.tunable))
+        self._law = self.DeclareVectorInputPort("law", 1)
+        self.DeclareDiscreteState(command_size)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "command", command_size, self._copy,
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        x = self._state.Eval(context)
+        r = self._reference.Eval(context)
+        if np.isnan(x).any() or np.isnan(r).any():
+            return
+        index = int(round(self._law.Eval(context)[0]))
+        law = self.laws[min(len(self.laws) - 1, max(0, index))]
+        values = self._gains.Eval(context)
+        gains = dataclasses.replace(
+            law.gains, **{f: float(v) for f, v in zip(self.tunable, values)})
+        discrete_state.set_value(np.array(law.law(x.tolist(), r.tolist(),
+                                                  gains), float))
+
+    def _copy(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value())
+
+
+# ------------------------------------------------------------ LivePlot
+
+PLOT_COLORS = ((0.85, 0.15, 0.10), (0.10, 0.45, 0.85), (0.10, 0.65, 0.20),
+               (0.95, 0.55, 0.10), (0.55, 0.25, 0.75), (0.10, 0.70, 0.75))
+COLOR_NAMES = ("red", "blue", "green", "orange", "purple", "cyan")
+
+
+def nice_ticks(lo: float, hi: float, count: int = 4) -> list[float]:
+    """Round tick values (1, 2, 5 x 10^k apart) covering [lo, hi]."""
+    span = hi - lo
+    if not span > 0:
+        return [lo]
+    raw = span / count
+    k = 10 ** math.floor(math.log10(raw))
+    step = min((m * k for m in (1, 2, 5, 10) if m * k >= raw),
+               default=10 * k)
+    first = math.ceil(lo / step) * step
+    return [first + i * step for i in range(int((hi - first) / step) + 1)]
+
+
+def plot_polyline(times, values, t_now, *, window, lo, hi, width, height):
+    """Panel coordinates (u along time, v along value) of one signal."""
+    u = (np.asarray(times) - (t_now - window)) / window * width
+    v = (np.asarray(values) - lo) / (hi - lo) * height
+    return u, v
+
+
+class LivePlot(LeafSystem):
+    """A rolling plot of chosen entries of a vector signal, in the scene.
+
+    Samples every `sample_period` into a window held in discrete state
+    (times, then values row by row); redraws every `draw_period` in a
+    publish event: one Meshcat polyline per signal on a panel whose
+    lower-left corner is at `origin` (time along world x over `width`,
+    value along world z over `height`, auto-scaled to the window's range),
+    plus read-out sliders with the current values.
+
+    .. pydrake_system::
+        name: LivePlot
+        input_ports:
+        - signal
+    """
+
+    def __init__(self, meshcat, *, title: str, size: int,
+                 signals: dict[str, int], window: float = 10.0,
+                 sample_period: float = 0.05, draw_period: float = 0.1,
+                 origin=(-2.0, 3.0, 0.5), width: float = 4.0,
+                 height: float = 2.0, readouts: bool = True,
+                 readout_range: float = 1e3):
+        super().__init__()
+        if not signals:
+            raise ConfigError("live.plot.signals", "needs >= 1 signal")
+        bad = [n for n, i in signals.items() if not 0 <= i < size]
+        if bad:
+            raise ConfigError(f"live.plot.{bad[0]}",
+                              f"index outside the signal's {size} entries")
+        self._meshcat = meshcat
+        self.title = title
+        self.labels = tuple(signals)
+        self._columns = np.array(list(signals.values()), int)
+        self.samples = int(round(window / sample_period)) + 1
+        self.window = window
+        self.width, self.height = float(width), float(height)
+        self.path = f"/live_plots/{title}"
+        self._origin = np.asarray(origin, float)
+        self.readout_names = tuple(
+            f"plot {title}: {label} ({COLOR_NAMES[i % len(COLOR_NAMES)]})"
+            for i, label in enumerate(self.labels)) if readouts else ()
+        self._readout_range = float(readout_range)
+        self._signal = self.DeclareVectorInputPort("signal", size)
+        n, k = self.samples, len(self.labels)
+        initial = np.full(n + n * k, np.nan)
+        self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(sample_period, 0.0,
+                                                self._sample)
+        self.DeclarePeriodicPublishEvent(draw_period, 0.0, self._draw)
+        self._draw_panel()
+
+    def _draw_panel(self) -> None:
+        mc = self._meshcat
+        mc.Delete(self.path)
+        mc.SetObject(f"{self.path}/panel",
+                     Box(self.width, 0.01, self.height),
+                     Rgba(1.0, 1.0, 1.0, 0.85))
+        mc.SetTransform(f"{self.path}/panel", RigidTransform(
+            self._origin + [self.width / 2, 0.02, self.height / 2]))
+        corners = np.array([[0, 0], [self.width, 0],
+                            [self.width, self.height], [0, self.height],
+                            [0, 0]], float)
+        mc.SetLine(f"{self.path}/frame", self._to_world(corners[:, 0],
+                                                        corners[:, 1]),
+                   2.0, Rgba(0.2, 0.2, 0.2, 1.0))
+        for name in self.readout_names:
+            mc.DeleteSlider(name, strict=False)
+            mc.AddSlider(name, -self._readout_range, self._readout_range,
+                         1e-3, 0.0)
+
+    def _to_world(self, u, v) -> np.ndarray:
+        """3 x N world points of panel coordinates, just in front of it."""
+        u, v = np.asarray(u, float), np.asarray(v, float)
+        return np.vstack([self._origin[0] + u,
+                          np.full(u.shape, self._origin[1] - 0.01),
+                          self._origin[2] + v])
+
+    def _sample(self, context, discrete_state):
+        n, k = self.samples, len(self.labels)
+        x = context.get_discrete_state_vector().value()
+        values = self._signal.Eval(context)[self._columns]
+        new = np.empty_like(x)
+        new[:n - 1] = x[1:n]
+        new[n - 1] = context.get_time()
+        rows = x[n:].reshape(n, k)
+        new_rows = new[n:].reshape(n, k)
+        new_rows[:n - 1] = rows[1:]
+        new_rows[n - 1] = values
+        discrete_state.set_value(new)
+
+    def window_data(self, context):
+        """(times (M,), values (M, k)) of the samples held so far."""
+        n, k = self.samples, len(self.labels)
+        x = context.get_discrete_state_vector().value()
+        keep = np.isfinite(x[:n])
+        return x[:n][keep], x[n:].reshape(n, k)[keep]
+
+    def _draw(self, context):
+        times, values = self.window_data(context)
+        if times.size < 2:
+            return
+        mc = self._meshcat
+        finite = values[np.isfinite(values)]
+        lo, hi = ((float(finite.min()), float(finite.max()))
+                  if finite.size else (-1.0, 1.0))
+        if hi - lo < 1e-6:
+            lo, hi = lo - 0.5, hi + 0.5
+        pad = 0.08 * (hi - lo)
+        lo, hi = lo - pad, hi + pad
+        t_now = float(times[-1])
+        for i, label in enumerate(self.labels):
+            u, v = plot_polyline(times, values[:, i], t_now,
+                                 window=self.window, lo=lo, hi=hi,
+                                 width=self.width, height=self.height)
+            ok = np.isfinite(v)
+            if ok.sum() >= 2:
+                r, g, b = PLOT_COLORS[i % len(PLOT_COLORS)]
+                mc.SetLine(f"{self.path}/signal{i}",
+                           self._to_world(u[ok], v[ok]), 3.0,
+                           Rgba(r, g, b, 1.0))
+        ticks = nice_ticks(lo, hi)
+        starts = self._to_world([0.0] * len(ticks),
+                                [(y - lo) / (hi - lo) * self.height
+                                 for y in ticks])
+        ends = starts.copy()
+        ends[0] += self.width
+        mc.SetLineSegments(f"{self.path}/grid", starts, ends, 1.0,
+                           Rgba(0.6, 0.6, 0.6, 1.0))
+        for name, value in zip(self.readout_names, values[-1]):
+            if math.isfinite(value):
+                mc.SetSliderValue(name, float(value))
+
+
+class LiveDrone(LeafSystem):
+    """Shows a primitive quadrotor at a 12-state in the live scene (30 Hz),
+    for scenarios without a SceneGraph visualizer.
+
+    .. pydrake_system::
+        name: LiveDrone
+        input_ports:
+        - state (12)
+    """
+
+    def __init__(self, meshcat, *, path: str = "/live_drone",
+                 arm_length: float = 0.18, period: float = 1.0 / 30.0):
+        super().__init__()
+        self._meshcat = meshcat
+        self.path = path
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+        L = arm_length
+        meshcat.SetObject(f"{path}/body", Box(0.6 * L, 0.6 * L, 0.2 * L),
+                          Rgba(0.25, 0.25, 0.28, 1.0))
+        for i, angle in enumerate((45.0, 135.0, 225.0, 315.0)):
+            a = math.radians(angle)
+            color = (Rgba(0.85, 0.15, 0.1, 0.7) if i in (0, 3)
+                     else Rgba(0.1, 0.35, 0.85, 0.7))
+            meshcat.SetObject(f"{path}/rotor{i}", Cylinder(0.5 * L, 0.03 * L),
+                              color)
+            meshcat.SetTransform(f"{path}/rotor{i}", RigidTransform(
+                [L * math.cos(a), L * math.sin(a), 0.1 * L]))
+        meshcat.SetObject(f"{path}/nose", Sphere(0.12 * L),
+                          Rgba(0.85, 0.15, 0.1, 1.0))
+        meshcat.SetTransform(f"{path}/nose", RigidTransform([0.4 * L, 0, 0]))
+
+    def _publish(self, context):
+        x = self._state.Eval(context)
+        if np.all(np.isfinite(x[:6])):
+            self._meshcat.SetTransform(self.path, RigidTransform(
+                RollPitchYaw(x[3], x[4], x[5]), x[0:3]))
+
+
+# ------------------------------------------- the tracking ground station
+
+TRACKING_GAINS = ("k_px", "k_dx", "k_py", "k_dy", "k_pz", "k_ppsi")
+
+
+def regulation_only(law: Callable) -> Callable:
+    """The law with the reference's velocity and acceleration zeroed: the
+    thesis's set-point PD (5.13) instead of tracking with feed-forward."""
+    def regulate(state, reference, gains):
+        return law(state, list(reference[:3]) + [0.0] * 6, gains)
+    return regulate
+
+
+@dataclass
+class GroundStation:
+    """The systems `add_tracking_ground_station` added (handles)."""
+
+    parameters: LiveParameters
+    reference: LiveReference
+    controller: TunableLaw
+    switch: CommandSwitch
+    plots: list = field(default_factory=list)
+    drone: LiveDrone | None = None
+
+    def collect(self, root_context) -> dict:
+        """The ``live/*`` log group, for `BuiltRun.collect`."""
+        return self.parameters.collect(root_context)
+
+
+def add_tracking_ground_station(builder, meshcat, *, state_port,
+                                reference_port, command_port, gains,
+                                tunable: Sequence[str] = TRACKING_GAINS,
+                                pilot: PilotParams = PilotParams(),
+                                show_drone: bool = True) -> GroundStation:
+    """The live ground station around an AR.Drone tracking loop.
+
+    Adds sliders for the PD gains (5.13)-(5.15) in `tunable` (each from 0
+    to 4x its configured value) and x/y/z reference offsets (+-2 m), a
+    control-law selector (0: PD with feed-forward, 1: set-point PD (5.13)),
+    a flight selector driven by Take off (T) / Land (L) buttons, the
+    manual-piloting fallback and two live plots (position vs reference;
+    the four commands). Connects `state_port` (12) and `reference_port`
+    (9) to it and its command to `command_port` (the drone's 4-input):
+    the scenario must not connect its own controller there in live mode.
+    """
+    from pydrake.systems.primitives import Multiplexer
+
+    from systems.controllers.pd import pd_position_command
+
+    period = getattr(gains, "period", 0.01)
+    sliders = []
+    for name in tunable:
+        v = float(getattr(gains, name))
+        top = max(4.0 * v, 1.0)
+        sliders.append(LiveSlider(name, 0.0, top, v, step=top / 400))
+    for axis, keys in zip("xyz", (("KeyJ", "KeyU"), ("KeyK", "KeyI"),
+                                  ("KeyN", "KeyY"))):
+        sliders.append(LiveSlider(f"reference offset {axis} [m]", -2.0, 2.0,
+                                  0.0, step=0.05, decrement_key=keys[0],
+                                  increment_key=keys[1]))
+    selectors = [LiveSelector("control law",
+                              ("PD + feed-forward", "set-point PD (5.13)")),
+                 LiveSelector("flight", ("landed", "flying"), initial=1)]
+    buttons = [LiveButton("Take off (T)", "KeyT", (("flight", 1.0),)),
+               LiveButton("Land (L)", "KeyL", (("flight", 0.0),))]
+    parameters = builder.AddSystem(LiveParameters(
+        meshcat, sliders=sliders, selectors=selectors, buttons=buttons,
+        pilot=pilot, period=period))
+    parameters.set_name("live_parameters")
+    n_gains = len(tunable)
+
+    from pydrake.systems.primitives import Demultiplexer
+
+    split_values = builder.AddSystem(Demultiplexer([n_gains, 3]))
+    builder.Connect(parameters.GetOutputPort("values"),
+                    split_values.get_input_port(0))
+    split_selections = builder.AddSystem(Demultiplexer([1, 1]))
+    builder.Connect(parameters.GetOutputPort("selections"),
+                    split_selections.get_input_port(0))
+
+    reference = builder.AddSystem(LiveReference())
+    reference.set_name("live_reference")
+    builder.Connect(reference_port, reference.GetInputPort("reference"))
+    builder.Connect(split_values.get_output_port(1),
+                    reference.GetInputPort("offset"))
+    builder.Connect(split_selections.get_output_port(1),
+                    reference.GetInputPort("flying"))
+
+    controller = builder.AddSystem(TunableLaw(
+        [ControlLaw("PD + feed-forward", pd_position_command, gains),
+         ControlLaw("set-point PD (5.13)",
+                    regulation_only(pd_position_command), gains)],
+        tunable, period=period))
+    controller.set_name("live_controller")
+    builder.Connect(state_port, controller.GetInputPort("state"))
+    builder.Connect(reference.GetOutputPort("reference"),
+                    controller.GetInputPort("reference"))
+    builder.Connect(split_values.get_output_port(0),
+                    controller.GetInputPort("gains"))
+    builder.Connect(split_selections.get_output_port(0),
+                    controller.GetInputPort("law"))
+
+    switch = builder.AddSystem(CommandSwitch(4))
+    switch.set_name("live_command_switch")
+    builder.Connect(controller.GetOutputPort("command"),
+                    switch.GetInputPort("auto_command"))
+    builder.Connect(parameters.GetOutputPort("pilot_command"),
+                    switch.GetInputPort("pilot_command"))
+    builder.Connect(parameters.GetOutputPort("manual"),
+                    switch.GetInputPort("manual"))
+    builder.Connect(switch.GetOutputPort("command"), command_port)
+
+    mux = builder.AddSystem(Multiplexer([12, 9]))
+    builder.Connect(state_port, mux.get_input_port(0))
+    builder.Connect(reference.GetOutputPort("reference"),
+                    mux.get_input_port(1))
+    position_plot = builder.AddSystem(LivePlot(
+        meshcat, title="position", size=21,
+        signals={"x": 0, "x_ref": 12, "z": 2, "z_ref": 14, "y": 1,
+                 "y_ref": 13},
+        origin=(-2.0, 3.0, 0.3)))
+    builder.Connect(mux.get_output_port(0),
+                    position_plot.GetInputPort("signal"))
+    command_plot = builder.AddSystem(LivePlot(
+        meshcat, title="command", size=4,
+        signals={"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
+        origin=(-2.0, 3.0, 2.6)))
+    builder.Connect(switch.GetOutputPort("command"),
+                    command_plot.GetInputPort("signal"))
+    drone = None
+    if show_drone:
+        drone = builder.AddSystem(LiveDrone(meshcat))
+        builder.Connect(state_port, drone.GetInputPort("state"))
+    return GroundStation(parameters, reference, controller, switch,
+                         [position_plot, command_plot], drone)
