@@ -1,0 +1,183 @@
+"""`takeoff-hover-land`: the outdoor quadrotor's automatic flight (ch. 2.1).
+
+The 1.38 kg platform rests on the floor, takes off when commanded, climbs on
+the altitude set-point ramp to hover, hovers, and lands with a flare, all on
+the embedded PD attitude stabilisation and PD altitude regulation with true
+state feedback.
+
+    python -m scenarios.takeoff_hover_land --set flight_modes.hover_altitude=3
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from diagrams.takeoff_hover_land import build_takeoff_hover_land
+from scenarios.tracking import log_truth
+from systems.controllers.attitude import AttitudeGains
+from systems.controllers.flight_modes import (LANDED, LANDING, MISSION,
+                                              MODE_NAMES, FlightModeParams)
+from systems.plants.quadrotor import QuadrotorParams
+from uavlab.config import require
+from uavlab.metrics import metric
+from uavlab.plotting import figure, save
+from uavlab.recording import SignalRecorder
+from uavlab.scenario import BuiltRun, Scenario
+from uavlab.simulate import truth_check
+
+
+@dataclass(frozen=True)
+class TakeoffConfig:
+    """`takeoff-hover-land` configuration.
+
+    duration: simulated seconds (long enough for the landing to finish).
+    seed: unused (deterministic), kept for uniformity.
+    quadrotor: the outdoor platform's rigid body (ch. 2.1).
+    attitude: the embedded PD gains.
+    flight_modes: take-off/landing schedule and ramps.
+    physics_step: the plant's RK4 step [s].
+    log_period: logging period [s].
+    """
+
+    duration: float = 30.0
+    seed: int = 0
+    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
+    attitude: AttitudeGains = field(default_factory=AttitudeGains)
+    flight_modes: FlightModeParams = field(default_factory=FlightModeParams)
+    physics_step: float = 1.0 / 300.0
+    log_period: float = 0.01
+
+    def __post_init__(self):
+        require(0 < self.physics_step <= 0.01, "physics_step",
+                "must be in (0, 0.01] s")
+        require(self.log_period > 0, "log_period", "must be > 0 s")
+
+
+def build(config: TakeoffConfig, session) -> BuiltRun:
+    h = build_takeoff_hover_land(
+        quadrotor=config.quadrotor, attitude=config.attitude,
+        flight_modes=config.flight_modes, physics_step=config.physics_step)
+    rec = SignalRecorder(h.builder)
+    log_truth(rec, h.plant.GetOutputPort("state"), config.log_period)
+    rec.add("setpoint", h.modes.GetOutputPort("setpoint"),
+            {"attitude": slice(0, 3), "altitude": 3, "climb_rate": 4},
+            period=config.log_period)
+    rec.add("mode", h.modes.GetOutputPort("mode"), {"mode": 0},
+            period=config.log_period)
+    rec.add("thrust_torque", h.controller.GetOutputPort("thrust_torque"),
+            {"thrust": 0, "torque": slice(1, 4)}, period=config.log_period)
+    return BuiltRun(h.builder.Build(), rec, check=truth_check(h.plant),
+                    handles=h)
+
+
+def touchdown_speed(log) -> float:
+    """Vertical speed at the last sample before the floor stops the body
+    during the landing (NaN if it never landed)."""
+    t = log["truth/t"]
+    z = log["truth/position"][:, 2]
+    vz = log["truth/velocity"][:, 2]
+    mode = np.interp(t, log["mode/t"], log["mode/mode"])
+    landing = np.flatnonzero((mode >= LANDING - 0.01) | (
+        (mode <= LANDED + 0.01) & (t > t[np.argmax(z)])))
+    if landing.size == 0:
+        return float("nan")
+    on_floor = landing[z[landing] <= 1e-3]
+    if on_floor.size == 0:
+        return float("nan")
+    i = max(on_floor[0] - 1, 0)
+    return float(abs(vz[i]))
+
+
+def metrics(config: TakeoffConfig, log) -> dict:
+    t = log["truth/t"]
+    z = log["truth/position"][:, 2]
+    mode = np.round(np.interp(t, log["mode/t"], log["mode/mode"]))
+    hover = mode == MISSION
+    target = config.flight_modes.hover_altitude
+    out = {
+        "max_altitude": metric(float(z.max()), "m"),
+        "overshoot": metric(float(max(0.0, z.max() - target)), "m"),
+        "touchdown_speed": metric(touchdown_speed(log), "m/s"),
+        "final_altitude": metric(float(z[-1]), "m"),
+        "landed_at_end": metric(int(mode[-1] == LANDED), ""),
+    }
+    if hover.any():
+        err = z[hover] - target
+        out["hover_altitude_rmse"] = metric(float(np.sqrt(np.mean(err ** 2))),
+                                            "m")
+        drift = np.linalg.norm(log["truth/position"][hover, :2], axis=1)
+        out["hover_horizontal_drift"] = metric(float(drift.max()), "m")
+    else:
+        out["hover_altitude_rmse"] = metric(float("nan"), "m",
+                                            note="never reached hover")
+    return out
+
+
+def plots(config: TakeoffConfig, log, folder) -> list:
+    t = log["truth/t"]
+    fig, axes = figure(3, 1, size=(8.0, 7.0), sharex=True)
+    ax = axes[0, 0]
+    ax.plot(log["setpoint/t"], log["setpoint/altitude"], "--",
+            label="altitude set-point z_d")
+    ax.plot(t, log["truth/position"][:, 2], label="altitude z")
+    ax.set_ylim(bottom=min(-0.1, float(log["setpoint/altitude"].min())))
+    ax.set_ylabel("z [m]")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    ax.set_title("automatic take-off, hover and landing")
+    ax = axes[1, 0]
+    ax.plot(t, log["truth/velocity"][:, 2], label="vertical speed")
+    ax.set_ylabel("ż [m/s]")
+    ax.grid(True, alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.step(log["mode/t"], log["mode/mode"], "k:", where="post", lw=1)
+    ax2.set_yticks(list(MODE_NAMES), list(MODE_NAMES.values()), fontsize=7)
+    ax = axes[2, 0]
+    ax.plot(log["thrust_torque/t"], log["thrust_torque/thrust"],
+            label="thrust T")
+    ax.axhline(config.quadrotor.mass * config.quadrotor.gravity, color="grey",
+               ls=":", label="weight m g")
+    ax.set_ylabel("T [N]")
+    ax.set_xlabel("time [s]")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    out = [save(fig, folder, "altitude")]
+    fig, axes = figure(1, 1, size=(8.0, 3.0))
+    ax = axes[0, 0]
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        ax.plot(t, np.degrees(log["truth/rpy"][:, i]), label=name)
+    ax.set_ylabel("attitude [deg]")
+    ax.set_xlabel("time [s]")
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    out.append(save(fig, folder, "attitude"))
+    return out
+
+
+def replay(config: TakeoffConfig, log, rep) -> None:
+    rep.add_box("floor", (4.0, 4.0, 0.02), np.array(
+        [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -0.01], [0, 0, 0, 1.0]]),
+        (0.55, 0.6, 0.55, 1.0))
+    rep.add_trajectory_line("flown_path", log["truth/position"])
+    rep.add_drone("drone", log["truth/t"], log["truth/position"],
+                  log["truth/rpy"], arm_length=config.quadrotor.arm_length)
+    rep.set_camera([3.0, -3.0, 2.5], [0, 0, 1.0])
+
+
+SCENARIO = Scenario(
+    name="takeoff-hover-land",
+    description="outdoor quadrotor: embedded PD attitude/altitude, automatic "
+                "take-off, hover and landing (ch. 2.1)",
+    config_type=TakeoffConfig,
+    build=build,
+    metrics=metrics,
+    plots=plots,
+    replay=replay,
+    thesis_reference="ch. 2.1",
+)
+main = SCENARIO.main
+
+if __name__ == "__main__":
+    main()

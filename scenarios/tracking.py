@@ -1,0 +1,189 @@
+"""`tracking`: the AR.Drone follows a circle or a 3 m lemniscate (ch. 4, 5.4).
+
+The drone's internal autopilot tracks ``[phi_d, theta_d, zdot_d, psidot_d]``
+computed at 100 Hz by the PD position loop (5.13)-(5.15) on true state
+feedback. ``--set reference.shape=circle|lemniscate`` picks the path.
+This module is the template for the other scenarios (see BUILD.md).
+
+    python -m scenarios.tracking --set reference.shape=circle --duration 30
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from diagrams.tracking import build_tracking
+from systems.controllers.pd import PDGains
+from systems.plants.ardrone import ArDroneParams
+from systems.references import ReferenceConfig
+from uavlab.config import require
+from uavlab.metrics import max_norm, metric, position_errors, rmse
+from uavlab.plotting import figure, interp_rows, save, time_axes
+from uavlab.recording import SignalRecorder
+from uavlab.replay import BLUE, ORANGE
+from uavlab.scenario import BuiltRun, Scenario
+from uavlab.simulate import truth_check
+
+
+def _lemniscate() -> ReferenceConfig:
+    """Ch. 4.5.1: a lemniscate 3 m long at 1 m height, 20 s a lap."""
+    return ReferenceConfig(shape="lemniscate", size=3.0, period=20.0,
+                           altitude=1.0, radius=1.0, ramp_time=4.0)
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """`tracking` configuration.
+
+    duration: simulated seconds.
+    seed: unused by this deterministic scenario, kept for uniformity.
+    reference: the path (``reference.shape=circle|lemniscate``, size,
+        radius, period, altitude).
+    drone: the AR.Drone's body, firmware limits and autopilot.
+    controller: PD gains (5.13)-(5.15).
+    log_period: truth/reference logging period [s].
+    settle_time: the first seconds excluded from the tracking metrics [s].
+    """
+
+    duration: float = 60.0
+    seed: int = 0
+    reference: ReferenceConfig = field(default_factory=_lemniscate)
+    drone: ArDroneParams = field(default_factory=ArDroneParams)
+    controller: PDGains = field(default_factory=PDGains)
+    log_period: float = 0.01
+    settle_time: float = 5.0
+
+    def __post_init__(self):
+        require(self.log_period > 0, "log_period", "must be > 0 s")
+        require(self.settle_time >= 0, "settle_time", "must be >= 0 s")
+
+
+def log_truth(recorder: SignalRecorder, state_port, period: float) -> None:
+    """The standard ``truth/*`` group of a 12-state plant."""
+    recorder.add("truth", state_port,
+                 {"position": slice(0, 3), "rpy": slice(3, 6),
+                  "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
+                 period=period)
+
+
+def log_reference(recorder: SignalRecorder, reference_port,
+                  period: float) -> None:
+    """The standard ``reference/*`` group of a 9-vector reference port."""
+    recorder.add("reference", reference_port,
+                 {"position": slice(0, 3), "velocity": slice(3, 6),
+                  "acceleration": slice(6, 9)}, period=period)
+
+
+def build(config: TrackingConfig, session) -> BuiltRun:
+    h = build_tracking(reference=config.reference, drone=config.drone,
+                       controller=config.controller)
+    rec = SignalRecorder(h.builder)
+    log_truth(rec, h.drone.GetOutputPort("state"), config.log_period)
+    log_reference(rec, h.reference.GetOutputPort("reference"),
+                  config.log_period)
+    rec.add("command", h.controller.GetOutputPort("command"),
+            {"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
+            period=config.controller.period)
+    diagram = h.builder.Build()
+    return BuiltRun(diagram, rec, check=truth_check(h.drone), handles=h)
+
+
+def tracking_errors(log, settle_time: float):
+    """Times after `settle_time` and the truth-minus-reference errors."""
+    t, err = position_errors(log, "truth", "reference")
+    keep = t >= min(settle_time, t[-1])
+    return t[keep], err[keep]
+
+
+def metrics(config: TrackingConfig, log) -> dict:
+    t, err = tracking_errors(log, config.settle_time)
+    per_axis = rmse(err, axis=0)
+    cmd = np.column_stack([log["command/phi_d"], log["command/theta_d"]])
+    return {
+        "tracking_rmse": metric(rmse(err), "m"),
+        "tracking_rmse_x": metric(float(per_axis[0]), "m"),
+        "tracking_rmse_y": metric(float(per_axis[1]), "m"),
+        "tracking_rmse_z": metric(float(per_axis[2]), "m"),
+        "tracking_max_error": metric(max_norm(err), "m"),
+        "max_tilt_command": metric(float(np.degrees(np.max(np.abs(cmd)))),
+                                   "deg"),
+    }
+
+
+def plots(config: TrackingConfig, log, folder) -> list:
+    t = log["truth/t"]
+    p = log["truth/position"]
+    ref = interp_rows(log["reference/t"], log["reference/position"], t)
+    out = []
+    fig, ax = figure(size=(6.0, 5.0))
+    ax = ax[0, 0]
+    ax.plot(ref[:, 0], ref[:, 1], "--", color="tab:blue", label="reference")
+    ax.plot(p[:, 0], p[:, 1], color="tab:orange", label="AR.Drone")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    ax.set_title(f"{config.reference.shape}: XY path")
+    out.append(save(fig, folder, "path_xy"))
+
+    fig, axes = figure(3, 1, size=(8.0, 6.5), sharex=True)
+    time_axes(axes[:, 0], t, [ref, p], ["reference", "AR.Drone"], "[m]")
+    axes[0, 0].set_title("position vs reference")
+    out.append(save(fig, folder, "position"))
+
+    te, err = tracking_errors(log, 0.0)
+    fig, ax = figure(size=(8.0, 3.5))
+    ax = ax[0, 0]
+    for i in range(3):
+        ax.plot(te, err[:, i], label=f"e_{'xyz'[i]}", lw=1.0)
+    ax.plot(te, np.linalg.norm(err, axis=1), "k", label="|e|", lw=1.2)
+    ax.axvline(config.settle_time, color="grey", ls=":")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("tracking error [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(ncol=4, fontsize=8)
+    out.append(save(fig, folder, "tracking_error"))
+
+    fig, axes = figure(2, 1, size=(8.0, 4.5), sharex=True)
+    rpy = np.degrees(log["truth/rpy"])
+    tc = log["command/t"]
+    for ax, i, name, key in ((axes[0, 0], 0, "roll", "command/phi_d"),
+                             (axes[1, 0], 1, "pitch", "command/theta_d")):
+        ax.plot(tc, np.degrees(log[key]), "--", label=f"{name} command")
+        ax.plot(t, rpy[:, i], label=name)
+        ax.set_ylabel(f"{name} [deg]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[1, 0].set_xlabel("time [s]")
+    out.append(save(fig, folder, "attitude"))
+    return out
+
+
+def replay(config: TrackingConfig, log, rep) -> None:
+    rep.add_trajectory_line("reference", log["reference/position"], BLUE)
+    rep.add_trajectory_line("flown_path", log["truth/position"], ORANGE)
+    rep.add_drone("drone", log["truth/t"], log["truth/position"],
+                  log["truth/rpy"], arm_length=config.drone.arm_length)
+    c = config.reference.center
+    rep.set_camera([c[0] - 3.5, c[1] - 3.5, 3.0],
+                   [c[0], c[1], config.reference.altitude])
+
+
+SCENARIO = Scenario(
+    name="tracking",
+    description="AR.Drone + autopilot following a circle or 3 m lemniscate "
+                "with the PD position loop (5.13), true state feedback",
+    config_type=TrackingConfig,
+    build=build,
+    metrics=metrics,
+    plots=plots,
+    replay=replay,
+    thesis_reference="ch. 4.5.1, 5.4",
+)
+main = SCENARIO.main
+
+if __name__ == "__main__":
+    main()
