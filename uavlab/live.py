@@ -732,6 +732,16 @@ class GroundStation:
     plots: list = field(default_factory=list)
     drone: LiveDrone | None = None
 
+    @property
+    def reference_port(self):
+        """The reference actually flown (offsets, landed): log this one."""
+        return self.reference.GetOutputPort("reference")
+
+    @property
+    def command_port(self):
+        """The command sent to the drone (autonomous or the pilot's)."""
+        return self.switch.GetOutputPort("command")
+
     def collect(self, root_context) -> dict:
         """The ``live/*`` log group, for `BuiltRun.collect`."""
         return self.parameters.collect(root_context)
@@ -741,6 +751,7 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
                                 reference_port, command_port, gains,
                                 tunable: Sequence[str] = TRACKING_GAINS,
                                 pilot: PilotParams = PilotParams(),
+                                replaces=None,
                                 show_drone: bool = True) -> GroundStation:
     """The live ground station around an AR.Drone tracking loop.
 
@@ -750,13 +761,16 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
     a flight selector driven by Take off (T) / Land (L) buttons, the
     manual-piloting fallback and two live plots (position vs reference;
     the four commands). Connects `state_port` (12) and `reference_port`
-    (9) to it and its command to `command_port` (the drone's 4-input):
-    the scenario must not connect its own controller there in live mode.
+    (9) to it and its command to `command_port` (the drone's 4-input);
+    `replaces`, the output port of the scenario's own controller already
+    connected to `command_port`, is disconnected from it first.
     """
     from pydrake.systems.primitives import Multiplexer
 
     from systems.controllers.pd import pd_position_command
 
+    if replaces is not None:
+        builder.Disconnect(replaces, command_port)
     period = getattr(gains, "period", 0.01)
     sliders = []
     for name in tunable:

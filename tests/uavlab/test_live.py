@@ -294,3 +294,67 @@ def test_live_run_logs_the_change_in_the_run_folder(meshcat, tmp_path):
     assert np.all(rate[log["gain/t"] < t_change] == 0.0)
     # A sample logged at t_change itself was published before the update.
     assert np.all(rate[log["gain/t"] > t_change] == 1.5)
+
+
+def _live_tracking_build(config, session):
+    """`scenarios.tracking.build` with the ground station wired in live
+    mode: the lines proposed for scenarios/tracking.py."""
+    from diagrams.tracking import build_tracking
+    from scenarios.tracking import log_reference, log_truth
+    from uavlab.simulate import truth_check
+
+    h = build_tracking(reference=config.reference, drone=config.drone,
+                       controller=config.controller)
+    reference_port = h.reference.GetOutputPort("reference")
+    command_port = h.controller.GetOutputPort("command")
+    collect = None
+    if session.live:  # the ground station (uavlab.live) flies the drone
+        station = dut.add_tracking_ground_station(
+            h.builder, session.meshcat,
+            state_port=h.drone.GetOutputPort("state"),
+            reference_port=reference_port,
+            command_port=h.drone.GetInputPort("command"),
+            gains=config.controller, replaces=command_port)
+        reference_port, command_port = (station.reference_port,
+                                        station.command_port)
+        collect = station.collect
+    rec = SignalRecorder(h.builder)
+    log_truth(rec, h.drone.GetOutputPort("state"), config.log_period)
+    log_reference(rec, reference_port, config.log_period)
+    rec.add("command", command_port,
+            {"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
+            period=config.controller.period)
+    return BuiltRun(h.builder.Build(), rec, check=truth_check(h.drone),
+                    handles=h, collect=collect)
+
+
+def test_live_tracking_run_logs_a_gain_change(meshcat, tmp_path):
+    import dataclasses
+
+    from scenarios.tracking import SCENARIO
+
+    def build(config, session):
+        built = _live_tracking_build(config, session)
+
+        def on_chunk(t):  # the user raises the altitude offset at 0.5 s
+            session.meshcat.SetSliderValue("reference offset z [m]", 0.3)
+
+        built.on_chunk = on_chunk
+        return built
+
+    scenario = dataclasses.replace(SCENARIO, build=build)
+    result = run_scenario(scenario, out=tmp_path, duration=1.0, live=True,
+                          meshcat=meshcat, quiet=True, replay=False,
+                          plots=False)
+    assert result.diverged is None
+    log = load_log(tmp_path)
+    names = [str(log["live/names"][i]) for i in log["live/parameter_index"]]
+    assert names == ["reference offset z [m]"]
+    t_change = log["live/t"][0]
+    ref_z = log["reference/position"][:, 2]
+    after = log["reference/t"] > t_change
+    np.testing.assert_allclose(ref_z[after], ref_z[0] + 0.3)
+    assert np.all(ref_z[log["reference/t"] < t_change] == ref_z[0])
+    # The command reacts within one control period: climb demanded.
+    tc = log["command/t"]
+    assert np.all(log["command/zdot_d"][tc > t_change + PERIOD] > 0.1)
