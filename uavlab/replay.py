@@ -9,6 +9,7 @@ writes `Meshcat.StaticHtml()`, which plays in any browser without a server.
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
@@ -32,7 +33,13 @@ class Replay:
     """A Meshcat scene recorded from logged trajectories."""
 
     def __init__(self, frames_per_second: float = 30.0):
-        self.meshcat = Meshcat()
+        drake_log = logging.getLogger("drake")
+        level = drake_log.level
+        drake_log.setLevel(logging.WARNING)  # no "Meshcat listening" line
+        try:
+            self.meshcat = Meshcat()
+        finally:
+            drake_log.setLevel(level)
         self.frames_per_second = frames_per_second
         self.meshcat.Delete()
         self.meshcat.SetProperty("/Background", "visible", True)

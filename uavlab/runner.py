@@ -81,8 +81,9 @@ class RunResult:
     config: object
     log: dict
     metrics: dict
-    wall_time: float
+    wall_time: float  # build + simulate + collect the log [s]
     diverged: str | None = None
+    simulate_time: float = 0.0  # the simulation alone [s]
 
 
 def resolve_config(scenario: Scenario, config_path=None, overrides=(),
@@ -208,6 +209,7 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
     if built.initialize is not None:
         built.initialize(context)
     diverged = None
+    sim_start = time.perf_counter()
     try:
         simulator = simulate(
             diagram, config.duration, context=context, check=built.check,
@@ -217,6 +219,7 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
     except SimulationDiverged as e:
         diverged = str(e)
         root = context
+    sim_wall = time.perf_counter() - sim_start
     log = built.recorder.collect(root)
     if built.collect is not None:
         log.update(built.collect(root))
@@ -233,10 +236,12 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
         metrics = scenario.metrics(config, log)
     sim_time = float(getattr(config, "duration", 0.0))
     metrics = dict(metrics)
-    metrics.setdefault("wall_time", {"value": wall, "unit": "s"})
-    if wall > 0 and not diverged:
-        metrics.setdefault("realtime_factor",
-                           {"value": sim_time / wall, "unit": "x"})
+    metrics.setdefault("wall_time", {"value": wall, "unit": "s",
+                                     "note": "build + simulate + log"})
+    if sim_wall > 0 and not diverged:
+        metrics.setdefault("realtime_factor", {
+            "value": sim_time / sim_wall, "unit": "x",
+            "note": "simulated seconds per wall second of the simulation"})
     (out_dir / "metrics.json").write_text(
         json.dumps(_json_ready(metrics), indent=2) + "\n")
     if plots and not diverged:
@@ -252,7 +257,7 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
         rep = Replay()
         scenario.replay(config, log, rep)
         rep.save(out_dir / "replay.html")
-    return RunResult(out_dir, config, log, metrics, wall, diverged)
+    return RunResult(out_dir, config, log, metrics, wall, diverged, sim_wall)
 
 
 def load_log(run_dir) -> dict:
