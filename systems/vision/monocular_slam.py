@@ -127,6 +127,11 @@ class Keyframe:
     def center(self) -> np.ndarray:
         return -self.R_CM.T @ self.t_CM
 
+    def __deepcopy__(self, memo):
+        # features never change after creation: shared, not copied
+        return Keyframe(self.R_CM.copy(), self.t_CM.copy(), self.features,
+                        self.point_ids.copy(), self.time)
+
 
 @dataclass
 class SlamState:
@@ -162,9 +167,27 @@ class SlamState:
     keypoint_tracked: np.ndarray = field(
         default_factory=lambda: np.zeros(0, bool))
 
+    timings_ms: dict = field(default_factory=dict)  # last frame's stages
+    last_frame_time: float = float("nan")  # time of the last image
+
     def map_points(self) -> np.ndarray:
         """The valid sparse map points, (N, 3) in the map frame M."""
         return self.points[self.point_valid]
+
+    def __deepcopy__(self, memo):
+        """Fast copy (a Drake Context copies its abstract state twice per
+        update): arrays copied, keyframes copied without their features,
+        immutable feature frames shared."""
+        new = SlamState.__new__(SlamState)
+        for name, value in self.__dict__.items():
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+            elif name == "keyframes":
+                value = [kf.__deepcopy__(memo) for kf in value]
+            elif isinstance(value, dict):
+                value = dict(value)
+            new.__dict__[name] = value
+        return new
 
 
 @dataclass
@@ -224,6 +247,12 @@ class MonocularSlam:
         new_kf = self.update_map(state, frame, tracked, t)
         t3 = time.perf_counter()
         state.frame_index += 1
+        state.last_frame_time = float(t)
+        state.timings_ms = {
+            "extract": 1e3 * (t1 - t0),
+            "track": 1e3 * (t2 - t1),
+            "map": 1e3 * (t3 - t2),
+        }
         R_MC = state.R_CM.T
         return SlamResult(
             tracking=Tracking(state.tracking),
@@ -232,11 +261,7 @@ class MonocularSlam:
             map_id=state.map_id,
             n_tracked=0 if tracked is None else len(tracked[0]),
             new_keyframe=new_kf,
-            timings_ms={
-                "extract": 1e3 * (t1 - t0),
-                "track": 1e3 * (t2 - t1),
-                "map": 1e3 * (t3 - t2),
-            },
+            timings_ms=dict(state.timings_ms),
         )
 
     def extract(self, image) -> FeatureFrame:
@@ -637,3 +662,142 @@ class MonocularSlam:
         bad = (state.point_tried >= p.cull_min_tries) & (
             state.point_found < p.cull_min_ratio * state.point_tried)
         state.point_valid &= ~bad
+
+
+# --------------------------------------------------------------- Drake adapter
+from pydrake.common.value import AbstractValue  # noqa: E402
+from pydrake.math import RollPitchYaw, RotationMatrix  # noqa: E402
+from pydrake.systems.framework import LeafSystem  # noqa: E402
+from pydrake.systems.sensors import ImageRgba8U  # noqa: E402
+
+
+class MonocularSlamSystem(LeafSystem):
+    """The PTAM-like SLAM on a camera's colour image.
+
+    .. pydrake_system::
+        name: MonocularSlamSystem
+        input_ports:
+        - color_image
+        output_ports:
+        - pose_visual
+        - tracking
+        - tracking_quality
+        - map_info
+        - map_points
+        - keypoints
+        - keypoint_tracked
+        - timings_ms
+
+    ``color_image``: ImageRgba8U (RgbdSensor / ColorCamera ``color_image``).
+    A periodic unrestricted update at ``rate_hz`` (offset ``offset_s``, just
+    after the camera's tick so that it reads the frame of that tick) runs
+    extraction, tracking and mapping; the `SlamState` lives in the Context.
+
+    Outputs (held between frames):
+
+    - ``pose_visual`` (6): camera position p_MC (map units) and roll, pitch,
+      yaw of R_MC (R = Rz Ry Rx) in the map frame M (the camera frame of the
+      map's first view: x right, y down, z forward);
+    - ``tracking`` (1): 1 if the pose is usable (good or weak), 0 if lost or
+      not initialised; ``tracking_quality`` (1): 0 lost, 1 weak, 2 good;
+    - ``map_info`` (4): map_id (0 before the first map, +1 per
+      (re)initialisation), map_origin_time (time of the view defining M),
+      frame_time (time of the image processed last), number of map points;
+    - ``map_points``: abstract ``np.ndarray`` (N, 3), the sparse map in M;
+    - ``keypoints``: abstract (K, 2) pixels of the last frame's ORB corners,
+      ``keypoint_tracked``: abstract bool (K,) (a map point was found there);
+    - ``timings_ms`` (3): extraction, tracking, mapping of the last frame.
+    """
+
+    def __init__(self, K, image_size, *, params: MonocularSlamParams = None,
+                 rate_hz: float = 15.0, camera_rate_hz: float = 30.0,
+                 offset_s: float = 1e-3):
+        super().__init__()
+        if not rate_hz > 0 or not camera_rate_hz > 0:
+            raise ValueError("MonocularSlamSystem: rate_hz and camera_rate_hz "
+                             "must be > 0")
+        if not 0 <= offset_s < 1.0 / camera_rate_hz:
+            raise ValueError("MonocularSlamSystem.offset_s must be in "
+                             "[0, 1/camera_rate_hz)")
+        self.slam = MonocularSlam(K, image_size, params)
+        self._camera_rate = float(camera_rate_hz)
+        w, h = self.slam.width, self.slam.height
+        self._image = self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U(w, h)))
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(self.slam.new_state()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s,
+                                                    self._update)
+        deps = {self.abstract_state_ticket(self._state)}
+        self.DeclareVectorOutputPort("pose_visual", 6, self._calc_pose,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("tracking", 1, self._calc_tracking,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("tracking_quality", 1,
+                                     self._calc_quality,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("map_info", 4, self._calc_map_info,
+                                     prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "map_points", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            self._calc_map_points, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "keypoints", lambda: AbstractValue.Make(np.zeros((0, 2))),
+            self._calc_keypoints, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "keypoint_tracked", lambda: AbstractValue.Make(np.zeros(0, bool)),
+            self._calc_keypoint_tracked, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("timings_ms", 3, self._calc_timings,
+                                     prerequisites_of_calc=deps)
+
+    @classmethod
+    def from_camera(cls, camera_params, **kwargs) -> "MonocularSlamSystem":
+        """From a `systems.sensors.cameras.CameraParams` (K, size, rate)."""
+        kwargs.setdefault("camera_rate_hz", camera_params.rate)
+        return cls(camera_params.intrinsic_matrix(),
+                   (camera_params.width, camera_params.height), **kwargs)
+
+    def slam_state(self, context) -> SlamState:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _update(self, context, state):
+        slam_state = state.get_mutable_abstract_state(self._state).get_value()
+        t = context.get_time()
+        frame_time = np.floor(t * self._camera_rate + 1e-6) / self._camera_rate
+        image = self._image.Eval(context)
+        self.slam.process(slam_state, np.asarray(image.data), frame_time)
+        state.get_mutable_abstract_state(self._state).set_value(slam_state)
+
+    def _calc_pose(self, context, output):
+        s = self.slam_state(context)
+        R_MC = s.R_CM.T
+        p_MC = -R_MC @ s.t_CM
+        rpy = RollPitchYaw(RotationMatrix(R_MC)).vector()
+        output.SetFromVector(np.concatenate((p_MC, rpy)))
+
+    def _calc_tracking(self, context, output):
+        output.SetAtIndex(0, 0.0 if self.slam_state(context).tracking
+                          == Tracking.LOST else 1.0)
+
+    def _calc_quality(self, context, output):
+        output.SetAtIndex(0, float(self.slam_state(context).tracking))
+
+    def _calc_map_info(self, context, output):
+        s = self.slam_state(context)
+        output.SetFromVector([float(s.map_id), s.map_origin_time,
+                              s.last_frame_time,
+                              float(s.point_valid.sum())])
+
+    def _calc_map_points(self, context, output):
+        output.set_value(self.slam_state(context).map_points())
+
+    def _calc_keypoints(self, context, output):
+        output.set_value(np.asarray(self.slam_state(context).keypoints))
+
+    def _calc_keypoint_tracked(self, context, output):
+        output.set_value(np.asarray(self.slam_state(context).keypoint_tracked))
+
+    def _calc_timings(self, context, output):
+        tm = self.slam_state(context).timings_ms
+        output.SetFromVector([tm.get("extract", 0.0), tm.get("track", 0.0),
+                              tm.get("map", 0.0)])

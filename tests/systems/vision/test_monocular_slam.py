@@ -187,3 +187,71 @@ def test_match_by_projection_respects_radius():
     proj = np.array([[102.0, 101], [260, 100]])  # 2nd is 40 px from all
     pi, ki = match_by_projection(proj, desc[[0, 1]], frame, radius=10.0)
     assert list(pi) == [0] and list(ki) == [0]
+
+
+def rgba(gray):
+    return np.dstack([gray, gray, gray, np.full_like(gray, 255)])
+
+
+def test_leaf_system_ports_and_tracking(scene):
+    from pydrake.common.value import AbstractValue
+    from pydrake.math import RollPitchYaw
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.sensors import ImageRgba8U
+
+    system = dut.MonocularSlamSystem(K, SIZE, rate_hz=15.0,
+                                     camera_rate_hz=RATE)
+    for name in ("pose_visual", "tracking", "tracking_quality", "map_info",
+                 "map_points", "keypoints", "keypoint_tracked", "timings_ms"):
+        assert system.HasOutputPort(name)
+    assert system.GetOutputPort("pose_visual").size() == 6
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    port = system.GetInputPort("color_image")
+    image = ImageRgba8U(*SIZE)
+
+    def show(gray):
+        image.mutable_data[:] = rgba(gray)
+        port.FixValue(context, AbstractValue.Make(image))
+
+    show(np.zeros((360, 640), np.uint8))
+    simulator.AdvanceTo(0.01)  # black first frame: lost, no crash
+    assert system.GetOutputPort("tracking").Eval(context)[0] == 0.0
+    for k in range(1, 91):  # camera frames k / 30; the SLAM takes every other
+        show(view(scene, k / RATE))
+        simulator.AdvanceTo(k / RATE + 0.01)
+    assert system.GetOutputPort("tracking").Eval(context)[0] == 1.0
+    assert system.GetOutputPort("tracking_quality").Eval(context)[0] == 2.0
+    map_id, origin, frame_time, n = system.GetOutputPort("map_info").Eval(
+        context)
+    assert map_id == 1 and n > 200
+    assert frame_time == pytest.approx(90 / RATE)
+    assert 0 < origin < frame_time
+    pts = system.GetOutputPort("map_points").Eval(context)
+    assert pts.shape == (n, 3)
+    kp = system.GetOutputPort("keypoints").Eval(context)
+    tracked = system.GetOutputPort("keypoint_tracked").Eval(context)
+    assert kp.shape[1] == 2 and tracked.shape == (len(kp),)
+    assert tracked.sum() > 50
+    # pose output = the core's pose; orientation vs truth at the map origin
+    pose = system.GetOutputPort("pose_visual").Eval(context)
+    state = system.slam_state(context)
+    np.testing.assert_allclose(pose[:3], -state.R_CM.T @ state.t_CM)
+    R_MC = RollPitchYaw(pose[3:]).ToRotationMatrix().matrix()
+    R_WC0 = drone_pose(origin)[0] @ sv.R_BC_FORWARD
+    R_WC = drone_pose(frame_time)[0] @ sv.R_BC_FORWARD
+    dR = (R_WC0.T @ R_WC).T @ R_MC
+    assert np.degrees(np.arccos(np.clip((np.trace(dR) - 1) / 2, -1, 1))) < 1.0
+    assert np.all(system.GetOutputPort("timings_ms").Eval(context) >= 0)
+
+
+def test_state_copy_is_deep_where_it_must_be(tracked_run):
+    import copy
+
+    _, state, _ = tracked_run
+    dup = copy.deepcopy(state)
+    dup.points[0] += 1.0
+    dup.keyframes[0].point_ids[:] = -1
+    assert not np.allclose(dup.points[0], state.points[0])
+    assert (state.keyframes[0].point_ids >= 0).any()
+    assert dup.keyframes[0].features is state.keyframes[0].features
