@@ -298,7 +298,7 @@ class SweepResult:
     out_dir: Path
     records: list  # one per task, in task order
     summary: dict  # {grid label: {metric: stats}}
-    elapsed: float  # wall time of the runs (cluster start excluded) [s]
+    elapsed: float  # wall time of the runs (cluster start, warm-up excluded)
     runs_executed: int  # runs actually run (not skipped on resume)
     skipped: int
     workers: int | None
@@ -355,6 +355,12 @@ def _start_cluster(workers: int):
                            processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR, env=dict(WORKER_ENV))
     return cluster, Client(cluster)
+
+
+def _warm_up(spec: str) -> int:
+    """Imports pydrake and the scenario in a worker before the clock runs."""
+    resolve_scenario(spec)
+    return os.getpid()
 
 
 def _dead_worker_record(task: RunTask, error: BaseException) -> dict:
@@ -433,6 +439,13 @@ def run_sweep(scenario, *, seeds, grid=(), overrides=(), duration=None,
             else:
                 cluster, client = _start_cluster(workers)
         info["cluster_start_s"] = time.perf_counter() - t_cluster
+        if client is not None:
+            t_warm = time.perf_counter()
+            try:
+                client.run(_warm_up, spec)
+            except Exception as e:  # the runs will record it one by one
+                info["warm_up_error"] = f"{type(e).__name__}: {e}"
+            info["worker_warm_up_s"] = time.perf_counter() - t_warm
         t_runs = time.perf_counter()
         progress.start = t_runs
         if client is None:

@@ -1,0 +1,97 @@
+"""Monte Carlo sweep throughput: runs per minute with 1 and 2 Dask workers.
+
+Runs the same seeded sweep (default: 20 runs of 60 simulated seconds of
+``gps-fusion`` when that scenario exists, else ``tracking``) once per
+worker count with `uavlab.sweep.run_sweep` (LocalCluster, processes,
+``threads_per_worker=1``) and prints runs/minute and the scaling ratio.
+The clock starts after the cluster is up and every worker has imported the
+scenario (both are reported apart); each run writes its folder as in a real
+sweep (no plots, no replay). The machine's load average is printed before
+and after: on a shared machine other processes take cores too, so the
+ratio is a measurement of that moment, not a property of the code.
+
+    python bench/sweep.py [--scenario NAME] [--runs N] [--duration S]
+                          [--workers 1,2] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from uavlab.runner import discover  # noqa: E402
+from uavlab.scenario import Scenario  # noqa: E402
+from uavlab.sweep import run_sweep  # noqa: E402
+
+
+def default_scenario() -> str:
+    """``gps-fusion`` if it has landed and imports, else ``tracking``."""
+    found = discover()
+    if isinstance(found.get("gps-fusion"), Scenario):
+        return "gps-fusion"
+    return "tracking"
+
+
+def measure(scenario: str, runs: int, duration: float, workers: int,
+            out: Path) -> dict:
+    result = run_sweep(scenario, seeds=list(range(1, runs + 1)),
+                       duration=duration, workers=workers, out=out,
+                       quiet=True, box_plots=False)
+    counts = result.info["counts"]
+    return {"workers": workers, "runs": runs,
+            "elapsed_s": result.elapsed,
+            "runs_per_minute": result.runs_per_minute,
+            "cluster_start_s": result.info.get("cluster_start_s"),
+            "worker_warm_up_s": result.info.get("worker_warm_up_s"),
+            "mean_run_s": sum(r["wall_time"] or 0.0 for r in result.records)
+            / max(1, len(result.records)),
+            "ok": counts["ok"], "diverged": counts["diverged"],
+            "failed": counts["failed"]}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default=None)
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument("--workers", default="1,2")
+    parser.add_argument("--json", metavar="FILE")
+    args = parser.parse_args(argv)
+    scenario = args.scenario or default_scenario()
+    worker_counts = [int(w) for w in args.workers.split(",")]
+    print(f"scenario {scenario}, {args.runs} runs of {args.duration:g} s, "
+          f"{os.cpu_count()} cores, load average before "
+          f"{os.getloadavg()[0]:.2f}")
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for w in worker_counts:
+            row = measure(scenario, args.runs, args.duration, w,
+                          Path(tmp) / f"w{w}")
+            row["load_after"] = os.getloadavg()[0]
+            rows.append(row)
+            print(f"  {w} worker(s): {row['runs_per_minute']:7.1f} runs/min "
+                  f"({row['elapsed_s']:.1f} s for {args.runs} runs, "
+                  f"{row['mean_run_s']:.2f} s a run in its worker; cluster "
+                  f"{row['cluster_start_s']:.1f} s + warm-up "
+                  f"{row['worker_warm_up_s']:.1f} s; ok {row['ok']}, "
+                  f"failed {row['failed']}; load {row['load_after']:.2f})")
+    base = rows[0]["runs_per_minute"]
+    for row in rows[1:]:
+        row["scaling_vs_first"] = row["runs_per_minute"] / base
+        print(f"scaling {row['workers']} vs {rows[0]['workers']} worker(s): "
+              f"{row['scaling_vs_first']:.2f}x")
+    if args.json:
+        Path(args.json).write_text(json.dumps(
+            {"scenario": scenario, "duration": args.duration,
+             "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
