@@ -3,8 +3,23 @@
     F_rep = 0                                   if d > d_s
     F_rep = -k_rep (1/d - 1/d_s) (1/d^2)        if d <= d_s          (4.23)
 
-``F_rep -> -inf`` as ``d -> 0``, so it is saturated at ``-max_angle`` (the
-thesis: "F_rep is saturated at a maximum value"). It is added to the
+``F_rep -> -inf`` as ``d -> 0``, so it is saturated (the thesis: "F_rep is
+saturated at a maximum value").
+
+Units. The thesis sent its commands to the AR.Drone through the
+ardrone_autonomy / tum_ardrone interface, whose roll and pitch inputs are
+*normalised* to [-1, 1] of the firmware's ``euler_angle_max``. Read in
+radians, Table 4.1's k_rep = 4, d_s = 5 m would tilt the drone back by
+17 deg at 2 m and more than the 12 deg limit everywhere closer: the drone
+could not fly the lemniscate at all. Read as a normalised command, F_rep is
+-0.06 (0.7 deg) at 3 m, -0.3 (3.6 deg) at 2 m and reaches a full-scale
+command (-1) at 1.1 m. So the angle added is ``command_unit * F_rep`` with
+``command_unit`` = the AR.Drone's ``euler_angle_max`` (0.21 rad), and F_rep
+is saturated at ``-max_command`` = 1.5: it must exceed 1 to overcome a
+full-scale forward command of the tracking controller (the sliding mode's
+high gains saturate it for errors of a few cm), and a larger value makes the
+stiff, undamped field bounce the drone off the wall (tuned in the
+``collision-free`` scenario). It is added to the
 sliding-mode attitude command on the axis that moves the drone along its
 camera's optical axis, (4.24)-(4.25). The thesis writes it on phi_d because
 its map frame has y as the depth axis; in this project's body frame (x
@@ -38,9 +53,10 @@ from uavlab.config import require
 class PotentialFieldParams:
     """(4.23) gains; ``k_rep`` and ``d_s`` from Table 4.1."""
 
-    k_rep: float = 4.0  # repulsive gain [rad m^3], Table 4.1
+    k_rep: float = 4.0  # repulsive gain [m^3], Table 4.1
     safe_distance: float = 5.0  # d_s [m], Table 4.1
-    max_angle: float = 0.35  # saturation |F_rep| <= this [rad] (~20 deg)
+    max_command: float = 1.5  # saturation |F_rep| <= this [normalised]
+    command_unit: float = 0.21  # rad per unit of F_rep (euler_angle_max)
     min_distance: float = 0.05  # d clipped here (F_rep finite) [m]
     axis: Literal["pitch", "roll"] = "pitch"  # command entry F_rep is added to
     enabled: bool = True  # False: the command passes through unchanged
@@ -48,7 +64,8 @@ class PotentialFieldParams:
     def __post_init__(self):
         require(self.k_rep >= 0, "k_rep", "must be >= 0")
         require(self.safe_distance > 0, "safe_distance", "must be > 0 m")
-        require(self.max_angle > 0, "max_angle", "must be > 0 rad")
+        require(self.max_command > 0, "max_command", "must be > 0")
+        require(self.command_unit > 0, "command_unit", "must be > 0 rad")
         require(0 < self.min_distance < self.safe_distance, "min_distance",
                 "must be in (0, safe_distance) m")
         require(self.axis in ("pitch", "roll"), "axis", "must be pitch|roll")
@@ -66,12 +83,13 @@ def repulsive_force(d: float, gain: float, safe_distance: float) -> float:
 
 
 def saturated_repulsion(d: float, params: PotentialFieldParams) -> float:
-    """(4.23) saturated at ``-max_angle``; NaN or d beyond d_s gives 0."""
+    """(4.23) saturated at ``-max_command``, as an angle [rad]
+    (``command_unit`` per unit); NaN or d beyond d_s gives 0."""
     if not math.isfinite(d) or d > params.safe_distance:
         return 0.0
     f = repulsive_force(max(d, params.min_distance), params.k_rep,
                         params.safe_distance)
-    return max(f, -params.max_angle)
+    return params.command_unit * max(f, -params.max_command)
 
 
 class CollisionAvoidance(LeafSystem):
@@ -91,7 +109,7 @@ class CollisionAvoidance(LeafSystem):
     ``distance`` (1) [m] and ``valid`` (1, 0/1) from ``ObstacleDistance``
     (``valid`` unconnected means valid); ``angle_offset`` (2): (F_rep, 0)
     or (0, F_rep) on (phi_d, theta_d) by ``axis``; ``repulsive_force``
-    (1) [rad] the F_rep; ``command`` in/out (4): ``[phi_d, theta_d, zdot_d,
+    (1) [rad] the F_rep as an angle; ``command`` in/out (4): ``[phi_d, theta_d, zdot_d,
     psidot_d]`` with F_rep added (only if the command input is connected).
     """
 

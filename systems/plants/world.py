@@ -157,7 +157,7 @@ class Obstacle:
     yaw: float = 0.0
 
 
-def _default_obstacles() -> tuple[Obstacle, ...]:
+def default_obstacles() -> tuple[Obstacle, ...]:
     return (
         Obstacle(0.8, 3.3, (0.4, 0.4, 2.6)),  # column on the left side
         Obstacle(-1.5, -3.2, (0.6, 0.6, 2.6), 0.3),  # column, right side
@@ -186,7 +186,7 @@ class WorldParams:
     back_distance: float = 5.0  # back wall face behind the centre
     texel: float = 0.005  # texture resolution on the walls [m]
     floor_texel: float = 0.008
-    obstacles: tuple[Obstacle, ...] = field(default_factory=_default_obstacles)
+    obstacles: tuple[Obstacle, ...] = field(default_factory=default_obstacles)
     seed: int = 7
 
     def __post_init__(self):

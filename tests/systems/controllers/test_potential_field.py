@@ -18,15 +18,18 @@ def test_zero_beyond_safe_distance_and_continuous_at_it():
 
 
 def test_closed_form_inside_and_saturation_near_the_wall():
-    p = dut.PotentialFieldParams(k_rep=4.0, safe_distance=5.0, max_angle=0.35)
+    p = dut.PotentialFieldParams(k_rep=4.0, safe_distance=5.0, max_command=2.0,
+                                 command_unit=0.21)
     d = 3.0
     expected = -4.0 * (1 / 3.0 - 1 / 5.0) / 9.0
-    assert dut.saturated_repulsion(d, p) == pytest.approx(expected)
     assert dut.repulsive_force(d, 4.0, 5.0) == pytest.approx(expected)
-    # Unsaturated it blows up; saturated it stops at -max_angle.
+    assert dut.saturated_repulsion(d, p) == pytest.approx(0.21 * expected)
+    # Unsaturated it blows up; saturated it stops at -max_command units.
     assert dut.repulsive_force(0.2, 4.0, 5.0) < -100
-    for d in (1.0, 0.2, 1e-9, 0.0):
-        assert dut.saturated_repulsion(d, p) == -0.35
+    for d in (0.8, 0.2, 1e-9, 0.0):
+        assert dut.saturated_repulsion(d, p) == pytest.approx(-0.42)
+    assert dut.saturated_repulsion(0.1, dut.PotentialFieldParams()) == (
+        pytest.approx(-1.5 * 0.21))
     # Monotone: closer means a stronger push.
     ds = np.linspace(0.5, 5.0, 50)
     f = [dut.saturated_repulsion(x, p) for x in ds]
@@ -55,7 +58,7 @@ def test_system_adds_force_to_pitch_only_when_valid():
     system = dut.CollisionAvoidance()
     u = np.array([0.05, 0.1, 0.2, -0.1])
     out, f = _eval(system, u, 2.0, 1.0)
-    expected = -4.0 * (0.5 - 0.2) / 4.0
+    expected = 0.21 * -4.0 * (0.5 - 0.2) / 4.0
     assert f == pytest.approx(expected)
     np.testing.assert_allclose(out, u + [0, expected, 0, 0])
     out, f = _eval(system, u, 2.0, 0.0)

@@ -1,0 +1,158 @@
+"""Diagram of collision-free lemniscate tracking near a wall, 4.5.1.
+
+::
+
+    lemniscate --reference--> sliding mode (4.4)-(4.21) --ardrone_command-->
+        AR.Drone --state--> drone geometry --> SceneGraph (textured room)
+                                 forward camera (30 Hz, VTK EGL) --image-->
+        monocular SLAM --pose up to scale, sparse map--> visual EKF (+ IMU,
+        altimeter, optic flow) --metric state--> sliding mode (slam mode)
+        sparse map (world, metric) + estimate --> obstacle distance (4.22)
+        --distance, valid--> potential field (4.23) --angle_offset--> (4.24)
+
+``localization="truth"`` feeds the true state to the controller (the
+camera, SLAM and EKF still run when ``slam.enabled``). The obstacle
+distance comes from the sparse map (``avoidance.source="map"``) or from the
+room's exact geometry (``"truth"``, the true-distance path used without
+SLAM).
+
+The room's front wall is perpendicular to the lemniscate's long axis, on
+the side it reaches first; the drone holds the yaw that points its forward
+camera at that wall.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from pydrake.geometry import SceneGraph
+from pydrake.systems.framework import DiagramBuilder
+
+from systems.controllers.potential_field import CollisionAvoidance
+from systems.controllers.sliding_mode import SlidingModeController
+from systems.plants.ardrone import ArDrone
+from systems.plants.drone_geometry import add_drone_geometry
+from systems.plants.world import World, WorldDistance
+from systems.references import ReferenceSource, make_reference
+from systems.sensors.cameras import (
+    FORWARD_CAMERA,
+    ImageSnapshots,
+    add_color_camera,
+    add_renderer,
+)
+from systems.vision.obstacle_distance import ObstacleDistance
+
+
+def wall_yaw(reference_config) -> float:
+    """Heading of the lemniscate's long axis (+y rotated by ``rotation``):
+    the direction from its centre to the front wall, and the drone's yaw."""
+    return math.pi / 2 + float(reference_config.rotation)
+
+
+@dataclass
+class CollisionFreeHandles:
+    builder: DiagramBuilder
+    scene_graph: SceneGraph
+    world: World
+    plant: ArDrone
+    reference: ReferenceSource
+    controller: SlidingModeController
+    avoidance: CollisionAvoidance
+    true_distance: WorldDistance
+    obstacle: Any  # ObstacleDistance (map) or WorldDistance (truth)
+    drone: Any = None  # DroneGeometry
+    camera: Any = None  # ColorCamera or None
+    slam: Any = None  # the SLAM system, or None
+    estimator: Any = None  # the visual EKF system, or None
+    feedback: Any = None  # the output port the controller reads
+    estimated_state: Any = None  # the visual EKF's 12-state port
+    sparse_map_port: Any = None  # world-frame metric map (abstract)
+    snapshots: Any = None
+
+
+def build_collision_free(config, *, frames_dir=None) -> CollisionFreeHandles:
+    """Builds the diagram (unbuilt ``builder`` returned in the handles)."""
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    yaw = wall_yaw(config.reference)
+    world = World(replace(config.world.params(), centre=tuple(
+        config.reference.center), wall_yaw=yaw))
+    world.register(scene_graph)
+
+    x0 = np.zeros(12)
+    p0, _, _ = make_reference(config.reference).evaluate(0.0)
+    x0[:3] = p0
+    x0[5] = yaw
+    plant = builder.AddNamedSystem("ardrone", ArDrone(
+        config.ardrone, initial_state=x0))
+    reference = builder.AddNamedSystem(
+        "reference", ReferenceSource(make_reference(config.reference)))
+    controller = builder.AddNamedSystem(
+        "sliding_mode", SlidingModeController(replace(
+            config.controller, mass=config.ardrone.mass, yaw_d=yaw,
+            max_tilt=min(config.controller.max_tilt,
+                         config.ardrone.euler_angle_max))))
+    builder.Connect(reference.get_output_port(),
+                    controller.GetInputPort("reference"))
+    builder.Connect(controller.GetOutputPort("ardrone_command"),
+                    plant.GetInputPort("command"))
+
+    drone = add_drone_geometry(builder, scene_graph,
+                               plant.GetOutputPort("state"))
+    true_distance = builder.AddNamedSystem(
+        "true_distance", WorldDistance(world, rate=config.camera.rate))
+    builder.Connect(plant.GetOutputPort("state"),
+                    true_distance.GetInputPort("state"))
+
+    camera_params = replace(FORWARD_CAMERA, rate=config.camera.rate)
+    h = CollisionFreeHandles(
+        builder=builder, scene_graph=scene_graph, world=world, plant=plant,
+        reference=reference, controller=controller, avoidance=None,
+        true_distance=true_distance, obstacle=None, drone=drone)
+    if config.camera.render:
+        add_renderer(scene_graph)
+        h.camera = add_color_camera(builder, scene_graph, drone.frame_id,
+                                    camera_params)
+
+    if config.slam.enabled:
+        add_slam(h, config, camera_params)
+    feedback = (h.estimated_state if config.localization == "slam"
+                else plant.GetOutputPort("state"))
+    h.feedback = feedback
+    builder.Connect(feedback, controller.GetInputPort("estimated_state"))
+
+    if config.avoidance.source == "map":
+        obstacle = builder.AddNamedSystem(
+            "obstacle_distance", ObstacleDistance(replace(
+                config.avoidance.distance, rate=config.camera.rate)))
+        builder.Connect(h.sparse_map_port, obstacle.GetInputPort("sparse_map"))
+        builder.Connect(feedback, obstacle.GetInputPort("estimated_state"))
+    else:
+        obstacle = true_distance
+    h.obstacle = obstacle
+    avoidance = builder.AddNamedSystem(
+        "collision_avoidance", CollisionAvoidance(config.avoidance.repulsion))
+    builder.Connect(obstacle.GetOutputPort("distance"),
+                    avoidance.GetInputPort("distance"))
+    builder.Connect(obstacle.GetOutputPort("valid"),
+                    avoidance.GetInputPort("valid"))
+    builder.Connect(avoidance.GetOutputPort("angle_offset"),
+                    controller.GetInputPort("angle_offset"))
+    h.avoidance = avoidance
+
+    if frames_dir is not None and h.camera is not None and config.frames:
+        snaps = builder.AddNamedSystem(
+            "snapshots", ImageSnapshots(frames_dir, config.frames))
+        builder.Connect(h.camera.GetOutputPort("color_image"),
+                        snaps.GetInputPort("color_image"))
+        if h.slam is not None and h.slam.HasOutputPort("keypoints"):
+            builder.Connect(h.slam.GetOutputPort("keypoints"),
+                            snaps.GetInputPort("keypoints"))
+            if h.slam.HasOutputPort("keypoint_tracked"):
+                builder.Connect(h.slam.GetOutputPort("keypoint_tracked"),
+                                snaps.GetInputPort("keypoint_tracked"))
+        h.snapshots = snaps
+    return h

@@ -1,0 +1,498 @@
+"""Scenario ``collision-free``: lemniscate tracking close to a wall, 4.5.1.
+
+The AR.Drone flies the 3 m lemniscate (Table 4.1 gains, twisting 2-SM
+(4.4)-(4.21)) in a textured room whose front wall is ``world.wall_distance``
+metres from the lemniscate's centre, across its long axis. The forward
+camera (640x360, 30 Hz, rendered by VTK) feeds the PTAM-like monocular
+SLAM; its sparse map gives the frontal distance d (4.22), and the saturated
+repulsive potential (4.23) bends the path away from the wall (4.24)-(4.25),
+Figs. 4-3 to 4-8.
+
+``--set localization=slam|truth`` selects the controller's feedback (the
+fused visual-inertial estimate, or the true state); ``--set
+avoidance.source=map|truth`` where d comes from (the sparse map, or the
+room's exact geometry); ``--set avoidance.repulsion.enabled=false`` flies
+without avoidance.
+
+Log groups: ``truth/*`` (position, rpy, velocity, angular_velocity; 100 Hz),
+``reference/position``, ``reference/velocity``, ``command/*`` (phi_d,
+theta_d, zdot_d, psidot_d, Fig. 4-8), ``avoidance/repulsive_force``,
+``obstacle/*`` (distance_estimate, valid, num_points, distance_true,
+wall_distance; 30 Hz), and with SLAM ``slam/position`` (metric, fused),
+``slam/rpy``, ``slam/velocity``, ``slam/tracking`` (0/1), ``slam/scale``,
+``slam/map_points``, ``slam/timings`` and ``map/points`` (the final sparse
+map, world frame, N x 3).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from systems.controllers.potential_field import PotentialFieldParams
+from systems.controllers.sliding_mode import SlidingModeParams
+from systems.plants.ardrone import ArDroneParams
+from systems.plants.world import WorldParams, default_obstacles
+from systems.references import ReferenceConfig
+from systems.vision.obstacle_distance import ObstacleDistanceParams
+from uavlab.config import require
+from uavlab.recording import SignalRecorder
+from uavlab.scenario import BuiltRun, Scenario
+from uavlab.simulate import truth_check
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The textured room (``systems/plants/world.py``)."""
+
+    wall_distance: float = 2.5  # lemniscate centre -> wall face [m]
+    obstacles: bool = True  # columns and crates near the side walls
+    texture_seed: int = 7
+
+    def __post_init__(self):
+        require(math.isfinite(self.wall_distance) and self.wall_distance > 0,
+                "wall_distance", "must be > 0 m")
+
+    def params(self) -> WorldParams:
+        return WorldParams(
+            wall_distance=self.wall_distance, seed=self.texture_seed,
+            obstacles=default_obstacles() if self.obstacles else ())
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The forward camera (640x360, ``systems/sensors/cameras.py``)."""
+
+    render: bool = True
+    rate: float = 30.0  # [Hz], the AR.Drone's forward stream
+
+    def __post_init__(self):
+        require(math.isfinite(self.rate) and self.rate > 0, "rate",
+                "must be > 0 Hz")
+
+
+@dataclass(frozen=True)
+class AvoidanceConfig:
+    """(4.22) window and (4.23) field; Table 4.1 values as defaults."""
+
+    source: Literal["map", "truth"] = "map"
+    repulsion: PotentialFieldParams = field(
+        default_factory=PotentialFieldParams)
+    distance: ObstacleDistanceParams = field(
+        default_factory=ObstacleDistanceParams)
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """The monocular SLAM + visual EKF of 4.2 (the SLAM engineer's)."""
+
+    enabled: bool = True
+
+
+def _lemniscate() -> ReferenceConfig:
+    return ReferenceConfig(shape="lemniscate", size=3.0, period=20.0,
+                           altitude=1.0, ramp_time=3.0, start_time=2.0)
+
+
+def _ardrone_controller() -> SlidingModeParams:
+    return SlidingModeParams(mass=ArDroneParams().mass,
+                             max_tilt=ArDroneParams().euler_angle_max)
+
+
+@dataclass(frozen=True)
+class CollisionFreeConfig:
+    """The experiment of 4.5.1."""
+
+    duration: float = 45.0
+    seed: int = 0
+    localization: Literal["slam", "truth"] = "slam"
+    reference: ReferenceConfig = field(default_factory=_lemniscate)
+    world: WorldConfig = field(default_factory=WorldConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    controller: SlidingModeParams = field(default_factory=_ardrone_controller)
+    ardrone: ArDroneParams = field(default_factory=ArDroneParams)
+    avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
+    slam: SlamConfig = field(default_factory=SlamConfig)
+    frames: tuple[float, ...] = (4.0, 8.0, 12.0, 20.0)  # saved images [s]
+    log_period: float = 0.01  # [s]
+    collision_distance: float = 0.3  # target: true distance stays above [m]
+    away_repulsion: float = 0.02  # |F_rep| below this counts as away [rad]
+
+    def __post_init__(self):
+        require(math.isfinite(self.log_period) and self.log_period > 0,
+                "log_period", "must be > 0 s")
+        if self.localization == "slam" or self.avoidance.source == "map":
+            require(self.slam.enabled and self.camera.render, "slam.enabled",
+                    "localization=slam and avoidance.source=map need the "
+                    "SLAM and the rendered camera (slam.enabled=true, "
+                    "camera.render=true)")
+        require(self.world.wall_distance > 0.3, "world.wall_distance",
+                "must be > 0.3 m (the drone starts at the centre)")
+
+
+def _truth_signals():
+    return {"position": slice(0, 3), "rpy": slice(3, 6),
+            "velocity": slice(6, 9), "angular_velocity": slice(9, 12)}
+
+
+def build(config: CollisionFreeConfig, session) -> BuiltRun:
+    from pydrake.systems.primitives import Multiplexer
+
+    from diagrams.collision_free import build_collision_free
+
+    frames_dir = None
+    if session is not None and session.out_dir is not None:
+        frames_dir = session.out_dir / "frames"
+    h = build_collision_free(config, frames_dir=frames_dir)
+    b = h.builder
+    rec = SignalRecorder(b)
+    period = config.log_period
+    rec.add("truth", h.plant.GetOutputPort("state"), _truth_signals(),
+            period=period)
+    rec.add("reference", h.reference.get_output_port(),
+            {"position": slice(0, 3), "velocity": slice(3, 6)}, period=period)
+    rec.add("command", h.controller.GetOutputPort("ardrone_command"),
+            {"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
+            period=period)
+    rec.add("avoidance", h.avoidance.GetOutputPort("repulsive_force"),
+            {"repulsive_force": 0}, period=period)
+    if config.localization == "slam":
+        rec.add("feedback", h.feedback, _truth_signals(), period=period)
+    mux = b.AddNamedSystem("obstacle_log", Multiplexer([1, 1, 1, 1]))
+    b.Connect(h.obstacle.GetOutputPort("distance"), mux.get_input_port(0))
+    b.Connect(h.obstacle.GetOutputPort("valid"), mux.get_input_port(1))
+    b.Connect(h.true_distance.GetOutputPort("distance"),
+              mux.get_input_port(2))
+    b.Connect(h.true_distance.GetOutputPort("wall_distance"),
+              mux.get_input_port(3))
+    rec.add("obstacle", mux.get_output_port(),
+            {"distance_estimate": 0, "valid": 1, "distance_true": 2,
+             "wall_distance": 3}, period=1.0 / config.camera.rate)
+    collect = None
+    if h.slam is not None:
+        from diagrams.collision_free import add_slam_logs
+
+        collect = add_slam_logs(h, rec, config)
+    diagram = b.Build()
+    return BuiltRun(diagram=diagram, recorder=rec,
+                    check=truth_check(h.plant), collect=collect, handles=h)
+
+
+# -- metrics ---------------------------------------------------------------
+
+def _interp(t_src, values, t):
+    values = np.asarray(values, float)
+    if values.ndim == 1:
+        return np.interp(t, t_src, values)
+    return np.column_stack([np.interp(t, t_src, values[:, k])
+                            for k in range(values.shape[1])])
+
+
+def metrics(config: CollisionFreeConfig, log: dict) -> dict:
+    out = {}
+    t = np.asarray(log["truth/t"])
+    p = np.asarray(log["truth/position"])
+    ref = _interp(log["reference/t"], log["reference/position"], t)
+    err = p - ref
+    d_true = np.asarray(log["obstacle/distance_true"])
+    wall = np.asarray(log["obstacle/wall_distance"])
+    out["min_true_distance"] = {
+        "value": float(np.min(d_true)) if d_true.size else math.nan,
+        "unit": "m", "target": config.collision_distance}
+    out["min_wall_distance"] = {
+        "value": float(np.min(wall)) if wall.size else math.nan, "unit": "m"}
+    out["collision"] = {
+        "value": int(bool(d_true.size) and
+                     float(np.min(d_true)) < config.collision_distance),
+        "thesis": 0, "unit": ""}
+    # Tracking where the repulsion is (almost) inactive, and overall.
+    f_rep = _interp(log["avoidance/t"], log["avoidance/repulsive_force"], t)
+    flying = t >= config.reference.start_time + config.reference.ramp_time
+    away = flying & (np.abs(f_rep) < config.away_repulsion)
+    xy = np.linalg.norm(err[:, :2], axis=1)
+    out["tracking_rmse_away_from_wall"] = {
+        "value": float(np.sqrt(np.mean(xy[away] ** 2))) if away.any()
+        else math.nan, "unit": "m"}
+    out["tracking_rmse"] = {
+        "value": float(np.sqrt(np.mean(xy[flying] ** 2))) if flying.any()
+        else math.nan, "unit": "m"}
+    out["repulsion_active_fraction"] = {
+        "value": float(np.mean(~away[flying])) if flying.any() else 0.0,
+        "unit": ""}
+    # Wall-distance estimate within d_s.
+    est = np.asarray(log["obstacle/distance_estimate"])
+    valid = np.asarray(log["obstacle/valid"]) > 0.5
+    near = valid & (d_true <= config.avoidance.repulsion.safe_distance)
+    out["distance_estimate_error"] = {
+        "value": float(np.sqrt(np.mean((est[near] - d_true[near]) ** 2)))
+        if near.any() else math.nan, "unit": "m", "target": 0.3}
+    out["distance_estimate_max_error"] = {
+        "value": float(np.max(np.abs(est[near] - d_true[near])))
+        if near.any() else math.nan, "unit": "m"}
+    out["distance_valid_fraction"] = {
+        "value": float(np.mean(valid)) if valid.size else 0.0, "unit": ""}
+    if "slam/t" in log and len(log["slam/t"]):
+        ts = np.asarray(log["slam/t"])
+        ps = np.asarray(log["slam/position"])
+        truth_s = _interp(t, p, ts)
+        ok = np.all(np.isfinite(ps), axis=1)
+        e = np.linalg.norm(ps[ok] - truth_s[ok], axis=1)
+        out["localization_rmse"] = {
+            "value": float(np.sqrt(np.mean(e ** 2))) if e.size else math.nan,
+            "unit": "m", "target": 0.10}
+        out["localization_max_error"] = {
+            "value": float(np.max(e)) if e.size else math.nan, "unit": "m"}
+        tracking = np.asarray(log["slam/tracking"]) > 0.5
+        dt = np.diff(ts, append=ts[-1]) if ts.size else ts
+        out["tracking_lost_time"] = {
+            "value": float(np.sum(dt[~tracking])), "unit": "s"}
+        if "slam/scale_error" in log:
+            se = np.asarray(log["slam/scale_error"])
+            se = se[np.isfinite(se)]
+            out["scale_error"] = {
+                "value": float(np.sqrt(np.mean(se ** 2))) if se.size
+                else math.nan, "unit": ""}
+    return out
+
+
+# -- plots -----------------------------------------------------------------
+
+def _wall_segment(config, half_width=4.5):
+    from diagrams.collision_free import wall_yaw
+
+    yaw = wall_yaw(config.reference)
+    c = np.asarray(config.reference.center, float)
+    u = np.array([math.cos(yaw), math.sin(yaw)])
+    left = np.array([-u[1], u[0]])
+    face = c + config.world.wall_distance * u
+    return face - half_width * left, face + half_width * left, u
+
+
+def plots(config: CollisionFreeConfig, log: dict, folder) -> list:
+    import matplotlib.pyplot as plt
+
+    folder = str(folder)
+    paths = []
+    t = np.asarray(log["truth/t"])
+    p = np.asarray(log["truth/position"])
+    tr = np.asarray(log["reference/t"])
+    r = np.asarray(log["reference/position"])
+    a, b, u = _wall_segment(config)
+    has_slam = "slam/t" in log and len(log["slam/t"]) > 0
+
+    def save(fig, name):
+        path = f"{folder}/{name}.png"
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(path)
+
+    # Fig. 4-3: 3D view.
+    fig = plt.figure(figsize=(7, 5.5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(r[:, 0], r[:, 1], r[:, 2], "k--", lw=1, label="reference")
+    ax.plot(p[:, 0], p[:, 1], p[:, 2], "b", lw=1.5, label="UAV")
+    h = 2.5
+    xs = [a[0], b[0], b[0], a[0], a[0]]
+    ys = [a[1], b[1], b[1], a[1], a[1]]
+    zs = [0, 0, h, h, 0]
+    ax.plot(xs, ys, zs, "r", lw=1.5, label="wall")
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    ax.add_collection3d(Poly3DCollection(
+        [list(zip(xs[:4], ys[:4], zs[:4]))], color="r", alpha=0.15))
+    if "map/points" in log and len(log["map/points"]):
+        mp = np.asarray(log["map/points"])
+        ax.scatter(mp[:, 0], mp[:, 1], mp[:, 2], s=1, c="g", alpha=0.3,
+                   label="sparse map")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("Fig. 4-3: collision-free lemniscate tracking near a wall")
+    ax.legend(loc="upper left", fontsize=8)
+    save(fig, "fig4_3_3d")
+
+    # Fig. 4-4: aerial view.
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    ax.plot(r[:, 0], r[:, 1], "k--", lw=1, label="reference")
+    ax.plot(p[:, 0], p[:, 1], "b", lw=1.5, label="UAV")
+    ax.plot([a[0], b[0]], [a[1], b[1]], "r", lw=4, label="wall")
+    if has_slam:
+        ps = np.asarray(log["slam/position"])
+        ax.plot(ps[:, 0], ps[:, 1], "g", lw=0.8, alpha=0.8,
+                label="SLAM + EKF estimate")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.axis("equal")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Fig. 4-4: collision-free trajectory tracking (top view)")
+    save(fig, "fig4_4_top")
+
+    # Figs. 4-5 / 4-6: x and y responses.
+    for k, name, fig_no in ((0, "x", "4_5"), (1, "y", "4_6")):
+        fig, ax = plt.subplots(figsize=(8, 3.2))
+        ax.plot(tr, r[:, k], "k--", lw=1, label=f"{name}_d")
+        ax.plot(t, p[:, k], "b", lw=1.2, label=name)
+        if has_slam:
+            ax.plot(log["slam/t"], np.asarray(log["slam/position"])[:, k],
+                    "g", lw=0.8, alpha=0.8, label=f"{name} estimate")
+        if k == 1 or abs(u[k]) > 0.5:
+            wall_coord = (config.reference.center[k]
+                          + config.world.wall_distance * u[k])
+            ax.axhline(wall_coord, color="r", lw=2, label="wall")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{name} [m]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
+        ax.set_title(f"Fig. {fig_no.replace('_', '-')}: {name} position "
+                     "response for a lemniscate trajectory")
+        save(fig, f"fig{fig_no}_{name}")
+
+    # Fig. 4-7: tracking error.
+    ref_t = _interp(tr, r, t)
+    err = p - ref_t
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    for k, name in enumerate("xyz"):
+        ax.plot(t, err[:, k], lw=1, label=f"e_{name}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Fig. 4-7: tracking error")
+    save(fig, "fig4_7_error")
+
+    # Fig. 4-8: control inputs and the repulsive term.
+    tc = np.asarray(log["command/t"])
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    axes[0].plot(tc, np.degrees(log["command/phi_d"]), lw=1, label="phi_d")
+    axes[0].plot(tc, np.degrees(log["command/theta_d"]), lw=1,
+                 label="theta_d")
+    axes[0].plot(log["avoidance/t"],
+                 np.degrees(log["avoidance/repulsive_force"]), "r", lw=1,
+                 label="F_rep (4.23)")
+    axes[0].set_ylabel("angle [deg]")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(tc, log["command/zdot_d"], lw=1, label="zdot_d")
+    axes[1].set_ylabel("[m/s]")
+    axes[1].legend(fontsize=8)
+    axes[2].plot(tc, log["command/psidot_d"], lw=1, label="psidot_d")
+    axes[2].set_ylabel("[rad/s]")
+    axes[2].set_xlabel("t [s]")
+    axes[2].legend(fontsize=8)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Fig. 4-8: trajectory tracking control inputs")
+    save(fig, "fig4_8_inputs")
+
+    # Obstacle distance: estimate (4.22) vs truth.
+    to = np.asarray(log["obstacle/t"])
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    ax.plot(to, log["obstacle/distance_true"], "k", lw=1,
+            label="true frontal distance")
+    est = np.asarray(log["obstacle/distance_estimate"]).copy()
+    est[np.asarray(log["obstacle/valid"]) < 0.5] = np.nan
+    ax.plot(to, est, "b.", ms=2, label="estimate d (4.22)")
+    ax.axhline(config.avoidance.repulsion.safe_distance, color="orange", lw=1,
+               ls="--", label="d_s")
+    ax.axhline(config.collision_distance, color="r", lw=1, ls=":",
+               label="0.3 m")
+    ax.set_ylim(0, config.avoidance.repulsion.safe_distance + 1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("d [m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Frontal obstacle distance from the sparse map")
+    save(fig, "obstacle_distance")
+
+    # Fig. 4-2 (bottom): horizontal projection of the sparse map.
+    if "map/points" in log and len(log["map/points"]):
+        mp = np.asarray(log["map/points"])
+        fig, ax = plt.subplots(figsize=(6.5, 6))
+        ax.plot(mp[:, 0], mp[:, 1], "g.", ms=2, label="sparse map points")
+        ax.plot(p[:, 0], p[:, 1], "b", lw=1, label="UAV")
+        ax.plot([a[0], b[0]], [a[1], b[1]], "r", lw=2, alpha=0.5,
+                label="wall face (truth)")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.axis("equal")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title("Fig. 4-2: horizontal projection of the sparse map")
+        save(fig, "fig4_2_sparse_map")
+    if has_slam:
+        ts = np.asarray(log["slam/t"])
+        fig, axes = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
+        ps = np.asarray(log["slam/position"])
+        truth_s = _interp(t, p, ts)
+        axes[0].plot(ts, np.linalg.norm(ps - truth_s, axis=1), lw=1)
+        axes[0].set_ylabel("|error| [m]")
+        axes[0].set_title("Visual-inertial localization error")
+        axes[1].plot(ts, log["slam/tracking"], lw=1, label="tracking")
+        axes[1].set_ylabel("tracking (0/1)")
+        axes[1].set_xlabel("t [s]")
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+        save(fig, "localization")
+    return paths
+
+
+def replay(config: CollisionFreeConfig, log: dict, rep) -> None:
+    from diagrams.collision_free import wall_yaw
+    from systems.plants.world import World
+
+    world = World(_replay_world_params(config))
+    for name, size, X in world.boxes():
+        if name == "floor":
+            rep.add_box(f"world/{name}", size, X, (0.75, 0.72, 0.68, 1.0))
+        elif name == "front_wall":
+            rep.add_box(f"world/{name}", size, X, (0.85, 0.3, 0.25, 0.9))
+        elif name.startswith("obstacle"):
+            rep.add_box(f"world/{name}", size, X, (0.6, 0.5, 0.4, 1.0))
+        # side/back walls left out so the view stays open
+    rep.add_trajectory_line("reference", log["reference/position"],
+                            (0.2, 0.2, 0.2, 1.0), 1.5)
+    rep.add_trajectory_line("flown", log["truth/position"],
+                            (0.1, 0.35, 0.85, 1.0), 2.5)
+    if "slam/position" in log and len(log["slam/position"]):
+        rep.add_trajectory_line("estimate", log["slam/position"],
+                                (0.1, 0.65, 0.2, 1.0), 1.5)
+    if "map/points" in log and len(log["map/points"]):
+        rep.add_points("sparse_map", log["map/points"],
+                       (0.1, 0.7, 0.2, 1.0), 0.03)
+    rep.add_drone("drone", log["truth/t"], log["truth/position"],
+                  log["truth/rpy"], arm_length=0.18)
+    yaw = wall_yaw(config.reference)
+    c = np.array([*config.reference.center, 1.0])
+    back = c - 5.0 * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    rep.set_camera(back + [0, 0, 3.0], c)
+
+
+def _replay_world_params(config):
+    from dataclasses import replace
+
+    from diagrams.collision_free import wall_yaw
+
+    return replace(config.world.params(),
+                   centre=tuple(config.reference.center),
+                   wall_yaw=wall_yaw(config.reference))
+
+
+SCENARIO = Scenario(
+    name="collision-free",
+    description="Lemniscate near a wall: camera, monocular SLAM, sparse-map "
+                "obstacle distance, repulsive field, 4.5.1 (Figs. 4-2..4-8)",
+    config_type=CollisionFreeConfig,
+    build=build,
+    metrics=metrics,
+    plots=plots,
+    replay=replay,
+    thesis_reference="4.2, 4.3, 4.5.1, Table 4.1, Figs. 4-2 to 4-8",
+)
+
+main = SCENARIO.main
+
+if __name__ == "__main__":
+    main()
