@@ -36,12 +36,11 @@ def test_replay_written_and_same_log_twice(tmp_path):
         np.testing.assert_array_equal(a.log[k], b.log[k])
 
 
-def test_too_aggressive_gains_diverge_and_are_stopped(tmp_path):
-    r = run_scenario("tracking", overrides=[
-        "controller.k_px=400", "controller.k_dx=0", "controller.max_tilt=0.52",
-        "drone.euler_angle_max=0.52", "drone.attitude_frequency=2",
-        "drone.attitude_damping=0.05"], duration=20.0, out=tmp_path,
-        quiet=True, replay=False)
-    if r.diverged is None:
-        pytest.skip("these gains happened to stay bounded")
-    assert "t =" in r.diverged
+def test_unstable_autopilot_is_stopped_saying_when_and_which(tmp_path):
+    # An attitude loop far too fast for the 200 Hz RK4 physics step blows up.
+    r = run_scenario("tracking", overrides=["drone.attitude_frequency=1000"],
+                     duration=20.0, out=tmp_path, quiet=True, replay=False)
+    assert r.diverged is not None
+    assert "first at t = " in r.diverged and "roll" in r.diverged
+    assert (tmp_path / "diverged.txt").is_file()
+    assert r.log["truth/t"][-1] < 2.0  # stopped early, not run to the end
