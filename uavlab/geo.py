@@ -381,21 +381,25 @@ def _find_origin_or_none(value):
     return None
 
 
-def write_gps_map(config, log: dict, out_dir) -> list[Path]:
-    """Writes ``gps_map.geojson``, ``gps_map.kml`` and
+def write_gps_map(config, log: dict, out_dir, *, png: bool = True
+                  ) -> list[Path]:
+    """Writes ``gps_map.geojson``, ``gps_map.kml`` and (with `png`)
     ``plots/gps_map.png`` for a run whose log has ``gps/position``.
 
     The origin is the first `GeoOrigin` field found in `config` (e.g.
-    ``config.gps.origin``), else `GeoOrigin()`. Returns the written paths;
+    ``config.map_origin``), else `GeoOrigin()`. Returns the written paths;
     nothing (an empty list) when the log has no GPS.
     """
     if "gps/position" not in log:
         return []
     out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     origin = find_origin(config)
     tracks = tracks_from_log(log)
-    plot_dir = out_dir / "plots"
-    plot_dir.mkdir(parents=True, exist_ok=True)
-    return [write_geojson(out_dir / "gps_map.geojson", tracks, origin),
-            write_kml(out_dir / "gps_map.kml", tracks, origin),
-            plot_map(plot_dir / "gps_map.png", tracks, origin)]
+    paths = [write_geojson(out_dir / "gps_map.geojson", tracks, origin),
+             write_kml(out_dir / "gps_map.kml", tracks, origin)]
+    if png:
+        plot_dir = out_dir / "plots"
+        plot_dir.mkdir(parents=True, exist_ok=True)
+        paths.append(plot_map(plot_dir / "gps_map.png", tracks, origin))
+    return paths

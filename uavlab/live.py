@@ -851,6 +851,9 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
         origin=(-2.0, 3.0, 2.6)))
     builder.Connect(switch.GetOutputPort("command"),
                     command_plot.GetInputPort("signal"))
+    # Look at the flight area and, behind it, the two plot panels.
+    meshcat.SetCameraPose(np.array([0.0, -6.0, 3.0]),
+                          np.array([0.0, 1.5, 1.4]))
     drone = None
     if show_drone:
         drone = builder.AddSystem(LiveDrone(meshcat))

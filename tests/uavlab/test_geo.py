@@ -153,6 +153,12 @@ def test_write_gps_map_uses_the_configured_origin(tmp_path):
     assert lon == pytest.approx(30.0, abs=1e-3)
 
 
+def test_map_files_without_the_png(tmp_path):
+    paths = dut.write_gps_map(None, _square_log(), tmp_path, png=False)
+    assert [p.name for p in paths] == ["gps_map.geojson", "gps_map.kml"]
+    assert not (tmp_path / "plots").exists()
+
+
 def test_no_gps_no_map(tmp_path):
     log = _square_log()
     del log["gps/position"]
