@@ -71,6 +71,7 @@ class CollisionFreeHandles:
     estimated_state: Any = None  # the visual EKF's 12-state port
     sparse_map_port: Any = None  # world-frame metric map (abstract)
     snapshots: Any = None
+    plant_initial_state: Any = None  # (12,) the take-off state
 
 
 def build_collision_free(config, *, frames_dir=None) -> CollisionFreeHandles:
@@ -111,7 +112,8 @@ def build_collision_free(config, *, frames_dir=None) -> CollisionFreeHandles:
     h = CollisionFreeHandles(
         builder=builder, scene_graph=scene_graph, world=world, plant=plant,
         reference=reference, controller=controller, avoidance=None,
-        true_distance=true_distance, obstacle=None, drone=drone)
+        true_distance=true_distance, obstacle=None, drone=drone,
+        plant_initial_state=x0)
     if config.camera.render:
         add_renderer(scene_graph)
         h.camera = add_color_camera(builder, scene_graph, drone.frame_id,
@@ -156,3 +158,95 @@ def build_collision_free(config, *, frames_dir=None) -> CollisionFreeHandles:
                                 snaps.GetInputPort("keypoint_tracked"))
         h.snapshots = snaps
     return h
+
+
+def add_slam(h: CollisionFreeHandles, config, camera_params) -> None:
+    """The monocular SLAM on the forward camera and, when available, the
+    visual EKF fusing it with the IMU, ultrasonic altimeter and optic flow.
+    Sets ``h.slam``, ``h.estimator``, ``h.estimated_state`` and
+    ``h.sparse_map_port`` (world frame, metric)."""
+    from systems.vision.monocular_slam import MonocularSlamSystem
+
+    b = h.builder
+    slam = b.AddNamedSystem("monocular_slam", MonocularSlamSystem.from_camera(
+        camera_params, rate_hz=config.slam.rate))
+    b.Connect(h.camera.GetOutputPort("color_image"),
+              slam.GetInputPort("color_image"))
+    h.slam = slam
+    try:
+        from systems.estimators.visual_ekf import VisualEkfSystem
+    except ImportError:
+        VisualEkfSystem = None
+    if VisualEkfSystem is None:
+        return
+    _add_visual_ekf(h, config, VisualEkfSystem)
+
+
+def _add_visual_ekf(h, config, VisualEkfSystem) -> None:
+    from systems.estimators.visual_ekf import VisualEkfParams
+    from systems.sensors.altimeter import UltrasonicAltimeter
+    from systems.sensors.imu import Imu
+    from systems.sensors.optic_flow import OpticFlow
+
+    b = h.builder
+    state = h.plant.GetOutputPort("state")
+    s = config.slam
+
+    def seeded(params):  # the scenario seed shifts every sensor's stream
+        return replace(params, seed=params.seed + 1000 * config.seed)
+
+    imu = b.AddNamedSystem("imu", Imu(seeded(s.imu)))
+    flow = b.AddNamedSystem("optic_flow", OpticFlow(seeded(s.optic_flow)))
+    sonar = b.AddNamedSystem("ultrasonic",
+                             UltrasonicAltimeter(seeded(s.ultrasonic)))
+    for sensor in (imu, flow, sonar):
+        b.Connect(state, sensor.GetInputPort("state"))
+    x0 = h.plant_initial_state
+    ekf = b.AddNamedSystem("visual_ekf", VisualEkfSystem(
+        VisualEkfParams(), initial_position=tuple(x0[:3]),
+        initial_yaw=float(x0[5])))
+    b.Connect(imu.GetOutputPort("rpy"), ekf.GetInputPort("rpy"))
+    b.Connect(imu.GetOutputPort("euler_rates"),
+              ekf.GetInputPort("euler_rates"))
+    b.Connect(flow.GetOutputPort("velocity_body"),
+              ekf.GetInputPort("velocity_body"))
+    b.Connect(sonar.GetOutputPort("altitude"), ekf.GetInputPort("altitude"))
+    for name in ("pose_visual", "tracking", "map_info", "map_points"):
+        b.Connect(h.slam.GetOutputPort(name), ekf.GetInputPort(name))
+    h.estimator = ekf
+    h.estimated_state = ekf.GetOutputPort("estimated_state")
+    h.sparse_map_port = ekf.GetOutputPort("map_points_world")
+
+
+def add_slam_logs(h: CollisionFreeHandles, rec, config):
+    """Log groups of the SLAM (and EKF); returns the ``collect`` callable
+    that adds the final sparse map (``map/points``) to the log."""
+    from pydrake.systems.primitives import Multiplexer
+
+    b = h.builder
+    period = 1.0 / config.slam.rate
+    mux = b.AddNamedSystem("slam_log", Multiplexer([1, 1, 4, 3]))
+    b.Connect(h.slam.GetOutputPort("tracking"), mux.get_input_port(0))
+    b.Connect(h.slam.GetOutputPort("tracking_quality"), mux.get_input_port(1))
+    b.Connect(h.slam.GetOutputPort("map_info"), mux.get_input_port(2))
+    b.Connect(h.slam.GetOutputPort("timings_ms"), mux.get_input_port(3))
+    rec.add("vision", mux.get_output_port(),
+            {"tracking": 0, "quality": 1, "map_id": 2, "map_points": 5,
+             "timings_ms": slice(6, 9)}, period=period)
+    rec.add("pose_visual", h.slam.GetOutputPort("pose_visual"),
+            {"p_MC": slice(0, 3), "rpy_MC": slice(3, 6)}, period=period)
+    slam = h.slam
+
+    def collect(root_context):
+        out = {}
+        if h.sparse_map_port is not None:
+            system = h.sparse_map_port.get_system()
+            ctx = system.GetMyContextFromRoot(root_context)
+            out["map/points"] = np.asarray(h.sparse_map_port.Eval(ctx))
+        else:
+            ctx = slam.GetMyContextFromRoot(root_context)
+            out["map/points_M"] = np.asarray(
+                slam.GetOutputPort("map_points").Eval(ctx))
+        return out
+
+    return collect

@@ -37,6 +37,9 @@ from systems.controllers.sliding_mode import SlidingModeParams
 from systems.plants.ardrone import ArDroneParams
 from systems.plants.world import WorldParams, default_obstacles
 from systems.references import ReferenceConfig
+from systems.sensors.altimeter import UltrasonicParams
+from systems.sensors.imu import ImuParams
+from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.obstacle_distance import ObstacleDistanceParams
 from uavlab.config import require
 from uavlab.recording import SignalRecorder
@@ -90,6 +93,14 @@ class SlamConfig:
     """The monocular SLAM + visual EKF of 4.2 (the SLAM engineer's)."""
 
     enabled: bool = True
+    rate: float = 15.0  # frames processed per second [Hz]
+    imu: ImuParams = field(default_factory=ImuParams)
+    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
+    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
+
+    def __post_init__(self):
+        require(math.isfinite(self.rate) and self.rate > 0, "rate",
+                "must be > 0 Hz")
 
 
 def _lemniscate() -> ReferenceConfig:
@@ -124,6 +135,8 @@ class CollisionFreeConfig:
     def __post_init__(self):
         require(math.isfinite(self.log_period) and self.log_period > 0,
                 "log_period", "must be > 0 s")
+        require(not self.slam.enabled or self.camera.render, "camera.render",
+                "must be true when slam.enabled (the SLAM needs images)")
         if self.localization == "slam" or self.avoidance.source == "map":
             require(self.slam.enabled and self.camera.render, "slam.enabled",
                     "localization=slam and avoidance.source=map need the "
