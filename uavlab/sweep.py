@@ -8,12 +8,15 @@ process (a `distributed.LocalCluster` with ``threads_per_worker=1`` by
 default; ``--scheduler`` uses an existing cluster), writing its own folder
 ``<out>/runs/<run_id>/``. The sweep folder then holds:
 
-| file | what |
-| --- | --- |
-| ``sweep.json`` | what was swept, the worker count, wall time, runs/minute |
-| ``results.csv``, ``results.json`` (``results.parquet`` with pyarrow) | one row per run: id, status (ok, diverged, failed), seed, grid values, run_seconds (the whole run in its worker), error, every metric's value |
-| ``summary.json``, ``summary.csv`` | per grid point and metric: n, mean, std, median, the central 95 % interval of the runs (2.5 and 97.5 percentiles), min, max, the thesis's value |
-| ``boxplots.png`` | one box plot per metric (one box per grid point) |
+- ``sweep.json``: what was swept, the worker count, wall time, runs/minute;
+- ``results.csv``, ``results.json`` (and ``results.parquet`` when pyarrow
+  is importable): one row per run: id, status (ok, diverged, failed), seed,
+  grid values, run_seconds (the whole run in its worker), error, and every
+  metric's value;
+- ``summary.json``, ``summary.csv``: per grid point and metric: n, mean,
+  std, median, the central 95 % interval of the runs (2.5 and 97.5
+  percentiles), min, max and the thesis's value;
+- ``boxplots.png``: one box plot per metric (one box per grid point).
 
 A run that raises is recorded as ``failed`` with its error and traceback and
 the sweep goes on. Every finished run leaves ``sweep_run.json`` (its
@@ -739,7 +742,8 @@ def add_parser(subparsers) -> None:
                         "core; 0: no Dask, in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="use an existing Dask scheduler, e.g. "
-                        "tcp://host:8786")
+                        "tcp://host:8786 (its workers must import uavlab "
+                        "and see --out: a shared file system)")
     p.add_argument("--out", metavar="DIR",
                    help="sweep folder (sweeping again into it resumes)")
     p.add_argument("--plots", action="store_true",
