@@ -729,7 +729,8 @@ def add_parser(subparsers) -> None:
                     "summary and box plots. Exit 0 when every run finished "
                     "(ok or diverged), 1 when some failed (recorded with "
                     "their error), 2 for a bad configuration.")
-    p.add_argument("scenario")
+    p.add_argument("scenario", help="a scenario name (uavlab list) or "
+                   "package.module:ATTRIBUTE")
     add_run_options(p)
     p.add_argument("--seeds", default="1-10", metavar="LIST",
                    help="seeds: 1-100, 1,5,9 or a mix (default 1-10)")
