@@ -53,6 +53,11 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.plants.ardrone import ArDroneParams
+from uavlab.config import require
+
+_ARDRONE = ArDroneParams()
+
 PLANAR_STATE_NAMES = ("x", "z", "theta", "alpha",
                       "xd", "zd", "thetad", "alphad")
 
@@ -61,9 +66,9 @@ PLANAR_STATE_NAMES = ("x", "z", "theta", "alpha",
 class CablePayloadParams:
     """The AR.Drone carrying a 0.05 kg load on a rigid rod (ch. 6.3).
 
-    quadrotor_mass: M, the AR.Drone's 0.42 kg (ch. 2.2.1).
-    inertia: (Ixx, Iyy, Izz) [kg m^2]; not in the thesis: the identified
-        AR.Drone 2.0 values commonly used in the literature (I_theta = Iyy).
+    quadrotor_mass: M, the AR.Drone's 0.42 kg (ch. 2.2.1, ``ArDroneParams``).
+    inertia: (Ixx, Iyy, Izz) [kg m^2], ``ArDroneParams``'s estimate
+        (I_theta of (6.3) = Iyy).
     payload_mass: m, 0.05 kg (ch. 6.3).
     rod_length: l [m]; not in the thesis (Fig. 6-1 shows a rod of about the
         drone's half-size): 0.4 m, a 1.27 s pendulum period.
@@ -74,8 +79,8 @@ class CablePayloadParams:
     gravity: g [m/s^2].
     """
 
-    quadrotor_mass: float = 0.42
-    inertia: tuple[float, float, float] = (2.2e-3, 2.9e-3, 4.5e-3)
+    quadrotor_mass: float = _ARDRONE.mass
+    inertia: tuple[float, float, float] = _ARDRONE.inertia
     payload_mass: float = 0.05
     rod_length: float = 0.4
     rod_mass: float = 0.0
@@ -84,15 +89,14 @@ class CablePayloadParams:
 
     def __post_init__(self):
         for name in ("quadrotor_mass", "payload_mass", "rod_length", "gravity"):
-            if not getattr(self, name) > 0:
-                raise ValueError(
-                    f"CablePayloadParams.{name} must be > 0, "
-                    f"got {getattr(self, name)}")
-        if not self.rod_mass >= 0:
-            raise ValueError("CablePayloadParams.rod_mass must be >= 0")
-        if len(self.inertia) != 3 or not all(i > 0 for i in self.inertia):
-            raise ValueError("CablePayloadParams.inertia must be three "
-                             "positive moments (Ixx, Iyy, Izz)")
+            v = getattr(self, name)
+            require(v > 0, name, f"must be > 0, got {v}")
+        require(self.rod_mass >= 0, "rod_mass",
+                f"must be >= 0, got {self.rod_mass}")
+        require(len(self.inertia) == 3 and all(i > 0 for i in self.inertia),
+                "inertia", "must be three positive moments (Ixx, Iyy, Izz)")
+        require(len(self.attachment) == 3, "attachment",
+                "must be a 3-vector in the body frame [m]")
 
     @property
     def total_mass(self) -> float:

@@ -9,6 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 import systems.plants.cable_payload as dut
+from uavlab.config import ConfigError
 
 PARAMS = dut.CablePayloadParams()
 
@@ -155,7 +156,7 @@ def test_swing_angles_of_rod_direction():
 
 
 def test_params_validation():
-    with pytest.raises(ValueError, match="payload_mass"):
+    with pytest.raises(ConfigError, match="payload_mass"):
         dut.CablePayloadParams(payload_mass=0.0)
-    with pytest.raises(ValueError, match="rod_length"):
+    with pytest.raises(ConfigError, match="rod_length"):
         dut.CablePayloadParams(rod_length=-0.1)
