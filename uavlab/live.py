@@ -9,8 +9,9 @@ when ``session.live`` is true:
 - `LiveParameters`: the parameter-tuning tab (Fig. 2-3, ``rqt_reconfigure``)
   and the command buttons. Meshcat sliders (gains, reference offsets),
   selectors (operation mode, control law: integer sliders with a key each
-  way) and buttons (take-off, landing: a button sets sliders/selectors) are
-  polled in a periodic event at the control rate, so a change reaches the
+  way) and buttons (take-off and landing set a selector, "switch control
+  law" steps one) are polled in a periodic event at the control rate, so a
+  change reaches the
   output ports, and the controller, within one control period. Every change
   is logged with its simulated time: the run's log gets ``live/t``,
   ``live/parameter_index``, ``live/value`` (one row per change) and
@@ -103,12 +104,15 @@ class LiveSelector:
 
 @dataclass(frozen=True)
 class LiveButton:
-    """A command button; each click counts, and sets the named sliders or
-    selectors to the given values (take-off: ``(("flight", 1),)``)."""
+    """A command button; each click counts, sets the named sliders or
+    selectors to the given values (take-off: ``(("flight", 1),)``) and
+    steps the selector named by `cycles` to its next choice (control-law
+    switch)."""
 
     name: str
     keycode: str = ""
     sets: tuple[tuple[str, float], ...] = ()
+    cycles: str = ""
 
 
 @dataclass(frozen=True)
@@ -231,6 +235,10 @@ class LiveParameters(LeafSystem):
                         self._index[target] >= self._i_btn:
                     raise ConfigError(f"live.{button.name}.sets",
                                       f"'{target}' is no slider or selector")
+            if button.cycles and not any(
+                    s.name == button.cycles for s in self.selectors):
+                raise ConfigError(f"live.{button.name}.cycles",
+                                  f"'{button.cycles}' is no selector")
         initial = ([s.value for s in self.sliders]
                    + [float(s.initial) for s in self.selectors]
                    + [0.0] * nb)
@@ -311,8 +319,12 @@ class LiveParameters(LeafSystem):
             change(i, float(clicks))
             for target, value in b.sets:
                 j = self._index[target]
-                label = self._labels[j]
-                change(j, mc.SetSliderValue(label, float(value)))
+                change(j, mc.SetSliderValue(self._labels[j], float(value)))
+            if b.cycles:
+                j = self._index[b.cycles]
+                n = len(self.selectors[j - self._i_sel].choices)
+                change(j, mc.SetSliderValue(self._labels[j],
+                                            float((x[j] + 1) % n)))
             if b.name == MANUAL_BUTTON:
                 change(self._i_manual, 1.0 - x[self._i_manual])
             elif b.name == CENTER_BUTTON:
@@ -757,8 +769,9 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
 
     Adds sliders for the PD gains (5.13)-(5.15) in `tunable` (each from 0
     to 4x its configured value) and x/y/z reference offsets (+-2 m), a
-    control-law selector (0: PD with feed-forward, 1: set-point PD (5.13)),
-    a flight selector driven by Take off (T) / Land (L) buttons, the
+    control-law selector (0: PD with feed-forward, 1: set-point PD (5.13))
+    and a Switch control law (C) button stepping it, a flight selector
+    driven by Take off (T) / Land (L) buttons, the
     manual-piloting fallback and two live plots (position vs reference;
     the four commands). Connects `state_port` (12) and `reference_port`
     (9) to it and its command to `command_port` (the drone's 4-input);
@@ -786,7 +799,9 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
                               ("PD + feed-forward", "set-point PD (5.13)")),
                  LiveSelector("flight", ("landed", "flying"), initial=1)]
     buttons = [LiveButton("Take off (T)", "KeyT", (("flight", 1.0),)),
-               LiveButton("Land (L)", "KeyL", (("flight", 0.0),))]
+               LiveButton("Land (L)", "KeyL", (("flight", 0.0),)),
+               LiveButton("Switch control law (C)", "KeyC",
+                          cycles="control law")]
     parameters = builder.AddSystem(LiveParameters(
         meshcat, sliders=sliders, selectors=selectors, buttons=buttons,
         pilot=pilot, period=period))

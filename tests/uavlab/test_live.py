@@ -59,7 +59,8 @@ def _toy_diagram(meshcat, **kwargs):
     params = builder.AddSystem(dut.LiveParameters(
         meshcat, sliders=[dut.LiveSlider("kp", 0.0, 5.0, 1.0, step=0.1)],
         selectors=[dut.LiveSelector("law", ("a", "b"))],
-        buttons=[dut.LiveButton("Jump", sets=(("kp", 4.0), ("law", 1)))],
+        buttons=[dut.LiveButton("Jump", sets=(("kp", 4.0), ("law", 1))),
+                 dut.LiveButton("Next law", cycles="law")],
         period=PERIOD, **kwargs))
     law = builder.AddSystem(dut.TunableLaw(
         [dut.ControlLaw("a", toy_law, ToyGains()),
@@ -114,6 +115,9 @@ def test_button_sets_values_and_switches_the_law(meshcat):
     assert np.all(log["live/t"] == pytest.approx(0.11))
     t, v = dut.value_history(log, "kp", 1.0)
     assert list(v) == [1.0, 4.0] and t[0] == 0.0
+    click(meshcat, "Next law")  # law b -> a (cycles over two choices)
+    simulator.AdvanceTo(0.105 + 2 * PERIOD)
+    assert _command(diagram, law, simulator)[0] == pytest.approx(8.0)
 
 
 def _pilot_diagram(meshcat, pilot=dut.PilotParams()):
@@ -189,6 +193,9 @@ def test_bad_specs_name_the_field(meshcat):
     with pytest.raises(ConfigError, match="Go.sets"):
         dut.LiveParameters(meshcat, buttons=[dut.LiveButton(
             "Go", sets=(("nothing", 1.0),))], pilot=None)
+    with pytest.raises(ConfigError, match="Go.cycles"):
+        dut.LiveParameters(meshcat, buttons=[dut.LiveButton(
+            "Go", cycles="nothing")], pilot=None)
 
 
 def test_live_plot_window_and_drawing(meshcat):
