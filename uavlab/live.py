@@ -11,9 +11,9 @@ when ``session.live`` is true:
   selectors (operation mode, control law: integer sliders with a key each
   way) and buttons (take-off and landing set a selector, "switch control
   law" steps one) are polled in a periodic event at the control rate, so a
-  change reaches the
-  output ports, and the controller, within one control period. Every change
-  is logged with its simulated time: the run's log gets ``live/t``,
+  change reaches the output ports, and the controller, within one control
+  period. Every change is logged with its simulated time: the run's log
+  gets ``live/t``,
   ``live/parameter_index``, ``live/value`` (one row per change) and
   ``live/names`` (what an index means).
 - Manual piloting, the joystick node's safety fallback: keyboard keys nudge
