@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
-
 import numpy as np
 
 from diagrams.haptic_teleop import WallContactParams, build_haptic_teleop
@@ -35,14 +33,22 @@ from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
 
 
+OBSTACLE_SOURCES = ("true",)
+
+
 @dataclass(frozen=True)
 class ObstacleConfig:
     """Where the frontal distance d comes from."""
 
-    source: Literal["true"] = "true"  # the true distance to the wall
+    # "true": the true distance to the wall. A str, not a Literal, so that
+    # ``--set obstacle.source=true`` (YAML reads a boolean) is accepted.
+    source: str = "true"
     rate: float = 30.0  # sampling, the forward camera's rate [Hz]
 
     def __post_init__(self):
+        object.__setattr__(self, "source", str(self.source).lower())
+        require(self.source in OBSTACLE_SOURCES, "source",
+                f"got {self.source!r}; allowed: {'|'.join(OBSTACLE_SOURCES)}")
         require(math.isfinite(self.rate) and self.rate > 0, "rate",
                 "must be > 0 Hz")
 
@@ -175,11 +181,25 @@ def metrics(config: HapticTeleopConfig, log: dict) -> dict:
     return out
 
 
-def _shade_attempts(ax, windows):
-    for k, (a, b) in enumerate(windows):
+def _approach_segments(config, log):
+    """(start, end) of the intent segments that aim at the wall (shaded)."""
+    if "pilot/intent" not in log:
+        return []
+    intent = config.pilot.intent
+    out = []
+    for i, seg in enumerate(intent):
+        end = intent[i + 1].start if i + 1 < len(intent) else config.duration
+        if seg.target[0] >= config.wall.face_x and seg.start < config.duration:
+            out.append((seg.start, min(end, config.duration)))
+    return out
+
+
+def _shade_attempts(ax, segments):
+    for k, (a, b) in enumerate(segments):
         ax.axvspan(a, b, color="0.92", zorder=0)
-        ax.text(a + 0.1, 0.97, f"attempt {k + 1}", transform=ax.get_xaxis_transform(),
-                va="top", fontsize=7, color="0.4")
+        ax.text(a + 0.1, 0.97, f"attempt {k + 1}",
+                transform=ax.get_xaxis_transform(), va="top", fontsize=7,
+                color="0.4")
 
 
 def plots(config: HapticTeleopConfig, log: dict, folder) -> list:
@@ -189,7 +209,7 @@ def plots(config: HapticTeleopConfig, log: dict, folder) -> list:
     from pathlib import Path
 
     folder = Path(folder)
-    windows = attempt_windows(config) if "pilot/intent" in log else []
+    windows = _approach_segments(config, log)
     t = log["truth/t"]
     pos = log["truth/position"]
     face = config.wall.face_x

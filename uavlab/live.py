@@ -13,9 +13,8 @@ when ``session.live`` is true:
   law" steps one) are polled in a periodic event at the control rate, so a
   change reaches the output ports, and the controller, within one control
   period. Every change is logged with its simulated time: the run's log
-  gets ``live/t``,
-  ``live/parameter_index``, ``live/value`` (one row per change) and
-  ``live/names`` (what an index means).
+  gets ``live/t``, ``live/parameter_index``, ``live/value`` (one row per
+  change) and ``live/names`` (what an index means).
 - Manual piloting, the joystick node's safety fallback: keyboard keys nudge
   four pilot sliders (A/D roll, W/S pitch, R/F climb rate, Q/E yaw rate,
   Space centres them, M toggles manual/auto); a browser gamepad (standard

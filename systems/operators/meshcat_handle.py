@@ -240,6 +240,7 @@ class ForceDisplay(LeafSystem):
         meshcat.AddSlider(FORCE_READOUT, 0.0, max_force, 0.01, 0.0)
         meshcat.AddSlider(DISTANCE_READOUT, -1.0, 20.0, 0.01, 0.0)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
 
     def _publish(self, context):
         f = self._force.Eval(context)

@@ -11,8 +11,10 @@ Two layers, as in the usual models of a manual controller:
   gives a goal and a speed: the wanted velocity is
   ``v_d = sat_speed(position_gain (goal - p_seen))`` and the point where the
   pilot means to put the hand is ``feedforward v_d + velocity_gain (v_d -
-  v_seen)``, clipped to ``reach``, reached through a first-order
-  neuromuscular lag.
+  v_seen) + integral_gain * integral(v_d - v_seen)`` (the integral, clipped
+  to ``reach``, is the pilot pushing harder and harder while the drone does
+  not go where he wants), clipped to ``reach``, reached through a
+  first-order neuromuscular lag.
 - Arm impedance (physical, evaluated whenever the device steps): the hand
   pushes the handle toward that point through a spring and a damper,
   ``F_hand = K (p_hand_point - p) - B v``. The device's force moves the
@@ -83,6 +85,7 @@ class PilotParams:
     position_gain: float = 1.0  # wanted velocity per metre of error [1/s]
     feedforward: tuple[float, float, float] = (0.005, 0.005, 0.14)  # [s]
     velocity_gain: tuple[float, float, float] = (0.02, 0.02, 0.03)  # [s]
+    integral_gain: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [1]
     reach: float = 0.08  # farthest intended hand point, per axis [m]
 
     def __post_init__(self):
@@ -99,7 +102,7 @@ class PilotParams:
                 raise ConfigError(name, f"must be >= 0, got {value}")
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise ConfigError("rate", f"must be > 0 Hz, got {self.rate}")
-        for name in ("feedforward", "velocity_gain"):
+        for name in ("feedforward", "velocity_gain", "integral_gain"):
             for i, v in enumerate(getattr(self, name)):
                 if not (math.isfinite(v) and v >= 0):
                     raise ConfigError(f"{name}[{i}]", f"must be >= 0, got {v}")
@@ -115,20 +118,30 @@ def active_segment(intent, t: float) -> int:
     return k
 
 
-def intended_hand_point(seen, segment: IntentSegment, params: PilotParams):
-    """The voluntary layer: drone seen [p (3), v (3)] -> (hand point (3) [m],
-    wanted velocity (3) [m/s])."""
+def _clip(u: float, limit: float) -> float:
+    return -limit if u < -limit else (limit if u > limit else u)
+
+
+def intended_hand_point(seen, segment: IntentSegment, integral,
+                        params: PilotParams, dt: float):
+    """The voluntary layer: drone seen [p (3), v (3)] and the pilot's
+    integral of the velocity error (3) -> (hand point (3) [m], wanted
+    velocity (3) [m/s], the integral after `dt`)."""
     kp, speed, reach = params.position_gain, segment.speed, params.reach
     ex = [segment.target[i] - seen[i] for i in range(3)]
     norm = math.sqrt(ex[0] ** 2 + ex[1] ** 2 + ex[2] ** 2)
     scale = kp if kp * norm <= speed else speed / norm
     v_d = [scale * e for e in ex]
-    point = []
+    point, new_integral = [], []
     for i in range(3):
+        error = v_d[i] - seen[3 + i]
+        ki = params.integral_gain[i]
+        push = _clip(integral[i] + ki * error * dt, reach)
         u = (params.feedforward[i] * v_d[i]
-             + params.velocity_gain[i] * (v_d[i] - seen[3 + i]))
-        point.append(-reach if u < -reach else (reach if u > reach else u))
-    return point, v_d
+             + params.velocity_gain[i] * error + push)
+        point.append(_clip(u, reach))
+        new_integral.append(push)
+    return point, v_d, new_integral
 
 
 def arm_force(hand_point, handle_position, handle_velocity, stiffness: float,
@@ -169,10 +182,11 @@ class HumanOperator(LeafSystem):
         self._drone = self.DeclareVectorInputPort("drone_state", 12)
         self._handle = self.DeclareVectorInputPort("handle_state", 6)
         # [ring buffer of n x (p, v) (6n), write index, started,
-        #  segment, goal (3), wanted velocity (3), hand point (3)]
+        #  segment, goal (3), wanted velocity (3), hand point (3),
+        #  integral push (3)]
         self._buf_end = 6 * self._n
         self._state = self.DeclareDiscreteState(
-            np.zeros(self._buf_end + 12))
+            np.zeros(self._buf_end + 15))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareVectorOutputPort(
             "hand_force", 3, self._calc_hand_force,
@@ -202,7 +216,11 @@ class HumanOperator(LeafSystem):
         x[e] = (k + 1) % n
         seg_index = active_segment(self._params.intent, context.get_time())
         segment = self._params.intent[seg_index]
-        point, v_d = intended_hand_point(seen, segment, self._params)
+        if int(x[e + 2]) != seg_index:  # a new goal: start afresh
+            x[e + 12:e + 15] = 0.0
+        point, v_d, integral = intended_hand_point(
+            seen, segment, x[e + 12:e + 15], self._params, self._dt)
+        x[e + 12:e + 15] = integral
         old = x[e + 9:e + 12]
         a = self._alpha
         x[e + 2] = seg_index
@@ -221,4 +239,4 @@ class HumanOperator(LeafSystem):
     def _calc_intent(self, context, output: BasicVector):
         output.SetFromVector(
             context.get_discrete_state(self._state).get_value()[
-                self._buf_end + 2:])
+                self._buf_end + 2:self._buf_end + 12])

@@ -128,3 +128,41 @@ def test_bad_parameters_are_named():
         dut.HapticTeleopParams(k_d=(1.0, math.nan, 1.0))
     with pytest.raises(ConfigError, match="min_distance"):
         dut.HapticTeleopParams(min_distance=6.0)
+
+
+@pytest.mark.parametrize("handle, axis, sign", [
+    ((0.01, 0.0, 0.0), 0, 1.0),  # push forward: flies forward (+x)
+    ((-0.01, 0.0, 0.0), 0, -1.0),
+    ((0.0, 0.01, 0.0), 1, 1.0),  # push left: flies left (+y)
+    ((0.0, 0.0, 0.01), 2, 1.0),  # lift: climbs
+])
+def test_pushing_the_handle_flies_the_ardrone_that_way(handle, axis, sign):
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from systems.plants.ardrone import ArDrone
+
+    builder = DiagramBuilder()
+    start = [0.0] * 12
+    start[2] = 1.0
+    plant = builder.AddSystem(ArDrone(initial_state=start))
+    controller = builder.AddSystem(dut.HapticTeleoperation())
+    source = builder.AddSystem(ConstantVectorSource(list(handle)))
+    nothing = builder.AddSystem(ConstantVectorSource([0.0]))
+    builder.Connect(source.get_output_port(),
+                    controller.GetInputPort("handle_position"))
+    builder.Connect(nothing.get_output_port(),
+                    controller.GetInputPort("distance"))
+    builder.Connect(nothing.get_output_port(),
+                    controller.GetInputPort("valid"))
+    builder.Connect(controller.GetOutputPort("command"),
+                    plant.GetInputPort("command"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(1.5)
+    state = plant.GetOutputPort("state").Eval(
+        plant.GetMyContextFromRoot(simulator.get_context()))
+    moved = np.array(state[0:3]) - np.array(start[0:3])
+    assert sign * moved[axis] > 0.1
+    others = [i for i in range(3) if i != axis]
+    assert np.all(np.abs(moved[others]) < 0.02 * abs(moved[axis]) + 1e-3)
