@@ -31,6 +31,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import ConfigError
+
 # Which case of (5.2) produced the measurement (logged as tracker/case).
 CASE_DETECTION = 0
 CASE_HOLD = 1
@@ -64,20 +66,20 @@ class FaceTrackerParams:
     lost_trigger: int = 8
     chi_init: tuple[float, float, float] = (319.5, 179.5, 28.37)
     initial_velocity_std: float = 50.0
-    gate: float = 2.5
+    gate: float = 1.5
 
     def __post_init__(self):
         if not self.period > 0:
-            raise ValueError("FaceTrackerParams.period must be > 0 [s]")
+            raise ConfigError("period", "must be > 0 [s]")
         if len(self.acceleration_std) != 3 or len(self.measurement_std) != 3:
-            raise ValueError("FaceTrackerParams.acceleration_std and "
-                             "measurement_std need 3 values (x, y, d)")
+            raise ConfigError("acceleration_std", "acceleration_std and "
+                              "measurement_std need 3 values (x, y, d)")
         if min(self.acceleration_std) <= 0 or min(self.measurement_std) <= 0:
-            raise ValueError("FaceTrackerParams noise std must be > 0")
+            raise ConfigError("measurement_std", "noise std must be > 0")
         if self.lost_trigger < 0:
-            raise ValueError("FaceTrackerParams.lost_trigger must be >= 0")
+            raise ConfigError("lost_trigger", "must be >= 0")
         if self.gate < 0:
-            raise ValueError("FaceTrackerParams.gate must be >= 0")
+            raise ConfigError("gate", "must be >= 0")
 
 
 def model_matrices(params: FaceTrackerParams):
@@ -148,14 +150,21 @@ def initial_covariance(params: FaceTrackerParams) -> np.ndarray:
                                               ** 2)]))
 
 
-def tracker_step(x, P, lost, acquired, detections, params, matrices):
+def tracker_step(x, P, lost, acquired, detections, params, matrices, *,
+                 with_measurement: bool = False):
     """One tracking step: predict (5.1), choose zeta (5.2)-(5.3), update.
 
     ``acquired`` is False until the first detection; then the state is
     initialised on it (velocity 0). Before that, and when the target is
     lost for good, the estimate is pulled towards chi_init. Returns
-    ``(x, P, lost, acquired, case)``.
+    ``(x, P, lost, acquired, case)``, plus the measurement zeta used if
+    ``with_measurement``.
     """
+    out = _tracker_step(x, P, lost, acquired, detections, params, matrices)
+    return out if with_measurement else out[:5]
+
+
+def _tracker_step(x, P, lost, acquired, detections, params, matrices):
     F, Q, H, R = matrices
     detections = np.asarray(detections, dtype=float).reshape(-1, 3)
     if not acquired:
@@ -164,11 +173,13 @@ def tracker_step(x, P, lost, acquired, detections, params, matrices):
             # at chi_init (the image centre) while no face is tracked.
             i = closest_detection(x[0:3], detections)
             x = np.concatenate([detections[i], np.zeros(3)])
-            return x, initial_covariance(params), 0, True, CASE_DETECTION
+            return (x, initial_covariance(params), 0, True, CASE_DETECTION,
+                    detections[i].copy())
         x, P = kf_predict(x, P, F, Q)
-        x, P = kf_update(x, P, np.asarray(params.chi_init, float), H, R)
+        zeta = np.asarray(params.chi_init, float)
+        x, P = kf_update(x, P, zeta, H, R)
         x[3:6] = 0.0
-        return x, P, lost + 1, False, CASE_INIT
+        return x, P, lost + 1, False, CASE_INIT, zeta
     x, P = kf_predict(x, P, F, Q)
     zeta, lost, case = select_measurement(x[0:3], detections, lost, params)
     if case == CASE_HOLD:
@@ -180,7 +191,7 @@ def tracker_step(x, P, lost, acquired, detections, params, matrices):
         # Lost for good: stop extrapolating, wait for a face anywhere.
         x[3:6] = 0.0
         acquired = False
-    return x, P, lost, acquired, case
+    return x, P, lost, acquired, case, zeta
 
 
 class FaceTracker(LeafSystem):
@@ -195,15 +206,18 @@ class FaceTracker(LeafSystem):
         - tracker_state
         - predicted_circle
         - status
+        - measurement
 
     ``detections``: abstract, an (N, 3) float array of circles
     ``(x_im, y_im, d)`` [px] (``FaceDetection``'s output). ``face_circle``
     (3): the tracked chi; ``tracker_state`` (6): [chi, V];
     ``predicted_circle`` (4): [chi predicted one period ahead, acquired],
     the region of interest for the next detection pass;
-    ``status`` (3): [acquired (0/1), I_lost, case of (5.2)].
+    ``status`` (3): [acquired (0/1), I_lost, case of (5.2)];
+    ``measurement`` (3): the zeta of (5.2) used by the last update.
 
-    Discrete state (one vector): x (6), P (36), I_lost, acquired, case.
+    Discrete state (one vector): x (6), P (36), I_lost, acquired, case,
+    zeta (3).
     Rows with a NaN are dropped before (5.3): they can never become zeta.
     """
 
@@ -216,7 +230,7 @@ class FaceTracker(LeafSystem):
             "detections", AbstractValue.Make(np.zeros((0, 3))))
         x0 = np.concatenate([params.chi_init, np.zeros(3)])
         s0 = np.concatenate([x0, initial_covariance(params).ravel(),
-                             [0.0, 0.0, float(CASE_INIT)]])
+                             [0.0, 0.0, float(CASE_INIT)], params.chi_init])
         self._state = self.DeclareDiscreteState(s0)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, offset,
                                                 self._update)
@@ -225,6 +239,9 @@ class FaceTracker(LeafSystem):
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclareVectorOutputPort(
             "tracker_state", 6, self._calc_state,
+            prerequisites_of_calc={self.discrete_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "measurement", 3, self._calc_measurement,
             prerequisites_of_calc={self.discrete_state_ticket(self._state)})
         self.DeclareVectorOutputPort(
             "predicted_circle", 4, self._calc_predicted,
@@ -238,12 +255,13 @@ class FaceTracker(LeafSystem):
         detections = np.asarray(self._detections.Eval(context), dtype=float)
         detections = detections.reshape(-1, 3)
         detections = detections[np.all(np.isfinite(detections), axis=1)]
-        x, P, lost, acquired, case = tracker_step(
+        x, P, lost, acquired, case, zeta = tracker_step(
             s[0:6], s[6:42].reshape(6, 6), int(s[42]), bool(s[43]),
-            detections, self._params, self._matrices)
+            detections, self._params, self._matrices, with_measurement=True)
         out = discrete_state.get_mutable_vector(self._state)
         out.SetFromVector(np.concatenate(
-            [x, P.ravel(), [float(lost), float(acquired), float(case)]]))
+            [x, P.ravel(), [float(lost), float(acquired), float(case)],
+             zeta]))
 
     def _calc_circle(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._state)
@@ -252,6 +270,10 @@ class FaceTracker(LeafSystem):
     def _calc_state(self, context, output: BasicVector):
         output.SetFromVector(context.get_discrete_state(self._state)
                              .get_value()[0:6])
+
+    def _calc_measurement(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state(self._state)
+                             .get_value()[45:48])
 
     def _calc_predicted(self, context, output: BasicVector):
         s = context.get_discrete_state(self._state).get_value()

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import ConfigError
+
 
 @dataclass(frozen=True)
 class ChebyshevParams:
@@ -37,12 +39,12 @@ class ChebyshevParams:
 
     def __post_init__(self):
         if self.order < 1:
-            raise ValueError("ChebyshevParams.order must be >= 1")
+            raise ConfigError("order", "must be >= 1")
         if not 0 < self.cutoff < 0.5 * self.rate:
-            raise ValueError("ChebyshevParams.cutoff must be in (0, rate/2) "
+            raise ConfigError("cutoff", "must be in (0, rate/2) "
                              "[Hz]")
         if not self.ripple > 0:
-            raise ValueError("ChebyshevParams.ripple must be > 0 [dB]")
+            raise ConfigError("ripple", "must be > 0 [dB]")
 
     @property
     def period(self) -> float:

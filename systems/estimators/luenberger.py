@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import ConfigError
+
 
 def gains_from_poles(poles, dt: float) -> tuple[float, float]:
     """(L1, L2) that place the eigenvalues of A - L C at ``poles`` (two
@@ -63,12 +65,12 @@ class LuenbergerParams:
 
     def __post_init__(self):
         if not self.period > 0:
-            raise ValueError("LuenbergerParams.period must be > 0 [s]")
+            raise ConfigError("period", "must be > 0 [s]")
         radius = max(abs(np.linalg.eigvals(
             error_matrix(self.L1, self.L2, self.period))))
         if not radius < 1.0:
-            raise ValueError(
-                f"LuenbergerParams: gains L1={self.L1}, L2={self.L2} give "
+            raise ConfigError(
+                "L1", f"gains L1={self.L1}, L2={self.L2} give "
                 f"|eig(A - L C)| = {radius:.4f}; must be < 1 (5.20)")
 
     @classmethod

@@ -47,6 +47,8 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
+from uavlab.config import ConfigError
+
 # Crop of skimage.data.astronaut() (512x512 RGB) around the face: rows, cols.
 # haarcascade_frontalface_alt2 finds the face at x 177-274, y 66-163 of the
 # full portrait (97 px); the crop centres it.
@@ -122,6 +124,12 @@ class WalkerParams:
     bystanders: (x, y, face height) of other people, facing -x.
     posters: (x, y, z, size) of face posters on the back wall (size = the
         poster's face box width [m]), alternately "poster" and "smiley".
+        At 5-7 m a 1 m poster face looks 50-65 px wide, 1.8-2.3x the
+        walker's face at 2 m: outside the detector's size bounds around the
+        track; hung at 2.6-2.7 m they stay above the walker's face in the
+        drone's view. (0.5 m posters at face height look exactly as big as
+        the target and the tracker jumped to one when the walker's face
+        crossed it in the image.)
     """
 
     speed: float = 0.5
@@ -137,24 +145,24 @@ class WalkerParams:
     bystanders: tuple[tuple[float, float, float], ...] = (
         (3.2, 2.2, 1.65), (4.6, -1.9, 1.55))
     posters: tuple[tuple[float, float, float, float], ...] = (
-        (7.4, 1.4, 1.8, 0.5), (7.4, -2.2, 1.7, 0.5))
+        (7.4, 1.4, 2.7, 1.0), (7.4, -2.4, 2.6, 1.0))
     wall_x: float = 7.5  # back wall [m]
 
     def __post_init__(self):
         if not self.speed > 0:
-            raise ValueError("WalkerParams.speed must be > 0 [m/s]")
+            raise ConfigError("speed", "must be > 0 [m/s]")
         if len(self.rectangle) != 2 or min(self.rectangle) < 0:
-            raise ValueError("WalkerParams.rectangle must be [width, depth] "
+            raise ConfigError("rectangle", "must be [width, depth] "
                              ">= 0 [m]")
         if self.laps < 0 or self.dips < 0:
-            raise ValueError("WalkerParams.laps and dips must be >= 0")
+            raise ConfigError("laps", "laps and dips must be >= 0")
         if not self.face_diameter > 0:
-            raise ValueError("WalkerParams.face_diameter must be > 0 [m]")
+            raise ConfigError("face_diameter", "must be > 0 [m]")
         if not 0 <= self.dip_depth < self.face_height:
-            raise ValueError("WalkerParams.dip_depth must be in "
+            raise ConfigError("dip_depth", "must be in "
                              "[0, face_height)")
         if not self.dip_period > 0:
-            raise ValueError("WalkerParams.dip_period must be > 0 [s]")
+            raise ConfigError("dip_period", "must be > 0 [s]")
 
     @property
     def lap_length(self) -> float:

@@ -44,6 +44,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import ConfigError
+
 EMPTY = np.zeros((0, 3))
 
 
@@ -63,7 +65,7 @@ class FaceDetectionParams:
     roi: bool = True  # search around the track when one is held
     roi_scale: float = 4.0  # ROI side / predicted diameter
     roi_min: int = 48  # smallest ROI side [px]
-    size_bounds: tuple[float, float] = (0.6, 1.6)  # x predicted diameter
+    size_bounds: tuple[float, float] = (0.8, 1.25)  # x predicted d
     target_size: float = 40.0  # face size in the scaled ROI [px]
     max_upscale: float = 3.0
     acquire_every: int = 1  # full-frame pass every n passes while lost
@@ -72,24 +74,24 @@ class FaceDetectionParams:
 
     def __post_init__(self):
         if not self.scale_factor > 1.0:
-            raise ValueError("FaceDetectionParams.scale_factor must be > 1")
+            raise ConfigError("scale_factor", "must be > 1")
         if self.blur < 0 or (self.blur and self.blur % 2 == 0):
-            raise ValueError("FaceDetectionParams.blur must be 0 or odd")
+            raise ConfigError("blur", "must be 0 or odd")
         if not self.rate > 0:
-            raise ValueError("FaceDetectionParams.rate must be > 0 [Hz]")
+            raise ConfigError("rate", "must be > 0 [Hz]")
         lo, hi = self.size_bounds
         if not 0 < lo < 1 < hi:
-            raise ValueError("FaceDetectionParams.size_bounds must satisfy "
+            raise ConfigError("size_bounds", "must satisfy "
                              "0 < low < 1 < high")
         if self.roi_scale < 2 * hi:
-            raise ValueError("FaceDetectionParams.roi_scale must be >= 2 x "
+            raise ConfigError("roi_scale", "must be >= 2 x "
                              "size_bounds[1]")
         if self.acquire_every < 1:
-            raise ValueError("FaceDetectionParams.acquire_every must be >= 1")
+            raise ConfigError("acquire_every", "must be >= 1")
         if self.noise_std < 0:
-            raise ValueError("FaceDetectionParams.noise_std must be >= 0")
+            raise ConfigError("noise_std", "must be >= 0")
         if self.normalization not in ("none", "equalize", "clahe"):
-            raise ValueError("FaceDetectionParams.normalization must be "
+            raise ConfigError("normalization", "must be "
                              "none|equalize|clahe")
 
     @property

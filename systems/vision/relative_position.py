@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from uavlab.config import ConfigError
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -45,7 +47,7 @@ class Intrinsics:
 
     def __post_init__(self):
         if not (self.fx > 0 and self.fy > 0):
-            raise ValueError("Intrinsics.fx and fy must be > 0 [px]")
+            raise ConfigError("fx", "fx and fy must be > 0 [px]")
 
     @classmethod
     def from_camera(cls, camera) -> "Intrinsics":
@@ -67,7 +69,7 @@ class RelativePositionParams:
 
     def __post_init__(self):
         if not self.face_diameter > 0:
-            raise ValueError("RelativePositionParams.face_diameter must be "
+            raise ConfigError("face_diameter", "must be "
                              "> 0 [m]")
 
 
@@ -127,3 +129,56 @@ class RelativePositionEstimator(LeafSystem):
         c = self._circle.Eval(context)
         output.SetFromVector(relative_position(float(c[0]), float(c[1]),
                                                float(c[2]), self._params))
+
+
+class TrueRelativePosition(LeafSystem):
+    """Ground truth of (5.5)-(5.6), as the thesis's OptiTrack gave it.
+
+    .. pydrake_system::
+        name: TrueRelativePosition
+        input_ports:
+        - state
+        - face_position
+        output_ports:
+        - relative_position_true
+
+    ``state`` (12): the drone's true state; ``face_position`` (3): the
+    face centre in the world; ``relative_position_true`` (3): the face
+    relative to the camera in the same thesis axes as
+    ``RelativePositionEstimator``'s output. ``camera`` is a
+    ``systems.sensors.cameras.CameraParams`` (its mount X_BC). With
+    ``period`` it samples the truth at ``period``/``offset`` (discrete),
+    otherwise it is continuous (direct feedthrough).
+    """
+
+    def __init__(self, camera, *, period: float | None = None,
+                 offset: float = 0.0):
+        super().__init__()
+        self._X_BC = camera.X_BC
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self._face = self.DeclareVectorInputPort("face_position", 3)
+        if period is None:
+            self.DeclareVectorOutputPort("relative_position_true", 3,
+                                         self._calc)
+        else:
+            # Sampled like the vision pipeline (at the image's time), so the
+            # logged truth and estimate refer to the same frame.
+            sample = self.DeclareDiscreteState(3)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, offset,
+                                                    self._sample)
+            self.DeclareStateOutputPort("relative_position_true", sample)
+
+    def _relative(self, context):
+        from pydrake.math import RigidTransform, RollPitchYaw
+
+        x = self._state.Eval(context)
+        X_WB = RigidTransform(RollPitchYaw(x[3], x[4], x[5]), x[0:3])
+        p_C = (X_WB @ self._X_BC).inverse() @ self._face.Eval(context)
+        return camera_to_thesis(p_C)
+
+    def _calc(self, context, output: BasicVector):
+        output.SetFromVector(self._relative(context))
+
+    def _sample(self, context, discrete_state):
+        discrete_state.get_mutable_vector(0).SetFromVector(
+            self._relative(context))

@@ -1,0 +1,332 @@
+"""Scenario ``face-follower``: the face-follower UAV, ch. 5 (Figs. 5-4..5-12).
+
+A person walks the rectangle of Fig. 5-7 facing the AR.Drone, which keeps
+2 m in front of the face using only its forward camera (Haar detection,
+Kalman tracking, depth from the face size), its optic flow and its
+ultrasonic altimeter; then the person lowers and raises the head to test the
+altitude following. Bystanders and face posters give the detector other
+faces; ``lighting`` and ``detection.noise_std`` test robustness.
+
+``--set walker.speed=0.8``, ``--set walker.rectangle=[3,1]``,
+``--set altitude_rate=chebyshev``, ``--set detection.rate=30``,
+``--set detection.normalization=equalize``, ``--set lighting=0.6``.
+
+Log groups: ``truth/*`` (100 Hz), ``walker/face_position`` (world, 30 Hz),
+``vision/relative_position`` (estimated), ``vision/relative_position_true``
+(ground truth sampled at the image's time, same axes), ``vision/detections``
+(count per pass), ``vision/roi``, ``tracker/state`` (6), ``tracker/acquired``,
+``tracker/lost``, ``tracker/case``, ``tracker/measurement`` (zeta of (5.2)),
+``altitude/*`` (Luenberger, Chebyshev, measured), ``command/*`` (100 Hz).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from systems.controllers.face_following import FaceFollowingParams
+from systems.plants.ardrone import ArDroneParams
+from systems.plants.walker import WalkerParams
+from systems.sensors.altimeter import UltrasonicParams
+from systems.sensors.optic_flow import OpticFlowParams
+from systems.vision.face_detection import FaceDetectionParams
+from uavlab.config import require
+from uavlab.recording import SignalRecorder
+from uavlab.scenario import BuiltRun, Scenario
+
+THESIS_RMSE = {"x": 0.1294, "y": 0.2392, "z": 0.1802}  # ch. 5.5.1 [m]
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tuning of the Kalman tracker (5.1)-(5.3); its period is the
+    detection period and chi_init the set-point circle."""
+
+    acceleration_std: tuple[float, float, float] = (200.0, 200.0, 50.0)
+    measurement_std: tuple[float, float, float] = (2.0, 2.0, 2.0)
+    lost_trigger: int = 8
+    gate: float = 1.5
+
+
+def _altimeter() -> UltrasonicParams:
+    # The AR.Drone's own ultrasound (not the outdoor platform's LV-EZ4),
+    # read through the navdata: 3 mm noise, 1 mm resolution, 75 Hz: the
+    # rate at which the 8 Hz Chebyshev's ~54 ms delay is the "about 4
+    # steps" the thesis reports (systems/estimators/lowpass.py).
+    return UltrasonicParams(rate_hz=75.0, noise_std=0.003, resolution=0.001)
+
+
+@dataclass(frozen=True)
+class FaceFollowerConfig:
+    """The experiment of ch. 5.5."""
+
+    duration: float = 50.0  # the walker's whole programme (49 s)
+    seed: int = 0
+    walker: WalkerParams = field(default_factory=WalkerParams)
+    camera_rate: float = 30.0  # forward camera [Hz] (ch. 2.2.1)
+    lighting: float = 1.0  # scales the room's lights
+    detection: FaceDetectionParams = field(
+        default_factory=FaceDetectionParams)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    face_diameter: float = 0.16  # d_f assumed by (5.5) [m]
+    control: FaceFollowingParams = field(default_factory=FaceFollowingParams)
+    altitude_rate: Literal["luenberger", "chebyshev"] = "luenberger"
+    luenberger_bandwidth: float = 8.0  # double pole of (5.20) [rad/s]
+    chebyshev_ripple: float = 0.5  # [dB]
+    chebyshev_cutoff: float = 8.0  # [Hz] (5.17)
+    ardrone: ArDroneParams = field(default_factory=ArDroneParams)
+    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
+    altimeter: UltrasonicParams = field(default_factory=_altimeter)
+    log_period: float = 0.01  # truth and command [s]
+    frames_at: tuple[float, ...] = (4.0, 12.0, 20.0, 40.0)  # Fig. 5-4 [s]
+
+    def __post_init__(self):
+        require(self.camera_rate > 0, "camera_rate", "must be > 0 Hz")
+        require(self.lighting > 0, "lighting", "must be > 0")
+        require(self.face_diameter > 0, "face_diameter", "must be > 0 m")
+        require(self.luenberger_bandwidth > 0, "luenberger_bandwidth",
+                "must be > 0 rad/s")
+        require(self.log_period > 0, "log_period", "must be > 0 s")
+        ratio = self.camera_rate / self.detection.rate
+        require(self.detection.rate <= self.camera_rate
+                and abs(ratio - round(ratio)) < 1e-9, "detection.rate",
+                f"must divide the camera rate {self.camera_rate} Hz "
+                "(e.g. 30, 15, 10, 6)")
+        require(self.chebyshev_cutoff < 0.5 * self.altimeter.rate_hz,
+                "chebyshev_cutoff", "must be below half the altimeter rate")
+
+    # --- the systems' parameters, derived -------------------------------
+    def camera_params(self):
+        from systems.sensors.cameras import FORWARD_CAMERA
+
+        return replace(FORWARD_CAMERA, rate=self.camera_rate)
+
+    def detection_params(self) -> FaceDetectionParams:
+        return replace(self.detection, seed=self.seed)
+
+    def relative_position_params(self, camera):
+        from systems.vision.relative_position import (
+            Intrinsics,
+            RelativePositionParams,
+        )
+
+        return RelativePositionParams(self.face_diameter,
+                                      Intrinsics.from_camera(camera))
+
+    def tracker_params(self, camera):
+        from systems.estimators.kalman import FaceTrackerParams
+        from systems.vision.relative_position import face_circle
+
+        chi_init = face_circle(0.0, self.control.distance, 0.0,
+                               self.relative_position_params(camera))
+        return FaceTrackerParams(
+            period=self.detection.period,
+            acceleration_std=self.tracker.acceleration_std,
+            measurement_std=self.tracker.measurement_std,
+            lost_trigger=self.tracker.lost_trigger, chi_init=chi_init,
+            gate=self.tracker.gate)
+
+    def luenberger_params(self):
+        from systems.estimators.luenberger import LuenbergerParams
+
+        return LuenbergerParams.from_bandwidth(self.altimeter.period,
+                                               self.luenberger_bandwidth)
+
+    def chebyshev_params(self):
+        from systems.estimators.lowpass import ChebyshevParams
+
+        return ChebyshevParams(cutoff=self.chebyshev_cutoff,
+                               ripple=self.chebyshev_ripple,
+                               rate=self.altimeter.rate_hz)
+
+
+def build(config: FaceFollowerConfig, session=None) -> BuiltRun:
+    from pydrake.systems.primitives import Multiplexer
+
+    from diagrams.face_follower import build_face_follower
+    from uavlab.simulate import truth_check
+
+    h = build_face_follower(config)
+    b = h.builder
+    rec = SignalRecorder(b)
+    rec.add("truth", h.plant.GetOutputPort("state"),
+            {"position": slice(0, 3), "rpy": slice(3, 6),
+             "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
+            period=config.log_period)
+    rec.add("walker", h.walker.GetOutputPort("face_position"),
+            {"face_position": slice(0, 3)}, period=1.0 / config.camera_rate)
+    period = config.detection.period
+    vision = b.AddNamedSystem("vision_log", Multiplexer([3, 3, 1, 5]))
+    b.Connect(h.relative_position.GetOutputPort("relative_position"),
+              vision.get_input_port(0))
+    b.Connect(h.truth_relative.GetOutputPort("relative_position_true"),
+              vision.get_input_port(1))
+    b.Connect(h.detector.GetOutputPort("detection_count"),
+              vision.get_input_port(2))
+    b.Connect(h.detector.GetOutputPort("searched_roi"),
+              vision.get_input_port(3))
+    rec.add("vision", vision.get_output_port(0),
+            {"relative_position": slice(0, 3),
+             "relative_position_true": slice(3, 6), "detections": 6,
+             "roi": slice(7, 12)}, period=period)
+    tracker = b.AddNamedSystem("tracker_log", Multiplexer([6, 3, 3]))
+    b.Connect(h.tracker.GetOutputPort("tracker_state"),
+              tracker.get_input_port(0))
+    b.Connect(h.tracker.GetOutputPort("status"), tracker.get_input_port(1))
+    b.Connect(h.tracker.GetOutputPort("measurement"),
+              tracker.get_input_port(2))
+    rec.add("tracker", tracker.get_output_port(0),
+            {"state": slice(0, 6), "acquired": 6, "lost": 7, "case": 8,
+             "measurement": slice(9, 12)}, period=period)
+    altitude = b.AddNamedSystem("altitude_log", Multiplexer([2, 2, 1]))
+    b.Connect(h.observer.GetOutputPort("estimated_state"),
+              altitude.get_input_port(0))
+    b.Connect(h.chebyshev.GetOutputPort("estimated_state"),
+              altitude.get_input_port(1))
+    b.Connect(h.altimeter.GetOutputPort("altitude"),
+              altitude.get_input_port(2))
+    rec.add("altitude", altitude.get_output_port(0),
+            {"luenberger": slice(0, 2), "chebyshev": slice(2, 4),
+             "measured": 4}, period=config.altimeter.period)
+    rec.add("command", h.controller.GetOutputPort("command"),
+            {"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
+            period=config.log_period)
+    diagram = b.Build()
+    return BuiltRun(diagram=diagram, recorder=rec,
+                    check=truth_check(h.plant), handles=h)
+
+
+# --- metrics ---------------------------------------------------------------
+
+def _rms(v) -> float:
+    v = np.asarray(v, dtype=float)
+    return float(np.sqrt(np.mean(v * v))) if v.size else math.nan
+
+
+def tracking_samples(config: FaceFollowerConfig, log: dict) -> np.ndarray:
+    """Boolean mask of the vision samples where the tracker holds a face
+    (and the sample's image exists: the first pass has no frame yet)."""
+    t = np.asarray(log["vision/t"])
+    acquired = np.asarray(log["tracker/acquired"]).reshape(-1) > 0.5
+    return acquired & (t > config.detection.period)
+
+
+def face_assignment(config: FaceFollowerConfig, log: dict):
+    """Per vision sample: 0 on the target, 1 on another face, 2 on neither
+    (or not tracking). The tracked circle is on a face when within one
+    face diameter of that face's projected circle."""
+    from systems.sensors.cameras import world_to_camera
+    from systems.vision.relative_position import camera_to_thesis, face_circle
+    from systems.plants.walker import other_faces
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    camera = config.camera_params()
+    rp = config.relative_position_params(camera)
+    t = np.asarray(log["vision/t"])
+    chi = np.asarray(log["tracker/state"])[:, :3]
+    true_rel = np.asarray(log["vision/relative_position_true"])
+    tracking = tracking_samples(config, log)
+    others = other_faces(config.walker)
+    tt = np.asarray(log["truth/t"])
+    pos = np.asarray(log["truth/position"])
+    rpy = np.asarray(log["truth/rpy"])
+    out = np.full(len(t), 2, dtype=int)
+    image_delay = config.detection.period  # the estimate is one pass old
+    for k in range(len(t)):
+        if not tracking[k]:
+            continue
+        target = face_circle(*true_rel[k], rp)
+        d = max(target[2], 1.0)
+        if math.hypot(chi[k, 0] - target[0], chi[k, 1] - target[1]) < d:
+            out[k] = 0
+            continue
+        ti = t[k] - image_delay
+        state = [np.interp(ti, tt, pos[:, i]) for i in range(3)] + \
+            [np.interp(ti, tt, rpy[:, i]) for i in range(3)]
+        X_WB = RigidTransform(RollPitchYaw(*state[3:]), state[:3])
+        for p in camera_to_thesis(world_to_camera(X_WB, camera, others)):
+            if p[1] <= 0.1:
+                continue
+            c = face_circle(*p, rp)
+            if math.hypot(chi[k, 0] - c[0], chi[k, 1] - c[1]) < c[2]:
+                out[k] = 1
+                break
+    return out
+
+
+def metrics(config: FaceFollowerConfig, log: dict) -> dict:
+    from systems.estimators.kalman import CASE_DETECTION
+
+    est = np.asarray(log["vision/relative_position"])
+    true = np.asarray(log["vision/relative_position_true"])
+    tracking = tracking_samples(config, log)
+    assignment = face_assignment(config, log)
+    out = {}
+    for i, axis in enumerate("xyz"):
+        # Over every sample with a tracked face, on the target or not.
+        out[f"rmse_{axis}"] = {
+            "value": _rms(est[tracking, i] - true[tracking, i]),
+            "thesis": THESIS_RMSE[axis], "unit": "m"}
+    valid = np.asarray(log["vision/t"]) > config.detection.period
+    distance = config.control.distance
+    out["following_depth_rms"] = {
+        "value": _rms(true[valid, 1] - distance), "unit": "m"}
+    out["following_depth_max"] = {
+        "value": float(np.max(np.abs(true[valid, 1] - distance))),
+        "unit": "m"}
+    out["following_lateral_rms"] = {"value": _rms(true[valid, 0]),
+                                    "unit": "m"}
+    out["following_vertical_rms"] = {"value": _rms(true[valid, 2]),
+                                     "unit": "m"}
+    case = np.asarray(log["tracker/case"]).reshape(-1)
+    out["detection_rate"] = {
+        "value": float(np.mean(case[valid] == CASE_DETECTION)),
+        "unit": "fraction of passes with the tracked face detected"}
+    out["detection_passes_per_s"] = {"value": config.detection.rate,
+                                     "thesis": 6.0, "unit": "Hz"}
+    detections = np.asarray(log["vision/detections"]).reshape(-1)
+    out["mean_detections_per_pass"] = {
+        "value": float(np.mean(detections[valid])), "unit": ""}
+    full = np.asarray(log["vision/roi"])[:, 4] > 0.5
+    out["full_frame_passes"] = {"value": int(np.sum(full[valid])),
+                                "unit": "passes"}
+    out["tracking_fraction"] = {"value": float(np.mean(tracking[valid])),
+                                "unit": ""}
+    out["wrong_face_frames"] = {"value": int(np.sum(assignment == 1)),
+                                "thesis": 0, "unit": "frames"}
+    out["off_face_frames"] = {
+        "value": int(np.sum(tracking & (assignment == 2))), "unit": "frames"}
+    return out
+
+
+def plots(config: FaceFollowerConfig, log: dict, folder) -> list:
+    from scenarios._face_follower_plots import make_plots
+
+    return make_plots(config, log, folder)
+
+
+def replay(config: FaceFollowerConfig, log: dict, rep) -> None:
+    from scenarios._face_follower_plots import make_replay
+
+    make_replay(config, log, rep)
+
+
+SCENARIO = Scenario(
+    name="face-follower",
+    description="Face-follower UAV: Haar + Kalman + PD, 2 m from a walking "
+                "face (ch. 5, Figs. 5-4..5-12)",
+    config_type=FaceFollowerConfig,
+    build=build,
+    metrics=metrics,
+    plots=plots,
+    replay=replay,
+    thesis_reference="5.3-5.5, Figs. 5-4, 5-6 to 5-12",
+)
+
+main = SCENARIO.main
+
+if __name__ == "__main__":
+    main()
