@@ -43,8 +43,8 @@ class PayloadTransportHandles:
     initial_state: np.ndarray
 
 
-def make_controller(kind: str, *, ida_pbc: IdaPbcParams,
-                    baseline: PayloadBaselineParams,
+def make_controller(kind: str, *, plant: CablePayloadParams,
+                    ida_pbc: IdaPbcParams, baseline: PayloadBaselineParams,
                     swing_free_3d: SwingFree3dParams):
     """The selected law (``ida_pbc`` | ``baseline`` | ``swing_free_3d``)."""
     if kind == "ida_pbc":
@@ -52,7 +52,7 @@ def make_controller(kind: str, *, ida_pbc: IdaPbcParams,
     if kind == "baseline":
         return PayloadBaselineController(baseline)
     if kind == "swing_free_3d":
-        return SwingFree3dController(swing_free_3d)
+        return SwingFree3dController(swing_free_3d, plant)
     raise ValueError(f"unknown controller {kind!r}")
 
 
@@ -69,7 +69,7 @@ def build_payload_transport(*, reference, plant: CablePayloadParams,
     source = builder.AddNamedSystem("reference", ReferenceSource(reference))
     handles = AddCablePayloadQuadrotor(builder, plant, time_step=time_step)
     law = builder.AddNamedSystem(
-        "controller", make_controller(controller, ida_pbc=ida_pbc,
+        "controller", make_controller(controller, plant=plant, ida_pbc=ida_pbc,
                                       baseline=baseline,
                                       swing_free_3d=swing_free_3d))
     builder.Connect(source.GetOutputPort("reference"),

@@ -30,7 +30,7 @@ the `payload-transport` scenario (``square.diagonal=true``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
@@ -52,8 +52,6 @@ _MEASURED = np.array([0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13])
 class SwingFree3dParams:
     """LQR weights (Bryson: 1 / acceptable excursion^2) and observer noise.
 
-    plant: the model the controller is designed on (the scenario passes the
-        flown load's mass and rod length, as IDA-PBC's (M+m) g knows them).
     position_scale [m], altitude_scale [m], swing_scale [rad], tilt_scale
         [rad], velocity_scale [m/s], rate_scale [rad/s], yaw_scale [rad]:
         acceptable excursions in the LQR cost.
@@ -61,10 +59,9 @@ class SwingFree3dParams:
     process_noise: observer process noise on the accelerations (std, per
         sample, SI); measurement_noise: std on the measured 12-state.
     period: 100 Hz, as the other laws [s].
-    max_thrust: ceiling [N] (twice the loaded weight).
+    max_thrust_to_weight: thrust ceiling over the loaded weight.
     """
 
-    plant: CablePayloadParams = field(default_factory=CablePayloadParams)
     position_scale: float = 0.6
     altitude_scale: float = 0.1
     swing_scale: float = 0.03
@@ -77,14 +74,14 @@ class SwingFree3dParams:
     process_noise: float = 0.05
     measurement_noise: float = 1e-3
     period: float = 0.01
-    max_thrust: float = 2.0 * 0.47 * 9.81
+    max_thrust_to_weight: float = 2.0
 
     def __post_init__(self):
         for name in ("position_scale", "altitude_scale", "swing_scale",
                      "tilt_scale", "velocity_scale", "rate_scale",
                      "yaw_scale", "thrust_scale", "torque_scale",
                      "process_noise", "measurement_noise", "period",
-                     "max_thrust"):
+                     "max_thrust_to_weight"):
             v = getattr(self, name)
             require(v > 0, name, f"must be > 0, got {v}")
 
@@ -151,11 +148,14 @@ class SwingFree3dDesign:
     l: np.ndarray
 
 
-def design_swing_free_3d(params: SwingFree3dParams) -> SwingFree3dDesign:
-    """LQR + steady-state Kalman observer on the 3D linearisation."""
+def design_swing_free_3d(params: SwingFree3dParams,
+                         plant: CablePayloadParams) -> SwingFree3dDesign:
+    """LQR + steady-state Kalman observer on the 3D linearisation of
+    ``plant`` (the load's mass and rod length known to the designer, as
+    IDA-PBC's (M+m) g knows them)."""
     from scipy.linalg import solve_discrete_are
     p = params
-    a_c, b_c, u0 = linearize_hover(p.plant)
+    a_c, b_c, u0 = linearize_hover(plant)
     a, b = discretize(a_c, b_c, p.period)
     n = NUM_MBP_STATES
     rows, weights = [], []
@@ -209,12 +209,14 @@ class SwingFree3dController(LeafSystem):
         - thrust_torque
     """
 
-    def __init__(self, params: SwingFree3dParams = SwingFree3dParams()):
+    def __init__(self, params: SwingFree3dParams = SwingFree3dParams(),
+                 plant: CablePayloadParams = CablePayloadParams()):
         super().__init__()
         self.params = params
-        d = design_swing_free_3d(params)
+        d = design_swing_free_3d(params, plant)
         self._a, self._b, self._k, self._l = d.a, d.b, d.k, d.l
         self._u0 = d.u0
+        self._max_thrust = params.max_thrust_to_weight * d.u0[0]
         self._state = self.DeclareVectorInputPort("state", 12)
         self._reference = self.DeclareVectorInputPort("reference", 9)
         self._estimate_index = self.DeclareDiscreteState(NUM_MBP_STATES)
@@ -248,7 +250,7 @@ class SwingFree3dController(LeafSystem):
         phi, theta = s[3], s[4]
         tilt = max(math.cos(phi) * math.cos(theta), 0.5)
         thrust = (self._u0[0] + du[0]) / tilt
-        thrust = min(max(thrust, 0.0), self.params.max_thrust)
+        thrust = min(max(thrust, 0.0), self._max_thrust)
         discrete_state.get_mutable_vector(self._estimate_index).SetFromVector(
             xhat)
         discrete_state.get_mutable_vector(self._command_index).SetFromVector(
