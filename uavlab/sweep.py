@@ -350,13 +350,18 @@ def _check_configs(scenario, tasks) -> None:
 
 
 def _start_cluster(workers: int):
-    from distributed import Client, LocalCluster
     import dask
+    from distributed import Client, LocalCluster
 
-    dask.config.set({"distributed.scheduler.allowed-failures": 1})
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                           processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+    # One task per worker at a time (no queue on workers): when a run kills
+    # its worker (a segfault), no innocent queued run dies with it; that
+    # run is retried once on a fresh worker, then recorded as failed.
+    with dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
+                          "distributed.scheduler.allowed-failures": 1}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                               processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR,
+                               env=dict(WORKER_ENV))
     return cluster, Client(cluster)
 
 

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,11 +24,14 @@ class FlakyConfig:
     seed: int = 0
     rate: float = 1.0
     fail_seed: int = -1  # building this seed raises
+    crash_seed: int = -1  # building this seed kills the process (Dask only)
 
 
 def build(config, session):
     if config.seed == config.fail_seed:
         raise RuntimeError(f"toy failure for seed {config.seed}")
+    if config.seed == config.crash_seed:
+        os._exit(3)  # a segfaulting run: its worker dies
     rng = np.random.default_rng(config.seed)
     builder = DiagramBuilder()
     plant = builder.AddSystem(
@@ -82,13 +86,15 @@ def _final_z_from_logs(out_dir, run_ids):
 
 
 def test_dask_sweep_two_workers_failure_reported_others_finish(tmp_path):
-    result = dut.run_sweep(SPEC, seeds="1-3", overrides=["fail_seed=2"],
+    result = dut.run_sweep(SPEC, seeds="1-4",
+                           overrides=["fail_seed=2", "crash_seed=4"],
                            workers=2, out=tmp_path, quiet=True)
     status = {r["seed"]: r["status"] for r in result.records}
-    assert status == {1: "ok", 2: "failed", 3: "ok"}
-    failed = result.failed[0]
+    assert status == {1: "ok", 2: "failed", 3: "ok", 4: "failed"}
+    failed, crashed = result.failed
     assert "RuntimeError" in failed["error"] and "seed 2" in failed["error"]
     assert "toy failure" in failed["traceback"]
+    assert crashed["error"].startswith("worker lost")
     # The summary is over the two finished runs, computed from their logs.
     z = _final_z_from_logs(tmp_path, ["seed0001", "seed0003"])
     assert z[0] != z[1]  # the seed changes the run
@@ -97,14 +103,14 @@ def test_dask_sweep_two_workers_failure_reported_others_finish(tmp_path):
     assert stats["mean"] == pytest.approx(np.mean(z))
     assert stats["std"] == pytest.approx(np.std(z, ddof=1))
     assert result.summary["all"]["runs"] == {"ok": 2, "diverged": 0,
-                                             "failed": 1}
+                                             "failed": 2}
     with open(tmp_path / "results.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok", "failed"]
     assert float(rows[0]["final_z"]) == pytest.approx(z[0])
     assert rows[1]["final_z"] == "" and "seed 2" in rows[1]["error"]
     info = json.loads((tmp_path / "sweep.json").read_text())
-    assert info["workers"] == 2 and info["counts"]["failed"] == 1
+    assert info["workers"] == 2 and info["counts"]["failed"] == 2
     assert info["runs_per_minute"] > 0
     assert (tmp_path / "boxplots.png").stat().st_size > 0
     assert (tmp_path / "summary.csv").is_file()
