@@ -15,7 +15,8 @@ default; ``--scheduler`` uses an existing cluster), writing its own folder
   metric's value;
 - ``summary.json``, ``summary.csv``: per grid point and metric: n, mean,
   std, median, the central 95 % interval of the runs (2.5 and 97.5
-  percentiles), min, max and the thesis's value;
+  percentiles), min, max, the 95 % confidence interval of the mean and the
+  thesis's value;
 - ``boxplots.png``: one box plot per metric (one box per grid point).
 
 A run that raises is recorded as ``failed`` with its error and traceback and
@@ -538,18 +539,29 @@ def _numeric_metrics(records) -> list[str]:
 
 def describe(values) -> dict:
     """n, mean, std (ddof 1), median, the 2.5/97.5 percentiles (the central
-    95 % of the runs), min and max of finite `values`."""
+    95 % of the runs), min and max of finite `values`, and the Student-t
+    95 % confidence interval of the mean (``mean_ci95_low/high``)."""
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)],
                    float)
     if v.size == 0:
         return {"n": 0, "mean": None, "std": None, "median": None,
-                "p2_5": None, "p97_5": None, "min": None, "max": None}
-    return {"n": int(v.size), "mean": float(v.mean()),
-            "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+                "p2_5": None, "p97_5": None, "min": None, "max": None,
+                "mean_ci95_low": None, "mean_ci95_high": None}
+    mean = float(v.mean())
+    std = float(v.std(ddof=1)) if v.size > 1 else 0.0
+    if v.size > 1:
+        from scipy.stats import t as student_t
+
+        half = float(student_t.ppf(0.975, v.size - 1)) * std / math.sqrt(
+            v.size)
+    else:
+        half = float("nan")
+    return {"n": int(v.size), "mean": mean, "std": std,
             "median": float(np.median(v)),
             "p2_5": float(np.percentile(v, 2.5)),
             "p97_5": float(np.percentile(v, 97.5)),
-            "min": float(v.min()), "max": float(v.max())}
+            "min": float(v.min()), "max": float(v.max()),
+            "mean_ci95_low": mean - half, "mean_ci95_high": mean + half}
 
 
 def summarize(records, grid_points) -> dict:
@@ -630,7 +642,8 @@ def write_summary(out_dir: Path, summary: dict) -> list[Path]:
     paths = [out_dir / "summary.json", out_dir / "summary.csv"]
     paths[0].write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
     fields = ["group", "metric", "unit", "n", "mean", "std", "median",
-              "p2_5", "p97_5", "min", "max", "thesis"]
+              "p2_5", "p97_5", "min", "max", "mean_ci95_low",
+              "mean_ci95_high", "thesis"]
     with open(paths[1], "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()

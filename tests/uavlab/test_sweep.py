@@ -78,6 +78,12 @@ def test_describe_matches_numpy():
     assert s["median"] == pytest.approx(2.5)
     assert s["p2_5"] == pytest.approx(np.percentile(finite, 2.5))
     assert s["p97_5"] == pytest.approx(np.percentile(finite, 97.5))
+    from scipy import stats
+
+    low, high = stats.t.interval(0.95, 3, loc=finite.mean(),
+                                 scale=stats.sem(finite))
+    assert s["mean_ci95_low"] == pytest.approx(low)
+    assert s["mean_ci95_high"] == pytest.approx(high)
 
 
 def _final_z_from_logs(out_dir, run_ids):
