@@ -1,0 +1,254 @@
+"""Motion-capture ground truth (section 2.3, Optitrack/TrackingTools).
+
+The lab's 12 Prime 13 infrared cameras run at 240 FPS; TrackingTools streams
+the rigid body's pose over VRPN at 120 Hz, "with a precision within
+millimeters, if at least three cameras detect the same three markers". The
+thesis uses it only as ground truth (chs. 5-6), never in the loop.
+
+Model, per 120 Hz sample:
+
+- pose = true position + white noise (``position_noise_std``, 0.5 mm) and
+  true roll, pitch, yaw + white noise (``rpy_noise_std``, 0.1 deg); angles
+  follow the plant's state (not wrapped);
+- the pose is *valid* only inside the tracking volume (a box, where enough
+  cameras see the markers), outside random occlusions, and for a finite
+  input; an invalid sample says ``valid = 0`` and holds the last valid pose
+  (NaN before the first valid sample; never a fake zero);
+- the stream arrives ``latency_samples`` samples late: a sample-and-delay
+  buffer in the discrete state.
+
+Occlusions are a two-state Markov chain per sample: an occlusion lasts a
+geometric number of samples of mean ``dropout_mean_s``, and occlusions start
+at ``dropout_rate_hz`` per second on average, so the stationary fraction of
+occluded samples is ``dropout_rate_hz * dropout_mean_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from systems.sensors.noise import CounterNoise, nonnegative, positive
+from uavlab.config import require
+
+_SLOT = 7  # one buffered sample: position (3), rpy (3), valid (1)
+_NO_POSE = (math.nan,) * 6  # before the first valid sample
+
+
+@dataclass(frozen=True)
+class MocapParams:
+    """Optitrack pose stream (section 2.3); noise figures are 1-sigma."""
+
+    rate_hz: float = 120.0  # VRPN stream rate, 2.3
+    position_noise_std: float = 0.0005  # "within millimeters" [m]
+    rpy_noise_std: float = math.radians(0.1)  # [rad]
+    latency_samples: int = 1  # delay of the stream, in 1/rate_hz samples
+    # tracking volume where >= 3 cameras see the markers (the thesis gives
+    # no figure: an 8 m x 8 m x 3 m room, the floor included) [m]
+    volume_min: tuple[float, float, float] = (-4.0, -4.0, -0.1)
+    volume_max: tuple[float, float, float] = (4.0, 4.0, 3.0)
+    dropout_rate_hz: float = 0.0  # occlusions per second (0: none)
+    dropout_mean_s: float = 0.05  # mean occlusion length [s]
+    seed: int = 9
+
+    def __post_init__(self):
+        positive("rate_hz", self.rate_hz)
+        nonnegative("position_noise_std", self.position_noise_std)
+        nonnegative("rpy_noise_std", self.rpy_noise_std)
+        require(
+            isinstance(self.latency_samples, int)
+            and 0 <= self.latency_samples <= 1000,
+            "latency_samples",
+            "must be an integer in [0, 1000]",
+        )
+        for name in ("volume_min", "volume_max"):
+            v = getattr(self, name)
+            require(
+                len(v) == 3 and all(math.isfinite(a) for a in v),
+                name,
+                "must be 3 finite numbers [x, y, z] in m",
+            )
+        require(
+            all(a < b for a, b in zip(self.volume_min, self.volume_max)),
+            "volume_max",
+            "must exceed volume_min on every axis",
+        )
+        nonnegative("dropout_rate_hz", self.dropout_rate_hz)
+        require(
+            math.isfinite(self.dropout_mean_s)
+            and self.dropout_mean_s >= self.period - 1e-12,
+            "dropout_mean_s",
+            f"must be finite and >= one sample ({self.period:.4g} s)",
+        )
+        require(
+            self.dropout_rate_hz * (self.dropout_mean_s + self.period) < 1.0,
+            "dropout_rate_hz",
+            "times (dropout_mean_s + one sample) must be < 1",
+        )
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def latency_s(self) -> float:
+        return self.latency_samples * self.period
+
+    def dropout_fraction(self) -> float:
+        """Stationary fraction of occluded samples."""
+        return self.dropout_rate_hz * self.dropout_mean_s
+
+
+def occlusion_probabilities(params: MocapParams) -> tuple[float, float]:
+    """(p_start, p_end) per sample of the occlusion Markov chain.
+
+    p_end = dt / mean gives a geometric length of mean ``dropout_mean_s``;
+    p_start = r dt / (1 - r mean) makes starts arrive at r per second of
+    total time, hence the occluded fraction r * mean.
+    """
+    dt = params.period
+    r = params.dropout_rate_hz
+    p_end = min(1.0, dt / params.dropout_mean_s)
+    return r * dt / (1.0 - r * params.dropout_mean_s), p_end
+
+
+def measure_pose(pose, hold, visible, noise, pos_std, rpy_std, lo, hi):
+    """One sample (x, y, z, phi, theta, psi, valid) as a tuple of floats.
+
+    ``pose``: true (x, y, z, phi, theta, psi); ``hold``: the last valid
+    sample's six values; ``noise``: six standard normals; ``lo``/``hi``:
+    the tracking volume's corners. Invalid (occluded, outside ``lo..hi``
+    or non-finite ``pose``) returns ``(*hold, 0.0)``.
+    """
+    x, y, z, phi, theta, psi = pose
+    if not (
+        visible
+        and lo[0] <= x <= hi[0]
+        and lo[1] <= y <= hi[1]
+        and lo[2] <= z <= hi[2]
+        and math.isfinite(phi)
+        and math.isfinite(theta)
+        and math.isfinite(psi)
+    ):
+        return (*hold, 0.0)
+    return (
+        x + pos_std * noise[0],
+        y + pos_std * noise[1],
+        z + pos_std * noise[2],
+        phi + rpy_std * noise[3],
+        theta + rpy_std * noise[4],
+        psi + rpy_std * noise[5],
+        1.0,
+    )
+
+
+class MocapModel:
+    """Numerical core: noise, occlusions and the delay buffer, plain floats.
+
+    ``step(pose, output, buffer, occluded, k)`` -> ``(output, buffer,
+    occluded)``: ``output`` is the 7-tuple delivered at tick ``k``;
+    ``buffer`` the ``7 * latency_samples`` floats still in flight, oldest
+    first.
+    """
+
+    def __init__(self, params: MocapParams):
+        self.params = params
+        self.delay = params.latency_samples
+        self.lo = tuple(float(a) for a in params.volume_min)
+        self.hi = tuple(float(a) for a in params.volume_max)
+        self.p_start, self.p_end = occlusion_probabilities(params)
+        self.normals = CounterNoise(params.seed, 901, 6)
+        self.uniforms = CounterNoise(params.seed, 902, 1, kind="uniform")
+
+    def initial_output(self) -> tuple:
+        return (*_NO_POSE, 0.0)
+
+    def initial_buffer(self) -> list:
+        return list(self.initial_output()) * self.delay
+
+    def step(self, pose, output, buffer, occluded, k):
+        if self.p_start > 0.0:
+            u = float(self.uniforms.row(k)[0])
+            occluded = u >= self.p_end if occluded else u < self.p_start
+        newest = buffer[-_SLOT:] if self.delay else output
+        m = measure_pose(
+            pose,
+            newest[:6],
+            not occluded,
+            self.normals.row(k).tolist(),
+            self.params.position_noise_std,
+            self.params.rpy_noise_std,
+            self.lo,
+            self.hi,
+        )
+        if not self.delay:
+            return m, buffer, occluded
+        return tuple(buffer[:_SLOT]), [*buffer[_SLOT:], *m], occluded
+
+
+class Mocap(LeafSystem):
+    """Optitrack ground truth streamed at ``rate_hz`` (120 Hz), section 2.3.
+
+    .. pydrake_system::
+        name: Mocap
+        input_ports:
+        - state
+        output_ports:
+        - position
+        - rpy
+        - valid
+
+    ``state`` (12) is the plant's true state; ``position`` (3, world m) and
+    ``rpy`` (3, rad) hold the sample delivered at the last tick, which was
+    measured ``latency_samples`` ticks earlier; ``valid`` (1) is 1 when
+    that sample was tracked, else 0 with the last valid pose held.
+    """
+
+    def __init__(self, params: MocapParams = MocapParams()):
+        super().__init__()
+        self.params = params
+        self.model = MocapModel(params)
+        init = self.model.initial_output()
+        self._state = self.DeclareVectorInputPort("state", 12)
+        self._position = self.DeclareDiscreteState(np.array(init[0:3]))
+        self._rpy = self.DeclareDiscreteState(np.array(init[3:6]))
+        self._valid = self.DeclareDiscreteState(1)
+        self._buffer = (
+            self.DeclareDiscreteState(np.array(self.model.initial_buffer()))
+            if self.model.delay
+            else None
+        )
+        self._counters = self.DeclareDiscreteState(2)  # [tick k, occluded]
+        self.DeclareStateOutputPort("position", self._position)
+        self.DeclareStateOutputPort("rpy", self._rpy)
+        self.DeclareStateOutputPort("valid", self._valid)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            params.period, 0.0, self._update
+        )
+
+    def _update(self, context, discrete_state):
+        pose = self._state.Eval(context)[0:6].tolist()
+        k, occluded = context.get_discrete_state(self._counters).value()
+        if self._buffer is None:
+            buffer = ()
+            output = (
+                *context.get_discrete_state(self._position).value().tolist(),
+                *context.get_discrete_state(self._rpy).value().tolist(),
+            )
+        else:
+            buffer = context.get_discrete_state(self._buffer).value().tolist()
+            output = ()
+        out, buffer, occluded = self.model.step(
+            pose, output, buffer, occluded > 0.5, int(k)
+        )
+        discrete_state.set_value(self._position, out[0:3])
+        discrete_state.set_value(self._rpy, out[3:6])
+        discrete_state.set_value(self._valid, out[6:7])
+        if self._buffer is not None:
+            discrete_state.set_value(self._buffer, buffer)
+        discrete_state.set_value(
+            self._counters, [k + 1.0, 1.0 if occluded else 0.0]
+        )
