@@ -1,0 +1,156 @@
+"""Vision costs of chapter 4: rendering, SLAM stages, scenario real-time factor.
+
+Prints milliseconds per frame for
+
+* rendering the 640x360 forward camera in the textured room (VTK, EGL):
+  colour only (``ColorCamera``) and colour + depth (``RgbdSensorDiscrete``);
+* the monocular SLAM's stages (ORB extraction, tracking, mapping) on a
+  rendered sequence flown along the 3 m lemniscate (true poses);
+
+and the real-time factor (simulated / wall seconds, simulation alone) of
+the ``collision-free`` scenario with rendering + SLAM + EKF, and on the
+true-distance path without the camera. Run from the repository root:
+``python bench/vision.py [--frames N] [--duration S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+
+import numpy as np
+
+
+def _room_with_drone(camera_kind: str):
+    """A diagram: the room, a drone whose state is an input, one camera."""
+    from pydrake.geometry import SceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.plants.drone_geometry import add_drone_geometry
+    from systems.plants.world import World, WorldParams
+    from systems.sensors.cameras import (
+        FORWARD_CAMERA,
+        add_camera,
+        add_color_camera,
+    )
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    World(WorldParams(wall_yaw=math.pi / 2)).register(scene_graph)
+    from pydrake.systems.primitives import PassThrough
+
+    state = builder.AddSystem(PassThrough(12))
+    builder.ExportInput(state.get_input_port(), "state")
+    drone = add_drone_geometry(builder, scene_graph, state.get_output_port())
+    if camera_kind == "color":
+        camera = add_color_camera(builder, scene_graph, drone.frame_id,
+                                  FORWARD_CAMERA)
+        builder.ExportOutput(camera.GetOutputPort("color_image"), "color")
+    else:
+        camera = add_camera(builder, scene_graph, drone.frame_id,
+                            FORWARD_CAMERA)
+        builder.ExportOutput(camera.color_image_output_port(), "color")
+    return builder.Build()
+
+
+def _poses(n: int, rate: float = 30.0):
+    """Drone states along the lemniscate, facing the wall (+y)."""
+    from systems.references import Lemniscate
+
+    ref = Lemniscate(size=3.0, period=20.0, altitude=1.0)
+    states = []
+    for k in range(n):
+        p, v, _ = ref.evaluate(k / rate)
+        x = np.zeros(12)
+        x[:3] = p
+        x[5] = math.pi / 2
+        x[6:9] = v
+        states.append(x)
+    return states
+
+
+def render_ms(kind: str, n: int) -> tuple[float, list]:
+    """Mean ms per rendered frame and the frames (RGBA arrays)."""
+    from pydrake.systems.analysis import Simulator
+
+    diagram = _room_with_drone(kind)
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    port = diagram.GetInputPort("state")
+    out = diagram.GetOutputPort("color")
+    states = _poses(n)
+    port.FixValue(context, states[0])
+    simulator.AdvanceTo(1e-4)  # warm-up: first render builds VTK pipelines
+    frames = []
+    start = time.perf_counter()
+    for k, x in enumerate(states):
+        port.FixValue(context, x)
+        simulator.AdvanceTo((k + 1) / 30.0)
+        frames.append(np.array(out.Eval(context).data, copy=True))
+    return 1e3 * (time.perf_counter() - start) / n, frames
+
+
+def slam_ms(frames) -> dict:
+    """Median ms of the SLAM stages over the sequence, and tracking ratio."""
+    from systems.sensors.cameras import FORWARD_CAMERA
+    from systems.vision.monocular_slam import MonocularSlam, Tracking
+
+    slam = MonocularSlam(FORWARD_CAMERA.intrinsic_matrix(),
+                         (FORWARD_CAMERA.width, FORWARD_CAMERA.height))
+    state = slam.new_state()
+    timings = {"extract": [], "track": [], "map": []}
+    tracked = 0
+    # The SLAM runs at 15 Hz by default in the scenario: every other frame.
+    for k, image in enumerate(frames[::2]):
+        result = slam.process(state, image, 2 * k / 30.0)
+        for name in timings:
+            timings[name].append(result.timings_ms[name])
+        tracked += result.tracking != Tracking.LOST
+    out = {name: float(np.median(v)) for name, v in timings.items()}
+    out["total_mean"] = float(np.mean(np.sum([timings[n] for n in timings],
+                                             axis=0)))
+    out["tracked_fraction"] = tracked / max(1, len(frames[::2]))
+    return out
+
+
+def scenario_rtf(duration: float, overrides) -> float:
+    from uavlab.runner import run_scenario
+
+    with tempfile.TemporaryDirectory() as out:
+        r = run_scenario("collision-free", overrides=overrides,
+                         duration=duration, out=out, plots=False,
+                         replay=False, quiet=True)
+        sim = getattr(r, "simulate_time", None) or r.wall_time
+        return duration / sim
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=150)
+    parser.add_argument("--duration", type=float, default=30.0)
+    args = parser.parse_args()
+    color_ms, frames = render_ms("color", args.frames)
+    rgbd_ms, _ = render_ms("rgbd", min(args.frames, 60))
+    print(f"render 640x360 colour only (ColorCamera):    {color_ms:6.1f} ms"
+          "/frame")
+    print(f"render 640x360 colour+depth (RgbdSensorDiscrete): {rgbd_ms:6.1f}"
+          " ms/frame")
+    s = slam_ms(frames)
+    print(f"SLAM extraction (ORB):  {s['extract']:6.1f} ms/frame (median)")
+    print(f"SLAM tracking:          {s['track']:6.1f} ms/frame (median)")
+    print(f"SLAM mapping:           {s['map']:6.1f} ms/frame (median)")
+    print(f"SLAM total:             {s['total_mean']:6.1f} ms/frame (mean); "
+          f"tracked {100 * s['tracked_fraction']:.0f} % of frames")
+    rtf = scenario_rtf(args.duration, [])
+    print(f"collision-free, rendering + SLAM + EKF: {rtf:5.2f}x real time")
+    rtf_truth = scenario_rtf(args.duration, [
+        "localization=truth", "avoidance.source=truth", "slam.enabled=false",
+        "camera.render=false"])
+    print(f"collision-free, true-distance path (no camera): {rtf_truth:5.1f}x"
+          " real time")
+
+
+if __name__ == "__main__":
+    main()
