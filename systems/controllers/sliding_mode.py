@@ -211,6 +211,7 @@ class SlidingModeController(LeafSystem):
         - angle_offset (optional)
         output_ports:
         - attitude_command
+        - attitude_setpoint
         - ardrone_command
         - virtual_control
 
@@ -238,9 +239,12 @@ class SlidingModeController(LeafSystem):
         self._v = self.DeclareDiscreteState(3)
         hover = [p.mass * p.gravity, 0.0, 0.0, p.yaw_d]
         self._att = self.DeclareDiscreteState(np.array(hover))
+        self._setpoint = self.DeclareDiscreteState(
+            np.array([0.0, 0.0, p.yaw_d, 0.0, 0.0]))
         self._ardrone = self.DeclareDiscreteState(4)
         self._u = self.DeclareDiscreteState(np.array([0, 0, hover[0]]))
         self.DeclareStateOutputPort("attitude_command", self._att)
+        self.DeclareStateOutputPort("attitude_setpoint", self._setpoint)
         self.DeclareStateOutputPort("ardrone_command", self._ardrone)
         self.DeclareStateOutputPort("virtual_control", self._u)
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
@@ -280,6 +284,10 @@ class SlidingModeController(LeafSystem):
             phi += float(off[0])
             theta += float(off[1])
         discrete_state.set_value(self._att, [t_d, phi, theta, p.yaw_d])
+        discrete_state.set_value(
+            self._setpoint,
+            [phi, theta, p.yaw_d, float(ref[2]), float(ref[5])],
+        )
         zdot_d = float(x[8]) + p.ardrone_vz_time_constant * (
             u[2] / p.mass - p.gravity
         )

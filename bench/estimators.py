@@ -1,0 +1,122 @@
+"""Microseconds per predict + update step of the chapter-3 estimators.
+
+    python bench/estimators.py [--repeat 300]
+
+EKF (3.5)-(3.15) and bias EKF on their numpy cores, the particle filter
+(3.16)-(3.23) at N = 100, 1 000, 10 000, each with the full measurement set
+of one 100 Hz tick (IMU attitude and rates, optic flow, ultrasonic, GPS).
+Also systematic resampling alone (vectorised cumsum + searchsorted).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from systems.estimators.ekf import EkfCore, ekf_process_noise  # noqa: E402
+from systems.estimators.fusion_model import (  # noqa: E402
+    FusionModel,
+    systematic_resample,
+)
+from systems.estimators.fusion_system import (  # noqa: E402
+    FusionParams,
+    Measurements,
+)
+from systems.estimators.particle_filter import (  # noqa: E402
+    ParticleFilterCore,
+    ParticleFilterParams,
+)
+from systems.plants.quadrotor import QuadrotorParams  # noqa: E402
+from systems.sensors.gps import GpsErrorModel, GpsParams  # noqa: E402
+from systems.sensors.noise import gauss_markov_coefficients  # noqa: E402
+
+
+def tick_measurements(rng) -> Measurements:
+    blocks = ("rpy", "rates", "flow", "range", "gps")
+    z = np.r_[0.01, -0.02, 0.1, 0.0, 0.0, 0.0, 1.0, 0.2, 3.0, 1.0, 0.0, 3.0]
+    z = z + 0.01 * rng.standard_normal(12)
+    std = np.r_[[0.01] * 3, [0.011] * 3, 0.1, 0.1, 0.021, 5.3, 5.3, 8.4]
+    return Measurements(blocks, z, std)
+
+
+def bench(fn, repeat: int) -> float:
+    fn()  # warm up
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - t0) / repeat * 1e6
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=300)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(0)
+    qp = QuadrotorParams()
+    fusion = FusionParams()
+    hover = qp.mass * qp.gravity
+    gamma = np.zeros(3)
+    meas = tick_measurements(rng)
+    chi0 = np.zeros(12)
+    chi0[2] = 3.0
+    rows = []
+
+    model = FusionModel(qp.mass, qp.gravity, qp.inertia, fusion.period)
+    ekf = EkfCore(model, ekf_process_noise(fusion))
+    state = [chi0.copy(), np.diag(fusion.initial_std() ** 2)]
+
+    def ekf_step():
+        state[0], state[1] = ekf.step(state[0], state[1], hover, gamma, meas)
+
+    rows.append(("EKF (12 states)", bench(ekf_step, args.repeat)))
+
+    gps_noise = GpsErrorModel(GpsParams()).declared_noise()
+    bmodel = FusionModel(qp.mass, qp.gravity, qp.inertia, fusion.period,
+                         bias_tau_s=gps_noise.bias_tau_s)
+    _, s = gauss_markov_coefficients(fusion.period, gps_noise.bias_tau_s, 1)
+    q = np.r_[ekf_process_noise(fusion), (s * np.array(gps_noise.bias_std))**2]
+    bekf = EkfCore(bmodel, q)
+    bstate = [np.r_[chi0, 0, 0, 0], np.diag(np.r_[fusion.initial_std(),
+                                                  gps_noise.bias_std]) ** 2]
+    bmeas = Measurements(meas.blocks, meas.z,
+                         np.r_[meas.std[:9], 0.7, 0.7, 1.1])
+
+    def bekf_step():
+        bstate[0], bstate[1] = bekf.step(bstate[0], bstate[1], hover, gamma,
+                                         bmeas)
+
+    rows.append(("bias EKF (15 states)", bench(bekf_step, args.repeat)))
+
+    for n in (100, 1000, 10000):
+        pf = ParticleFilterCore(
+            model, fusion.process_noise_std(),
+            ParticleFilterParams(particles=n, resample_threshold=n / 10))
+        X = [pf.initial_particles(chi0, fusion.initial_std()),
+             np.full(n, 1.0 / n), 0]
+
+        def pf_step():
+            X[0], X[1], *_ = pf.step(X[0], X[1], hover, gamma, meas, X[2])
+            X[2] += 1
+
+        reps = max(20, args.repeat // (n // 100))
+        rows.append((f"PF N={n}", bench(pf_step, reps)))
+        w = rng.random(n)
+        w /= w.sum()
+        rows.append((f"  systematic resampling N={n}",
+                     bench(lambda: systematic_resample(w, 0.3), reps)))
+
+    width = max(len(r[0]) for r in rows)
+    print(f"{'estimator':<{width}}  us/step (predict + update)")
+    for name, us in rows:
+        print(f"{name:<{width}}  {us:10.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,443 @@
+"""`gps-fusion`: EKF, particle filter and bias EKF on GPS, under wind (ch. 3).
+
+The outdoor quadrotor flies the 3 m spiral (3.2.2) under a gusty wind
+(Fig. 3-3) with the 2-sliding-mode controller (4.4)-(4.21) closing the loop
+on one estimate (``--set feedback=ekf|pf|bias_ekf|truth``). The GPS has an
+urban-canyon error (Fig. 3-1) and loses the signal every 100 s plus random
+outages; IMU, optic flow, ultrasonic and barometer complete (3.12). All three
+estimators run side by side on the same measurements:
+
+- ``ekf``: the thesis's EKF (3.5)-(3.15), GPS as white noise;
+- ``pf``: the thesis's bootstrap particle filter (3.16)-(3.23), N_p = 100;
+- ``bias_ekf``: the thesis's proposed future work, GPS error as
+  Gauss-Markov bias states.
+
+    python -m scenarios.gps_fusion --set feedback=bias_ekf --duration 120
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from diagrams.gps_fusion import ESTIMATORS, build_gps_fusion
+from scenarios.tracking import log_reference, log_truth
+from systems.controllers.attitude import AttitudeGains
+from systems.controllers.sliding_mode import SlidingModeParams, TwistingGains
+from systems.estimators.fusion_system import FusionParams
+from systems.estimators.particle_filter import ParticleFilterParams
+from systems.plants.quadrotor import QuadrotorParams
+from systems.plants.wind import WindParams
+from systems.references import ReferenceConfig
+from systems.sensors.altimeter import BarometerParams, UltrasonicParams
+from systems.sensors.gps import GpsParams
+from systems.sensors.gps_dropout import GpsDropoutParams
+from systems.sensors.imu import ImuParams
+from systems.sensors.kinematics import world_to_body_batch
+from systems.sensors.optic_flow import OpticFlowParams
+from uavlab.config import require
+from uavlab.metrics import (
+    max_norm,
+    metric,
+    position_errors,
+    rmse,
+    total_variation,
+)
+from uavlab.plotting import figure, interp_rows, save
+from uavlab.recording import SignalRecorder
+from uavlab.replay import BLUE, ORANGE
+from uavlab.scenario import BuiltRun, Scenario
+from uavlab.simulate import truth_check
+
+LABELS = {"ekf": "EKF", "pf": "PF", "bias_ekf": "bias EKF"}
+COLORS = {"ekf": "tab:red", "pf": "tab:green", "bias_ekf": "tab:purple",
+          "gps": "0.6", "truth": "tab:orange", "reference": "tab:blue"}
+
+
+def _spiral() -> ReferenceConfig:
+    """Ch. 3.2.2: a spiral in the XY plane at a constant altitude of 3 m."""
+    return ReferenceConfig(shape="spiral", altitude=3.0, radius=1.0,
+                           period=30.0, spiral_growth=0.5, ramp_time=5.0)
+
+
+def _outdoor_controller() -> SlidingModeParams:
+    """Twisting with k1, epsilon of Table 4.1 and k2 lowered for this plant.
+
+    Table 4.1's k2 = 25 belongs to the AR.Drone loop; on the outdoor
+    quadrotor it puts the position loop (k2 + r2/epsilon ~ 28 rad/s) above
+    its embedded attitude loop (~15 rad/s) and the time-scale separation of
+    4.3.1 fails (a +-17 deg attitude limit cycle, measured). k2 = 3 keeps
+    the position poles under 5 rad/s.
+    """
+    return SlidingModeParams(twisting=TwistingGains(k2=(3.0, 3.0, 3.0)))
+
+
+@dataclass(frozen=True)
+class GpsFusionConfig:
+    """`gps-fusion` configuration.
+
+    duration: simulated seconds (the thesis's runs span ~300 s, Fig. 3-1).
+    seed: offsets every sensor's, the wind's and the PF's seed.
+    feedback: the estimate closing the sliding-mode loop.
+    reference: the spiral (ch. 3.2.2).
+    quadrotor, plant_time_step: the outdoor platform (ch. 2.1), RK4 step.
+    attitude: its embedded attitude/altitude PD (reads the true state).
+    controller: sliding-mode law and gains (``controller.law``).
+    wind, imu, gps, dropout, optic_flow, ultrasonic, barometer: sensors
+        and disturbance; the filters read their declared noise.
+    fusion: filter rate and process noise shared by the estimators.
+    pf: particle count N_p, threshold N_th, likelihood.
+    log_period: logging period of truth and estimates [s].
+    settle_time: first seconds left out of the tracking metric [s].
+    """
+
+    duration: float = 300.0
+    seed: int = 0
+    feedback: Literal["ekf", "pf", "bias_ekf", "truth"] = "ekf"
+    reference: ReferenceConfig = field(default_factory=_spiral)
+    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
+    plant_time_step: float = 0.005
+    attitude: AttitudeGains = field(default_factory=AttitudeGains)
+    controller: SlidingModeParams = field(default_factory=_outdoor_controller)
+    wind: WindParams = field(default_factory=WindParams)
+    imu: ImuParams = field(default_factory=ImuParams)
+    gps: GpsParams = field(default_factory=GpsParams)
+    dropout: GpsDropoutParams = field(default_factory=GpsDropoutParams)
+    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
+    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
+    barometer: BarometerParams = field(default_factory=BarometerParams)
+    fusion: FusionParams = field(default_factory=FusionParams)
+    pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    log_period: float = 0.05
+    settle_time: float = 5.0
+
+    def __post_init__(self):
+        require(self.duration > 0, "duration", "must be > 0 s")
+        require(0 < self.plant_time_step <= 0.01, "plant_time_step",
+                "must be in (0, 0.01] s")
+        require(self.log_period > 0, "log_period", "must be > 0 s")
+        require(self.settle_time >= 0, "settle_time", "must be >= 0 s")
+        require(abs(self.controller.mass - self.quadrotor.mass) < 1e-9,
+                "controller.mass", "must equal quadrotor.mass")
+
+
+def build(config: GpsFusionConfig, session) -> BuiltRun:
+    c = config
+    h = build_gps_fusion(
+        reference=c.reference, quadrotor=c.quadrotor,
+        plant_time_step=c.plant_time_step, attitude=c.attitude,
+        controller=c.controller, feedback=c.feedback, wind=c.wind,
+        imu=c.imu, gps=c.gps, dropout=c.dropout, optic_flow=c.optic_flow,
+        ultrasonic=c.ultrasonic, barometer=c.barometer, fusion=c.fusion,
+        pf=c.pf, seed=c.seed)
+    rec = SignalRecorder(h.builder)
+    log_truth(rec, h.plant.GetOutputPort("state"), c.log_period)
+    log_reference(rec, h.reference.GetOutputPort("reference"), c.log_period)
+    gps_period = c.gps.period
+    rec.add("gps", h.dropout.GetOutputPort("position"),
+            {"position": slice(0, 3)}, period=gps_period)
+    rec.add("gps_valid", h.dropout.GetOutputPort("valid"), {"valid": 0},
+            period=gps_period)
+    rec.add("gps_error", h.gps.GetOutputPort("error"),
+            {"error": slice(0, 3)}, period=gps_period)
+    state_signals = {"position": slice(0, 3), "rpy": slice(3, 6),
+                     "velocity": slice(6, 9)}
+    for name, est in h.estimators.items():
+        rec.add(name, est.GetOutputPort("estimated_state"), state_signals,
+                period=c.log_period)
+        rec.add(f"{name}_var", est.GetOutputPort("covariance"),
+                {"var_x": 0, "var_y": 13, "var_z": 26},
+                period=c.log_period)
+    rec.add("pf_neff", h.estimators["pf"].GetOutputPort(
+        "effective_sample_size"), {"neff": 0}, period=c.log_period)
+    rec.add("bias_ekf_bias", h.estimators["bias_ekf"].GetOutputPort(
+        "gps_bias"), {"gps_bias": slice(0, 3)}, period=c.log_period)
+    rec.add("wind", h.wind.GetOutputPort("force"), {"force": slice(0, 3)},
+            period=c.log_period)
+    rec.add("optic_flow", h.optic_flow.GetOutputPort("velocity_body"),
+            {"velocity_body": slice(0, 2)}, period=c.optic_flow.period)
+    for group, smc in (("command", h.controller),
+                       ("shadow_command", h.shadow)):
+        rec.add(group, smc.GetOutputPort("attitude_setpoint"),
+                {"phi_d": 0, "theta_d": 1}, period=c.controller.period)
+    diagram = h.builder.Build()
+    return BuiltRun(diagram, rec, check=truth_check(h.plant), handles=h)
+
+
+# --- metrics --------------------------------------------------------------
+
+
+def gps_fix_errors(log):
+    """Times, errors and validity of the GPS fixes against the truth."""
+    t, err = position_errors(log, "gps")
+    valid = log["gps_valid/valid"] > 0.5
+    n = min(len(t), len(valid))
+    return t[:n], err[:n], valid[:n] & np.all(np.isfinite(err[:n]), axis=1)
+
+
+def outage_mask(log, t):
+    """True where the GPS was lost (the dropout's flag, held per fix)."""
+    tv, v = log["gps_valid/t"], log["gps_valid/valid"]
+    idx = np.clip(np.searchsorted(tv, t, side="right") - 1, 0, len(tv) - 1)
+    return v[idx] < 0.5
+
+
+def chattering(log, group: str) -> float:
+    """Total variation of (phi_d, theta_d) per second [rad/s]."""
+    t = log[f"{group}/t"]
+    u = np.column_stack([log[f"{group}/phi_d"], log[f"{group}/theta_d"]])
+    span = max(float(t[-1] - t[0]), 1e-9)
+    return total_variation(u) / span
+
+
+def metrics(config: GpsFusionConfig, log) -> dict:
+    out = {}
+    _, gerr, gvalid = gps_fix_errors(log)
+    out["gps_rmse"] = metric(rmse(gerr[gvalid]), "m",
+                             note="raw GPS fixes, valid only")
+    out["gps_max_error"] = metric(max_norm(gerr[gvalid]), "m", thesis=20.0,
+                                  note="Fig. 3-1: errors up to ~20 m")
+    best = None
+    for name in ESTIMATORS:
+        t, err = position_errors(log, name)
+        lost = outage_mask(log, t)
+        out[f"{name}_rmse"] = metric(
+            rmse(err), "m", thesis=1.0 if name == "pf" else None,
+            note="thesis: PF errors under 1 m" if name == "pf" else None)
+        out[f"{name}_max_error"] = metric(max_norm(err), "m")
+        if lost.any():
+            out[f"{name}_rmse_dropout"] = metric(rmse(err[lost]), "m")
+            out[f"{name}_max_error_dropout"] = metric(max_norm(err[lost]),
+                                                      "m")
+        if best is None or out[f"{name}_rmse"]["value"] < best[1]:
+            best = (name, out[f"{name}_rmse"]["value"])
+    out["best_estimator_rmse"] = metric(best[1], "m", thesis=1.0,
+                                        note=f"best: {best[0]}")
+    out["gps_outage_fraction"] = metric(
+        float(np.mean(log["gps_valid/valid"] < 0.5)), "")
+    t, err = position_errors(log, "truth", "reference")
+    keep = t >= min(config.settle_time, t[-1])
+    out["tracking_rmse"] = metric(rmse(err[keep]), "m",
+                                  note=f"feedback: {config.feedback}")
+    law = config.controller.law
+    other = "super_twisting" if law == "twisting" else "twisting"
+    out[f"chattering_{law}"] = metric(
+        chattering(log, "command"), "rad/s",
+        note="total variation of phi_d, theta_d per second, closed loop")
+    out[f"chattering_{other}"] = metric(
+        chattering(log, "shadow_command"), "rad/s",
+        note="same estimate, open loop (shadow controller)")
+    return out
+
+
+# --- plots ----------------------------------------------------------------
+
+
+def _shade_outages(ax, log):
+    t, v = log["gps_valid/t"], log["gps_valid/valid"] < 0.5
+    if not v.any():
+        return
+    edges = np.flatnonzero(np.diff(np.r_[0, v.astype(int), 0]))
+    for a, b in zip(edges[::2], edges[1::2]):
+        ax.axvspan(t[a], t[min(b, len(t) - 1)], color="0.85", lw=0,
+                   zorder=0)
+
+
+def _three_axes(log, t, series, title, ylabel, folder, name, shade=True):
+    fig, axes = figure(3, 1, size=(8.0, 6.5), sharex=True)
+    for i in range(3):
+        ax = axes[i, 0]
+        if shade:
+            _shade_outages(ax, log)
+        for label, (tt, y, kw) in series.items():
+            ax.plot(tt, y[:, i], label=label, **kw)
+        ax.set_ylabel(f"{'xyz'[i]} {ylabel}")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize=8, ncol=4)
+    axes[0, 0].set_title(title)
+    axes[2, 0].set_xlabel("time [s] (grey: GPS lost)" if shade
+                          else "time [s]")
+    return save(fig, folder, name)
+
+
+def plots(config: GpsFusionConfig, log, folder) -> list:
+    out = []
+    tg, gerr, _ = gps_fix_errors(log)
+    lw = {"lw": 1.0}
+    out.append(_three_axes(
+        log, log["gps_error/t"], {"GPS error": (
+            log["gps_error/t"], log["gps_error/error"],
+            {"color": "k", "lw": 0.8})},
+        f"GPS measurement error ({config.gps.error_source})", "[m]",
+        folder, "fig3_1_gps_error"))
+
+    # Fig. 3-2: measured (optic flow) vs true body velocity
+    t = log["truth/t"]
+    v_B = world_to_body_batch(log["truth/rpy"], log["truth/velocity"])
+    fig, axes = figure(2, 1, size=(8.0, 4.5), sharex=True)
+    for i in range(2):
+        ax = axes[i, 0]
+        ax.plot(log["optic_flow/t"], log["optic_flow/velocity_body"][:, i],
+                color="0.6", lw=0.6, label="optic flow (measured)")
+        ax.plot(t, v_B[:, i], color="k", lw=1.0, label="true")
+        ax.set_ylabel(f"v_{'xy'[i]} body [m/s]")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    axes[0, 0].set_title("Measured velocity (Fig. 3-2)")
+    axes[1, 0].set_xlabel("time [s]")
+    out.append(save(fig, folder, "fig3_2_measured_velocity"))
+
+    out.append(_three_axes(
+        log, log["wind/t"], {"w": (log["wind/t"], log["wind/force"],
+                                    {"color": "k", "lw": 0.8})},
+        f"External perturbation w (|w| <= {config.wind.max_force} N)",
+        "[N]", folder, "fig3_3_wind", shade=False))
+
+    names = {"ekf": "fig3_4_ekf_error", "pf": "fig3_11_pf_error",
+             "bias_ekf": "bias_ekf_error"}
+    for name in ESTIMATORS:
+        te, err = position_errors(log, name)
+        std = np.sqrt(np.column_stack([log[f"{name}_var/var_{a}"]
+                                       for a in "xyz"]))
+        tv = log[f"{name}_var/t"]
+        series = {
+            "GPS error": (tg, gerr, {"color": COLORS["gps"], "lw": 0.7}),
+            f"{LABELS[name]} error": (te, err, {"color": COLORS[name],
+                                                 **lw}),
+            "+-2 sigma": (tv, 2 * std, {"color": COLORS[name], "lw": 0.6,
+                                        "ls": ":"}),
+        }
+        path = _three_axes(log, te, series,
+                           f"{LABELS[name]} position estimation error "
+                           f"(RMSE {rmse(err):.2f} m)", "[m]", folder, name)
+        out.append(path)
+
+    # comparison of the error norms
+    fig, axes = figure(size=(8.0, 4.0))
+    ax = axes[0, 0]
+    _shade_outages(ax, log)
+    ax.plot(tg, np.linalg.norm(gerr, axis=1), color=COLORS["gps"], lw=0.7,
+            label=f"GPS ({rmse(gerr[np.all(np.isfinite(gerr), 1)]):.2f} m)")
+    for name in ESTIMATORS:
+        te, err = position_errors(log, name)
+        ax.plot(te, np.linalg.norm(err, axis=1), color=COLORS[name], lw=1.0,
+                label=f"{LABELS[name]} ({rmse(err):.2f} m RMSE)")
+    ax.set_yscale("log")
+    ax.set_xlabel("time [s] (grey: GPS lost)")
+    ax.set_ylabel("|position error| [m]")
+    ax.grid(True, alpha=0.3, which="both")
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_title("Estimators on identical measurements")
+    out.append(save(fig, folder, "estimator_comparison"))
+
+    # Fig. 3-5 orientation
+    fb = config.feedback
+    rpy = np.degrees(log["truth/rpy"])
+    tc = log["command/t"]
+    fig, axes = figure(3, 1, size=(8.0, 6.0), sharex=True)
+    for i, (label, key) in enumerate((("roll", "phi_d"),
+                                      ("pitch", "theta_d"), ("yaw", None))):
+        ax = axes[i, 0]
+        if key:
+            ax.plot(tc, np.degrees(log[f"command/{key}"]), color="0.6",
+                    lw=0.6, label=f"{label} command")
+        ax.plot(t, rpy[:, i], color="k", lw=1.0, label=label)
+        ax.set_ylabel(f"{label} [deg]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    axes[0, 0].set_title(f"Orientation ({config.controller.law}, "
+                         f"feedback {fb})")
+    axes[2, 0].set_xlabel("time [s]")
+    out.append(save(fig, folder, "fig3_5_orientation"))
+
+    # Fig. 3-6 / 3-10: position, reference, truth and estimates
+    ref = interp_rows(log["reference/t"], log["reference/position"], t)
+    series = {"desired": (t, ref, {"color": COLORS["reference"], "ls": "--",
+                                   "lw": 1.0}),
+              "real": (t, log["truth/position"], {"color": COLORS["truth"],
+                                                  "lw": 1.2})}
+    for name in ESTIMATORS:
+        series[LABELS[name]] = (log[f"{name}/t"], log[f"{name}/position"],
+                                {"color": COLORS[name], "lw": 0.8})
+    out.append(_three_axes(log, t, series, "Position (Figs. 3-6, 3-10)",
+                           "[m]", folder, "fig3_6_position"))
+
+    # Fig. 3-7 tracking error
+    te, err = position_errors(log, "truth", "reference")
+    out.append(_three_axes(
+        log, te, {"real - desired": (te, err, {"color": "k", "lw": 1.0})},
+        f"Tracking error (feedback {fb}, RMSE {rmse(err):.2f} m)", "[m]",
+        folder, "fig3_7_tracking_error"))
+
+    # Figs. 3-8 / 3-12 XY and 3-9 / 3-13 3D
+    fig, axes = figure(size=(6.5, 6.0))
+    ax = axes[0, 0]
+    ax.plot(ref[:, 0], ref[:, 1], "--", color=COLORS["reference"],
+            label="desired")
+    ax.plot(*log["truth/position"][:, :2].T, color=COLORS["truth"],
+            label="real")
+    for name in ESTIMATORS:
+        ax.plot(*log[f"{name}/position"][:, :2].T, color=COLORS[name],
+                lw=0.8, label=LABELS[name])
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("XY plane (Figs. 3-8, 3-12)")
+    out.append(save(fig, folder, "fig3_8_xy"))
+
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(7.0, 6.0))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*ref.T, "--", color=COLORS["reference"], label="desired")
+    ax.plot(*log["truth/position"].T, color=COLORS["truth"], label="real")
+    for name in ESTIMATORS:
+        ax.plot(*log[f"{name}/position"].T, color=COLORS[name], lw=0.8,
+                label=LABELS[name])
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("3D (Figs. 3-9, 3-13)")
+    out.append(save(fig, folder, "fig3_9_3d"))
+    return out
+
+
+def replay(config: GpsFusionConfig, log, rep) -> None:
+    rep.add_trajectory_line("reference", log["reference/position"], BLUE)
+    rep.add_trajectory_line("flown_path", log["truth/position"], ORANGE)
+    rgba = {"ekf": (0.85, 0.15, 0.15, 1.0), "pf": (0.15, 0.6, 0.15, 1.0),
+            "bias_ekf": (0.55, 0.2, 0.75, 1.0)}
+    for name in ESTIMATORS:
+        p = log[f"{name}/position"]
+        rep.add_trajectory_line(f"estimates/{name}", p, rgba[name])
+    g = log["gps/position"]
+    ok = np.all(np.isfinite(g), axis=1)
+    rep.add_points("gps_fixes", g[ok], (0.5, 0.5, 0.5, 1.0))
+    rep.add_drone("drone", log["truth/t"], log["truth/position"],
+                  log["truth/rpy"], arm_length=config.quadrotor.arm_length)
+    c = config.reference.center
+    rep.set_camera([c[0] - 12.0, c[1] - 12.0, 10.0],
+                   [c[0], c[1], config.reference.altitude])
+
+
+SCENARIO = Scenario(
+    name="gps-fusion",
+    description="Outdoor quadrotor on a 3 m spiral under wind, sliding-mode "
+                "loop on an estimate; EKF, PF and bias EKF compared on the "
+                "same GPS (urban-canyon error, dropouts), IMU, optic flow",
+    config_type=GpsFusionConfig,
+    build=build,
+    metrics=metrics,
+    plots=plots,
+    replay=replay,
+    thesis_reference="ch. 3, Figs. 3-1 to 3-13; 4.3.1",
+)
+main = SCENARIO.main
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,95 @@
+"""Extended Kalman filter data fusion, (3.5)-(3.15).
+
+The state (3.11), the process (3.13) and the measurement (3.12) are those of
+:mod:`systems.estimators.fusion_model`; the GPS is modelled as white noise
+of the receiver's declared total std, and between fixes and in outages the
+position is updated by dead reckoning (3.15), as in the thesis.
+
+``EkfCore`` is the plain numpy filter (predict/update on arrays, usable and
+benchmarkable without a diagram); ``ExtendedKalmanFilter`` the Drake
+adapter (ports in :mod:`systems.estimators.fusion_system`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from systems.estimators.fusion_model import (
+    FusionModel,
+    MeasurementNoise,
+    ekf_predict,
+    ekf_update,
+    yaw_rows,
+)
+from systems.estimators.fusion_system import (
+    FusionEstimatorSystem,
+    FusionParams,
+    Measurements,
+)
+
+
+class EkfCore:
+    """Predict (3.5)-(3.7) and update (3.8)-(3.10) on a FusionModel."""
+
+    def __init__(self, model: FusionModel, Q_diag: np.ndarray):
+        self.model = model
+        self.Q = np.diag(Q_diag)
+
+    def predict(self, chi, P, thrust, gamma):
+        return ekf_predict(chi, P, self.model, thrust, gamma, self.Q)
+
+    def update(self, chi, P, meas: Measurements):
+        if not meas.blocks:
+            return chi, P
+        z_pred, H = self.model.h(chi, meas.blocks)
+        chi_new, P_new, _ = ekf_update(chi, P, meas.z, z_pred, H,
+                                       meas.std**2, yaw_rows(meas.blocks))
+        chi_new[8] = math.remainder(chi_new[8], 2.0 * math.pi)
+        return chi_new, P_new
+
+    def step(self, chi, P, thrust, gamma, meas: Measurements):
+        chi, P = self.predict(chi, P, thrust, gamma)
+        return self.update(chi, P, meas)
+
+
+def ekf_process_noise(params: FusionParams) -> np.ndarray:
+    """Q diagonal (12) of the kinematic states, per step."""
+    return params.process_noise_std() ** 2
+
+
+class ExtendedKalmanFilter(FusionEstimatorSystem):
+    """The thesis's EKF (3.5)-(3.15) as a Drake system (ports: see base).
+
+    ``model`` without bias states; ``noise.gps`` the receiver's total std.
+    """
+
+    def __init__(self, *, model: FusionModel, noise: MeasurementNoise,
+                 params: FusionParams = FusionParams(), initial_state):
+        self.core = EkfCore(model, self._q_diag(model, params))
+        super().__init__(model=model, noise=noise, params=params,
+                         initial_state=initial_state)
+
+    def _q_diag(self, model, params):
+        return ekf_process_noise(params)
+
+    def _initial_filter(self):
+        P0 = np.diag(self.params.initial_std() ** 2)
+        return self.chi0.copy(), P0
+
+    def _declare_filter_state(self):
+        chi0, P0 = self._initial_filter()
+        self._chi = self.DeclareDiscreteState(chi0)
+        self._P = self.DeclareDiscreteState(P0.ravel())
+
+    def _step(self, context, discrete_state, thrust, gamma, meas):
+        n = self.model.n
+        chi = context.get_discrete_state(self._chi).value()
+        P = context.get_discrete_state(self._P).value().reshape(n, n)
+        chi_new, P_new = self.core.step(chi, P, thrust, gamma, meas)
+        if not (np.all(np.isfinite(chi_new)) and np.all(np.isfinite(P_new))):
+            chi_new, P_new = chi, P  # never poison the state
+        discrete_state.set_value(self._chi, chi_new)
+        discrete_state.set_value(self._P, P_new.ravel())
+        return chi_new[:12], P_new[:12, :12]

@@ -1,0 +1,383 @@
+"""The quadrotor fusion model shared by the EKF, the bias EKF and the PF.
+
+State (3.11), thesis order: chi = [xi (0:3), xi_dot (3:6), Phi (6:9),
+Phi_dot (9:12)], optionally followed by a GPS bias b (12:15). Inputs u = (T,
+Gamma_bar) with Gamma_bar = Phi_ddot ~ tau / J, (3.14). Process (3.13):
+
+    xi+     = xi + Ts xi_dot
+    xi_dot+ = xi_dot + Ts (T/m R(Phi) e3 - g e3)
+    Phi+    = Phi + Ts Phi_dot
+    Phi_dot+ = Phi_dot + Ts Gamma_bar
+    b+      = exp(-Ts/tau_b) b                      (Gauss-Markov bias)
+
+Measurements (3.12), by block, as the sensors deliver them:
+
+    "rpy"   Phi                          IMU attitude
+    "rates" Phi_dot                      IMU gyro through (1.6)
+    "flow"  [R(Phi)^T xi_dot]_{x,y}      optic flow, body frame
+    "range" z / (cos phi cos theta)      ultrasonic, flat ground
+    "baro"  z                            barometer
+    "gps"   xi (+ b)                     GPS, or the (3.15) pseudo-fix
+
+Both a single-vector form with Jacobians (EKF) and a batch form over
+particle rows (PF) are provided, plus the pure filter steps: ``ekf_predict``
+and ``ekf_update`` (Joseph form, symmetrised, so P stays symmetric positive
+definite), ``systematic_resample`` (Kitagawa), ``effective_sample_size``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from systems.sensors.altimeter import BarometerParams, UltrasonicParams
+from systems.sensors.gps import GpsNoise
+from systems.sensors.imu import ImuParams
+from systems.sensors.optic_flow import OpticFlowParams
+
+POS = slice(0, 3)
+VEL = slice(3, 6)
+ANG = slice(6, 9)
+RATE = slice(9, 12)
+BIAS = slice(12, 15)
+
+BLOCK_SIZE = {"rpy": 3, "rates": 3, "flow": 2, "range": 1, "baro": 1,
+              "gps": 3}
+
+# plant order [xi Phi xi_dot Phi_dot] <-> thesis order [xi xi_dot Phi Phi_dot]
+PLANT_FROM_THESIS = np.r_[0:3, 6:9, 3:6, 9:12]
+THESIS_FROM_PLANT = np.r_[0:3, 6:9, 3:6, 9:12]  # the permutation is its own inverse
+
+
+def to_plant_order(chi: np.ndarray) -> np.ndarray:
+    """The 12-state in the plant's order from the thesis's (3.11) order."""
+    return chi[PLANT_FROM_THESIS]
+
+
+def to_thesis_order(x: np.ndarray) -> np.ndarray:
+    return x[THESIS_FROM_PLANT]
+
+
+def wrap_angle(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True)
+class MeasurementNoise:
+    """1-sigma of each measurement block, read from the sensor models."""
+
+    rpy: float
+    rates: float
+    flow_base: float
+    flow_per_m: float
+    range: float
+    baro: float
+    gps: tuple[float, float, float]
+
+    @staticmethod
+    def from_sensors(imu: ImuParams, gps: tuple[float, float, float],
+                     flow: OpticFlowParams, ultrasonic: UltrasonicParams,
+                     barometer: BarometerParams | None = None):
+        baro = (math.hypot(barometer.noise_std, barometer.bias_std)
+                if barometer is not None else 1.0)
+        return MeasurementNoise(
+            rpy=imu.rpy_total_std(),
+            rates=imu.euler_rate_noise_std(),
+            flow_base=flow.noise_std,
+            flow_per_m=flow.noise_std_per_m,
+            range=ultrasonic.declared_std(),
+            baro=baro,
+            gps=tuple(float(g) for g in gps),
+        )
+
+    def block_std(self, name: str, height: float) -> np.ndarray:
+        if name == "rpy":
+            return np.full(3, self.rpy)
+        if name == "rates":
+            return np.full(3, self.rates)
+        if name == "flow":
+            return np.full(2, self.flow_base
+                           + self.flow_per_m * max(height, 0.0))
+        if name == "range":
+            return np.array([self.range])
+        if name == "baro":
+            return np.array([self.baro])
+        return np.array(self.gps)
+
+
+def gps_noise_for(gps: GpsNoise, bias_states: bool):
+    """The GPS std a filter uses: total (white model) or the white part."""
+    return gps.white_std if bias_states else gps.total_std
+
+
+class FusionModel:
+    """Process (3.13) and measurement (3.12) functions with Jacobians.
+
+    ``bias_tau_s`` not None adds the 3 GPS bias states (Gauss-Markov).
+    """
+
+    def __init__(self, mass: float, gravity: float,
+                 inertia: tuple[float, float, float], dt: float,
+                 bias_tau_s: float | None = None):
+        self.mass = float(mass)
+        self.gravity = float(gravity)
+        self.inv_inertia = np.array([1.0 / i for i in inertia])
+        self.dt = float(dt)
+        self.has_bias = bias_tau_s is not None
+        self.n = 15 if self.has_bias else 12
+        self.bias_decay = (math.exp(-dt / bias_tau_s) if self.has_bias
+                           else 1.0)
+        self._eye = np.eye(self.n)
+        self._templates = {}
+
+    def inputs(self, thrust_torque) -> tuple[float, np.ndarray]:
+        """(T, Gamma_bar) from the attitude loop's (T, tau), (3.14)."""
+        return float(thrust_torque[0]), (
+            np.asarray(thrust_torque[1:4], float) * self.inv_inertia
+        )
+
+    # --- process ---------------------------------------------------------
+
+    def f(self, chi: np.ndarray, thrust: float, gamma: np.ndarray):
+        dt, g = self.dt, self.gravity
+        phi, theta, psi = chi[6], chi[7], chi[8]
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        tm = thrust / self.mass
+        out = chi.copy()
+        out[0:3] += dt * chi[3:6]
+        out[3] += dt * tm * (cp * st * cf + sp * sf)
+        out[4] += dt * tm * (sp * st * cf - cp * sf)
+        out[5] += dt * (tm * ct * cf - g)
+        out[6:9] += dt * chi[9:12]
+        out[9:12] += dt * gamma
+        if self.has_bias:
+            out[12:15] *= self.bias_decay
+        return out
+
+    def F(self, chi: np.ndarray, thrust: float) -> np.ndarray:
+        """Jacobian A of (3.13) at ``chi``."""
+        dt = self.dt
+        phi, theta, psi = chi[6], chi[7], chi[8]
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        k = dt * thrust / self.mass
+        A = self._eye.copy()
+        A[0, 3] = A[1, 4] = A[2, 5] = dt
+        A[6, 9] = A[7, 10] = A[8, 11] = dt
+        # d(R e3)/d(phi, theta, psi)
+        A[3, 6] = k * (-cp * st * sf + sp * cf)
+        A[4, 6] = k * (-sp * st * sf - cp * cf)
+        A[5, 6] = k * (-ct * sf)
+        A[3, 7] = k * (cp * ct * cf)
+        A[4, 7] = k * (sp * ct * cf)
+        A[5, 7] = k * (-st * cf)
+        A[3, 8] = k * (-sp * st * cf + cp * sf)
+        A[4, 8] = k * (cp * st * cf + sp * sf)
+        if self.has_bias:
+            A[12, 12] = A[13, 13] = A[14, 14] = self.bias_decay
+        return A
+
+    def f_batch(self, X: np.ndarray, thrust: float, gamma: np.ndarray):
+        """(3.16) for particle rows X (N, n), in place, returns X."""
+        dt, g = self.dt, self.gravity
+        phi, theta, psi = X[:, 6], X[:, 7], X[:, 8]
+        cf, sf = np.cos(phi), np.sin(phi)
+        ct, st = np.cos(theta), np.sin(theta)
+        cp, sp = np.cos(psi), np.sin(psi)
+        k = dt * thrust / self.mass
+        X[:, 0:3] += dt * X[:, 3:6]
+        X[:, 3] += k * (cp * st * cf + sp * sf)
+        X[:, 4] += k * (sp * st * cf - cp * sf)
+        X[:, 5] += k * ct * cf - dt * g
+        X[:, 6:9] += dt * X[:, 9:12]
+        X[:, 9:12] += dt * gamma
+        if self.has_bias:
+            X[:, 12:15] *= self.bias_decay
+        return X
+
+    # --- measurements ----------------------------------------------------
+
+    def _template(self, blocks):
+        """The constant part of H and the rows of each block (memoised:
+        a pure function of ``blocks``)."""
+        t = self._templates.get(blocks)
+        if t is None:
+            m = sum(BLOCK_SIZE[b] for b in blocks)
+            H = np.zeros((m, self.n))
+            rows = {}
+            row = 0
+            for b in blocks:
+                if b not in BLOCK_SIZE:
+                    raise ValueError(f"unknown measurement block {b!r}")
+                rows[b] = row
+                if b == "rpy":
+                    H[row:row + 3, 6:9] = np.eye(3)
+                elif b == "rates":
+                    H[row:row + 3, 9:12] = np.eye(3)
+                elif b == "baro":
+                    H[row, 2] = 1.0
+                elif b == "gps":
+                    H[row:row + 3, 0:3] = np.eye(3)
+                    if self.has_bias:
+                        H[row:row + 3, 12:15] = np.eye(3)
+                row += BLOCK_SIZE[b]
+            H.flags.writeable = False
+            t = (H, rows, m)
+            self._templates[blocks] = t
+        return t
+
+    def h(self, chi: np.ndarray, blocks) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted measurement and its Jacobian for the ``blocks``."""
+        H0, rows, m = self._template(tuple(blocks))
+        H = H0.copy()
+        z = np.empty(m)
+        phi, theta, psi = chi[6], chi[7], chi[8]
+        for b, row in rows.items():
+            if b == "rpy":
+                z[row:row + 3] = chi[6:9]
+            elif b == "rates":
+                z[row:row + 3] = chi[9:12]
+            elif b == "flow":
+                self._flow(chi, z, H, row, phi, theta, psi)
+            elif b == "range":
+                cf, sf = math.cos(phi), math.sin(phi)
+                ct, st = math.cos(theta), math.sin(theta)
+                c = cf * ct
+                zz = chi[2]
+                z[row] = zz / c
+                H[row, 2] = 1.0 / c
+                H[row, 6] = zz * sf / (cf * c)
+                H[row, 7] = zz * st / (ct * c)
+            elif b == "baro":
+                z[row] = chi[2]
+            else:  # gps
+                z[row:row + 3] = chi[0:3]
+                if self.has_bias:
+                    z[row:row + 3] += chi[12:15]
+        return z, H
+
+    @staticmethod
+    def _flow(chi, z, H, row, phi, theta, psi):
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        vx, vy, vz = chi[3], chi[4], chi[5]
+        # rows 0, 1 of R^T: R columns 0 and 1 of (1.5)
+        r0 = (cp * ct, sp * ct, -st)
+        r1 = (cp * st * sf - sp * cf, sp * st * sf + cp * cf, ct * sf)
+        z[row] = r0[0] * vx + r0[1] * vy + r0[2] * vz
+        z[row + 1] = r1[0] * vx + r1[1] * vy + r1[2] * vz
+        H[row, 3:6] = r0
+        H[row + 1, 3:6] = r1
+        # derivatives with respect to phi, theta, psi
+        H[row, 6] = 0.0
+        H[row, 7] = -cp * st * vx - sp * st * vy - ct * vz
+        H[row, 8] = -sp * ct * vx + cp * ct * vy
+        H[row + 1, 6] = ((cp * st * cf + sp * sf) * vx
+                         + (sp * st * cf - cp * sf) * vy + ct * cf * vz)
+        H[row + 1, 7] = cp * ct * sf * vx + sp * ct * sf * vy - st * sf * vz
+        H[row + 1, 8] = ((-sp * st * sf - cp * cf) * vx
+                         + (cp * st * sf - sp * cf) * vy)
+
+    def h_batch(self, X: np.ndarray, blocks) -> np.ndarray:
+        """Predicted measurements of every particle row, (N, m)."""
+        cols = []
+        trig = None
+        if "flow" in blocks or "range" in blocks:
+            phi, theta = X[:, 6], X[:, 7]
+            trig = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta))
+        for b in blocks:
+            if b == "rpy":
+                cols.append(X[:, 6:9])
+            elif b == "rates":
+                cols.append(X[:, 9:12])
+            elif b == "flow":
+                cf, sf, ct, st = trig
+                psi = X[:, 8]
+                cp, sp = np.cos(psi), np.sin(psi)
+                vx, vy, vz = X[:, 3], X[:, 4], X[:, 5]
+                bx = cp * ct * vx + sp * ct * vy - st * vz
+                by = ((cp * st * sf - sp * cf) * vx
+                      + (sp * st * sf + cp * cf) * vy + ct * sf * vz)
+                cols.append(np.stack([bx, by], axis=1))
+            elif b == "range":
+                cf, _, ct, _ = trig
+                cols.append((X[:, 2] / (cf * ct))[:, None])
+            elif b == "baro":
+                cols.append(X[:, 2:3])
+            elif b == "gps":
+                g = X[:, 0:3]
+                if self.has_bias:
+                    g = g + X[:, 12:15]
+                cols.append(g)
+            else:
+                raise ValueError(f"unknown measurement block {b!r}")
+        return np.concatenate(cols, axis=1)
+
+
+def yaw_rows(blocks) -> list[int]:
+    """Rows of the stacked measurement holding the yaw (wrapped residual)."""
+    rows, row = [], 0
+    for b in blocks:
+        if b == "rpy":
+            rows.append(row + 2)
+        row += BLOCK_SIZE[b]
+    return rows
+
+
+# --- pure filter steps ----------------------------------------------------
+
+
+def ekf_predict(chi, P, model: FusionModel, thrust, gamma, Q):
+    """(3.5), (3.7): a priori state and covariance."""
+    A = model.F(chi, thrust)
+    chi_new = model.f(chi, thrust, gamma)
+    P_new = A @ P @ A.T
+    P_new += Q
+    return chi_new, P_new
+
+
+def ekf_update(chi, P, z, z_pred, H, R_diag, wrap_rows=()):
+    """(3.8)-(3.10) in Joseph form; returns (chi, P, innovation).
+
+    P+ = (I - K G) P (I - K G)^T + K Theta K^T stays symmetric positive
+    definite for any gain; the result is symmetrised against round-off.
+    """
+    y = z - z_pred
+    for r in wrap_rows:
+        y[r] = (y[r] + math.pi) % (2.0 * math.pi) - math.pi
+    PHt = P @ H.T
+    S = H @ PHt
+    m = len(y)
+    S.flat[::m + 1] += R_diag
+    K = np.linalg.solve(S, PHt.T).T  # S symmetric
+    chi_new = chi + K @ y
+    IKH = -(K @ H)
+    IKH.flat[::P.shape[0] + 1] += 1.0
+    P_new = IKH @ P @ IKH.T + (K * R_diag) @ K.T
+    P_new += P_new.T
+    P_new *= 0.5
+    return chi_new, P_new, y
+
+
+def effective_sample_size(w: np.ndarray) -> float:
+    """N_eff = 1 / sum(w^2) of normalised weights, (3.22)."""
+    return 1.0 / float(np.dot(w, w))
+
+
+def systematic_resample(w: np.ndarray, u0: float) -> np.ndarray:
+    """Kitagawa systematic resampling: indices of the survivors.
+
+    One uniform ``u0`` in [0, 1) places N evenly spaced pointers
+    (u0 + i) / N on the cumulative weights: vectorised cumsum + searchsorted.
+    """
+    n = len(w)
+    c = np.cumsum(w)
+    c[-1] = 1.0  # guard the round-off of the last cumulative weight
+    positions = (u0 + np.arange(n)) / n
+    return np.searchsorted(c, positions, side="right")

@@ -1,0 +1,253 @@
+"""Drake adapter shared by the chapter-3 estimators (EKF, bias EKF, PF).
+
+It owns the ports, the measurement bookkeeping and the GPS position update
+(3.15); the filters supply only their state and one step.
+
+Each tick (``rate_hz``, at ``phase_s`` after the sensors' ticks so that the
+200 Hz IMU sample is fresh) the adapter gathers the blocks of (3.12):
+IMU attitude and Euler rates every tick; optic flow, ultrasonic range and
+barometer when a new sample arrived (its value changed) and is finite (and
+flagged valid); the GPS when a new valid fix arrived. Between fixes and
+while the GPS is lost, ``gps_between_fixes = "dead_reckoning"`` feeds the
+pseudo-fix of (3.15), xi_GPS,k = xi_GPS,k-n + n Ts xi_dot, accumulated one
+step at a time with the estimated velocity (the thesis's filters);
+``"skip"`` uses real fixes only. NaN inputs are skipped: they never reach
+the filter state.
+
+.. pydrake_system::
+    name: FusionEstimator
+    input_ports:
+    - thrust_torque
+    - imu_rpy
+    - imu_euler_rates
+    - optic_flow
+    - altitude
+    - altitude_valid (optional)
+    - barometer (optional)
+    - gps_position
+    - gps_valid
+    output_ports:
+    - estimated_state
+    - position
+    - covariance
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from systems.estimators.fusion_model import (
+    PLANT_FROM_THESIS,
+    FusionModel,
+    MeasurementNoise,
+    to_thesis_order,
+)
+from systems.sensors.noise import nonnegative, positive
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """Tuning shared by the three filters (process noise, initial spread).
+
+    Process noise is continuous white noise on the accelerations that the
+    model (3.13) misses (the unknown wind w, the attitude loop); the
+    measurement noise is not here: it comes from the sensor models.
+    """
+
+    rate_hz: float = 100.0
+    phase_s: float = 0.0025  # half an IMU period after the sensor ticks
+    accel_noise_std: float = 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
+    angular_accel_noise_std: float = 0.5  # rad/s^2/sqrt(Hz), (3.14) is good
+    position_noise_std: float = 0.02  # m/sqrt(s)
+    angle_noise_std: float = 0.02  # rad/sqrt(s)
+    gps_between_fixes: Literal["dead_reckoning", "skip"] = "dead_reckoning"
+    initial_position_std: float = 0.5  # known take-off point
+    initial_velocity_std: float = 0.2
+    initial_angle_std: float = 0.05
+    initial_rate_std: float = 0.1
+
+    def __post_init__(self):
+        positive("rate_hz", self.rate_hz)
+        nonnegative("phase_s", self.phase_s)
+        for name in ("accel_noise_std", "angular_accel_noise_std",
+                     "position_noise_std", "angle_noise_std"):
+            nonnegative(name, getattr(self, name))
+        for name in ("initial_position_std", "initial_velocity_std",
+                     "initial_angle_std", "initial_rate_std"):
+            positive(name, getattr(self, name))
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def process_noise_std(self) -> np.ndarray:
+        """Per-step std of the 12 states, thesis order (3.11)."""
+        s = math.sqrt(self.period)
+        return s * np.repeat(
+            [self.position_noise_std, self.accel_noise_std,
+             self.angle_noise_std, self.angular_accel_noise_std], 3
+        )
+
+    def initial_std(self) -> np.ndarray:
+        return np.repeat(
+            [self.initial_position_std, self.initial_velocity_std,
+             self.initial_angle_std, self.initial_rate_std], 3
+        )
+
+
+def _finite(values) -> bool:
+    """All finite (NaN and inf propagate through the sum)."""
+    return math.isfinite(sum(values))
+
+
+@dataclass
+class Measurements:
+    """The blocks available at one tick, stacked: names, values, stds."""
+
+    blocks: tuple
+    z: np.ndarray
+    std: np.ndarray
+
+
+class FusionEstimatorSystem(LeafSystem):
+    """Base adapter: subclasses implement ``_filter_state`` declaration and
+    ``_step(context, discrete_state, thrust, gamma, meas) -> (chi12, P12)``
+    (thesis order)."""
+
+    def __init__(self, *, model: FusionModel, noise: MeasurementNoise,
+                 params: FusionParams, initial_state):
+        super().__init__()
+        self.model = model
+        self.noise = noise
+        self.params = params
+        self.dt = params.period
+        self._hover = (model.mass * model.gravity, np.zeros(3))
+        self.chi0 = to_thesis_order(np.asarray(initial_state, float))
+        self._thrust_torque = self.DeclareVectorInputPort("thrust_torque", 4)
+        self._rpy = self.DeclareVectorInputPort("imu_rpy", 3)
+        self._rates = self.DeclareVectorInputPort("imu_euler_rates", 3)
+        self._flow = self.DeclareVectorInputPort("optic_flow", 2)
+        self._alt = self.DeclareVectorInputPort("altitude", 1)
+        self._alt_valid = self.DeclareVectorInputPort("altitude_valid", 1)
+        self._baro = self.DeclareVectorInputPort("barometer", 1)
+        self._gps = self.DeclareVectorInputPort("gps_position", 3)
+        self._gps_valid = self.DeclareVectorInputPort("gps_valid", 1)
+        # last flow (2), range (1), baro (1), GPS (3) seen; (3.15) anchor (3)
+        self._memo = self.DeclareDiscreteState([math.nan] * 10)
+        std = {b: noise.block_std(b, 0.0).tolist()
+               for b in ("rpy", "rates", "range", "baro", "gps")}
+        self._std = std
+        x0_plant = self.chi0[PLANT_FROM_THESIS]
+        self._est = self.DeclareDiscreteState(x0_plant)
+        self._pos = self.DeclareDiscreteState(x0_plant[0:3].copy())
+        P0 = np.diag(params.initial_std() ** 2)
+        self._cov = self.DeclareDiscreteState(
+            P0[np.ix_(PLANT_FROM_THESIS, PLANT_FROM_THESIS)].ravel()
+        )
+        self._tick = self.DeclareDiscreteState(1)
+        self._declare_filter_state()
+        self.DeclareStateOutputPort("estimated_state", self._est)
+        self.DeclareStateOutputPort("position", self._pos)
+        self.DeclareStateOutputPort("covariance", self._cov)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            self.dt, params.phase_s, self._update
+        )
+
+    # subclass hooks ------------------------------------------------------
+
+    def _declare_filter_state(self):
+        raise NotImplementedError
+
+    def _step(self, context, discrete_state, thrust, gamma, meas):
+        raise NotImplementedError
+
+    # bookkeeping -----------------------------------------------------------
+
+    def gather(self, context, discrete_state) -> Measurements:
+        """The (3.12) blocks of this tick, with the (3.15) pseudo-fix.
+
+        Plain-float bookkeeping (this runs at 100 Hz in three filters).
+        """
+        std = self._std
+        memo = context.get_discrete_state(self._memo).value().tolist()
+        new = list(memo)
+        blocks, z, s = [], [], []
+        rpy = self._rpy.Eval(context).tolist()
+        if _finite(rpy):
+            blocks.append("rpy")
+            z += rpy
+            s += std["rpy"]
+        rates = self._rates.Eval(context).tolist()
+        if _finite(rates):
+            blocks.append("rates")
+            z += rates
+            s += std["rates"]
+        flow = self._flow.Eval(context).tolist()
+        if flow != memo[0:2]:
+            new[0:2] = flow
+            if _finite(flow):
+                est = context.get_discrete_state(self._est).value()
+                f = self.noise.block_std("flow", float(est[2]))[0]
+                blocks.append("flow")
+                z += flow
+                s += [f, f]
+        alt = self._alt.Eval(context)[0]
+        if alt != memo[2] and not (alt != alt and memo[2] != memo[2]):
+            new[2] = alt
+            ok = (not self._alt_valid.HasValue(context)
+                  or self._alt_valid.Eval(context)[0] > 0.5)
+            if ok and math.isfinite(alt):
+                blocks.append("range")
+                z.append(alt)
+                s += std["range"]
+        if self._baro.HasValue(context):
+            baro = self._baro.Eval(context)[0]
+            if baro != memo[3]:
+                new[3] = baro
+                if math.isfinite(baro):
+                    blocks.append("baro")
+                    z.append(baro)
+                    s += std["baro"]
+        gps = self._gps.Eval(context).tolist()
+        fresh = gps != memo[4:7] and _finite(gps) and \
+            self._gps_valid.Eval(context)[0] > 0.5
+        new[4:7] = gps
+        if fresh:
+            new[7:10] = gps
+            blocks.append("gps")
+            z += gps
+            s += std["gps"]
+        elif self.params.gps_between_fixes == "dead_reckoning" and \
+                _finite(memo[7:10]):
+            est = context.get_discrete_state(self._est).value()
+            dt = self.dt
+            anchor = [memo[7] + dt * est[6], memo[8] + dt * est[7],
+                      memo[9] + dt * est[8]]  # (3.15)
+            new[7:10] = anchor
+            blocks.append("gps")
+            z += anchor
+            s += std["gps"]
+        discrete_state.set_value(self._memo, new)
+        return Measurements(tuple(blocks), np.array(z), np.array(s))
+
+    def _update(self, context, discrete_state):
+        tt = self._thrust_torque.Eval(context)
+        if _finite(tt):
+            thrust, gamma = self.model.inputs(tt)
+        else:
+            thrust, gamma = self._hover
+        meas = self.gather(context, discrete_state)
+        chi, P = self._step(context, discrete_state, thrust, gamma, meas)
+        x = chi[PLANT_FROM_THESIS]
+        discrete_state.set_value(self._est, x)
+        discrete_state.set_value(self._pos, x[0:3])
+        discrete_state.set_value(
+            self._cov, P[np.ix_(PLANT_FROM_THESIS, PLANT_FROM_THESIS)].ravel()
+        )
+        k = context.get_discrete_state(self._tick).GetAtIndex(0)
+        discrete_state.set_value(self._tick, [k + 1])

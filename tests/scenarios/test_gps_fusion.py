@@ -1,0 +1,47 @@
+"""gps-fusion: YAML defaults, bad input, a short run through the runner."""
+
+import numpy as np
+import pytest
+
+import scenarios.gps_fusion as dut
+from uavlab.config import ConfigError, load_config
+from uavlab.runner import default_config_path, run_scenario
+
+
+def test_yaml_defaults_equal_the_dataclass():
+    path = default_config_path(dut.SCENARIO)
+    assert load_config(dut.GpsFusionConfig, path) == dut.GpsFusionConfig()
+
+
+def test_bad_values_name_the_field():
+    with pytest.raises(ConfigError, match="feedback"):
+        load_config(dut.GpsFusionConfig, None, ["feedback=magic"])
+    with pytest.raises(ConfigError, match="particles"):
+        load_config(dut.GpsFusionConfig, None, ["pf.particles=1"])
+    with pytest.raises(ConfigError, match="drift_std"):
+        load_config(dut.GpsFusionConfig, None, ["gps.drift_std=-1"])
+
+
+def test_short_run_logs_metrics_and_plots(tmp_path):
+    config = load_config(dut.GpsFusionConfig, None,
+                         ["duration=12", "dropout.first_s=6",
+                          "dropout.duration_s=3", "feedback=bias_ekf"])
+    result = run_scenario(dut.SCENARIO, config=config, out=tmp_path,
+                          replay=False, quiet=True)
+    log = np.load(tmp_path / "log.npz")
+    for key in ("truth/t", "gps/t", "gps/position", "gps_valid/valid",
+                "ekf/t", "ekf/position", "pf/t", "pf/position",
+                "bias_ekf/t", "bias_ekf/position", "wind/t", "wind/force"):
+        assert key in log.files, key
+    valid = log["gps_valid/valid"]
+    gps = log["gps/position"]
+    assert np.any(valid < 0.5) and np.all(np.isnan(gps[valid < 0.5]))
+    m = result.metrics
+    for name in ("gps_rmse", "ekf_rmse", "pf_rmse", "bias_ekf_rmse",
+                 "ekf_rmse_dropout", "tracking_rmse",
+                 "chattering_twisting", "chattering_super_twisting"):
+        assert np.isfinite(m[name]["value"]), name
+    # the estimators beat the raw GPS already on a short run
+    assert m["best_estimator_rmse"]["value"] < m["gps_rmse"]["value"]
+    assert (tmp_path / "plots" / "fig3_1_gps_error.png").exists()
+    assert (tmp_path / "plots" / "estimator_comparison.png").exists()
