@@ -15,7 +15,9 @@ that reaches it, so that the run without feedback shows the crash.
 from __future__ import annotations
 
 import math
+import types
 from dataclasses import dataclass, replace
+from typing import Any
 
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Multiplexer
@@ -78,6 +80,66 @@ class WallContact(LeafSystem):
 
 
 @dataclass
+class VisionDistance:
+    """The chapter-4 vision path: textured room, forward camera, monocular
+    SLAM + visual EKF, and the sparse-map obstacle distance (4.22)."""
+
+    world: Any  # systems.plants.world.World
+    scene_graph: Any
+    slam: Any  # a namespace with slam, estimator, estimated_state,
+    #            sparse_map_port (see diagrams.collision_free.add_slam)
+    obstacle: Any  # systems.vision.obstacle_distance.ObstacleDistance
+
+
+def add_vision_distance(builder, plant, config) -> VisionDistance:
+    """Wires the frontal distance from the vision, as in the thesis's
+    experiment: the room's front wall is `config.wall`; the pipeline is the
+    collision-free scenario's (`diagrams.collision_free.add_slam`) with
+    ``config.obstacle.slam`` and the (4.22) window ``config.obstacle
+    .distance``, fed by the visual EKF's estimate."""
+    import numpy as np
+    from pydrake.geometry import SceneGraph
+
+    from diagrams.collision_free import add_slam
+    from systems.plants.drone_geometry import add_drone_geometry
+    from systems.plants.world import World, WorldParams
+    from systems.sensors.cameras import FORWARD_CAMERA, add_color_camera
+    from systems.vision.obstacle_distance import ObstacleDistance
+
+    wall = config.wall
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    world = World(WorldParams(
+        wall_distance=wall.face_x, centre=(0.0, wall.center_y), wall_yaw=0.0,
+        wall_height=wall.height, wall_width=wall.width,
+        wall_thickness=wall.thickness))
+    world.register(scene_graph)
+    state = plant.GetOutputPort("state")
+    drone = add_drone_geometry(builder, scene_graph, state)
+    camera_params = replace(FORWARD_CAMERA, rate=config.obstacle.rate)
+    camera = add_color_camera(builder, scene_graph, drone.frame_id,
+                              camera_params)
+    x0 = np.zeros(12)
+    x0[0:3] = config.start
+    slam = types.SimpleNamespace(
+        builder=builder, camera=camera, plant=plant, plant_initial_state=x0,
+        slam=None, estimator=None, estimated_state=None,
+        sparse_map_port=None)
+    add_slam(slam, types.SimpleNamespace(slam=config.obstacle.slam,
+                                         seed=config.seed), camera_params)
+    if slam.sparse_map_port is None:
+        raise ConfigError("obstacle.source",
+                          "vision needs the visual EKF (systems/estimators/"
+                          "visual_ekf.py), which is not available")
+    obstacle = builder.AddNamedSystem("obstacle_distance", ObstacleDistance(
+        replace(config.obstacle.distance, rate=config.obstacle.rate)))
+    builder.Connect(slam.sparse_map_port, obstacle.GetInputPort("sparse_map"))
+    builder.Connect(slam.estimated_state,
+                    obstacle.GetInputPort("estimated_state"))
+    return VisionDistance(world=world, scene_graph=scene_graph, slam=slam,
+                          obstacle=obstacle)
+
+
+@dataclass
 class HapticTeleopHandles:
     """The systems of the teleoperation diagram, for logging and tests."""
 
@@ -91,6 +153,7 @@ class HapticTeleopHandles:
     pilot: LeafSystem  # HumanOperator, or the live Meshcat handle
     haptic_signals: Multiplexer  # [position 3, force 3, rep 1, hand 3]
     obstacle_signals: Multiplexer  # [true d, estimate d, valid]
+    vision: Any = None  # VisionDistance when obstacle.source == "vision"
 
 
 def build_haptic_teleop(config, *, operator=None) -> HapticTeleopHandles:
@@ -98,7 +161,8 @@ def build_haptic_teleop(config, *, operator=None) -> HapticTeleopHandles:
 
     `config` has ``start`` (3), ``feedback``, ``wall`` (`FrontalWall`),
     ``contact``, ``device``, ``haptic``, ``pilot`` and ``obstacle``
-    (``rate``) as in `scenarios.haptic_teleop.HapticTeleopConfig`.
+    (``source`` true|vision, ``rate``, ``slam``, ``distance``) as in
+    `scenarios.haptic_teleop.HapticTeleopConfig`.
     `operator` replaces the scripted pilot (live mode): a system with input
     ``handle_state`` (6) and output ``hand_force`` (3), and optionally an
     input ``drone_state`` (12).
@@ -119,7 +183,12 @@ def build_haptic_teleop(config, *, operator=None) -> HapticTeleopHandles:
     sensor_params = WallDistanceParams(rate=config.obstacle.rate)
     true_distance = builder.AddNamedSystem(
         "wall_distance", WallDistance(config.wall, sensor_params))
-    obstacle = true_distance  # the vision source would replace this one
+    vision = None
+    if config.obstacle.source == "vision":
+        vision = add_vision_distance(builder, plant, config)
+        obstacle = vision.obstacle
+    else:
+        obstacle = true_distance
     contact = builder.AddNamedSystem(
         "wall_contact", WallContact(config.wall, config.contact))
     if operator is None:
@@ -170,4 +239,4 @@ def build_haptic_teleop(config, *, operator=None) -> HapticTeleopHandles:
         builder=builder, plant=plant, device=device, controller=controller,
         obstacle=obstacle, true_distance=true_distance, contact=contact,
         pilot=pilot, haptic_signals=haptic_signals,
-        obstacle_signals=obstacle_signals)
+        obstacle_signals=obstacle_signals, vision=vision)

@@ -23,27 +23,34 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from diagrams.haptic_teleop import WallContactParams, build_haptic_teleop
+from scenarios.collision_free import SlamConfig
 from systems.controllers.haptic import HapticTeleopParams
 from systems.operators.haptic_device import FalconParams
 from systems.operators.pilot import PilotParams
 from systems.sensors.wall_distance import FrontalWall
+from systems.vision.obstacle_distance import ObstacleDistanceParams
 from uavlab.config import require
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
 
 
-OBSTACLE_SOURCES = ("true",)
+OBSTACLE_SOURCES = ("true", "vision")
 
 
 @dataclass(frozen=True)
 class ObstacleConfig:
     """Where the frontal distance d comes from."""
 
-    # "true": the true distance to the wall. A str, not a Literal, so that
-    # ``--set obstacle.source=true`` (YAML reads a boolean) is accepted.
+    # "true": the true distance to the wall; "vision": (4.22) on the sparse
+    # map of the monocular SLAM on the rendered forward camera (chapter 4).
+    # A str, not a Literal, so that ``--set obstacle.source=true`` (which
+    # YAML reads as a boolean) is accepted.
     source: str = "true"
     rate: float = 30.0  # sampling, the forward camera's rate [Hz]
+    slam: SlamConfig = field(default_factory=SlamConfig)  # vision only
+    distance: ObstacleDistanceParams = field(
+        default_factory=ObstacleDistanceParams)  # (4.22), vision only
 
     def __post_init__(self):
         object.__setattr__(self, "source", str(self.source).lower())
@@ -118,8 +125,13 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
     rec.add("obstacle", h.obstacle_signals.get_output_port(0),
             {"distance_true": 0, "distance_estimate": 1, "valid": 2},
             period=1.0 / config.obstacle.rate)
+    collect = None
+    if h.vision is not None:
+        from diagrams.collision_free import add_slam_logs
+
+        collect = add_slam_logs(h.vision.slam, rec, config.obstacle)
     diagram = h.builder.Build()
-    return BuiltRun(diagram=diagram, recorder=rec,
+    return BuiltRun(diagram=diagram, recorder=rec, collect=collect,
                     check=truth_check(h.plant), on_chunk=on_chunk, handles=h)
 
 
@@ -172,6 +184,14 @@ def metrics(config: HapticTeleopConfig, log: dict) -> dict:
     out["below_target_attempts"] = {
         "value": int(sum(m < config.min_distance_target for m in minima)),
         "thesis": 0, "unit": "attempts"}
+    valid = np.asarray(log["obstacle/valid"]) > 0.5
+    err = (np.asarray(log["obstacle/distance_estimate"])
+           - np.asarray(log["obstacle/distance_true"]))[valid]
+    out["distance_valid_fraction"] = {
+        "value": float(np.mean(valid)) if valid.size else 0.0, "unit": ""}
+    out["distance_estimate_rmse"] = {
+        "value": float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
+        "unit": "m"}
     force = np.asarray(log["haptic/force"])
     norms = np.linalg.norm(force, axis=1) if force.size else np.zeros(1)
     out["max_hand_force"] = {"value": float(np.max(norms)),
@@ -291,9 +311,11 @@ def plots(config: HapticTeleopConfig, log: dict, folder) -> list:
     axes[0].set_title("Handle (end stops dotted) and wall distance")
     _shade_attempts(axes[1], windows)
     to = log["obstacle/t"]
-    axes[1].plot(to, log["obstacle/distance_true"], label="true d")
-    axes[1].plot(to, log["obstacle/distance_estimate"], "--",
-                 label=f"d used ({config.obstacle.source})")
+    axes[1].plot(to[1:], log["obstacle/distance_true"][1:], label="true d")
+    estimate = np.where(log["obstacle/valid"] > 0.5,
+                        log["obstacle/distance_estimate"], np.nan)
+    axes[1].plot(to, estimate, "--",
+                 label=f"d used ({config.obstacle.source}), when valid")
     axes[1].axhline(hull, color="r", ls=":", label="hull radius")
     axes[1].axhline(config.haptic.safe_distance, color="g", ls=":",
                     label="d_s")
@@ -321,6 +343,8 @@ def replay(config: HapticTeleopConfig, log: dict, rep) -> None:
     rep.add_drone("drone", log["truth/t"], log["truth/position"],
                   log["truth/rpy"], arm_length=0.18)
     rep.add_trajectory_line("path", log["truth/position"])
+    if "map/points" in log:  # the sparse map of the vision source
+        rep.add_points("map", log["map/points"])
     record_force_arrow(rep, "force_arrow", log["haptic/t"],
                        log["truth/position"], log["haptic/force"],
                        t_positions=log["truth/t"])

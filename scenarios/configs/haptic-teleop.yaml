@@ -36,5 +36,5 @@ pilot:
   - {start: 22.0, target: [4.5, 0.0, 1.0], speed: 1.2}  # the fast one
   - {start: 26.0, target: [0.5, 0.0, 1.0], speed: 0.6}
 obstacle:
-  source: "true"        # the true wall distance
+  source: "true"        # true: the true wall distance; vision: (4.22) on the SLAM map (~0.5-1x real time)
   rate: 30.0            # [Hz]

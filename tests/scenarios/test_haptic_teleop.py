@@ -126,3 +126,26 @@ def test_live_mode_flies_from_browser_keys_without_a_browser():
     assert meshcat.GetSliderValue(FORCE_READOUT) > 0.5  # shown as a value
     assert meshcat.HasPath("/feedback_force/shaft")  # and as an arrow
     assert "pilot/hand_point" in log
+
+
+def _vision_check(result, hull):
+    m = result.metrics
+    assert m["distance_valid_fraction"]["value"] > 0.3
+    assert m["distance_estimate_rmse"]["value"] < 0.3
+    assert m["min_wall_distance"]["value"] > hull
+    assert "map/points" in result.log and len(result.log["map/points"]) > 20
+
+
+def test_vision_distance_source_short(tmp_path):
+    """The wall distance from the SLAM's sparse map (4.22): valid once the
+    map is up, close to the truth, and the drone kept off the wall."""
+    result = _run(tmp_path, "vision", "obstacle.source=vision",
+                  "duration=8")
+    _vision_check(result, dut.HapticTeleopConfig().contact.hull_radius)
+
+
+@pytest.mark.slow
+def test_vision_distance_source_full_run(tmp_path):
+    result = _run(tmp_path, "vision_full", "obstacle.source=vision")
+    _vision_check(result, dut.HapticTeleopConfig().contact.hull_radius)
+    assert min(_attempt_minima(result)) > 0.2
