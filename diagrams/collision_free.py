@@ -117,7 +117,8 @@ def build_collision_free(config, *, frames_dir=None) -> CollisionFreeHandles:
     if config.camera.render:
         add_renderer(scene_graph)
         h.camera = add_color_camera(builder, scene_graph, drone.frame_id,
-                                    camera_params)
+                                    camera_params,
+                                    on_demand=config.camera.on_demand)
 
     if config.slam.enabled:
         add_slam(h, config, camera_params)

@@ -71,6 +71,9 @@ class CameraConfig:
 
     render: bool = True
     rate: float = 30.0  # [Hz], the AR.Drone's forward stream
+    # Render only the frames a consumer reads (the SLAM at slam.rate, the
+    # saved frames) instead of every 30 Hz tick: same images, less work.
+    on_demand: bool = True
 
     def __post_init__(self):
         require(math.isfinite(self.rate) and self.rate > 0, "rate",

@@ -20,6 +20,7 @@ world:
 camera:
   render: true          # forward camera 640x360 rendered by VTK (EGL)
   rate: 30.0            # [Hz]
+  on_demand: true       # render only the frames the SLAM / the saved frames read
 controller:             # 2-sliding mode (4.4)-(4.21); k1, k2 from Table 4.1
   law: twisting         # (yaw_d is set by the diagram: the camera faces the wall)
   twisting:
@@ -39,8 +40,9 @@ avoidance:
     epsilon: 0.5        # lateral window [m], Table 4.1
     min_points: 5
     statistic: mean
-slam:
+slam:                   # PTAM-like SLAM + visual EKF (IMU, optic flow, ultrasonic)
   enabled: true
+  rate: 15.0            # frames processed per second [Hz]
 frames: [4.0, 8.0, 12.0, 20.0]   # camera frames saved with features drawn [s]
 log_period: 0.01
 collision_distance: 0.3

@@ -209,9 +209,15 @@ def add_camera(
 
 
 class ColorCamera(Diagram):
-    """A colour-only camera: an RgbdSensor sampled by a ZeroOrderHold at
-    ``params.rate``, so that only the colour image is rendered each tick
-    (RgbdSensorDiscrete also renders depth: ~8 ms more per 640x360 frame).
+    """A colour-only camera: an RgbdSensor whose colour image is sampled by a
+    ZeroOrderHold at ``params.rate``, so that only the colour image is
+    rendered each tick (RgbdSensorDiscrete also renders depth: ~8 ms more
+    per 640x360 frame).
+
+    With ``on_demand=True`` there is no hold: the image is rendered only
+    when a consumer evaluates ``color_image`` (e.g. a SLAM that processes
+    every other frame of the 30 Hz stream), at the consumer's event time;
+    frames nobody reads cost nothing.
 
     .. pydrake_system::
         name: ColorCamera
@@ -222,23 +228,28 @@ class ColorCamera(Diagram):
         - body_pose_in_world
 
     ``color_image`` (ImageRgba8U) holds the frame taken at the last tick
-    ``k / rate``; ``body_pose_in_world`` is the live pose of the camera.
+    ``k / rate`` (or the frame at the evaluation time, on demand);
+    ``body_pose_in_world`` is the live pose of the camera.
     """
 
     def __init__(self, frame_id, params: CameraParams, *,
-                 renderer: str = DEFAULT_RENDERER):
+                 renderer: str = DEFAULT_RENDERER, on_demand: bool = False):
         super().__init__()
         builder = DiagramBuilder()
         color, depth = render_cameras(params, renderer)
         sensor = builder.AddNamedSystem(
             "sensor", RgbdSensor(frame_id, params.X_BC, color, depth))
-        hold = builder.AddNamedSystem("hold", ZeroOrderHold(
-            params.period,
-            AbstractValue.Make(ImageRgba8U(params.width, params.height))))
-        builder.Connect(sensor.color_image_output_port(),
-                        hold.get_input_port())
+        if on_demand:
+            builder.ExportOutput(sensor.color_image_output_port(),
+                                 "color_image")
+        else:
+            hold = builder.AddNamedSystem("hold", ZeroOrderHold(
+                params.period,
+                AbstractValue.Make(ImageRgba8U(params.width, params.height))))
+            builder.Connect(sensor.color_image_output_port(),
+                            hold.get_input_port())
+            builder.ExportOutput(hold.get_output_port(), "color_image")
         builder.ExportInput(sensor.query_object_input_port(), "query_object")
-        builder.ExportOutput(hold.get_output_port(), "color_image")
         builder.ExportOutput(sensor.body_pose_in_world_output_port(),
                              "body_pose_in_world")
         builder.BuildInto(self)
@@ -253,13 +264,16 @@ def add_color_camera(
     name: str | None = None,
     *,
     renderer: str = DEFAULT_RENDERER,
+    on_demand: bool = False,
 ) -> ColorCamera:
     """Like :func:`add_camera` but renders only the colour image (faster);
-    output port ``"color_image"``."""
+    output port ``"color_image"``; see :class:`ColorCamera` for
+    ``on_demand``."""
     add_renderer(scene_graph, renderer)
     camera = builder.AddNamedSystem(name or f"{params.name}_camera",
                                     ColorCamera(frame_id, params,
-                                                renderer=renderer))
+                                                renderer=renderer,
+                                                on_demand=on_demand))
     builder.Connect(scene_graph.get_query_output_port(),
                     camera.GetInputPort("query_object"))
     return camera

@@ -57,7 +57,8 @@ def test_mounts_point_along_body_axes():
     np.testing.assert_allclose(down[:, 1], [-1, 0, 0], atol=1e-12)  # up = fwd
 
 
-def _render_marker(cam, state, p_W_marker, color_only=False):
+def _render_marker(cam, state, p_W_marker, color_only=False,
+                   on_demand=False):
     """Renders a small red cube at p_W_marker seen by ``cam`` on a drone at
     ``state``; returns the rendered RGB image."""
     builder = DiagramBuilder()
@@ -75,7 +76,7 @@ def _render_marker(cam, state, p_W_marker, color_only=False):
                                state_source.get_output_port())
     if color_only:
         camera = dut.add_color_camera(builder, scene_graph, drone.frame_id,
-                                      cam)
+                                      cam, on_demand=on_demand)
         builder.ExportOutput(camera.GetOutputPort("color_image"), "color")
     else:
         camera = dut.add_camera(builder, scene_graph, drone.frame_id, cam)
@@ -91,7 +92,8 @@ def _render_marker(cam, state, p_W_marker, color_only=False):
 
 @pytest.mark.parametrize("cam,color_only", [
     (dut.FORWARD_CAMERA, False), (dut.DOWNWARD_CAMERA, False),
-    (dut.FORWARD_CAMERA, True)], ids=["forward", "downward", "color_only"])
+    (dut.FORWARD_CAMERA, True), (dut.FORWARD_CAMERA, "on_demand")],
+    ids=["forward", "downward", "color_only", "on_demand"])
 def test_rendered_marker_lands_on_pinhole_projection(cam, color_only):
     state = np.zeros(12)
     state[:6] = [0.3, -0.2, 1.5, 0.05, -0.08, 0.4]  # tilted, yawed drone
@@ -106,7 +108,8 @@ def test_rendered_marker_lands_on_pinhole_projection(cam, color_only):
     expected_uv = dut.project(cam, p_C)[0]
     np.testing.assert_allclose(dut.world_to_camera(X_WB, cam, p_W)[0], p_C,
                                atol=1e-12)
-    rgb = _render_marker(cam, state, p_W, color_only)
+    rgb = _render_marker(cam, state, p_W, bool(color_only),
+                         color_only == "on_demand")
     assert rgb.shape == (cam.height, cam.width, 3)
     red = (rgb[:, :, 0] > 150) & (rgb[:, :, 1] < 80) & (rgb[:, :, 2] < 80)
     assert red.sum() > 4, "the marker is not in the image"
