@@ -59,7 +59,7 @@ class MocapParams:
         nonnegative("position_noise_std", self.position_noise_std)
         nonnegative("rpy_noise_std", self.rpy_noise_std)
         require(
-            isinstance(self.latency_samples, int)
+            isinstance(self.latency_samples, (int, np.integer))
             and 0 <= self.latency_samples <= 1000,
             "latency_samples",
             "must be an integer in [0, 1000]",

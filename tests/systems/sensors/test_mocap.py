@@ -146,7 +146,8 @@ def test_outside_volume_is_invalid_and_holds_last_value():
 
 
 def test_occlusion_fraction_and_length_match_config():
-    p = dut.MocapParams(dropout_rate_hz=2.0, dropout_mean_s=0.05, seed=4)
+    # a large fraction (0.4) tells r * L from the naive r L / (1 + r L)
+    p = dut.MocapParams(dropout_rate_hz=4.0, dropout_mean_s=0.1, seed=4)
     model = dut.MocapModel(p)
     output, buffer, occluded = model.initial_output(), \
         model.initial_buffer(), False
@@ -159,11 +160,12 @@ def test_occlusion_fraction_and_length_match_config():
         valid[k] = output[6]
     valid = valid[p.latency_samples:]
     invalid = valid == 0.0
-    assert invalid.mean() == pytest.approx(p.dropout_fraction(), rel=0.2)
+    # ~1200 occlusions: the estimates' relative std is ~3 %
+    assert invalid.mean() == pytest.approx(p.dropout_fraction(), rel=0.1)
     starts = np.flatnonzero(np.diff(invalid.astype(int)) == 1)
-    assert len(starts) / 300.0 == pytest.approx(p.dropout_rate_hz, rel=0.2)
+    assert len(starts) / 300.0 == pytest.approx(p.dropout_rate_hz, rel=0.1)
     mean_len = invalid.sum() / len(starts) * p.period
-    assert mean_len == pytest.approx(p.dropout_mean_s, rel=0.2)
+    assert mean_len == pytest.approx(p.dropout_mean_s, rel=0.1)
 
 
 def test_occlusions_in_the_system_hold_the_pose():
