@@ -93,13 +93,11 @@ def _truth_signals():
 
 def build(config: HapticTeleopConfig, session) -> BuiltRun:
     operator = None
-    on_chunk = None
     if session is not None and session.live:
         from systems.operators.meshcat_handle import add_live_handle
 
         live = add_live_handle(config, session.meshcat)
         operator = live.handle
-        on_chunk = live.on_chunk
     h = build_haptic_teleop(config, operator=operator)
     if session is not None and session.live:
         live.connect(h)
@@ -132,7 +130,7 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
         collect = add_slam_logs(h.vision.slam, rec, config.obstacle)
     diagram = h.builder.Build()
     return BuiltRun(diagram=diagram, recorder=rec, collect=collect,
-                    check=truth_check(h.plant), on_chunk=on_chunk, handles=h)
+                    check=truth_check(h.plant), handles=h)
 
 
 def attempt_windows(config: HapticTeleopConfig):

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Cylinder, Rgba, Sphere
+from pydrake.geometry import Box, Cylinder, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -261,7 +261,6 @@ class LiveHandle:
     meshcat: object
     handle: MeshcatHandle
     display: ForceDisplay | None = None
-    on_chunk: object = None
 
     def connect(self, handles) -> None:
         """Adds the force display and the drone/wall to the live scene,
@@ -271,8 +270,6 @@ class LiveHandle:
         builder = handles.builder
         mc = self.meshcat
         wall = handles.true_distance.wall
-        from pydrake.geometry import Box
-
         mc.SetObject("/wall", Box(*wall.size), Rgba(0.75, 0.7, 0.65, 1.0))
         mc.SetTransform("/wall", RigidTransform(list(wall.center)))
         self.display = builder.AddNamedSystem(
