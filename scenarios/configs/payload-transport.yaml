@@ -65,17 +65,18 @@ baseline_pd:
   max_tilt: 0.52
   period: 0.01
 swing_free_3d:
-  position_scale: 0.6
+  position_scale: 0.3
   altitude_scale: 0.1
-  swing_scale: 0.03
+  swing_scale: 0.05
   tilt_scale: 0.3
-  velocity_scale: 1.0
+  velocity_scale: 0.3
   rate_scale: 2.0
   yaw_scale: 0.2
   thrust_scale: 1.0
   torque_scale: 0.02
   process_noise: 0.05
-  measurement_noise: 0.001
+  swing_process_noise: 2.0
+  measurement_noise: 0.0001
   period: 0.01
   max_thrust_to_weight: 2.0
 transfer_margin: 2.0

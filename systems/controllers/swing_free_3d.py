@@ -56,23 +56,27 @@ class SwingFree3dParams:
         [rad], velocity_scale [m/s], rate_scale [rad/s], yaw_scale [rad]:
         acceptable excursions in the LQR cost.
     thrust_scale [N], torque_scale [N m]: acceptable input deviations.
-    process_noise: observer process noise on the accelerations (std, per
-        sample, SI); measurement_noise: std on the measured 12-state.
+    process_noise: observer process noise on the drone's accelerations
+        (std, SI); swing_process_noise: on the rod's joint accelerations
+        [rad/s^2] (the unknown the observer must learn quickly);
+        measurement_noise: std on the measured 12-state (truth feedback:
+        small; raise it for an estimator's output).
     period: 100 Hz, as the other laws [s].
     max_thrust_to_weight: thrust ceiling over the loaded weight.
     """
 
-    position_scale: float = 0.6
+    position_scale: float = 0.3
     altitude_scale: float = 0.1
-    swing_scale: float = 0.03
+    swing_scale: float = 0.05
     tilt_scale: float = 0.3
-    velocity_scale: float = 1.0
+    velocity_scale: float = 0.3
     rate_scale: float = 2.0
     yaw_scale: float = 0.2
     thrust_scale: float = 1.0
     torque_scale: float = 0.02
     process_noise: float = 0.05
-    measurement_noise: float = 1e-3
+    swing_process_noise: float = 2.0
+    measurement_noise: float = 1e-4
     period: float = 0.01
     max_thrust_to_weight: float = 2.0
 
@@ -80,7 +84,8 @@ class SwingFree3dParams:
         for name in ("position_scale", "altitude_scale", "swing_scale",
                      "tilt_scale", "velocity_scale", "rate_scale",
                      "yaw_scale", "thrust_scale", "torque_scale",
-                     "process_noise", "measurement_noise", "period",
+                     "process_noise", "swing_process_noise",
+                     "measurement_noise", "period",
                      "max_thrust_to_weight"):
             v = getattr(self, name)
             require(v > 0, name, f"must be > 0, got {v}")
@@ -186,7 +191,8 @@ def design_swing_free_3d(params: SwingFree3dParams,
     cm = np.zeros((len(_MEASURED), n))
     cm[np.arange(len(_MEASURED)), _MEASURED] = 1.0
     w = np.zeros((n, n))
-    w[8:, 8:] = np.eye(8) * (p.process_noise * p.period) ** 2
+    w[8:14, 8:14] = np.eye(6) * (p.process_noise * p.period) ** 2
+    w[14:, 14:] = np.eye(2) * (p.swing_process_noise * p.period) ** 2
     w += np.eye(n) * 1e-12
     v = np.eye(len(_MEASURED)) * p.measurement_noise ** 2
     sigma = solve_discrete_are(a.T, cm.T, w, v)

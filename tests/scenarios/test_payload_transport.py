@@ -1,0 +1,86 @@
+"""`payload-transport` smoke runs: logs, swing targets, baseline and 3D
+comparisons, config errors."""
+
+import numpy as np
+import pytest
+
+from scenarios.payload_transport import PayloadTransportConfig
+from uavlab.config import ConfigError, load_config
+from uavlab.runner import load_log, run_scenario
+
+# The first corner: 6 s hold, 2 s transfer, then the hold at the corner.
+SHORT = 15.0
+
+
+def _run(tmp_path, name, overrides, **kw):
+    kw.setdefault("replay", False)
+    kw.setdefault("plots", False)
+    r = run_scenario("payload-transport", overrides=overrides,
+                     duration=SHORT, out=tmp_path / name, quiet=True, **kw)
+    assert r.diverged is None
+    return r
+
+
+def test_ida_pbc_carries_the_load_swing_free(tmp_path):
+    r = _run(tmp_path, "ida", [], plots=True, replay=True)
+    log = load_log(tmp_path / "ida")
+    for key in ("truth/t", "truth/position", "truth/rpy", "payload/t",
+                "payload/swing", "reference/t", "reference/position"):
+        assert key in log, key
+    assert log["payload/swing"].shape == (len(log["payload/t"]), 2)
+    m = r.metrics
+    assert m["max_swing_transfer"]["value"] < 15.0
+    assert m["max_swing_hold"]["value"] < 10.0
+    assert m["max_corner_error"]["value"] < 0.1
+    # The load really swung while the drone really moved 2 m.
+    assert m["max_swing_transfer"]["value"] > 2.0
+    assert np.ptp(log["truth/position"][:, 0]) > 1.9
+    plots = sorted(p.name for p in (tmp_path / "ida" / "plots").iterdir())
+    assert "fig6_8_swing.png" in plots and len(plots) == 6
+    assert (tmp_path / "ida" / "replay.html").stat().st_size > 10000
+
+
+def test_baseline_swings_clearly_more_on_the_same_path(tmp_path):
+    ida = _run(tmp_path, "ida", [])
+    base = _run(tmp_path, "base", ["controller=baseline"])
+    a = ida.metrics["max_swing"]["value"]
+    b = base.metrics["max_swing"]["value"]
+    assert b > 1.5 * a
+    np.testing.assert_array_equal(ida.log["reference/position"],
+                                  base.log["reference/position"])
+
+
+@pytest.mark.parametrize("overrides", [
+    ["payload.mass=0.1", "square.size=3.0"],
+    ["payload.mass=0.02", "square.height=1.5", "square.size=1.0"],
+])
+def test_targets_on_other_sizes_heights_and_masses(tmp_path, overrides):
+    r = _run(tmp_path, "other", overrides)
+    assert r.metrics["max_swing_transfer"]["value"] < 15.0
+    assert r.metrics["max_swing_hold"]["value"] < 10.0
+    assert r.metrics["max_corner_error"]["value"] < 0.1
+
+
+def test_coupled_3d_controller_beats_plane_at_a_time_on_the_diagonal(
+        tmp_path):
+    ida = _run(tmp_path, "ida", ["square.diagonal=true"])
+    c3d = _run(tmp_path, "c3d", ["square.diagonal=true",
+                                 "controller=swing_free_3d"])
+    # The diagonal really moved both planes.
+    d = np.ptp(ida.log["truth/position"][:, :2], axis=0)
+    assert np.all(d > 1.3)
+    assert (c3d.metrics["max_swing_transfer"]["value"]
+            < ida.metrics["max_swing_transfer"]["value"])
+    assert c3d.metrics["max_corner_error"]["value"] < 0.1
+
+
+@pytest.mark.parametrize("key,value,field", [
+    ("payload.mass", "0", "payload.mass"),
+    ("payload.rod_length", "-0.2", "payload.rod_length"),
+    ("localization", "slam", "localization"),
+    ("controller", "lqr", "controller"),
+])
+def test_bad_config_names_the_field(key, value, field):
+    with pytest.raises(ConfigError) as e:
+        load_config(PayloadTransportConfig, overrides=[f"{key}={value}"])
+    assert e.value.field == field
