@@ -105,6 +105,8 @@ class PayloadTransportConfig:
         the reference reaches the corner; the rest of the rest is "holding"
         [s].
     corner_tolerance: "corner reached" radius [m] (0.1 m).
+    compare_controllers: the plots also fly the other two controllers on
+        the same path for ``swing_comparison.png`` (about 1 s each).
     log_period: logging period [s].
     time_step: MultibodyPlant step (0: continuous, error-controlled).
     """
@@ -122,6 +124,7 @@ class PayloadTransportConfig:
         default_factory=SwingFree3dParams)
     transfer_margin: float = 2.0
     corner_tolerance: float = 0.1
+    compare_controllers: bool = True
     log_period: float = 0.01
     time_step: float = 0.0
 
@@ -178,6 +181,11 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
              "acceleration": slice(6, 9)}, period=period)
     rec.add("control", h.controller.GetOutputPort("thrust_torque"),
             {"thrust": 0, "torque": slice(1, 4)}, period=period)
+    if session is not None and session.meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        MeshcatVisualizer.AddToBuilder(h.builder, h.plant.scene_graph,
+                                       session.meshcat)
     diagram = h.builder.Build()
     x0 = h.initial_state
 
@@ -382,7 +390,63 @@ def plots(config: PayloadTransportConfig, log, folder) -> list:
     axes[0, 0].set_title("Fig. 6-9: control inputs")
     axes[-1, 0].set_xlabel("time [s]")
     out.append(save(fig, folder, "fig6_9_control"))
+    if config.compare_controllers:
+        out.append(_swing_comparison(config, log, folder))
     return out
+
+
+CONTROLLERS = ("ida_pbc", "baseline", "swing_free_3d")
+
+
+def fly(config: PayloadTransportConfig) -> dict:
+    """Simulate ``config`` quietly and return its log (for comparisons)."""
+    from uavlab.simulate import simulate
+
+    built = build(config)
+    context = built.diagram.CreateDefaultContext()
+    built.initialize(context)
+    sim = simulate(built.diagram, config.duration, context=context,
+                   check=built.check)
+    return built.recorder.collect(sim.get_context())
+
+
+def _swing_comparison(config, log, folder):
+    logs = {config.controller: log}
+    for c in CONTROLLERS:
+        if c not in logs:
+            logs[c] = fly(replace(config, controller=c))
+    fig, axes = figure(2, 1, size=(8.0, 6.0),
+                       gridspec_kw={"height_ratios": [2, 1]})
+    ax = axes[0, 0]
+    peaks = []
+    for c in CONTROLLERS:
+        lg = logs[c]
+        sw = np.degrees(swing_magnitude(lg["payload/swing"]))
+        ax.plot(lg["payload/t"], sw, lw=1.1, label=c)
+        rows = corner_report(config, lg)
+        peaks.append((_max(r["transfer_swing"] for r in rows) or 0.0,
+                      _max(r["hold_swing"] for r in rows) or 0.0))
+    for lim, style in ((THESIS_HOLD_DEG, "--"), (THESIS_TRANSFER_DEG, ":")):
+        ax.axhline(lim, color="grey", ls=style, lw=0.8)
+    _changes(config, ax, log["truth/t"][-1])
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("swing from vertical [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    path = "diagonal square" if config.square.diagonal else "square"
+    ax.set_title(f"Swing on the same {path}: IDA-PBC vs baseline vs 3D")
+    ax = axes[1, 0]
+    x = np.arange(len(CONTROLLERS))
+    peaks = np.array(peaks)
+    ax.bar(x - 0.2, peaks[:, 0], 0.4, label="max during transfers")
+    ax.bar(x + 0.2, peaks[:, 1], 0.4, label="max while holding")
+    ax.axhline(THESIS_TRANSFER_DEG, color="grey", ls=":", lw=0.8)
+    ax.axhline(THESIS_HOLD_DEG, color="grey", ls="--", lw=0.8)
+    ax.set_xticks(x, CONTROLLERS)
+    ax.set_ylabel("[deg]")
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    return save(fig, folder, "swing_comparison")
 
 
 def rod_poses(p_drone, p_load):

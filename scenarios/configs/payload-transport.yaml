@@ -81,5 +81,6 @@ swing_free_3d:
   max_thrust_to_weight: 2.0
 transfer_margin: 2.0
 corner_tolerance: 0.1
+compare_controllers: true
 log_period: 0.01
 time_step: 0.0

@@ -36,7 +36,8 @@ def test_ida_pbc_carries_the_load_swing_free(tmp_path):
     assert m["max_swing_transfer"]["value"] > 2.0
     assert np.ptp(log["truth/position"][:, 0]) > 1.9
     plots = sorted(p.name for p in (tmp_path / "ida" / "plots").iterdir())
-    assert "fig6_8_swing.png" in plots and len(plots) == 6
+    assert "fig6_8_swing.png" in plots and "swing_comparison.png" in plots
+    assert len(plots) == 7
     assert (tmp_path / "ida" / "replay.html").stat().st_size > 10000
 
 
