@@ -65,7 +65,7 @@ class HapticTeleopConfig:
     """The experiment of 4.5.2; Table 4.1 gains in ``haptic``."""
 
     duration: float = 28.0
-    seed: int = 0  # nothing is random here; kept for the runner
+    seed: int = 0  # sensor noise of the vision source (the rest is exact)
     feedback: bool = True  # false: no repulsive force (PD centring kept)
     start: tuple[float, float, float] = (0.0, 0.0, 1.0)  # hovering [m]
     wall: FrontalWall = field(default_factory=FrontalWall)
