@@ -160,9 +160,10 @@ def annotated_frames(config, log: dict, folder) -> Path:
     acquired = np.asarray(log["tracker/acquired"]).reshape(-1) > 0.5
     period = config.detection.period
     tiles = []
-    for t in config.frames_at:
-        if t > t_d[-1]:
-            continue
+    end = float(t_k[-1]) - period
+    times = [t for t in config.frames_at if t <= end] or \
+        [0.5 * end, end]
+    for t in times:
         # The image of the pass at t: the tracker's estimate of it is the
         # sample logged one period later.
         t_img = round(t / period) * period

@@ -122,6 +122,10 @@ class WalkerParams:
     pause: standing still before walking and between the phases [s].
     face_diameter: d_f of (5.5), the Haar box width of the face [m].
     bystanders: (x, y, face height) of other people, facing -x.
+    walls: a floor and a back wall at ``wall_x``. Off by default: llvmpipe
+        shades every pixel they cover, ~7 ms of CPU per 640x360 frame (of
+        ~22 ms with them, measured by bench/face.py), while the renderer's
+        clear colour gives the same plain grey background for free.
     posters: (x, y, z, size) of face posters on the back wall (size = the
         poster's face box width [m]), alternately "poster" and "smiley".
         At 5-7 m a 1 m poster face looks 50-65 px wide, 1.8-2.3x the
@@ -147,6 +151,7 @@ class WalkerParams:
     posters: tuple[tuple[float, float, float, float], ...] = (
         (7.4, 1.4, 2.7, 1.0), (7.4, -2.4, 2.6, 1.0))
     wall_x: float = 7.5  # back wall [m]
+    walls: bool = False  # render a floor and a back wall
 
     def __post_init__(self):
         if not self.speed > 0:
@@ -315,15 +320,19 @@ def other_faces(params: WalkerParams) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
+ROOM_GREY = (0.55, 0.55, 0.55, 1.0)
+
+
 def _add_room(scene_graph, source_id, params: WalkerParams):
-    """Floor, back wall, bystanders and posters (anchored)."""
-    wall = (0.55, 0.55, 0.55, 1.0)
-    _add_visual(scene_graph, source_id, None, "floor", Box(20, 20, 0.02),
-                RigidTransform([0, 0, -0.01]), rgba=(0.45, 0.42, 0.40, 1.0),
-                label=3)
-    _add_visual(scene_graph, source_id, None, "back_wall", Box(0.1, 24, 4),
-                RigidTransform([params.wall_x + 0.05, 0, 2.0]), rgba=wall,
-                label=3)
+    """Bystanders, posters and (if ``walls``) floor and back wall."""
+    if params.walls:
+        _add_visual(scene_graph, source_id, None, "floor",
+                    Box(20, 20, 0.02), RigidTransform([0, 0, -0.01]),
+                    rgba=(0.45, 0.42, 0.40, 1.0), label=3)
+        _add_visual(scene_graph, source_id, None, "back_wall",
+                    Box(0.1, 24, 4),
+                    RigidTransform([params.wall_x + 0.05, 0, 2.0]),
+                    rgba=ROOM_GREY, label=3)
     bystander = face_texture("bystander")
     for k, (x, y, z) in enumerate(params.bystanders):
         X_WF = RigidTransform(R_WALKER, [x, y, z])
@@ -367,7 +376,7 @@ def add_room_renderer(scene_graph: SceneGraph, *, lighting: float = 1.0,
         raise ValueError("add_room_renderer: lighting must be > 0")
     if not scene_graph.HasRenderer(name):
         params = RenderEngineVtkParams(backend="EGL")
-        params.default_clear_color = [0.8, 0.9, 1.0]
+        params.default_clear_color = list(ROOM_GREY[:3])
         params.lights = [
             LightParameter(type="directional", frame="camera",
                            intensity=0.55 * lighting,

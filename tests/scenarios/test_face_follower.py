@@ -1,0 +1,76 @@
+"""Short runs of the face-follower scenario through its YAML."""
+
+import json
+import numpy as np
+import pytest
+
+import scenarios.face_follower as dut
+from uavlab.config import ConfigError, load_config
+from uavlab.runner import resolve_config, run_scenario
+
+YAML = "scenarios/configs/face-follower.yaml"
+
+
+def test_short_run_writes_logs_metrics_and_plots(tmp_path):
+    result = run_scenario(dut.SCENARIO, config_path=YAML,
+                          overrides=["duration=2.5"], out=tmp_path,
+                          replay=False, quiet=True)
+    assert result.diverged is None
+    log = result.log
+    for key in ("truth/position", "walker/t", "walker/face_position",
+                "vision/t", "vision/relative_position",
+                "vision/relative_position_true", "vision/detections",
+                "tracker/t", "tracker/state"):
+        assert key in log, key
+    assert log["walker/face_position"].shape[1] == 3
+    assert log["tracker/state"].shape[1] == 6
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    # The first 2.5 s: the walker stands, the face is tracked all along.
+    assert m["tracking_fraction"]["value"] == 1.0
+    assert m["wrong_face_frames"]["value"] == 0
+    for axis in "xyz":
+        assert m[f"rmse_{axis}"]["value"] < m[f"rmse_{axis}"]["thesis"]
+    assert m["detection_rate"]["value"] > 0.8
+    for name in ("fig5_6_altitude_speed", "fig5_8_kalman_tracking",
+                 "fig5_9_relative_position", "fig5_10_estimation_error",
+                 "fig5_11_following", "fig5_12_relative",
+                 "fig5_7_trajectory_3d", "fig5_4_annotated_frames"):
+        assert (tmp_path / "plots" / f"{name}.png").exists(), name
+
+
+def test_follows_the_walking_face_without_switching(tmp_path):
+    """6 s with the walk starting at 1 s: the drone must keep the face."""
+    config = resolve_config(dut.SCENARIO, YAML,
+                            ["duration=6", "walker.pause=1.0"])
+    result = run_scenario(dut.SCENARIO, config=config, plots=False,
+                          replay=False, quiet=True, out=tmp_path)
+    m = result.metrics
+    assert m["wrong_face_frames"]["value"] == 0
+    assert m["tracking_fraction"]["value"] == 1.0
+    assert m["rmse_y"]["value"] < dut.THESIS_RMSE["y"]
+    # It moved with the face: the lateral offset stays within the image.
+    true = result.log["vision/relative_position_true"]
+    assert np.max(np.abs(true[:, 0])) < 1.0
+    walked = result.log["walker/face_position"][-1, 1] - \
+        result.log["walker/face_position"][0, 1]
+    moved = result.log["truth/position"][-1, 1] - \
+        result.log["truth/position"][0, 1]
+    assert walked > 1.5 and moved > 0.5 * walked
+
+
+def test_bad_config_names_the_field():
+    with pytest.raises(ConfigError, match="detection.rate"):
+        load_config(dut.FaceFollowerConfig, None, ["detection.rate=7"])
+    with pytest.raises(ConfigError, match="walker.speed"):
+        load_config(dut.FaceFollowerConfig, None, ["walker.speed=-1"])
+    with pytest.raises(ConfigError, match="altitude_rate"):
+        load_config(dut.FaceFollowerConfig, None, ["altitude_rate=euler"])
+
+
+def test_chi_init_is_the_set_point_circle():
+    config = dut.FaceFollowerConfig()
+    tracker = config.tracker_params(config.camera_params())
+    f = config.camera_params().focal_length
+    assert tracker.chi_init[2] == pytest.approx(
+        f * config.face_diameter / config.control.distance)
+    assert tracker.period == pytest.approx(1 / config.detection.rate)
