@@ -7,12 +7,25 @@ N_th the set is resampled by the systematic (Kitagawa) method; the estimate
 is the barycentre (3.23). The GPS pseudo-fix (3.15) is used between fixes,
 as in the thesis. Defaults: N_p = 100, N_th = 10 (3.3.1).
 
+``state = "full"`` samples the whole 12-state (3.11) as the thesis writes
+it. With N_p = 100 and an IMU far more precise than the cloud can resolve,
+the attitude likelihood decides every resampling (N_eff ~ 1-3 each tick),
+the lineage is reselected every 10 ms and the unmeasured vertical velocity
+random-walks: the altitude runs away within seconds (measured, see the
+tests and the report). ``state = "translational"`` (default) samples
+position and velocity only and takes the attitude and Euler rates of (3.16)
+from the IMU measurement each tick (their likelihood is dropped); the
+translational model, the GPS/flow/range likelihoods, resampling and (3.15)
+are unchanged.
+
 The GPS likelihood is Gaussian (3.20) by default, or Student-t
 (``gps_likelihood = "student_t"``), which a particle filter can use where an
 EKF cannot: it discounts multipath jumps.
 
-Process noise enters the driven states (velocity and Euler rates); position
-and angles receive it through (3.16)'s integration. For speed the noise of
+Process noise (FusionParams, per step) enters every state: acceleration
+noise on velocity and Euler rates, small direct noise on position and
+angles (which keeps the attitude cloud as wide as the IMU's noise, against
+sample impoverishment). For speed the noise of
 a step is a window of a seeded pool of standard normals at a random offset
 (drawn per tick from the seed): i.i.d. across the particles of a step, and
 a pure function of (seed, tick), without drawing N x 6 normals per tick.
@@ -47,7 +60,6 @@ from systems.estimators.fusion_system import (
 from systems.sensors.noise import CounterNoise, positive
 from uavlab.config import require
 
-DRIVEN = np.r_[3:6, 9:12]  # velocity and Euler rates (thesis order)
 
 
 @dataclass(frozen=True)
@@ -59,6 +71,7 @@ class ParticleFilterParams:
     gps_likelihood: Literal["gaussian", "student_t"] = "gaussian"
     student_dof: float = 3.0
     likelihood_inflation: float = 1.0  # std multiplier of p_theta
+    state: Literal["translational", "full"] = "translational"
     seed: int = 8
 
     def __post_init__(self):
@@ -79,12 +92,13 @@ class ParticleFilterCore:
         self.model = model
         self.params = params
         self.n = params.particles
-        self.process_std = np.asarray(process_std, float)[DRIVEN]
-        pool_size = max(self.POOL, 4 * self.n * len(DRIVEN))
+        self.process_std = np.asarray(process_std, float)
+        self.dim = len(self.process_std)
+        pool_size = max(self.POOL, 4 * self.n * self.dim)
         rng = np.random.default_rng([params.seed, 801])
         self.pool = rng.standard_normal(pool_size)
         self.pool.flags.writeable = False
-        self.window = self.n * len(DRIVEN)
+        self.window = self.n * self.dim
         self.uniforms = CounterNoise(params.seed, 802, 2, kind="uniform")
 
     def initial_particles(self, chi0, std0) -> np.ndarray:
@@ -96,10 +110,18 @@ class ParticleFilterCore:
         off = int(u * (len(self.pool) - self.window))
         return self.pool[off:off + self.window].reshape(self.n, -1)
 
-    def predict(self, X, thrust, gamma, k):
-        """(3.16) for every particle plus process noise; in place."""
+    def predict(self, X, thrust, gamma, k, attitude=None):
+        """(3.16) for every particle plus process noise; in place.
+
+        ``attitude`` (6: Phi, Phi_dot) replaces the particles' attitude
+        before the step in the translational mode.
+        """
+        if attitude is not None:
+            X[:, 6:12] = attitude
         self.model.f_batch(X, thrust, gamma)
-        X[:, DRIVEN] += self.process_std * self.process_noise(k)
+        X += self.process_std * self.process_noise(k)
+        if attitude is not None:
+            X[:, 6:12] = attitude
         return X
 
     def log_likelihood(self, X, meas: Measurements) -> np.ndarray:
@@ -146,8 +168,30 @@ class ParticleFilterCore:
         return X, w, mean, cov, n_eff
 
     def step(self, X, w, thrust, gamma, meas, k):
-        X = self.predict(X, thrust, gamma, k)
+        attitude = None
+        if self.params.state == "translational":
+            attitude, meas = split_attitude(meas)
+        X = self.predict(X, thrust, gamma, k, attitude)
         return self.update(X, w, meas, k)
+
+
+def split_attitude(meas: Measurements):
+    """(IMU Phi and Phi_dot or None, the other blocks)."""
+    if "rpy" not in meas.blocks or "rates" not in meas.blocks:
+        return None, meas
+    keep, z, std, row, att = [], [], [], 0, {}
+    for b in meas.blocks:
+        n = BLOCK_SIZE[b]
+        if b in ("rpy", "rates"):
+            att[b] = meas.z[row:row + n]
+        else:
+            keep.append(b)
+            z.append(meas.z[row:row + n])
+            std.append(meas.std[row:row + n])
+        row += n
+    rest = Measurements(tuple(keep), np.concatenate(z) if z else np.zeros(0),
+                        np.concatenate(std) if std else np.zeros(0))
+    return np.concatenate([att["rpy"], att["rates"]]), rest
 
 
 class ParticleFilter(FusionEstimatorSystem):
