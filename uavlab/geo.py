@@ -320,11 +320,30 @@ COLORS = {"true": "#1f1f1f", "measured": "#d62728",
 ESTIMATE_COLORS = ("#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf")
 
 
+def _validity(log: dict, group: str, t) -> np.ndarray | None:
+    """The fixes' validity at times `t` from ``<group>/valid`` or a
+    ``<group>_valid/valid`` group (nearest earlier sample), else None."""
+    for key, t_key in ((f"{group}/valid", f"{group}/t"),
+                       (f"{group}_valid/valid", f"{group}_valid/t")):
+        if key not in log:
+            continue
+        valid = np.asarray(log[key], float).reshape(-1) > 0.5
+        if valid.size == len(t):
+            return valid
+        tv = np.asarray(log.get(t_key, []), float).reshape(-1)
+        if tv.size == valid.size and tv.size > 0:
+            idx = np.clip(np.searchsorted(tv, t, side="right") - 1, 0,
+                          tv.size - 1)
+            return valid[idx]
+    return None
+
+
 def tracks_from_log(log: dict) -> list[Track]:
     """The true, measured and estimated tracks found in a run's log.
 
     ``truth/position`` is the true track, ``gps/position`` the measured one
-    (samples with ``gps/valid`` false are dropped), ``reference/position``
+    (samples with ``gps/valid`` or ``gps_valid/valid`` false, or NaN, are
+    dropped), ``reference/position``
     the reference, and every other group with an N x 3 ``<group>/position``
     (``ekf``, ``pf``, ``estimate``...) an estimated track named after it.
     """
@@ -345,11 +364,9 @@ def tracks_from_log(log: dict) -> list[Track]:
             kind, name = "true", f"true ({group})"
         elif group in MEASURED_GROUPS:
             kind, name = "measured", f"measured ({group})"
-            valid = log.get(f"{group}/valid")
+            valid = _validity(log, group, t)
             if valid is not None:
-                valid = np.asarray(valid).reshape(-1)
-                if valid.size == len(p):
-                    p = np.where((valid > 0.5)[:, None], p, np.nan)
+                p = np.where(valid[:, None], p, np.nan)
         elif group == "reference":
             kind, name = "reference", "reference"
         else:

@@ -88,6 +88,16 @@ def test_tracks_from_log_kinds_and_dropout():
     assert np.all(np.isfinite(p))
 
 
+def test_validity_from_a_separate_group_at_other_times():
+    log = _square_log()
+    valid = log.pop("gps/valid")
+    log["gps_valid/t"] = log["gps/t"][::2]  # sampled half as often
+    log["gps_valid/valid"] = valid[::2]
+    measured = dut.tracks_from_log(log)[1]
+    _, p = measured.finite()
+    assert len(p) == 200 - 30  # 50..79 invalid either way
+
+
 def test_geojson_validates(tmp_path):
     origin = dut.GeoOrigin(49.40033, 2.80049, 41.0)
     tracks = dut.tracks_from_log(_square_log())
