@@ -220,22 +220,42 @@ def _add_visual_ekf(h, config, VisualEkfSystem) -> None:
 
 
 def add_slam_logs(h: CollisionFreeHandles, rec, config):
-    """Log groups of the SLAM (and EKF); returns the ``collect`` callable
-    that adds the final sparse map (``map/points``) to the log."""
+    """Log groups of the SLAM and the EKF; returns the ``collect`` callable
+    that adds the final sparse map (``map/points``, world frame) to the log.
+
+    ``slam`` (camera rate): the fused metric estimate (``position``,
+    ``rpy``, ``velocity``, ``position_std``), the SLAM's ``tracking`` (0/1),
+    the EKF's ``scale`` (m per map unit) and ``visual_valid``;
+    ``vision`` (SLAM rate): ``tracking``, ``quality``, ``map_id``,
+    ``map_points`` (count), ``timings_ms`` (extract, track, map), ``p_MC``
+    (camera position in map units, for the true-scale check).
+    """
     from pydrake.systems.primitives import Multiplexer
 
     b = h.builder
-    period = 1.0 / config.slam.rate
-    mux = b.AddNamedSystem("slam_log", Multiplexer([1, 1, 4, 3]))
+    mux = b.AddNamedSystem("vision_log", Multiplexer([1, 1, 4, 3, 6]))
     b.Connect(h.slam.GetOutputPort("tracking"), mux.get_input_port(0))
     b.Connect(h.slam.GetOutputPort("tracking_quality"), mux.get_input_port(1))
     b.Connect(h.slam.GetOutputPort("map_info"), mux.get_input_port(2))
     b.Connect(h.slam.GetOutputPort("timings_ms"), mux.get_input_port(3))
+    b.Connect(h.slam.GetOutputPort("pose_visual"), mux.get_input_port(4))
     rec.add("vision", mux.get_output_port(),
-            {"tracking": 0, "quality": 1, "map_id": 2, "map_points": 5,
-             "timings_ms": slice(6, 9)}, period=period)
-    rec.add("pose_visual", h.slam.GetOutputPort("pose_visual"),
-            {"p_MC": slice(0, 3), "rpy_MC": slice(3, 6)}, period=period)
+            {"tracking": 0, "quality": 1, "map_id": 2, "frame_time": 4,
+             "map_points": 5, "timings_ms": slice(6, 9),
+             "p_MC": slice(9, 12)}, period=1.0 / config.slam.rate)
+    if h.estimator is not None:
+        ekf = h.estimator
+        mux = b.AddNamedSystem("slam_log", Multiplexer([12, 1, 1, 1, 3]))
+        b.Connect(ekf.GetOutputPort("estimated_state"), mux.get_input_port(0))
+        b.Connect(h.slam.GetOutputPort("tracking"), mux.get_input_port(1))
+        b.Connect(ekf.GetOutputPort("scale"), mux.get_input_port(2))
+        b.Connect(ekf.GetOutputPort("visual_valid"), mux.get_input_port(3))
+        b.Connect(ekf.GetOutputPort("position_std"), mux.get_input_port(4))
+        rec.add("slam", mux.get_output_port(),
+                {"position": slice(0, 3), "rpy": slice(3, 6),
+                 "velocity": slice(6, 9), "tracking": 12, "scale": 13,
+                 "visual_valid": 14, "position_std": slice(15, 18)},
+                period=1.0 / config.camera.rate)
     slam = h.slam
 
     def collect(root_context):
@@ -244,10 +264,9 @@ def add_slam_logs(h: CollisionFreeHandles, rec, config):
             system = h.sparse_map_port.get_system()
             ctx = system.GetMyContextFromRoot(root_context)
             out["map/points"] = np.asarray(h.sparse_map_port.Eval(ctx))
-        else:
-            ctx = slam.GetMyContextFromRoot(root_context)
-            out["map/points_M"] = np.asarray(
-                slam.GetOutputPort("map_points").Eval(ctx))
+        ctx = slam.GetMyContextFromRoot(root_context)
+        out["map/points_M"] = np.asarray(
+            slam.GetOutputPort("map_points").Eval(ctx))
         return out
 
     return collect

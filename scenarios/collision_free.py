@@ -33,7 +33,10 @@ from typing import Literal
 import numpy as np
 
 from systems.controllers.potential_field import PotentialFieldParams
-from systems.controllers.sliding_mode import SlidingModeParams
+from systems.controllers.sliding_mode import (
+    SlidingModeParams,
+    TwistingGains,
+)
 from systems.plants.ardrone import ArDroneParams
 from systems.plants.world import WorldParams, default_obstacles
 from systems.references import ReferenceConfig
@@ -112,8 +115,17 @@ def _lemniscate() -> ReferenceConfig:
 
 
 def _ardrone_controller() -> SlidingModeParams:
-    return SlidingModeParams(mass=ArDroneParams().mass,
-                             max_tilt=ArDroneParams().euler_angle_max)
+    """Table 4.1's k1 = 2, k2 = 25 on x and y. Table 4.1 gives no z gains:
+    the AR.Drone's own altitude loop takes zdot_d, and k2 = 25 on the
+    visual-inertial estimate's vertical velocity (ultrasonic at 20 Hz)
+    drives a 1 Hz vertical limit cycle, so z uses k1 = 1, k2 = 3. The
+    discontinuous gains are small, as 4.5.1 says ("small gains have been
+    chosen in the discontinuous terms"): indoors the disturbance bound is
+    a ~ 0.2 m/s^2, r2 = 0.25 > a, r1 = 0.5 > r2 + a, (4.13)-(4.17)."""
+    return SlidingModeParams(
+        twisting=TwistingGains(k1=(2.0, 2.0, 1.0), k2=(25.0, 25.0, 3.0),
+                               r1=0.5, r2=0.25),
+        mass=ArDroneParams().mass, max_tilt=ArDroneParams().euler_angle_max)
 
 
 @dataclass(frozen=True)
@@ -263,14 +275,68 @@ def metrics(config: CollisionFreeConfig, log: dict) -> dict:
             "value": float(np.max(e)) if e.size else math.nan, "unit": "m"}
         tracking = np.asarray(log["slam/tracking"]) > 0.5
         dt = np.diff(ts, append=ts[-1]) if ts.size else ts
+        first = ts[np.argmax(tracking)] if tracking.any() else math.inf
+        out["slam_initialised_at"] = {"value": float(first), "unit": "s"}
         out["tracking_lost_time"] = {
-            "value": float(np.sum(dt[~tracking])), "unit": "s"}
-        if "slam/scale_error" in log:
-            se = np.asarray(log["slam/scale_error"])
-            se = se[np.isfinite(se)]
-            out["scale_error"] = {
-                "value": float(np.sqrt(np.mean(se ** 2))) if se.size
-                else math.nan, "unit": ""}
+            "value": float(np.sum(dt[~tracking & (ts > first)])),
+            "unit": "s", "note": "after the first map"}
+        lam_true = true_map_scale(config, log)
+        lam = np.asarray(log["slam/scale"])
+        map_id = np.round(_interp(log["vision/t"], log["vision/map_id"],
+                                  ts)) if "vision/t" in log else None
+        rel = []
+        if map_id is not None:
+            for k, lt in lam_true.items():
+                sel = (map_id == k) & np.isfinite(lam)
+                rel.extend(np.abs(lam[sel] / lt - 1.0))
+        out["scale_error"] = {
+            "value": float(np.sqrt(np.mean(np.square(rel)))) if rel
+            else math.nan, "unit": "",
+            "note": "RMS of |lambda_est / lambda_true - 1| once known"}
+        out["maps"] = {"value": len(lam_true), "unit": ""}
+    return out
+
+
+def true_map_scale(config, log) -> dict:
+    """Metres per map unit of each SLAM map (map_id -> lambda), from the
+    logged camera positions in the map (``vision/p_MC``) and the true camera
+    positions: the median of |dp_W| / |dp_M| over tracked pairs 1 s apart
+    that moved more than 0.2 m."""
+    from systems.sensors.cameras import FORWARD_CAMERA
+
+    if "vision/t" not in log or len(log["vision/t"]) < 2:
+        return {}
+    tv = np.asarray(log["vision/t"])
+    frame_t = np.asarray(log["vision/frame_time"])
+    p_M = np.asarray(log["vision/p_MC"])
+    ids = np.asarray(log["vision/map_id"]).round().astype(int)
+    ok = np.asarray(log["vision/tracking"]) > 0.5
+    t = np.asarray(log["truth/t"])
+    p = _interp(t, log["truth/position"], frame_t)
+    rpy = _interp(t, log["truth/rpy"], frame_t)
+    p_BC = np.asarray(FORWARD_CAMERA.p_BC)
+    cy, sy = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
+    cp, sp = np.cos(rpy[:, 1]), np.sin(rpy[:, 1])
+    cr, sr = np.cos(rpy[:, 0]), np.sin(rpy[:, 0])
+    # first column of R = Rz Ry Rx times p_BC (p_BC is along body x only)
+    p_WC = p + p_BC[0] * np.column_stack([cy * cp, sy * cp, -sp])
+    step = max(1, int(round(1.0 * config.slam.rate)))
+    out = {}
+    for k in np.unique(ids[ok]):
+        if k < 1:
+            continue
+        ratios = []
+        idx = np.nonzero(ok & (ids == k))[0]
+        for i in idx:
+            j = i + step
+            if j >= len(tv) or not ok[j] or ids[j] != k:
+                continue
+            dw = np.linalg.norm(p_WC[j] - p_WC[i])
+            dm = np.linalg.norm(p_M[j] - p_M[i])
+            if dw > 0.2 and dm > 1e-9:
+                ratios.append(dw / dm)
+        if ratios:
+            out[int(k)] = float(np.median(ratios))
     return out
 
 

@@ -23,9 +23,11 @@ camera:
   on_demand: true       # render only the frames the SLAM / the saved frames read
 controller:             # 2-sliding mode (4.4)-(4.21); k1, k2 from Table 4.1
   law: twisting         # (yaw_d is set by the diagram: the camera faces the wall)
-  twisting:
-    k1: [2.0, 2.0, 2.0]
-    k2: [25.0, 25.0, 25.0]
+  twisting:             # z: no Table 4.1 value; softer (see _ardrone_controller)
+    k1: [2.0, 2.0, 1.0]
+    k2: [25.0, 25.0, 3.0]
+    r1: 0.5             # small discontinuous gains (4.5.1), r1 > r2 + a
+    r2: 0.25            # > a ~ 0.2 m/s^2 indoors
   mass: 0.42            # the AR.Drone
   max_tilt: 0.21        # the AR.Drone's euler_angle_max
 avoidance:

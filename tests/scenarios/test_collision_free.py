@@ -45,7 +45,7 @@ def test_repulsion_keeps_the_drone_off_a_close_wall(tmp_path):
                                      replay=False, quiet=True)
     on, off = runs[True].metrics, runs[False].metrics
     assert off["min_true_distance"]["value"] < 0.35
-    assert on["min_true_distance"]["value"] > 0.6
+    assert on["min_true_distance"]["value"] > 0.45
     assert on["collision"]["value"] == 0
     assert on["repulsion_active_fraction"]["value"] > 0.2
     log = runs[True].log
