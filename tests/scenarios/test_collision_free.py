@@ -52,3 +52,28 @@ def test_repulsion_keeps_the_drone_off_a_close_wall(tmp_path):
     assert {"truth/t", "truth/position", "obstacle/distance_true",
             "obstacle/distance_estimate", "command/theta_d"} <= set(log)
     assert np.min(log["avoidance/repulsive_force"]) < -0.1
+
+
+def test_slam_loop_short_run(tmp_path):
+    """Rendering + SLAM + EKF + (4.22) in the loop for 7 s: the map
+    initialises, the fused estimate and the wall distance are accurate, the
+    saved frames exist (the full 45 s run is `uavlab run collision-free`)."""
+    config = load_config(dut.CollisionFreeConfig, None,
+                         ["duration=7", "frames=[5.0]"])
+    r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
+                     replay=False, quiet=True)
+    assert r.diverged is None
+    m = r.metrics
+    assert m["slam_initialised_at"]["value"] < 5.5
+    assert m["localization_rmse"]["value"] < 0.15
+    assert m["collision"]["value"] == 0
+    assert m["distance_valid_fraction"]["value"] > 0.2
+    assert m["distance_estimate_error"]["value"] < 0.3
+    assert math.isfinite(m["scale_error"]["value"])
+    log = r.log
+    assert log["map/points"].shape[1] == 3 and len(log["map/points"]) > 50
+    # The map's points lie on the wall face (y = 2.5 m) to a few cm.
+    assert abs(np.median(log["map/points"][:, 1]) - 2.5) < 0.1
+    assert {"slam/t", "slam/position", "slam/tracking", "obstacle/t",
+            "obstacle/distance_estimate", "obstacle/distance_true"} <= set(log)
+    assert (tmp_path / "frames" / "frame_005.00.png").exists()
