@@ -75,6 +75,7 @@ class VisualEkfParams:
     project's sensor models (ImuParams, OpticFlowParams, UltrasonicParams)."""
 
     rate_hz: float = 60.0  # filter rate = optic-flow rate
+    offset_s: float = 0.002  # event offset: just after the sensors' ticks
     altimeter_rate_hz: float = 20.0  # ultrasonic (LV-EZ4)
     accel_std: float = 1.5  # white acceleration of the model [m/s^2]
     yaw_bias_walk: float = 0.002  # yaw-bias random walk [rad/sqrt(s)]
@@ -94,7 +95,8 @@ class VisualEkfParams:
     pair_max_interval_s: float = 3.0  # ... and at most this (then restart)
     visual_timeout_s: float = 0.5  # visual_valid = 0 after this without one
     history_s: float = 6.0  # estimates kept for delayed updates / anchoring
-    scale: ScaleEstimatorParams = field(default_factory=ScaleEstimatorParams)
+    scale: ScaleEstimatorParams = field(default_factory=lambda: ScaleEstimatorParams(
+        min_metric_displacement=0.2, outlier_ratio=0.2))
 
     def __post_init__(self):
         for name in ("rate_hz", "altimeter_rate_hz", "accel_std",
@@ -158,6 +160,18 @@ class VisualEkfState:
     @property
     def scale_value(self) -> float:
         return self.scale.scale
+
+    def __deepcopy__(self, memo):
+        """Fast copy (a Drake Context copies abstract state per update)."""
+        new = VisualEkfState.__new__(VisualEkfState)
+        for name, value in self.__dict__.items():
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+            elif isinstance(value, ScaleState):
+                value = ScaleState(value.visual.copy(), value.metric.copy(),
+                                   value.scale, value.n_used)
+            new.__dict__[name] = value
+        return new
 
 
 class VisualEkf:
@@ -307,11 +321,16 @@ class VisualEkf:
         dr_C = self._camera(dr, rpy)[0]
         if math.isnan(s.pair_t):
             s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
-        elif m.time - s.pair_t >= p.pair_min_interval_s:
-            if m.time - s.pair_t <= p.pair_max_interval_s:
+        else:
+            elapsed = m.time - s.pair_t
+            moved = float(np.linalg.norm(dr_C - s.pair_dr))
+            if elapsed > p.pair_max_interval_s:  # too long a dead reckoning
+                s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
+            elif (elapsed >= p.pair_min_interval_s
+                  and moved >= p.scale.min_metric_displacement):
                 self.scale_estimator.add_pair(s.scale, v_W - s.pair_visual,
                                               dr_C - s.pair_dr)
-            s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
+                s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
         lam = s.scale.scale
         if not math.isfinite(lam):
             return
@@ -347,11 +366,8 @@ class VisualEkf:
         s.anchor_rpy = np.array(rpy_of(s.R_WM))
         s.scale = self.scale_estimator.new_state()
         s.rejected = 0
-        # the initial baseline is the first scale pair
-        p_now, rpy_now, dr_now = self._lookup(s, m.time)
-        self.scale_estimator.add_pair(
-            s.scale, s.R_WM @ m.p_MC,
-            self._camera(dr_now, rpy_now)[0] - self._camera(dr0, rpy0)[0])
+        # the scale comes from the pairs that follow (the initial baseline
+        # spans seconds of dead reckoning: too noisy a pair)
         s.pair_t = math.nan
 
     def _refine_anchor(self, s: VisualEkfState, m: VisualMeasurement,
@@ -377,3 +393,158 @@ class VisualEkf:
         if not s.anchored or not math.isfinite(lam):
             return np.zeros((0, 3))
         return s.p_WM + lam * pts @ s.R_WM.T
+
+
+# --------------------------------------------------------------- Drake adapter
+from pydrake.common.value import AbstractValue  # noqa: E402
+from pydrake.systems.framework import LeafSystem  # noqa: E402
+
+
+class VisualEkfSystem(LeafSystem):
+    """Metric localisation from the monocular SLAM and the embedded sensors.
+
+    .. pydrake_system::
+        name: VisualEkfSystem
+        input_ports:
+        - rpy
+        - velocity_body
+        - altitude
+        - pose_visual
+        - tracking
+        - map_info
+        - map_points (optional)
+        - euler_rates (optional)
+        output_ports:
+        - estimated_state
+        - position
+        - position_std
+        - scale
+        - visual_valid
+        - map_points_world
+
+    Inputs: ``rpy`` (3, Imu), ``velocity_body`` (2, OpticFlow), ``altitude``
+    (1, UltrasonicAltimeter slant range, NaN when invalid), and from
+    `MonocularSlamSystem`: ``pose_visual`` (6), ``tracking`` (1), ``map_info``
+    (4), ``map_points`` (abstract (N, 3) in M); ``euler_rates`` (3, Imu) only
+    fills the rates of ``estimated_state``.
+
+    Outputs: ``estimated_state`` (12) [p, rpy, v, euler rates] in the world
+    frame (metric), ``position`` (3), ``position_std`` (3), ``scale`` (1,
+    metres per map unit, NaN until known), ``visual_valid`` (1: 1 when a
+    visual pose was fused within ``visual_timeout_s``; 0 = dead reckoning),
+    ``map_points_world`` (abstract (N, 3), the sparse map in the world frame,
+    metric: the input of ObstacleDistance's ``sparse_map``).
+
+    A periodic unrestricted update at ``params.rate_hz``; the filter state
+    (`VisualEkfState`) is abstract state.
+    """
+
+    def __init__(self, params: VisualEkfParams = None, *,
+                 initial_position=(0.0, 0.0, 0.0), initial_yaw: float = 0.0):
+        super().__init__()
+        self.ekf = VisualEkf(params)
+        p = self.ekf.params
+        self._rpy = self.DeclareVectorInputPort("rpy", 3)
+        self._flow = self.DeclareVectorInputPort("velocity_body", 2)
+        self._alt = self.DeclareVectorInputPort("altitude", 1)
+        self._pose = self.DeclareVectorInputPort("pose_visual", 6)
+        self._tracking = self.DeclareVectorInputPort("tracking", 1)
+        self._map_info = self.DeclareVectorInputPort("map_info", 4)
+        self._points = self.DeclareAbstractInputPort(
+            "map_points", AbstractValue.Make(np.zeros((0, 3))))
+        self._rates = self.DeclareVectorInputPort("euler_rates", 3)
+        self._state = self.DeclareAbstractState(AbstractValue.Make(
+            self.ekf.new_state(initial_position, yaw=initial_yaw)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(p.period, p.offset_s,
+                                                    self._update)
+        deps = {self.abstract_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "estimated_state", 12, self._calc_state,
+            prerequisites_of_calc=deps | {self._rates.ticket()})
+        self.DeclareVectorOutputPort(
+            "position", 3, lambda c, o: o.SetFromVector(
+                self.filter_state(c).x[:3]), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "position_std", 3, lambda c, o: o.SetFromVector(
+                np.sqrt(np.diag(self.filter_state(c).P)[:3])),
+            prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "scale", 1, lambda c, o: o.SetAtIndex(
+                0, self.filter_state(c).scale.scale),
+            prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "visual_valid", 1, lambda c, o: o.SetAtIndex(
+                0, 1.0 if self.ekf.visual_valid(self.filter_state(c)) else 0.0),
+            prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "map_points_world", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            self._calc_points,
+            prerequisites_of_calc=deps | {self._points.ticket()})
+
+    def filter_state(self, context) -> VisualEkfState:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _update(self, context, state):
+        s = state.get_mutable_abstract_state(self._state).get_value()
+        info = self._map_info.Eval(context)
+        visual = None
+        if info[0] >= 1 and math.isfinite(info[2]):
+            pose = self._pose.Eval(context)
+            visual = VisualMeasurement(
+                time=float(info[2]), p_MC=np.asarray(pose[:3]),
+                R_MC=rotation_rpy(*pose[3:]), map_id=int(info[0]),
+                map_origin_time=float(info[1]),
+                good=bool(self._tracking.Eval(context)[0] > 0.5))
+        self.ekf.step(s, context.get_time(), self._rpy.Eval(context),
+                      self._flow.Eval(context),
+                      float(self._alt.Eval(context)[0]), visual)
+        state.get_mutable_abstract_state(self._state).set_value(s)
+
+    def _calc_state(self, context, output):
+        s = self.filter_state(context)
+        rates = (self._rates.Eval(context) if self._rates.HasValue(context)
+                 else np.zeros(3))
+        output.SetFromVector(np.concatenate((s.x[:3], s.rpy, s.x[3:6],
+                                             rates)))
+
+    def _calc_points(self, context, output):
+        s = self.filter_state(context)
+        pts = (self._points.Eval(context) if self._points.HasValue(context)
+               else np.zeros((0, 3)))
+        output.set_value(self.ekf.map_to_world(s, pts))
+
+
+def add_visual_localization(builder, *, camera_image_port, camera_params,
+                            rpy_port, velocity_body_port, altitude_port,
+                            euler_rates_port=None, initial_position,
+                            initial_yaw, slam_params=None, ekf_params=None,
+                            slam_rate_hz: float = 15.0):
+    """Adds MonocularSlamSystem + VisualEkfSystem and wires them.
+
+    ``camera_params`` (`systems.sensors.cameras.CameraParams`) gives K, the
+    image size, the camera rate and the mount (p_BC, rpy_BC, copied into the
+    EKF's params). Returns (slam, ekf) systems.
+    """
+    from dataclasses import replace
+
+    from systems.vision.monocular_slam import MonocularSlamSystem
+
+    ekf_params = ekf_params if ekf_params is not None else VisualEkfParams()
+    ekf_params = replace(ekf_params, p_BC=tuple(camera_params.p_BC),
+                         rpy_BC=tuple(camera_params.rpy_BC))
+    slam = builder.AddNamedSystem("monocular_slam",
+                                  MonocularSlamSystem.from_camera(
+                                      camera_params, params=slam_params,
+                                      rate_hz=slam_rate_hz))
+    ekf = builder.AddNamedSystem("visual_ekf", VisualEkfSystem(
+        ekf_params, initial_position=initial_position,
+        initial_yaw=initial_yaw))
+    builder.Connect(camera_image_port, slam.GetInputPort("color_image"))
+    for name in ("pose_visual", "tracking", "map_info", "map_points"):
+        builder.Connect(slam.GetOutputPort(name), ekf.GetInputPort(name))
+    builder.Connect(rpy_port, ekf.GetInputPort("rpy"))
+    builder.Connect(velocity_body_port, ekf.GetInputPort("velocity_body"))
+    builder.Connect(altitude_port, ekf.GetInputPort("altitude"))
+    if euler_rates_port is not None:
+        builder.Connect(euler_rates_port, ekf.GetInputPort("euler_rates"))
+    return slam, ekf

@@ -48,7 +48,7 @@ def _exp_so3(w):
 
 
 def _residuals(K, R, t, X, cam, pt, uv):
-    Xc = np.einsum("nij,nj->ni", R[cam], X[pt]) + t[cam]
+    Xc = (R[cam] @ X[pt][:, :, None])[:, :, 0] + t[cam]
     z = Xc[:, 2]
     zs = np.where(np.abs(z) < 1e-9, 1e-9, z)
     u = K[0, 0] * Xc[:, 0] / zs + K[0, 2]
@@ -88,8 +88,6 @@ def bundle_adjust(
             rescaled about camera i's centre (i fixed) so |c_i - c_j| equals
             distance; use it when fewer than two cameras are fixed.
     """
-    from scipy import sparse
-
     K = np.asarray(K, float)
     R = np.array(R, float)
     t = np.array(t, float)
@@ -109,12 +107,17 @@ def bundle_adjust(
 
     r, Xc = _residuals(K, R, t, X, cam, pt, uv)
     cost0 = cost = _huber_cost(r, huber_px)
+    obs_free = slot[cam] >= 0
+    fc = slot[cam[obs_free]]
+    pf = pt[obs_free]
     lam = 1e-3
     it = 0
+    eye3 = np.eye(3)[None]
+    eye6 = np.eye(6)[None]
     for it in range(1, iterations + 1):
         e = np.linalg.norm(r, axis=1)
-        w = np.sqrt(np.where(e <= huber_px, 1.0, huber_px / np.maximum(e,
-                                                                   1e-12)))
+        w = np.sqrt(np.where(e <= huber_px, 1.0,
+                             huber_px / np.maximum(e, 1e-12)))
         z = np.where(np.abs(Xc[:, 2]) < 1e-9, 1e-9, Xc[:, 2])
         dproj = np.zeros((n, 2, 3))
         dproj[:, 0, 0] = fx / z
@@ -122,49 +125,35 @@ def bundle_adjust(
         dproj[:, 1, 1] = fy / z
         dproj[:, 1, 2] = -fy * Xc[:, 1] / z ** 2
         dproj *= w[:, None, None]
-        rw = r * w[:, None]
+        rw = (r * w[:, None])[:, :, None]
         RX = Xc - t[cam]
         Jp = dproj @ R[cam]  # (n,2,3)
         Jc = np.concatenate((-dproj @ _skew(RX), dproj), axis=2)  # (n,2,6)
-        V = np.zeros((P, 3, 3))
-        np.add.at(V, pt, np.einsum("nki,nkj->nij", Jp, Jp))
-        gp = np.zeros((P, 3))
-        np.add.at(gp, pt, np.einsum("nki,nk->ni", Jp, rw))
-        obs_free = slot[cam] >= 0
-        fc = slot[cam[obs_free]]
-        U = np.zeros((F, 6, 6))
-        np.add.at(U, fc, np.einsum("nki,nkj->nij", Jc[obs_free],
-                                   Jc[obs_free]))
-        gc = np.zeros((F, 6))
-        np.add.at(gc, fc, np.einsum("nki,nk->ni", Jc[obs_free],
-                                    rw[obs_free]))
-        Wn = np.einsum("nki,nkj->nij", Jc[obs_free], Jp[obs_free])  # (m,6,3)
+        JpT = Jp.transpose(0, 2, 1)
+        V = _accumulate(pt, JpT @ Jp, P)
+        gp = _accumulate(pt, (JpT @ rw)[:, :, 0], P)
+        JcT = Jc[obs_free].transpose(0, 2, 1)
+        U = _accumulate(fc, JcT @ Jc[obs_free], F)
+        gc = _accumulate(fc, (JcT @ rw[obs_free])[:, :, 0], F)
+        Wn = JcT @ Jp[obs_free]  # (m,6,3)
         while True:
-            Vd = V + lam * (np.eye(3)[None] * V) + 1e-9 * np.eye(3)[None]
+            Vd = V + lam * (eye3 * V) + 1e-9 * eye3
             Vinv = np.linalg.inv(Vd)
-            Ud = U + lam * (np.eye(6)[None] * U) + 1e-9 * np.eye(6)[None]
+            Ud = U + lam * (eye6 * U) + 1e-9 * eye6
             if F:
-                rows = (6 * fc[:, None, None] + np.arange(6)[None, :, None]
-                        + 0 * np.arange(3)[None, None, :])
-                cols = (3 * pt[obs_free][:, None, None]
-                        + np.arange(3)[None, None, :]
-                        + 0 * np.arange(6)[None, :, None])
-                Wsp = sparse.csr_matrix((Wn.ravel(), (rows.ravel(),
-                                                      cols.ravel())),
-                                        shape=(6 * F, 3 * P))
-                br = 3 * np.arange(P)[:, None, None] + np.arange(3)[None, :,
-                                                                     None]
-                bc = 3 * np.arange(P)[:, None, None] + np.arange(3)[None,
-                                                                     None, :]
-                br, bc = np.broadcast_arrays(br, bc)
-                Vsp = sparse.csr_matrix((Vinv.ravel(), (br.ravel(),
-                                                        bc.ravel())),
-                                        shape=(3 * P, 3 * P))
-                Y = Wsp @ Vsp
-                S = -(Y @ Wsp.T).toarray()
+                # Schur complement S = U - W V^-1 W^T with dense (6F, 3P)
+                # tables (a camera sees a point at most once)
+                Yn = Wn @ Vinv[pf]
+                Wt = np.zeros((F, 6, P, 3))
+                Yt = np.zeros((F, 6, P, 3))
+                Wt[fc, :, pf, :] = Wn
+                Yt[fc, :, pf, :] = Yn
+                Wt = Wt.reshape(6 * F, 3 * P)
+                Yt = Yt.reshape(6 * F, 3 * P)
+                S = -(Yt @ Wt.T)
                 for k in range(F):
                     S[6 * k:6 * k + 6, 6 * k:6 * k + 6] += Ud[k]
-                rhs = -(gc.ravel() - Y @ gp.ravel())
+                rhs = -(gc.ravel() - Yt @ gp.ravel())
                 try:
                     dc = np.linalg.solve(S, rhs).reshape(F, 6)
                 except np.linalg.LinAlgError:
@@ -172,13 +161,11 @@ def bundle_adjust(
                     if lam > 1e6:
                         break
                     continue
-                Wt_dc = np.zeros((P, 3))
-                np.add.at(Wt_dc, pt[obs_free],
-                          np.einsum("nij,ni->nj", Wn, dc[fc]))
+                Wt_dc = (dc.ravel() @ Wt).reshape(P, 3)
             else:
                 dc = np.zeros((0, 6))
                 Wt_dc = np.zeros((P, 3))
-            dp = np.einsum("pij,pj->pi", Vinv, -gp - Wt_dc)
+            dp = (Vinv @ (-gp - Wt_dc)[:, :, None])[:, :, 0]
             R_new, t_new = R.copy(), t.copy()
             if F:
                 R_new[free] = _exp_so3(dc[:, :3]) @ R[free]
@@ -190,8 +177,8 @@ def bundle_adjust(
             r_new, Xc_new = _residuals(K, R_new, t_new, X_new, cam, pt, uv)
             cost_new = _huber_cost(r_new, huber_px)
             if cost_new < cost:
-                R, t, X, r, Xc, cost = R_new, t_new, X_new, r_new, Xc_new, \
-                    cost_new
+                R, t, X, r, Xc, cost = (R_new, t_new, X_new, r_new, Xc_new,
+                                        cost_new)
                 lam = max(lam / 3, 1e-7)
                 break
             lam *= 5
@@ -200,6 +187,16 @@ def bundle_adjust(
         if lam > 1e6:
             break
     return BundleResult(R, t, X, np.linalg.norm(r, axis=1), cost0, cost, it)
+
+
+def _accumulate(index, values, size):
+    """sum of values (n, ...) per index (n,) into (size, ...) (bincount)."""
+    shape = values.shape[1:]
+    flat = values.reshape(len(values), -1)
+    out = np.empty((size, flat.shape[1]))
+    for k in range(flat.shape[1]):
+        out[:, k] = np.bincount(index, weights=flat[:, k], minlength=size)
+    return out.reshape((size,) + shape)
 
 
 def _rescale(R, t, X, anchor):

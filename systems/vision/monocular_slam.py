@@ -69,12 +69,16 @@ class MonocularSlamParams:
     init_baseline: float = 0.1  # PTAM: first baseline := 0.1 map units
     init_max_frames: int = 90  # the reference view is replaced after this
     essential_threshold_px: float = 1.0  # RANSAC threshold of E
+    homography_ratio: float = 0.8  # H tried when its inliers >= this x E's
     # --- tracking
     coarse_radius_px: float = 30.0  # search window around the prediction
     fine_radius_px: float = 5.0  # after the coarse pose
     max_hamming: int = 64  # ORB distance for a match (of 256 bits)
     pnp_reprojection_px: float = 3.0  # RANSAC inlier threshold
     inlier_reprojection_px: float = 2.5  # final inlier threshold
+    max_scale_change: float = 1.8  # a point is searched only within this
+    #                                distance ratio to its first view ...
+    max_view_angle_deg: float = 50.0  # ... and this change of view angle
     good_min_points: int = 40  # GOOD needs this many points found ...
     good_min_ratio: float = 0.3  # ... and this fraction of those visible
     weak_min_points: int = 15  # fewer found points -> LOST
@@ -82,6 +86,7 @@ class MonocularSlamParams:
     kf_distance_ratio: float = 0.1  # PTAM: distance / median depth
     kf_overlap_ratio: float = 0.6  # tracked / tracked at last keyframe
     kf_min_interval: int = 5  # frames between keyframes
+    kf_weak_min_points: int = 30  # keyframes also when WEAK with this many
     kf_neighbours: int = 2  # keyframes triangulated against
     max_keyframes: int = 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: int = 50
@@ -156,6 +161,8 @@ class SlamState:
     point_found: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     point_tried: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     point_valid: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    point_ray: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    point_dist: np.ndarray = field(default_factory=lambda: np.zeros(0))
     keyframes: list = field(default_factory=list)
     # pose of the last tracked frame and the one before (motion model)
     R_CM: np.ndarray = field(default_factory=lambda: np.eye(3))
@@ -232,6 +239,7 @@ class MonocularSlam:
         self.extractor = OrbExtractor(self.params.orb)
         self._fx, self._fy = self.K[0, 0], self.K[1, 1]
         self._cx, self._cy = self.K[0, 2], self.K[1, 2]
+        self._cos_view = np.cos(np.radians(self.params.max_view_angle_deg))
 
     # ------------------------------------------------------------ public API
     def new_state(self) -> SlamState:
@@ -307,7 +315,10 @@ class MonocularSlam:
         """Stage 3: keyframe decision, map growth and culling."""
         p = self.params
         state.frames_since_kf += 1
-        if tracked is None or state.tracking != Tracking.GOOD:
+        if tracked is None or state.tracking == Tracking.LOST:
+            return False
+        if (state.tracking == Tracking.WEAK
+                and len(tracked[0]) < p.kf_weak_min_points):
             return False
         if state.frames_since_kf < p.kf_min_interval:
             return False
@@ -346,16 +357,10 @@ class MonocularSlam:
         x0, x1 = ref.xy[ia], frame.xy[ib]
         if np.median(np.linalg.norm(x1 - x0, axis=1)) < p.init_min_disparity_px:
             return None
-        E, mask = cv2.findEssentialMat(x0, x1, self.K, cv2.RANSAC, 0.999,
-                                       p.essential_threshold_px)
-        if E is None or E.shape[0] < 3:
+        found = self._two_view(x0, x1)
+        if found is None:
             return None
-        _, R, t_vec, mask = cv2.recoverPose(E[:3], x0, x1, self.K,
-                                            mask=mask.copy())
-        t_vec = t_vec.ravel()
-        inl = np.flatnonzero(mask.ravel() > 0)
-        X, ok, parallax = self._triangulate(np.eye(3), np.zeros(3), R, t_vec,
-                                            x0[inl], x1[inl])
+        R, t_vec, inl, X, ok, parallax = found
         if ok.sum() < p.init_min_points or np.median(
                 parallax[ok]) < p.init_min_parallax_deg:
             if state.reference_age > p.init_max_frames:
@@ -364,7 +369,8 @@ class MonocularSlam:
         scale = p.init_baseline / np.linalg.norm(t_vec)
         X, t_vec = X[ok] * scale, t_vec * scale
         ka, kb = ia[inl[ok]], ib[inl[ok]]
-        ids = self._add_points(state, X, frame.descriptors[kb])
+        ids = self._add_points(state, X, frame.descriptors[kb],
+                               -R.T @ t_vec)
         kf0 = Keyframe(np.eye(3), np.zeros(3), ref,
                        -np.ones(len(ref), np.int64), state.reference_time)
         kf1 = Keyframe(R, t_vec, frame, -np.ones(len(frame), np.int64), t)
@@ -383,6 +389,50 @@ class MonocularSlam:
         state.R_CM, state.t_CM = R, t_vec
         state.keypoint_tracked[kb] = True
         return ids, kb
+
+    def _two_view(self, x0, x1):
+        """Relative pose of two views: the essential matrix (5-point RANSAC)
+        or, when a plane explains the matches as well (PTAM's assumption;
+        the essential matrix is ill-conditioned there), the homography
+        decomposition. The candidate with the most triangulated points in
+        front of both views wins. Returns (R, t, inliers, X, ok, parallax)
+        with |t| = 1, or None."""
+        import cv2
+
+        p = self.params
+        candidates = []
+        E, emask = cv2.findEssentialMat(x0, x1, self.K, cv2.RANSAC, 0.999,
+                                        p.essential_threshold_px)
+        n_e = 0
+        if E is not None and E.shape[0] >= 3:
+            _, R, t_vec, pmask = cv2.recoverPose(E[:3], x0, x1, self.K,
+                                                 mask=emask.copy())
+            n_e = int(emask.sum())
+            candidates.append((R, t_vec.ravel(), np.flatnonzero(pmask.ravel())))
+        H, hmask = cv2.findHomography(x0, x1, cv2.RANSAC,
+                                      2.0 * p.essential_threshold_px)
+        if H is not None and hmask.sum() >= p.homography_ratio * n_e:
+            inl = np.flatnonzero(hmask.ravel())
+            _, Rs, ts, _ = cv2.decomposeHomographyMat(H, self.K)
+            for R, t_vec in zip(Rs, ts):
+                t_vec = t_vec.ravel()
+                if np.linalg.norm(t_vec) > 1e-9:
+                    candidates.append((R, t_vec / np.linalg.norm(t_vec), inl))
+        best, best_n, second_n = None, 0, 0
+        for R, t_vec, inl in candidates:
+            if len(inl) < p.init_min_points:
+                continue
+            X, ok, parallax = self._triangulate(np.eye(3), np.zeros(3), R,
+                                                t_vec, x0[inl], x1[inl])
+            n = int(ok.sum())
+            if n > best_n:
+                best, best_n, second_n = (R, t_vec, inl, X, ok, parallax), \
+                    n, best_n
+            elif n > second_n:
+                second_n = n
+        if best is None or second_n > 0.8 * best_n:  # ambiguous: wait
+            return None
+        return best
 
     def _set_reference(self, state, frame, t):
         state.reference = frame
@@ -414,6 +464,14 @@ class MonocularSlam:
                               self._fy * Xc[:, 1] / zs + self._cy))
         ok &= (uv[:, 0] >= 0) & (uv[:, 0] < self.width)
         ok &= (uv[:, 1] >= 0) & (uv[:, 1] < self.height)
+        # PTAM/ORB-SLAM: search a point only near the scale and viewing
+        # direction it was seen at (beyond, its descriptor does not match)
+        ray = state.points[ids] + R.T @ t_vec  # X - camera centre
+        dist = np.linalg.norm(ray, axis=1)
+        ratio = dist / np.maximum(state.point_dist[ids], 1e-12)
+        p = self.params
+        ok &= (ratio < p.max_scale_change) & (ratio > 1.0 / p.max_scale_change)
+        ok &= (ray * state.point_ray[ids]).sum(1) > self._cos_view * dist
         return uv, ok
 
     def _track_from(self, state, frame, R, t_vec):
@@ -502,9 +560,14 @@ class MonocularSlam:
         return R, t_vec
 
     # ------------------------------------------------------------- mapping
-    def _add_points(self, state, X, descriptors) -> np.ndarray:
+    def _add_points(self, state, X, descriptors, center) -> np.ndarray:
         n0 = len(state.points)
         n = len(X)
+        ray = X - center
+        dist = np.linalg.norm(ray, axis=1)
+        state.point_ray = np.vstack((state.point_ray,
+                                     ray / np.maximum(dist, 1e-12)[:, None]))
+        state.point_dist = np.concatenate((state.point_dist, dist))
         state.points = np.vstack((state.points, X))
         state.point_descriptors = np.vstack((state.point_descriptors,
                                              descriptors))
@@ -590,7 +653,8 @@ class MonocularSlam:
                                      old.features.xy[ib], new.features.xy[ia])
         if ok.sum() == 0:
             return
-        ids = self._add_points(state, X[ok], new.features.descriptors[ia[ok]])
+        ids = self._add_points(state, X[ok], new.features.descriptors[ia[ok]],
+                               new.center)
         new.point_ids[ia[ok]] = ids
         old.point_ids[ib[ok]] = ids
 
@@ -628,6 +692,15 @@ class MonocularSlam:
             pid.append(ids[k])
         cam = np.concatenate(cam)
         pid_all = np.concatenate(pid)
+        # only points seen at least twice constrain anything
+        seen_n = np.bincount(pid_all, minlength=len(state.points))
+        multi = seen_n[pid_all] >= 2
+        seen = seen[seen_n[seen] >= 2]
+        if len(seen) < 10:
+            return
+        kp = [k[multi[o:o + len(k)]] for k, o in
+              zip(kp, np.cumsum([0] + [len(k) for k in kp[:-1]]))]
+        cam, pid_all = cam[multi], pid_all[multi]
         uv = np.concatenate([kfs[i].features.xy[k] for i, k in zip(cams, kp)])
         local = np.searchsorted(seen, pid_all)
         res = bundle_adjust(
