@@ -125,7 +125,8 @@ def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
 
     def noise(gps_std):
         return MeasurementNoise.from_sensors(imu, gps_std, optic_flow,
-                                             ultrasonic, barometer)
+                                             ultrasonic, barometer,
+                                             gps_period=gps.period)
 
     pf_params = reseeded(pf, seed)
     estimators = {

@@ -88,7 +88,7 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         chi = context.get_discrete_state(self._chi).value()
         P = context.get_discrete_state(self._P).value().reshape(n, n)
         chi_new, P_new = self.core.step(chi, P, thrust, gamma, meas)
-        if not (np.all(np.isfinite(chi_new)) and np.all(np.isfinite(P_new))):
+        if not math.isfinite(float(chi_new.sum()) + float(P_new.sum())):
             chi_new, P_new = chi, P  # never poison the state
         discrete_state.set_value(self._chi, chi_new)
         discrete_state.set_value(self._P, P_new.ravel())

@@ -66,7 +66,10 @@ def wrap_angle(a):
 
 @dataclass(frozen=True)
 class MeasurementNoise:
-    """1-sigma of each measurement block, read from the sensor models."""
+    """1-sigma of each measurement block and each sensor's sample period,
+    read from the sensor models (the filters take a sample as new when the
+    sensor's declared period has elapsed, so noiseless, repeated values are
+    still used)."""
 
     rpy: float
     rates: float
@@ -75,11 +78,16 @@ class MeasurementNoise:
     range: float
     baro: float
     gps: tuple[float, float, float]
+    flow_period: float = 1.0 / 60.0
+    range_period: float = 1.0 / 20.0
+    baro_period: float = 1.0 / 50.0
+    gps_period: float = 0.2
 
     @staticmethod
     def from_sensors(imu: ImuParams, gps: tuple[float, float, float],
                      flow: OpticFlowParams, ultrasonic: UltrasonicParams,
-                     barometer: BarometerParams | None = None):
+                     barometer: BarometerParams | None = None,
+                     gps_period: float = 0.2):
         baro = (math.hypot(barometer.noise_std, barometer.bias_std)
                 if barometer is not None else 1.0)
         return MeasurementNoise(
@@ -90,6 +98,10 @@ class MeasurementNoise:
             range=ultrasonic.declared_std(),
             baro=baro,
             gps=tuple(float(g) for g in gps),
+            flow_period=flow.period,
+            range_period=ultrasonic.period,
+            baro_period=barometer.period if barometer is not None else 0.02,
+            gps_period=float(gps_period),
         )
 
     def block_std(self, name: str, height: float) -> np.ndarray:

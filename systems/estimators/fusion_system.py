@@ -137,22 +137,28 @@ class FusionEstimatorSystem(LeafSystem):
         self._baro = self.DeclareVectorInputPort("barometer", 1)
         self._gps = self.DeclareVectorInputPort("gps_position", 3)
         self._gps_valid = self.DeclareVectorInputPort("gps_valid", 1)
-        # last flow (2), range (1), baro (1), GPS (3) seen; (3.15) anchor (3)
-        self._memo = self.DeclareDiscreteState([math.nan] * 10)
+        # sample index last used of flow, range, baro, GPS; (3.15) anchor
+        self._memo = self.DeclareDiscreteState([-1.0] * 4 + [math.nan] * 3)
+        self._periods = (noise.flow_period, noise.range_period,
+                         noise.baro_period, noise.gps_period)
         std = {b: noise.block_std(b, 0.0).tolist()
                for b in ("rpy", "rates", "range", "baro", "gps")}
         self._std = std
         x0_plant = self.chi0[PLANT_FROM_THESIS]
         self._est = self.DeclareDiscreteState(x0_plant)
-        self._pos = self.DeclareDiscreteState(x0_plant[0:3].copy())
         P0 = np.diag(params.initial_std() ** 2)
+        # P (thesis order, 12x12) -> plant order, flattened, in one take
+        self._cov_index = (PLANT_FROM_THESIS[:, None] * 12
+                           + PLANT_FROM_THESIS[None, :]).ravel()
         self._cov = self.DeclareDiscreteState(
-            P0[np.ix_(PLANT_FROM_THESIS, PLANT_FROM_THESIS)].ravel()
+            P0.ravel()[self._cov_index]
         )
         self._tick = self.DeclareDiscreteState(1)
         self._declare_filter_state()
         self.DeclareStateOutputPort("estimated_state", self._est)
-        self.DeclareStateOutputPort("position", self._pos)
+        self.DeclareVectorOutputPort(
+            "position", 3, self._calc_position,
+            prerequisites_of_calc={self.xd_ticket()})
         self.DeclareStateOutputPort("covariance", self._cov)
         self.DeclarePeriodicDiscreteUpdateEvent(
             self.dt, params.phase_s, self._update
@@ -187,53 +193,59 @@ class FusionEstimatorSystem(LeafSystem):
             blocks.append("rates")
             z += rates
             s += std["rates"]
-        flow = self._flow.Eval(context).tolist()
-        if flow != memo[0:2]:
-            new[0:2] = flow
+        t = context.get_time()
+        idx = [math.floor(t / p + 1e-9) for p in self._periods]
+        if idx[0] > memo[0]:  # a new optic-flow sample since the last tick
+            new[0] = idx[0]
+            flow = self._flow.Eval(context).tolist()
             if _finite(flow):
                 est = context.get_discrete_state(self._est).value()
                 f = self.noise.block_std("flow", float(est[2]))[0]
                 blocks.append("flow")
                 z += flow
                 s += [f, f]
-        alt = self._alt.Eval(context)[0]
-        if alt != memo[2] and not (alt != alt and memo[2] != memo[2]):
-            new[2] = alt
+        if idx[1] > memo[1]:
+            new[1] = idx[1]
+            alt = self._alt.Eval(context)[0]
             ok = (not self._alt_valid.HasValue(context)
                   or self._alt_valid.Eval(context)[0] > 0.5)
             if ok and math.isfinite(alt):
                 blocks.append("range")
                 z.append(alt)
                 s += std["range"]
-        if self._baro.HasValue(context):
+        if idx[2] > memo[2] and self._baro.HasValue(context):
+            new[2] = idx[2]
             baro = self._baro.Eval(context)[0]
-            if baro != memo[3]:
-                new[3] = baro
-                if math.isfinite(baro):
-                    blocks.append("baro")
-                    z.append(baro)
-                    s += std["baro"]
-        gps = self._gps.Eval(context).tolist()
-        fresh = gps != memo[4:7] and _finite(gps) and \
-            self._gps_valid.Eval(context)[0] > 0.5
-        new[4:7] = gps
+            if math.isfinite(baro):
+                blocks.append("baro")
+                z.append(baro)
+                s += std["baro"]
+        fresh = False
+        if idx[3] > memo[3]:
+            new[3] = idx[3]
+            gps = self._gps.Eval(context).tolist()
+            fresh = _finite(gps) and self._gps_valid.Eval(context)[0] > 0.5
         if fresh:
-            new[7:10] = gps
+            new[4:7] = gps
             blocks.append("gps")
             z += gps
             s += std["gps"]
         elif self.params.gps_between_fixes == "dead_reckoning" and \
-                _finite(memo[7:10]):
+                _finite(memo[4:7]):
             est = context.get_discrete_state(self._est).value()
             dt = self.dt
-            anchor = [memo[7] + dt * est[6], memo[8] + dt * est[7],
-                      memo[9] + dt * est[8]]  # (3.15)
-            new[7:10] = anchor
+            anchor = [memo[4] + dt * est[6], memo[5] + dt * est[7],
+                      memo[6] + dt * est[8]]  # (3.15)
+            new[4:7] = anchor
             blocks.append("gps")
             z += anchor
             s += std["gps"]
         discrete_state.set_value(self._memo, new)
         return Measurements(tuple(blocks), np.array(z), np.array(s))
+
+    def _calc_position(self, context, output):
+        output.SetFromVector(
+            context.get_discrete_state(self._est).value()[0:3])
 
     def _update(self, context, discrete_state):
         tt = self._thrust_torque.Eval(context)
@@ -245,9 +257,6 @@ class FusionEstimatorSystem(LeafSystem):
         chi, P = self._step(context, discrete_state, thrust, gamma, meas)
         x = chi[PLANT_FROM_THESIS]
         discrete_state.set_value(self._est, x)
-        discrete_state.set_value(self._pos, x[0:3])
-        discrete_state.set_value(
-            self._cov, P[np.ix_(PLANT_FROM_THESIS, PLANT_FROM_THESIS)].ravel()
-        )
+        discrete_state.set_value(self._cov, P.ravel()[self._cov_index])
         k = context.get_discrete_state(self._tick).GetAtIndex(0)
         discrete_state.set_value(self._tick, [k + 1])

@@ -363,7 +363,8 @@ class Gps(LeafSystem):
         - position
         - error
 
-    ``position`` (3, world ENU m) holds the last fix; ``error`` (3) is that
+    ``position`` (3, world ENU m) holds the last fix (NaN before the first
+    at t = 0); ``error`` (3) is that
     fix's error (for plots; an estimator must not read it).
     """
 
@@ -373,8 +374,9 @@ class Gps(LeafSystem):
         self.model = GpsErrorModel(params)
         self.noise = self.model.declared_noise()
         self._state = self.DeclareVectorInputPort("state", 12)
-        self._position = self.DeclareDiscreteState(3)
-        self._error = self.DeclareDiscreteState(3)
+        # no fix before the first tick
+        self._position = self.DeclareDiscreteState(np.full(3, np.nan))
+        self._error = self.DeclareDiscreteState(np.full(3, np.nan))
         self._model_state = self.DeclareDiscreteState(
             self.model.initial_state()
         )
