@@ -48,7 +48,7 @@ class TrackerConfig:
     acceleration_std: tuple[float, float, float] = (200.0, 200.0, 50.0)
     measurement_std: tuple[float, float, float] = (2.0, 2.0, 2.0)
     lost_trigger: int = 8
-    gate: float = 1.5
+    gate: float = 1.0
 
 
 def _altimeter() -> UltrasonicParams:
@@ -299,6 +299,15 @@ def metrics(config: FaceFollowerConfig, log: dict) -> dict:
                                 "thesis": 0, "unit": "frames"}
     out["off_face_frames"] = {
         "value": int(np.sum(tracking & (assignment == 2))), "unit": "frames"}
+    # Fig. 5-6: the two altitude-speed estimates against the true speed.
+    t_a = np.asarray(log["altitude/t"])
+    zd = np.interp(t_a, np.asarray(log["truth/t"]),
+                   np.asarray(log["truth/velocity"])[:, 2])
+    settled = t_a > 1.0
+    for name in ("luenberger", "chebyshev"):
+        est_zd = np.asarray(log[f"altitude/{name}"])[:, 1]
+        out[f"altitude_rate_rmse_{name}"] = {
+            "value": _rms(est_zd[settled] - zd[settled]), "unit": "m/s"}
     return out
 
 

@@ -56,8 +56,11 @@ class FaceTrackerParams:
     chi_init: chi_init of (5.2) [px]; the image centre and the face
         diameter at the 2 m set-point for f = 354.6 px, d_f = 0.16 m.
     gate: detections farther than ``gate`` tracked diameters from the
-        estimate are not taken as the tracked face (0 disables the gate;
-        (5.3) alone takes the closest whatever its distance).
+        predicted centre are not taken as the tracked face (0 disables the
+        gate; (5.3) alone takes the closest whatever its distance). At 15 Hz
+        a walking face moves < 10 px a pass, so one diameter (>= 19 px) keeps
+        it while rejecting a face next to it: with 1.5 diameters the tracker
+        jumped to a poster overlapping the walker's face in the image.
     """
 
     period: float = 1.0 / 15.0
@@ -66,7 +69,7 @@ class FaceTrackerParams:
     lost_trigger: int = 8
     chi_init: tuple[float, float, float] = (319.5, 179.5, 28.37)
     initial_velocity_std: float = 50.0
-    gate: float = 1.5
+    gate: float = 1.0
 
     def __post_init__(self):
         if not self.period > 0:

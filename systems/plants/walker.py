@@ -53,8 +53,10 @@ from uavlab.config import ConfigError
 # haarcascade_frontalface_alt2 finds the face at x 177-274, y 66-163 of the
 # full portrait (97 px); the crop centres it.
 FACE_CROP = (slice(34, 196), slice(145, 307))  # 162 x 162 px
-# Width of the Haar box around the rendered face / width of the texture,
-# measured on renders 1-3 m away (tests/systems/plants/test_walker.py).
+# Width of the Haar box around the rendered face / width of the texture. With
+# the default detector (ROI scaled so the face is 48 px) the box is 0.987 +-
+# 0.025 x face_diameter over 80 poses 1.2-3 m away (bench/face.py), so (5.5)
+# with d_f = face_diameter is unbiased to ~1 %.
 FACE_BOX_FRACTION = 0.62
 
 
@@ -130,8 +132,8 @@ class WalkerParams:
         poster's face box width [m]), alternately "poster" and "smiley".
         At 5-7 m a 1 m poster face looks 50-65 px wide, 1.8-2.3x the
         walker's face at 2 m: outside the detector's size bounds around the
-        track; hung at 2.6-2.7 m they stay above the walker's face in the
-        drone's view. (0.5 m posters at face height look exactly as big as
+        track; hung high (centres at 2.9-3 m) they stay above the walker's
+        face in the drone's view. (0.5 m posters at face height look exactly as big as
         the target and the tracker jumped to one when the walker's face
         crossed it in the image.)
     """
@@ -149,7 +151,7 @@ class WalkerParams:
     bystanders: tuple[tuple[float, float, float], ...] = (
         (3.2, 2.2, 1.65), (4.6, -1.9, 1.55))
     posters: tuple[tuple[float, float, float, float], ...] = (
-        (7.4, 1.4, 2.7, 1.0), (7.4, -2.4, 2.6, 1.0))
+        (7.4, 1.4, 3.0, 1.0), (7.4, -2.4, 2.9, 1.0))
     wall_x: float = 7.5  # back wall [m]
     walls: bool = False  # render a floor and a back wall
 

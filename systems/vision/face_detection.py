@@ -66,7 +66,7 @@ class FaceDetectionParams:
     roi_scale: float = 4.0  # ROI side / predicted diameter
     roi_min: int = 48  # smallest ROI side [px]
     size_bounds: tuple[float, float] = (0.8, 1.25)  # x predicted d
-    target_size: float = 40.0  # face size in the scaled ROI [px]
+    target_size: float = 48.0  # face size in the scaled ROI [px]
     max_upscale: float = 3.0
     acquire_every: int = 1  # full-frame pass every n passes while lost
     noise_std: float = 0.0  # image noise [grey levels]
@@ -146,12 +146,13 @@ def _boxes_to_circles(boxes, scale: float, x0: float, y0: float):
                             y0 + (b[:, 1] + 0.5 * b[:, 3]) / scale, d])
 
 
-def detect_full_frame(gray: np.ndarray, params: FaceDetectionParams,
+def detect_full_frame(image: np.ndarray, params: FaceDetectionParams,
                       rng=None, upscale: float = 1.0) -> np.ndarray:
-    """Every face on the whole frame as circles (N, 3) [px]."""
+    """Every face on the whole frame (grey, RGB or RGBA uint8) as circles
+    (N, 3) [px]."""
     import cv2
 
-    image = preprocess(gray, params, rng)
+    image = preprocess(to_gray(image), params, rng)
     if upscale != 1.0:
         image = cv2.resize(image, None, fx=upscale, fy=upscale,
                            interpolation=cv2.INTER_LINEAR)
@@ -175,20 +176,23 @@ def roi_window(center_x: float, center_y: float, diameter: float,
     return x0, y0, x1, y1
 
 
-def detect_in_roi(gray: np.ndarray, center_x: float, center_y: float,
+def detect_in_roi(image: np.ndarray, center_x: float, center_y: float,
                   diameter: float, params: FaceDetectionParams,
                   rng=None) -> np.ndarray:
     """Faces near a predicted circle: the ROI scaled so the face is
-    ``target_size`` px, windows bounded by ``size_bounds``."""
+    ``target_size`` px, windows bounded by ``size_bounds``. ``image`` is
+    grey, RGB or RGBA; only the ROI is converted to grey."""
     import cv2
 
-    h, w = gray.shape
+    h, w = image.shape[:2]
+    if not diameter > 0:
+        return EMPTY.copy()
     window = roi_window(center_x, center_y, diameter, params, w, h)
-    if window is None or not diameter > 0:
+    if window is None:
         return EMPTY.copy()
     x0, y0, x1, y1 = window
     scale = min(max(params.target_size / diameter, 1.0), params.max_upscale)
-    image = preprocess(gray[y0:y1, x0:x1], params, rng)
+    image = preprocess(to_gray(image[y0:y1, x0:x1]), params, rng)
     if scale != 1.0:
         image = cv2.resize(image, None, fx=scale, fy=scale,
                            interpolation=cv2.INTER_LINEAR)
@@ -261,20 +265,19 @@ class FaceDetection(LeafSystem):
         if rgba.size == 0:
             result = (EMPTY.copy(), np.zeros(5), count + 1)
         else:
-            gray = to_gray(rgba)
             rng = frame_rng(p, context.get_time()) if p.noise_std else None
             hint = (self._predicted.Eval(context)
                     if self._predicted.HasValue(context) else None)
-            h, w = gray.shape
+            h, w = rgba.shape[:2]
             window = None
             if (p.roi and hint is not None and hint[3] > 0.5
-                    and np.all(np.isfinite(hint[:3]))):
+                    and np.all(np.isfinite(hint[:3])) and hint[2] > 0):
                 window = roi_window(hint[0], hint[1], hint[2], p, w, h)
             if window is not None:
-                found = detect_in_roi(gray, hint[0], hint[1], hint[2], p, rng)
+                found = detect_in_roi(rgba, hint[0], hint[1], hint[2], p, rng)
                 roi = np.array([*window, 0.0], dtype=float)
             elif count % p.acquire_every == 0 or hint is None:
-                found = detect_full_frame(gray, p, rng)
+                found = detect_full_frame(rgba, p, rng)
                 roi = np.array([0, 0, w, h, 1.0], dtype=float)
             else:
                 found, roi = EMPTY.copy(), np.zeros(5)
