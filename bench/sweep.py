@@ -7,8 +7,9 @@ worker count with `uavlab.sweep.run_sweep` (LocalCluster, processes,
 The clock starts after the cluster is up and every worker has imported the
 scenario (both are reported apart); each run writes its folder as in a real
 sweep (no plots, no replay). The machine's load average is printed before
-and after: on a shared machine other processes take cores too, so the
-ratio is a measurement of that moment, not a property of the code.
+and after, and the cores the workers actually obtained (their CPU seconds
+per wall second): on a shared machine other processes take cores too, so
+the ratio is a measurement of that moment, not a property of the code.
 
     python bench/sweep.py [--scenario NAME] [--runs N] [--duration S]
                           [--workers 1,2] [--json FILE]
@@ -51,6 +52,9 @@ def measure(scenario: str, runs: int, duration: float, workers: int,
             "worker_warm_up_s": result.info.get("worker_warm_up_s"),
             "mean_run_s": sum(r["wall_time"] or 0.0 for r in result.records)
             / max(1, len(result.records)),
+            "mean_cpu_s": sum(r.get("cpu_time") or 0.0
+                              for r in result.records)
+            / max(1, len(result.records)),
             "ok": counts["ok"], "diverged": counts["diverged"],
             "failed": counts["failed"]}
 
@@ -77,7 +81,8 @@ def main(argv=None) -> int:
             rows.append(row)
             print(f"  {w} worker(s): {row['runs_per_minute']:7.1f} runs/min "
                   f"({row['elapsed_s']:.1f} s for {args.runs} runs, "
-                  f"{row['mean_run_s']:.2f} s a run in its worker; cluster "
+                  f"{row['mean_run_s']:.2f} s wall and "
+                  f"{row['mean_cpu_s']:.2f} s CPU a run in its worker; cluster "
                   f"{row['cluster_start_s']:.1f} s + warm-up "
                   f"{row['worker_warm_up_s']:.1f} s; ok {row['ok']}, "
                   f"failed {row['failed']}; load {row['load_after']:.2f})")
@@ -86,6 +91,13 @@ def main(argv=None) -> int:
         row["scaling_vs_first"] = row["runs_per_minute"] / base
         print(f"scaling {row['workers']} vs {rows[0]['workers']} worker(s): "
               f"{row['scaling_vs_first']:.2f}x")
+    for row in rows:
+        # CPU seconds the workers got per wall second: == workers when each
+        # had a core; lower when other processes took the cores.
+        row["cores_obtained"] = (row["mean_cpu_s"] * row["runs"]
+                                 / row["elapsed_s"])
+        print(f"  {row['workers']} worker(s) obtained "
+              f"{row['cores_obtained']:.2f} cores on average")
     if args.json:
         Path(args.json).write_text(json.dumps(
             {"scenario": scenario, "duration": args.duration,

@@ -202,10 +202,11 @@ def run_one(task: RunTask) -> dict:
     """
     started = time.time()
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     record = {"run_id": task.run_id, "seed": task.seed,
               "grid": dict(task.grid), "status": "failed", "error": "",
               "traceback": "", "metrics": {}, "wall_time": None,
-              "pid": os.getpid(), "started": started,
+              "cpu_time": None, "pid": os.getpid(), "started": started,
               "identity": task.identity()}
     out_dir = Path(task.out_dir)
     try:
@@ -231,6 +232,9 @@ def run_one(task: RunTask) -> dict:
         record["error"] = f"{type(e).__name__}: {first}"
         record["traceback"] = traceback.format_exc()
     record["wall_time"] = time.perf_counter() - t0
+    # CPU seconds the run got: below wall_time when other processes share
+    # the cores (a starved worker), equal when it had a core to itself.
+    record["cpu_time"] = time.process_time() - cpu0
     record["finished"] = time.time()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
