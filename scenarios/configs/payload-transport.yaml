@@ -75,7 +75,8 @@ swing_free_3d:
   thrust_scale: 1.0
   torque_scale: 0.02
   process_noise: 0.05
-  swing_process_noise: 2.0
+  swing_process_noise: 0.5
+  thrust_offset_noise: 2.0
   measurement_noise: 0.0001
   period: 0.01
   max_thrust_to_weight: 2.0

@@ -14,7 +14,9 @@ coupling between them. This controller is designed on the 3D model itself:
 * the load is not measured: a steady-state Kalman observer on the same
   model reconstructs the rod's two joint angles and rates from the
   quadrotor's own 12-state and the applied inputs (the load pulls the drone,
-  so the swing is observable from its motion). No swing sensor, as ch. 6;
+  so the swing is observable from its motion), plus a constant thrust
+  offset (an unknown weight: integral action on altitude). No swing sensor,
+  as ch. 6;
 * nonlinear corrections on the way out: the thrust is divided by
   cos(phi) cos(theta) so that tilting in both planes at once -- a diagonal
   path -- keeps the vertical force, and the horizontal error is fed in the
@@ -59,6 +61,8 @@ class SwingFree3dParams:
     process_noise: observer process noise on the drone's accelerations
         (std, SI); swing_process_noise: on the rod's joint accelerations
         [rad/s^2] (the unknown the observer must learn quickly);
+        thrust_offset_noise: random walk of the estimated thrust offset
+        [N/s] (integral action on an unknown weight);
         measurement_noise: std on the measured 12-state (truth feedback:
         small; raise it for an estimator's output).
     period: 100 Hz, as the other laws [s].
@@ -75,7 +79,8 @@ class SwingFree3dParams:
     thrust_scale: float = 1.0
     torque_scale: float = 0.02
     process_noise: float = 0.05
-    swing_process_noise: float = 2.0
+    swing_process_noise: float = 0.5
+    thrust_offset_noise: float = 2.0
     measurement_noise: float = 1e-4
     period: float = 0.01
     max_thrust_to_weight: float = 2.0
@@ -85,6 +90,7 @@ class SwingFree3dParams:
                      "tilt_scale", "velocity_scale", "rate_scale",
                      "yaw_scale", "thrust_scale", "torque_scale",
                      "process_noise", "swing_process_noise",
+                     "thrust_offset_noise",
                      "measurement_noise", "period",
                      "max_thrust_to_weight"):
             v = getattr(self, name)
@@ -144,7 +150,8 @@ def swing_rows():
 
 @dataclass(frozen=True)
 class SwingFree3dDesign:
-    """The discrete model, LQR gain K and observer gain L."""
+    """The observer's discrete model (16 states + the thrust offset), the
+    LQR gain K (on the 16 states) and the observer gain L."""
 
     a: np.ndarray
     b: np.ndarray
@@ -187,24 +194,33 @@ def design_swing_free_3d(params: SwingFree3dParams,
     r = np.diag([1.0 / p.thrust_scale ** 2] + [1.0 / p.torque_scale ** 2] * 3)
     s = solve_discrete_are(a, b, q, r)
     k = np.linalg.solve(r + b.T @ s @ b, b.T @ s @ a)
-    # Observer: process noise enters through the accelerations.
-    cm = np.zeros((len(_MEASURED), n))
+    # Observer on the model augmented with a constant thrust offset d [N]
+    # (an unknown load weight, a thrust-model error): x+ = A x + B du +
+    # B_T d, d+ = d. Process noise enters through the accelerations.
+    no = n + 1
+    a_o = np.zeros((no, no))
+    a_o[:n, :n] = a
+    a_o[:n, n] = b[:, 0]
+    a_o[n, n] = 1.0
+    cm = np.zeros((len(_MEASURED), no))
     cm[np.arange(len(_MEASURED)), _MEASURED] = 1.0
-    w = np.zeros((n, n))
-    w[8:14, 8:14] = np.eye(6) * (p.process_noise * p.period) ** 2
-    w[14:, 14:] = np.eye(2) * (p.swing_process_noise * p.period) ** 2
-    w += np.eye(n) * 1e-12
+    w = np.eye(no) * 1e-12
+    w[8:14, 8:14] += np.eye(6) * (p.process_noise * p.period) ** 2
+    w[14:16, 14:16] += np.eye(2) * (p.swing_process_noise * p.period) ** 2
+    w[n, n] += (p.thrust_offset_noise * p.period) ** 2
     v = np.eye(len(_MEASURED)) * p.measurement_noise ** 2
-    sigma = solve_discrete_are(a.T, cm.T, w, v)
+    sigma = solve_discrete_are(a_o.T, cm.T, w, v)
     # Current-estimate (filter) form: L = P C^T (C P C^T + V)^-1.
     l = sigma @ cm.T @ np.linalg.inv(cm @ sigma @ cm.T + v)
-    return SwingFree3dDesign(a, b, u0, k, l)
+    b_o = np.vstack([b, np.zeros((1, b.shape[1]))])
+    return SwingFree3dDesign(a_o, b_o, u0, k, l)
 
 
 class SwingFree3dController(LeafSystem):
     """LQR on the 3D model with an observer of the unmeasured swing, 100 Hz.
 
-    Discrete state: the 16-state estimate and the held command (4).
+    Discrete state: the 16-state estimate plus the thrust offset, and the
+    held command (4).
 
     .. pydrake_system::
         name: SwingFree3dController
@@ -225,7 +241,7 @@ class SwingFree3dController(LeafSystem):
         self._max_thrust = params.max_thrust_to_weight * d.u0[0]
         self._state = self.DeclareVectorInputPort("state", 12)
         self._reference = self.DeclareVectorInputPort("reference", 9)
-        self._estimate_index = self.DeclareDiscreteState(NUM_MBP_STATES)
+        self._estimate_index = self.DeclareDiscreteState(NUM_MBP_STATES + 1)
         self._command_index = self.DeclareDiscreteState(BasicVector(d.u0))
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
                                                 self._update)
@@ -243,19 +259,19 @@ class SwingFree3dController(LeafSystem):
         xhat = context.get_discrete_state(self._estimate_index).get_value()
         u_prev = context.get_discrete_state(self._command_index).get_value()
         if context.get_time() <= 0.0:  # first sample: start from the drone
-            xhat = np.zeros(NUM_MBP_STATES)
+            xhat = np.zeros(NUM_MBP_STATES + 1)
             xhat[_MEASURED] = y
             pred = xhat
         else:
             pred = self._a @ xhat + self._b @ (u_prev - self._u0)
         xhat = pred + self._l @ (y - pred[_MEASURED])
-        err = xhat.copy()
+        err = xhat[:NUM_MBP_STATES].copy()
         err[0:3] -= r[0:3]
         err[3] = math.remainder(err[3], 2 * math.pi)
         du = -self._k @ err
         phi, theta = s[3], s[4]
         tilt = max(math.cos(phi) * math.cos(theta), 0.5)
-        thrust = (self._u0[0] + du[0]) / tilt
+        thrust = (self._u0[0] + du[0] - xhat[NUM_MBP_STATES]) / tilt
         thrust = min(max(thrust, 0.0), self._max_thrust)
         discrete_state.get_mutable_vector(self._estimate_index).SetFromVector(
             xhat)
@@ -264,4 +280,4 @@ class SwingFree3dController(LeafSystem):
 
     def _calc_swing(self, context, output):
         xhat = context.get_discrete_state(self._estimate_index).get_value()
-        output.SetFromVector(swing_rows() @ xhat)
+        output.SetFromVector(swing_rows() @ xhat[:NUM_MBP_STATES])

@@ -43,16 +43,16 @@ def test_linearisation_has_the_loaded_pendulum_frequency():
 
 def test_design_is_stable_in_closed_loop():
     d = dut.design_swing_free_3d(dut.SwingFree3dParams(), PLANT)
-    ctrl_ev = np.abs(np.linalg.eigvals(d.a - d.b @ d.k))
+    ctrl_ev = np.abs(np.linalg.eigvals(d.a[:16, :16] - d.b[:16] @ d.k))
     obs_ev = np.abs(np.linalg.eigvals(
-        d.a - d.l @ np.eye(16)[dut._MEASURED] @ d.a))
+        d.a - d.l @ np.eye(17)[dut._MEASURED] @ d.a))
+    assert d.a.shape == (17, 17) and d.k.shape == (4, 16)
     assert np.max(ctrl_ev) < 1.0 and np.max(obs_ev) < 1.0
 
 
-def test_observer_reconstructs_and_controller_damps_an_initial_swing():
-    target = np.array([0.0, 0.0, 0.8, 0, 0, 0, 0, 0, 0])
+def _loop(flown, target):
     builder = DiagramBuilder()
-    plant = AddCablePayloadQuadrotor(builder, PLANT, visuals=False)
+    plant = AddCablePayloadQuadrotor(builder, flown, visuals=False)
     ctrl = builder.AddSystem(dut.SwingFree3dController(plant=PLANT))
     ref = builder.AddSystem(ConstantVectorSource(target))
     builder.Connect(ref.get_output_port(), ctrl.GetInputPort("reference"))
@@ -64,15 +64,34 @@ def test_observer_reconstructs_and_controller_damps_an_initial_swing():
     x0 = np.zeros(12)
     x0[2] = 0.8
     plant.set_state(ctx, x0, (math.radians(10), math.radians(-10)))
-    sim = Simulator(diagram, ctx)
+    return Simulator(diagram, ctx), ctx, plant, ctrl
+
+
+def test_observer_reconstructs_and_controller_damps_an_initial_swing():
+    target = np.array([0.0, 0.0, 0.8, 0, 0, 0, 0, 0, 0])
+    sim, ctx, plant, ctrl = _loop(PLANT, target)
     errors = []
-    for t in np.arange(1.0, 6.01, 0.25):
+    for t in np.arange(0.25, 6.01, 0.25):
         sim.AdvanceTo(t)
         true = plant.swing_output.Eval(plant.adapter.GetMyContextFromRoot(ctx))
         est = ctrl.GetOutputPort("estimated_swing").Eval(
             ctrl.GetMyContextFromRoot(ctx))
-        errors.append(np.max(np.abs(true - est)))
-    assert max(errors) < math.radians(1.0)  # tracked without measuring it
-    assert np.max(np.abs(true)) < math.radians(1.0)  # and damped
+        if t >= 2.5:  # the estimate starts at zero swing; 14 deg true
+            errors.append(np.max(np.abs(true - est)))
+    assert max(errors) < math.radians(0.5)  # tracked without measuring it
+    assert np.max(np.abs(true)) < math.radians(0.5)  # and damped
     s = plant.state_output.Eval(plant.adapter.GetMyContextFromRoot(ctx))
     np.testing.assert_allclose(s[:3], target[:3], atol=0.05)
+
+
+def test_robust_to_a_load_and_rod_it_was_not_designed_for():
+    """Designed for 0.05 kg on 0.4 m, flying 0.12 kg on 0.6 m: still
+    regulates (the thrust offset is estimated) and damps the swing."""
+    target = np.array([0.3, -0.2, 0.8, 0, 0, 0, 0, 0, 0])
+    flown = CablePayloadParams(payload_mass=0.12, rod_length=0.6)
+    sim, ctx, plant, _ = _loop(flown, target)
+    sim.AdvanceTo(12.0)
+    ac = plant.adapter.GetMyContextFromRoot(ctx)
+    np.testing.assert_allclose(plant.state_output.Eval(ac)[:3], target[:3],
+                               atol=0.02)
+    assert np.max(np.abs(plant.swing_output.Eval(ac))) < math.radians(0.5)
