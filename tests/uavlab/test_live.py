@@ -335,13 +335,28 @@ def _live_tracking_build(config, session):
                     handles=h, collect=collect)
 
 
+def _tracking_live_build(meshcat):
+    """`scenarios.tracking.build` once it wires the ground station in live
+    mode, else the proposed lines above."""
+    from scenarios.tracking import SCENARIO
+    from uavlab.scenario import Session
+
+    built = SCENARIO.build(SCENARIO.config_type(),
+                           Session(live=True, meshcat=meshcat))
+    names = [s.get_name() for s in built.diagram.GetSystems()]
+    return SCENARIO.build if "live_parameters" in names else \
+        _live_tracking_build
+
+
 def test_live_tracking_run_logs_a_gain_change(meshcat, tmp_path):
     import dataclasses
 
     from scenarios.tracking import SCENARIO
 
+    live_build = _tracking_live_build(meshcat)
+
     def build(config, session):
-        built = _live_tracking_build(config, session)
+        built = live_build(config, session)
 
         def on_chunk(t):  # the user raises the altitude offset at 0.5 s
             session.meshcat.SetSliderValue("reference offset z [m]", 0.3)
