@@ -372,8 +372,10 @@ def AddCablePayloadQuadrotor(builder, params: CablePayloadParams =
     plant.mutable_gravity_field().set_gravity_vector([0, 0, -params.gravity])
     links = [plant.AddRigidBody(f"link_{name}", SpatialInertia.Zero())
              for name, _, _ in _EULER_CHAIN[:-1]]
-    quad = plant.AddRigidBody("quadrotor", SpatialInertia.MakeFromCentralInertia(
-        params.quadrotor_mass, np.zeros(3), RotationalInertia(*params.inertia)))
+    quad = plant.AddRigidBody(
+        "quadrotor", SpatialInertia.MakeFromCentralInertia(
+            params.quadrotor_mass, np.zeros(3),
+            RotationalInertia(*params.inertia)))
     parents = [plant.world_frame()] + [b.body_frame() for b in links]
     children = [b.body_frame() for b in links] + [quad.body_frame()]
     for (name, kind, axis), parent, child in zip(_EULER_CHAIN, parents,

@@ -85,3 +85,30 @@ def test_bad_config_names_the_field(key, value, field):
     with pytest.raises(ConfigError) as e:
         load_config(PayloadTransportConfig, overrides=[f"{key}={value}"])
     assert e.value.field == field
+
+
+def test_replay_draws_the_rod_from_drone_to_load():
+    from pydrake.math import RollPitchYaw
+
+    from scenarios.payload_transport import rod_poses
+
+    drone = np.array([[0.0, 0.0, 1.0], [1.0, 2.0, 0.8]])
+    d = np.array([[0.0, 0.0, -0.4], [0.1, -0.2, -0.3]])
+    load = drone + d
+    mid, rpy = rod_poses(drone, load)
+    np.testing.assert_allclose(mid, drone + 0.5 * d)
+    for k in range(2):
+        axis = RollPitchYaw(rpy[k]).ToRotationMatrix().matrix()[:, 2]
+        np.testing.assert_allclose(axis, -d[k] / np.linalg.norm(d[k]),
+                                   atol=1e-12)
+
+
+def test_replay_has_the_drone_rod_and_payload(tmp_path):
+    from scenarios.payload_transport import replay
+    from uavlab.replay import Replay
+
+    r = _run(tmp_path, "rep", ["duration=2.0"])
+    rep = Replay()
+    replay(r.config, r.log, rep)
+    for path in ("drone", "rod", "payload", "reference", "payload_path"):
+        assert rep.meshcat.HasPath(path), path
