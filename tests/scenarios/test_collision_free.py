@@ -72,8 +72,19 @@ def test_slam_loop_short_run(tmp_path):
     assert math.isfinite(m["scale_error"]["value"])
     log = r.log
     assert log["map/points"].shape[1] == 3 and len(log["map/points"]) > 50
-    # The map's points lie on the wall face (y = 2.5 m) to a few cm.
-    assert abs(np.median(log["map/points"][:, 1]) - 2.5) < 0.1
+    # The map's points lie on the wall face (y = 2.5 m): a thin layer, at
+    # the right depth to the few per cent of scale error of a 5 s old map.
+    y = log["map/points"][:, 1]
+    assert abs(np.median(y) - 2.5) < 0.2
+    assert np.subtract(*np.percentile(y, [75, 25])) < 0.15
     assert {"slam/t", "slam/position", "slam/tracking", "obstacle/t",
             "obstacle/distance_estimate", "obstacle/distance_true"} <= set(log)
     assert (tmp_path / "frames" / "frame_005.00.png").exists()
+    # The replay shows the drone, the wall, the map points and the path.
+    from uavlab.replay import Replay
+
+    rep = Replay()
+    dut.replay(config, log, rep)
+    for path in ("drone", "world/front_wall", "sparse_map", "flown",
+                 "estimate", "reference"):
+        assert rep.meshcat.HasPath(f"/drake/{path}"), path
