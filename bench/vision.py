@@ -109,6 +109,8 @@ def slam_ms(frames) -> dict:
             timings[name].append(result.timings_ms[name])
         tracked += result.tracking != Tracking.LOST
     out = {name: float(np.median(v)) for name, v in timings.items()}
+    out.update({f"{name}_mean": float(np.mean(v))
+                for name, v in timings.items()})
     out["total_mean"] = float(np.mean(np.sum([timings[n] for n in timings],
                                              axis=0)))
     out["tracked_fraction"] = tracked / max(1, len(frames[::2]))
@@ -127,10 +129,14 @@ def scenario_rtf(duration: float, overrides) -> float:
 
 
 def main() -> None:
+    import os
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=150)
     parser.add_argument("--duration", type=float, default=30.0)
     args = parser.parse_args()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores "
+          "(a shared machine makes every figure slower)")
     color_ms, frames = render_ms("color", args.frames)
     rgbd_ms, _ = render_ms("rgbd", min(args.frames, 60))
     print(f"render 640x360 colour only (ColorCamera):    {color_ms:6.1f} ms"
@@ -138,9 +144,10 @@ def main() -> None:
     print(f"render 640x360 colour+depth (RgbdSensorDiscrete): {rgbd_ms:6.1f}"
           " ms/frame")
     s = slam_ms(frames)
-    print(f"SLAM extraction (ORB):  {s['extract']:6.1f} ms/frame (median)")
-    print(f"SLAM tracking:          {s['track']:6.1f} ms/frame (median)")
-    print(f"SLAM mapping:           {s['map']:6.1f} ms/frame (median)")
+    for name, label in (("extract", "extraction (ORB)"),
+                        ("track", "tracking"), ("map", "mapping")):
+        print(f"SLAM {label:17s} {s[name]:6.1f} ms/frame median, "
+              f"{s[name + '_mean']:6.1f} mean")
     print(f"SLAM total:             {s['total_mean']:6.1f} ms/frame (mean); "
           f"tracked {100 * s['tracked_fraction']:.0f} % of frames")
     rtf = scenario_rtf(args.duration, [])
