@@ -7,7 +7,7 @@ Prints, on this machine:
 1. milliseconds per 640x360 frame for rendering the room (wall and CPU
    time; CPU is steadier when other jobs share the cores), with and
    without the floor and back wall;
-2. milliseconds per detection pass and detection quality for the pipeline
+2. CPU milliseconds per detection pass and detection quality for the pipeline
    variants (full frame or ROI around the track; normalisation none /
    equalize / CLAHE; image noise; dim light) on frames rendered along a
    walking-like set of poses: target found (within a quarter diameter),
@@ -93,7 +93,8 @@ def render_costs(frames: int):
 def detection_quality(frames: int):
     from systems.sensors.cameras import FORWARD_CAMERA
 
-    print("2. detection (target found within d/4; others per frame; ms)")
+    print("2. detection (target found within d/4; other detections per "
+          "frame; CPU ms per pass)")
     sets = {}
     for lighting in (1.0, 0.5):
         rig = build_camera_rig(lighting=lighting)
@@ -121,7 +122,7 @@ def detection_quality(frames: int):
         for k, (rgb, c) in enumerate(sets[lighting]):
             gray = fd.to_gray(rgb)
             r = fd.frame_rng(p, k / 30.0) if p.noise_std else None
-            t = time.perf_counter()
+            t = time.process_time()
             if roi:
                 # A track predicted with ~2 px / 3 % error, as at 15 Hz.
                 hint = c + np.r_[rng.normal(0, 2, 2), c[2] * rng.normal(0,
@@ -129,7 +130,7 @@ def detection_quality(frames: int):
                 found = fd.detect_in_roi(gray, *hint, p, r)
             else:
                 found = fd.detect_full_frame(gray, p, r)
-            cost += time.perf_counter() - t
+            cost += time.process_time() - t
             near = np.hypot(*(found[:, :2] - c[:2]).T) < 0.25 * c[2] \
                 if len(found) else np.zeros(0, bool)
             hits += bool(np.any(near))

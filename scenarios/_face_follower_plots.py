@@ -147,7 +147,7 @@ def annotated_frames(config, log: dict, folder) -> Path:
 
     from diagrams.face_follower import build_camera_rig
     from systems.vision.annotate import annotate_frame
-    from systems.vision.face_detection import detect_full_frame, to_gray
+    from systems.vision.face_detection import detect_full_frame, frame_rng
 
     rig = build_camera_rig(config.walker, lighting=config.lighting,
                            camera=config.camera_params())
@@ -171,7 +171,11 @@ def annotated_frames(config, log: dict, folder) -> Path:
         i = int(np.argmin(np.abs(t_d - t_img)))
         state = np.r_[pos[i], rpy[i], np.zeros(6)]
         rgb = rig.render(state, t_img)
-        detections = detect_full_frame(to_gray(rgb), params, upscale=1.5)
+        if params.noise_std > 0:  # show the noise the detector saw
+            noise = frame_rng(params, t_img).normal(0.0, params.noise_std,
+                                                     rgb.shape)
+            rgb = np.clip(rgb + noise, 0, 255).astype(np.uint8)
+        detections = detect_full_frame(rgb, params, upscale=1.5)
         tracked = st[k, :3] if acquired[k] else None
         tiles.append(annotate_frame(rgb, detections, tracked,
                                     label=f"t = {t_img:.1f} s"))

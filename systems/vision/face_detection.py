@@ -5,28 +5,44 @@ and the false positives it causes) -> contrast normalisation -> the OpenCV
 Haar cascade (Viola-Jones, [75]) -> every detection as a circle ``(x_im,
 y_im, d)`` [px]: the centre of the cascade's square box and its side.
 
-Choices, measured on rendered frames of the walker's face (numbers from
-``bench/face.py`` and ``tests/systems/vision/test_face_detection.py``, 640x360
-frames, f = 354.6 px, d_f = 0.16 m; one core busy with other work):
+Choices, measured by ``bench/face.py`` on 80 frames rendered with the drone
+1.2-3 m from the walker, offset +-0.5 m laterally, +-0.3 m vertically and
+tilted up to 7 deg (640x360, f = 354.6 px, d_f = 0.16 m); "found" = a
+detection within a quarter diameter of the true face circle:
 
-* normalisation: ``none`` by default. The thesis equalises the histogram,
-  but on a frame that is mostly flat wall equalisation stretches the few
-  grey levels of the background and the cascade misses the face at 2 m
-  (global ``equalizeHist``: 0 of the 3 test distances found at full frame,
-  see the bench); CLAHE or ``none`` find it. Inside a region of interest
-  around the track (below) equalisation is local and harmless, and
-  ``equalize`` stays selectable.
-* region of interest (ROI): a full-frame pass (scaleFactor 1.1, 2 threads)
-  costs ~25-60 ms, too slow for 30 Hz in real time next to a 7-10 ms render.
-  Once the tracker holds a face, the detector searches only a square of
-  ``roi_scale`` x the predicted diameter around the predicted centre, with
-  window sizes bounded to ``size_bounds`` x the diameter and the crop
-  scaled so that the face is ``target_size`` px: ~1-3 ms a pass. The
-  upscaling also finds faces too small for the cascade's 20x20 window at
-  full frame (3 m: ~19 px). While no face is tracked, a full frame pass runs
-  every ``acquire_every`` passes (acquisition).
-* rate: ``rate`` passes per second (15 Hz by default, every other camera
-  frame; the thesis published at 6 Hz). See the bench for quality vs rate.
+===========================  =====  ==============  =================
+variant                      found  other per frame  CPU per pass
+===========================  =====  ==============  =================
+full frame, none             0.45   1.0 (poster)    ~25-50 ms
+full frame, equalize         0.35   1.0             ~25-50 ms
+full frame, CLAHE            0.57   1.2             ~30-60 ms
+ROI, none (default)          0.99   0.01            ~3-5 ms
+ROI, equalize                0.94   0.01            ~3-5 ms
+ROI, CLAHE                   0.95   0.01            ~4-6 ms
+ROI, none, noise 12          0.99   0.03
+ROI, none, light x 0.5       0.99   0.00
+===========================  =====  ==============  =================
+
+* normalisation: ``none``. The thesis equalises the histogram, but on a
+  frame that is mostly flat background equalisation stretches its few grey
+  levels and the cascade misses the face (full frame 0.35 vs 0.45; at 2 m
+  straight ahead it misses it altogether, see the tests); CLAHE finds more
+  at full frame but also more false faces, and inside the ROI neither
+  helps. ``equalize`` and ``clahe`` stay selectable.
+* region of interest (ROI): a full-frame pass (scaleFactor 1.1) costs
+  25-50 ms, too slow for 30 Hz in real time beside a ~15 ms render, and
+  misses faces under the cascade's 20 px window (3 m: 19 px). Once the
+  tracker holds a face the detector searches only a square of
+  ``roi_scale`` x the predicted diameter around the predicted centre, the
+  crop scaled so that the face is ``target_size`` = 48 px (found 0.99; at
+  40 px 0.94, at 52 px 1.00 for 20 % more time) with windows bounded to
+  ``size_bounds`` = 0.8-1.25 x the predicted diameter, which also rejects
+  posters of another apparent size (0.6-1.6 let the tracker jump to one).
+  While no face is tracked a full-frame pass runs every ``acquire_every``
+  passes (acquisition).
+* rate: ``rate`` passes per second, 15 Hz by default (every other camera
+  frame; the thesis published at 6 Hz); ``bench/face.py`` prints the
+  scenario's real-time factor and accuracy at 6, 15 and 30 Hz.
 
 Image noise (``noise_std`` grey levels, Gaussian, seeded per frame from
 ``seed`` and the frame time) is added to the pixels the detector reads: the

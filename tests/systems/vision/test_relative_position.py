@@ -61,3 +61,30 @@ def test_system_port_contract_and_value():
 def test_bad_params_are_rejected():
     with pytest.raises(ValueError, match="face_diameter"):
         dut.RelativePositionParams(face_diameter=0.0)
+
+
+def test_true_relative_position_in_the_thesis_axes():
+    from systems.sensors.cameras import FORWARD_CAMERA
+
+    for period in (None, 0.1):
+        system = dut.TrueRelativePosition(FORWARD_CAMERA, period=period)
+        context = system.CreateDefaultContext()
+        state = np.zeros(12)
+        state[:3] = (1.0, 2.0, 1.5)
+        system.GetInputPort("state").FixValue(context, state)
+        # 2 m ahead of the lens, 0.3 m to the drone's right, 0.1 m up.
+        face = [1.0 + FORWARD_CAMERA.p_BC[0] + 2.0, 2.0 - 0.3, 1.6]
+        system.GetInputPort("face_position").FixValue(context, face)
+        if period is not None:
+            state_update = system.EvalUniquePeriodicDiscreteUpdate(context)
+            context.SetDiscreteState(state_update.get_vector().get_value())
+        out = system.GetOutputPort("relative_position_true").Eval(context)
+        assert out == pytest.approx([0.3, 2.0, 0.1], abs=1e-9)
+    # Yawed by 90 deg the same world offset is no longer ahead.
+    system = dut.TrueRelativePosition(FORWARD_CAMERA)
+    context = system.CreateDefaultContext()
+    state[5] = np.pi / 2
+    system.GetInputPort("state").FixValue(context, state)
+    system.GetInputPort("face_position").FixValue(context, face)
+    out = system.GetOutputPort("relative_position_true").Eval(context)
+    assert out[1] < 0.5
