@@ -17,7 +17,10 @@ the closed form
 
 (metres per map unit). Unlike least squares on either side it is unbiased
 by the noise of both sensors. Outlier pairs are removed by comparing each
-pair's own estimate with the median of all (as tum_ardrone does).
+pair's own estimate with the median of all (as tum_ardrone does). The
+visual noise is given in metres and converted to map units with the current
+estimate (sigma_x = sigma_visual / lambda), so the weighting does not depend
+on the map's arbitrary unit; the closed form is iterated on that.
 
 `ScaleState` holds the pairs (copyable, for a Drake Context); the pure
 functions are `ml_scale` and `add_pair`.
@@ -35,16 +38,17 @@ import numpy as np
 class ScaleEstimatorParams:
     """Noise of the two displacement sources and the pair bookkeeping."""
 
-    sigma_visual: float = 0.02  # std of a visual displacement [map units]
-    sigma_metric: float = 0.05  # std of a metric displacement [m]
-    min_metric_displacement: float = 0.15  # shorter pairs are not used [m]
+    sigma_visual: float = 0.005  # std of a visual displacement, in metres
+    #                             (converted to map units with the current
+    #                             scale: sigma_x = sigma_visual / lambda)
+    sigma_metric: float = 0.015  # std of a metric displacement [m]: optic
+    #                             flow integrated over ~0.5 s + altimeter
     max_pairs: int = 400  # oldest pairs dropped beyond
     outlier_ratio: float = 0.5  # |lambda_i / median - 1| above -> dropped
     min_pairs: int = 1  # pairs needed before a scale is reported
 
     def __post_init__(self):
-        for name in ("sigma_visual", "sigma_metric", "min_metric_displacement",
-                     "outlier_ratio"):
+        for name in ("sigma_visual", "sigma_metric", "outlier_ratio"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ScaleEstimatorParams.{name} must be > 0")
         if self.max_pairs < 1 or self.min_pairs < 1:
@@ -105,15 +109,16 @@ class ScaleEstimator:
                  metric_displacement) -> bool:
         """Adds one pair (both in the same axes) and re-estimates the scale.
 
-        Returns False (pair ignored) when the metric displacement is too
-        short or either is not finite.
+        Returns False (pair ignored) when either is not finite or zero.
+        Choose pairs by their duration or their *visual* length, never by
+        the noisy metric length (that selection biases the scale upward).
         """
         p = self.params
         x = np.asarray(visual_displacement, float).reshape(3)
         y = np.asarray(metric_displacement, float).reshape(3)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             return False
-        if np.linalg.norm(y) < p.min_metric_displacement:
+        if not (np.any(x) and np.any(y)):
             return False
         state.visual = np.vstack((state.visual, x))[-p.max_pairs:]
         state.metric = np.vstack((state.metric, y))[-p.max_pairs:]
@@ -124,15 +129,23 @@ class ScaleEstimator:
         p = self.params
         if len(state.visual) < p.min_pairs:
             return
+        lam0 = state.scale if math.isfinite(state.scale) else 1.0
         lam_i = single_pair_scales(state.visual, state.metric,
-                                   p.sigma_visual, p.sigma_metric)
+                                   p.sigma_visual / lam0, p.sigma_metric)
         ok = np.isfinite(lam_i) & (lam_i > 0)
         if not ok.any():
             return
         med = float(np.median(lam_i[ok]))
         ok &= np.abs(lam_i / med - 1.0) <= p.outlier_ratio
-        lam = ml_scale(state.visual[ok], state.metric[ok], p.sigma_visual,
-                       p.sigma_metric)
+        # sigma_visual is metric: in map units it is sigma_visual / lambda,
+        # so iterate the closed form from the median (converges in a few)
+        lam = med
+        for _ in range(3):
+            lam_new = ml_scale(state.visual[ok], state.metric[ok],
+                               p.sigma_visual / lam, p.sigma_metric)
+            if not (math.isfinite(lam_new) and lam_new > 0):
+                break
+            lam = lam_new
         if math.isfinite(lam) and lam > 0:
             state.scale = lam
             state.n_used = int(ok.sum())

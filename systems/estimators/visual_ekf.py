@@ -91,12 +91,17 @@ class VisualEkfParams:
     initial_yaw_bias_std: float = 0.01  # [rad]
     p_BC: tuple = (0.20, 0.0, 0.0)  # camera in body, FORWARD_CAMERA
     rpy_BC: tuple = _R_BC_FORWARD
-    pair_min_interval_s: float = 0.3  # scale pairs span at least this ...
-    pair_max_interval_s: float = 3.0  # ... and at most this (then restart)
+    pair_interval_s: float = 0.5  # a scale pair every this (visual frames)
+    pair_max_interval_s: float = 1.0  # longer gaps (tracking lost) dropped
+    pair_min_displacement: float = 0.1  # shorter pairs not used [m]
+    pair_vertical_std: float = 0.04  # metric z of a pair (two ultrasonic
+    #                     samples); x, y have scale.sigma_metric. Pairs are
+    #                     whitened (z scaled by their ratio) for the
+    #                     isotropic closed form: y = lambda x is unchanged.
     visual_timeout_s: float = 0.5  # visual_valid = 0 after this without one
     history_s: float = 6.0  # estimates kept for delayed updates / anchoring
-    scale: ScaleEstimatorParams = field(default_factory=lambda: ScaleEstimatorParams(
-        min_metric_displacement=0.2, outlier_ratio=0.2))
+    scale: ScaleEstimatorParams = field(default_factory=lambda:
+                                        ScaleEstimatorParams(outlier_ratio=0.3))
 
     def __post_init__(self):
         for name in ("rate_hz", "altimeter_rate_hz", "accel_std",
@@ -184,6 +189,8 @@ class VisualEkf:
         self.R_BC = rotation_rpy(*p.rpy_BC)
         self.scale_estimator = ScaleEstimator(p.scale)
         self._alt_every = max(1, round(p.rate_hz / p.altimeter_rate_hz))
+        self._pair_whitening = np.array(
+            [1.0, 1.0, p.scale.sigma_metric / p.pair_vertical_std])
         self._n_hist = int(math.ceil(p.history_s * p.rate_hz)) + 1
         self._R_of = np.diag([p.optic_flow_std ** 2] * 2)
         self._R_vis = np.diag([p.visual_position_std ** 2] * 3
@@ -321,16 +328,19 @@ class VisualEkf:
         dr_C = self._camera(dr, rpy)[0]
         if math.isnan(s.pair_t):
             s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
-        else:
-            elapsed = m.time - s.pair_t
-            moved = float(np.linalg.norm(dr_C - s.pair_dr))
-            if elapsed > p.pair_max_interval_s:  # too long a dead reckoning
-                s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
-            elif (elapsed >= p.pair_min_interval_s
-                  and moved >= p.scale.min_metric_displacement):
-                self.scale_estimator.add_pair(s.scale, v_W - s.pair_visual,
-                                              dr_C - s.pair_dr)
-                s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
+        elif m.time - s.pair_t >= p.pair_interval_s:
+            # a pair every pair_interval_s; kept if long enough, judged on the
+            # visual length once a scale exists (selecting on the noisy
+            # metric length would bias the scale upward)
+            dx, dy = v_W - s.pair_visual, dr_C - s.pair_dr
+            lam = s.scale.scale
+            size = (float(np.linalg.norm(dx)) * lam if math.isfinite(lam)
+                    else float(np.linalg.norm(dy)))
+            if (size >= p.pair_min_displacement
+                    and m.time - s.pair_t <= p.pair_max_interval_s):
+                w = self._pair_whitening  # ultrasonic z is noisier
+                self.scale_estimator.add_pair(s.scale, dx * w, dy * w)
+            s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
         lam = s.scale.scale
         if not math.isfinite(lam):
             return

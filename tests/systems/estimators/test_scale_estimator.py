@@ -44,7 +44,7 @@ def test_unbiased_where_least_squares_is_not():
 def test_estimator_rejects_outliers_and_short_pairs():
     rng = np.random.default_rng(2)
     est = dut.ScaleEstimator(dut.ScaleEstimatorParams(
-        sigma_visual=0.01, sigma_metric=0.02))
+        sigma_visual=0.03, sigma_metric=0.02))  # visual std in metres
     state = est.new_state()
     assert math.isnan(state.scale)
     x, y = pairs(rng, 40, 3.0, 0.01, 0.02, length=0.5)
@@ -53,8 +53,8 @@ def test_estimator_rejects_outliers_and_short_pairs():
     # a few gross outliers (e.g. optic flow over a texture-less floor)
     for _ in range(4):
         est.add_pair(state, np.array([0.1, 0, 0]), np.array([0, 0, 2.0]))
-    # too short: ignored
-    assert not est.add_pair(state, [0.001, 0, 0], [0.01, 0, 0])
+    # no information: ignored
+    assert not est.add_pair(state, [0.0, 0, 0], [0.3, 0, 0])
     # non-finite: ignored, state not poisoned
     assert not est.add_pair(state, [np.nan, 0, 0], [1.0, 0, 0])
     assert state.scale == pytest.approx(3.0, rel=0.02)

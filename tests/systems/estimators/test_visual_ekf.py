@@ -140,3 +140,130 @@ def test_map_points_to_world(run):
 def test_params_validated():
     with pytest.raises(ValueError, match="accel_std"):
         dut.VisualEkfParams(accel_std=-1.0)
+
+
+# ------------------------------------------------------------ Drake adapter
+def _truth_source(fn):
+    from pydrake.systems.framework import LeafSystem
+
+    class TruthState(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("state", 12, self._calc)
+
+        def _calc(self, context, output):
+            t = context.get_time()
+            p, rpy = fn(t)
+            h = 1e-4
+            v = (fn(t + h)[0] - fn(t - h)[0]) / (2 * h)
+            output.SetFromVector(np.concatenate((p, rpy, v, np.zeros(3))))
+
+    return TruthState()
+
+
+def test_leaf_system_ports():
+    sys_ = dut.VisualEkfSystem(initial_position=(1.0, 2.0, 0.5),
+                               initial_yaw=0.3)
+    for name in ("rpy", "velocity_body", "altitude", "pose_visual",
+                 "tracking", "map_info", "map_points", "euler_rates"):
+        assert sys_.HasInputPort(name)
+    for name in ("estimated_state", "position", "position_std", "scale",
+                 "visual_valid", "map_points_world"):
+        assert sys_.HasOutputPort(name)
+    context = sys_.CreateDefaultContext()
+    x = sys_.GetOutputPort("estimated_state").Eval(context)
+    np.testing.assert_allclose(x[:3], (1.0, 2.0, 0.5))
+    assert x[5] == pytest.approx(0.3)
+    assert math.isnan(sys_.GetOutputPort("scale").Eval(context)[0])
+    assert sys_.GetOutputPort("visual_valid").Eval(context)[0] == 0.0
+
+
+def test_end_to_end_slam_on_synthetic_views_with_sensor_models():
+    """SLAM on rendered views + Imu, OpticFlow, UltrasonicAltimeter in a
+    Drake diagram: the fused metric position against the truth."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+    from pydrake.systems.primitives import VectorLogSink
+    from pydrake.systems.sensors import ImageRgba8U
+
+    from systems.sensors.altimeter import UltrasonicAltimeter
+    from systems.sensors.cameras import CameraParams
+    from systems.sensors.imu import Imu
+    from systems.sensors.optic_flow import OpticFlow
+    from systems.vision import synthetic_views as sv
+
+    camera = CameraParams(name="test", width=640, height=360,
+                          fov_y=2 * math.atan(180 / 560.0), rate=30.0,
+                          p_BC=(0.0, 0.0, 0.0),
+                          rpy_BC=(-math.pi / 2, 0.0, -math.pi / 2))
+    K = camera.intrinsic_matrix()
+    scene = sv.room_scene(seed=0)
+
+    def pose(t):
+        w = 2 * math.pi / 10
+        s = max(t - 0.5, 0.0)
+        return (np.array([0.2 * math.sin(w * s), 0.8 * math.sin(w * s),
+                          1.0 + 0.3 * math.sin(2 * w * s)]),
+                np.array([0.03 * math.sin(w * s), 0.03 * math.cos(w * s),
+                          0.1 * math.sin(w * s)]))
+
+    class Views(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareAbstractOutputPort(
+                "color_image", lambda: AbstractValue.Make(ImageRgba8U(640,
+                                                                      360)),
+                self._calc)
+
+        def _calc(self, context, output):
+            t = math.floor(context.get_time() * 30 + 1e-6) / 30
+            p, rpy = pose(t)
+            gray = sv.render_view(scene, K, sv.rpy_matrix(*rpy)
+                                  @ sv.R_BC_FORWARD, p, (640, 360))
+            image = ImageRgba8U(640, 360)
+            image.mutable_data[:] = np.dstack([gray] * 3 + [gray * 0 + 255])
+            output.set_value(image)
+
+    builder = DiagramBuilder()
+    truth_sys = builder.AddSystem(_truth_source(pose))
+    views = builder.AddSystem(Views())
+    imu = builder.AddSystem(Imu())
+    flow = builder.AddSystem(OpticFlow())
+    alt = builder.AddSystem(UltrasonicAltimeter())
+    for s in (imu, flow, alt):
+        builder.Connect(truth_sys.get_output_port(), s.GetInputPort("state"))
+    p0, rpy0 = pose(0.0)
+    slam, ekf = dut.add_visual_localization(
+        builder, camera_image_port=views.get_output_port(),
+        camera_params=camera, rpy_port=imu.GetOutputPort("rpy"),
+        velocity_body_port=flow.GetOutputPort("velocity_body"),
+        altitude_port=alt.GetOutputPort("altitude"),
+        euler_rates_port=imu.GetOutputPort("euler_rates"),
+        initial_position=p0, initial_yaw=rpy0[2])
+    logs = {}
+    for name, port in (("est", ekf.GetOutputPort("estimated_state")),
+                       ("truth", truth_sys.get_output_port()),
+                       ("valid", ekf.GetOutputPort("visual_valid"))):
+        logs[name] = builder.AddSystem(VectorLogSink(port.size(), 0.05))
+        builder.Connect(port, logs[name].get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(9.0)
+    root = simulator.get_context()
+    t = logs["est"].FindLog(root).sample_times()
+    est = logs["est"].FindLog(root).data().T
+    true = logs["truth"].FindLog(root).data().T
+    valid = logs["valid"].FindLog(root).data()[0]
+    err = np.linalg.norm(est[:, :3] - true[:, :3], axis=1)
+    assert valid[t > 4].mean() > 0.9  # the SLAM pose is fused
+    rmse = math.sqrt(np.mean(err ** 2))
+    assert rmse < 0.06, rmse
+    ctx = ekf.GetMyContextFromRoot(root)
+    state = ekf.filter_state(ctx)
+    assert state.scale.n_used >= 5
+    # the sparse map in the world: on the scene's planes (wall at x = 3.5)
+    pts = ekf.GetOutputPort("map_points_world").Eval(ctx)
+    assert len(pts) > 200
+    near_wall = np.abs(pts[:, 0] - 3.5) < 0.15
+    assert near_wall.mean() > 0.5
