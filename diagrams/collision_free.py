@@ -104,7 +104,8 @@ def build_collision_free(config, *, frames_dir=None) -> CollisionFreeHandles:
     drone = add_drone_geometry(builder, scene_graph,
                                plant.GetOutputPort("state"))
     true_distance = builder.AddNamedSystem(
-        "true_distance", WorldDistance(world, rate=config.camera.rate))
+        "true_distance", WorldDistance(world, rate=config.camera.rate,
+                                       initial_state=x0))
     builder.Connect(plant.GetOutputPort("state"),
                     true_distance.GetInputPort("state"))
 

@@ -109,8 +109,8 @@ class CollisionAvoidance(LeafSystem):
     ``distance`` (1) [m] and ``valid`` (1, 0/1) from ``ObstacleDistance``
     (``valid`` unconnected means valid); ``angle_offset`` (2): (F_rep, 0)
     or (0, F_rep) on (phi_d, theta_d) by ``axis``; ``repulsive_force``
-    (1) [rad] the F_rep as an angle; ``command`` in/out (4): ``[phi_d, theta_d, zdot_d,
-    psidot_d]`` with F_rep added (only if the command input is connected).
+    (1) [rad] the F_rep as an angle; ``command`` in/out (4): ``[phi_d,
+    theta_d, zdot_d, psidot_d]`` with F_rep added (only if the command input is connected).
     """
 
     def __init__(self, params: PotentialFieldParams = PotentialFieldParams()):

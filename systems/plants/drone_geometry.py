@@ -11,7 +11,8 @@ boxes, four rotor discs and a small red nose marking body +x.
 
 Typical use::
 
-    drone = add_drone_geometry(builder, scene_graph, plant.GetOutputPort("state"))
+    drone = add_drone_geometry(builder, scene_graph,
+                               plant.GetOutputPort("state"))
     camera = add_camera(builder, scene_graph, drone.frame_id, FORWARD_CAMERA)
 
 The body frame B follows the project's convention: x forward, y left, z up;

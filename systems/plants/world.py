@@ -351,11 +351,16 @@ class WorldDistance(LeafSystem):
     wall's plane (:meth:`World.wall_face_distance`).
     """
 
-    def __init__(self, world: World, rate: float = 30.0):
+    def __init__(self, world: World, rate: float = 30.0, initial_state=None):
         super().__init__()
         self._world = world
         self._state = self.DeclareVectorInputPort("state", 12)
-        self._held = self.DeclareDiscreteState(BasicVector([50.0, 50.0]))
+        held = [50.0, 50.0]  # before the first update (or the initial state)
+        if initial_state is not None:
+            x = [float(v) for v in initial_state]
+            held = [world.frontal_distance(x, x[5]),
+                    world.wall_face_distance(x)]
+        self._held = self.DeclareDiscreteState(BasicVector(held))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
         self.DeclareVectorOutputPort(
             "distance", 1, lambda c, o: o.SetAtIndex(

@@ -31,7 +31,8 @@ image right, +y to the image bottom. Pixel (u, v) of a point ``p_C`` is
 Typical use::
 
     add_renderer(scene_graph)
-    drone = add_drone_geometry(builder, scene_graph, plant.GetOutputPort("state"))
+    drone = add_drone_geometry(builder, scene_graph,
+                               plant.GetOutputPort("state"))
     camera = add_camera(builder, scene_graph, drone.frame_id, FORWARD_CAMERA)
     camera.color_image_output_port()   # ImageRgba8U at 30 Hz
 """

@@ -111,7 +111,8 @@ class ObstacleDistance(LeafSystem):
     The three are held in discrete state, updated every ``1/rate`` s.
     """
 
-    def __init__(self, params: ObstacleDistanceParams = ObstacleDistanceParams()):
+    def __init__(self,
+                 params: ObstacleDistanceParams = ObstacleDistanceParams()):
         super().__init__()
         self._params = params
         self._map_port = self.DeclareAbstractInputPort(

@@ -72,8 +72,8 @@ def test_system_adds_force_to_pitch_only_when_valid():
 
 def test_roll_axis_and_disabled():
     u = np.zeros(4)
-    out, f = _eval(dut.CollisionAvoidance(dut.PotentialFieldParams(axis="roll")),
-                   u, 1.0, 1.0)
+    roll = dut.CollisionAvoidance(dut.PotentialFieldParams(axis="roll"))
+    out, f = _eval(roll, u, 1.0, 1.0)
     assert out[0] == pytest.approx(f) and out[1] == 0.0 and f < 0
     out, f = _eval(dut.CollisionAvoidance(
         dut.PotentialFieldParams(enabled=False)), u, 1.0, 1.0)

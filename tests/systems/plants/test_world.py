@@ -107,3 +107,5 @@ def test_world_distance_system_holds_exact_distances():
     assert system.GetOutputPort("wall_distance").Eval(context)[0] == (
         pytest.approx(1.5))
     assert system.GetOutputPort("valid").Eval(context)[0] == 1.0
+    held = dut.WorldDistance(world, initial_state=state).CreateDefaultContext()
+    assert held.get_discrete_state_vector().GetAtIndex(1) == pytest.approx(1.5)

@@ -33,7 +33,8 @@ def test_fov_from_diagonal_matches_spec():
     assert dut.FORWARD_CAMERA.rate == 30.0
     assert dut.DOWNWARD_CAMERA.rate == 60.0
     # The 16:9 forward lens: about 54 deg vertical, 84 deg horizontal.
-    assert math.degrees(dut.FORWARD_CAMERA.fov_y) == pytest.approx(53.8, abs=0.2)
+    assert math.degrees(dut.FORWARD_CAMERA.fov_y) == pytest.approx(53.8,
+                                                                 abs=0.2)
 
 
 def test_intrinsic_matrix_matches_drake_camera_info():
@@ -65,8 +66,8 @@ def _render_marker(cam, state, p_W_marker, color_only=False,
     scene_graph = builder.AddSystem(SceneGraph())
     dut.add_renderer(scene_graph)
     source = scene_graph.RegisterSource("marker")
-    instance = GeometryInstance(RigidTransform(p_W_marker), Box(0.04, 0.04, 0.04),
-                                "marker")
+    instance = GeometryInstance(RigidTransform(p_W_marker),
+                                Box(0.04, 0.04, 0.04), "marker")
     props = PerceptionProperties()
     props.AddProperty("phong", "diffuse", Rgba(1, 0, 0, 1))
     instance.set_perception_properties(props)
@@ -142,3 +143,32 @@ def test_snapshots_written_with_keypoints(tmp_path):
     assert (patch[:, :, 1] - patch[:, :, 2]).max() > 100  # green ring
     patch = bgr[15:26, 25:36].astype(int)  # the untracked one: yellow
     assert ((patch[:, :, 1] > 150) & (patch[:, :, 2] > 150)).any()
+
+
+def test_drone_geometry_pose_follows_state():
+    from pydrake.geometry import SceneGraph as SG
+
+    from systems.plants.drone_geometry import (
+        DroneGeometrySystem,
+        pose_from_state,
+    )
+
+    scene_graph = SG()
+    system = DroneGeometrySystem(scene_graph, name="d1")
+    context = system.CreateDefaultContext()
+    state = np.array([1.0, 2.0, 0.5, 0.1, -0.2, 1.3] + [0.0] * 6)
+    system.GetInputPort("state").FixValue(context, state)
+    poses = system.GetOutputPort("geometry_pose").Eval(context)
+    X = poses.value(system.frame_id)
+    expected = pose_from_state(state)
+    np.testing.assert_allclose(X.GetAsMatrix4(), expected.GetAsMatrix4(),
+                               atol=1e-12)
+    # R = Rz(psi) Ry(theta) Rx(phi), (1.5)
+    c, s = math.cos, math.sin
+    Rz = np.array([[c(1.3), -s(1.3), 0], [s(1.3), c(1.3), 0], [0, 0, 1]])
+    Ry = np.array([[c(-0.2), 0, s(-0.2)], [0, 1, 0], [-s(-0.2), 0, c(-0.2)]])
+    Rx = np.array([[1, 0, 0], [0, c(0.1), -s(0.1)], [0, s(0.1), c(0.1)]])
+    np.testing.assert_allclose(X.rotation().matrix(), Rz @ Ry @ Rx,
+                               atol=1e-12)
+    inspector = scene_graph.model_inspector()
+    assert inspector.NumGeometriesForFrame(system.frame_id) >= 7

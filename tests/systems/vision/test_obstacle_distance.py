@@ -11,7 +11,8 @@ import systems.vision.obstacle_distance as dut
 
 def _wall(x_face, n=200, seed=0, lateral=4.0):
     rng = np.random.default_rng(seed)
-    return np.column_stack([np.full(n, x_face), rng.uniform(-lateral, lateral, n),
+    return np.column_stack([np.full(n, x_face),
+                            rng.uniform(-lateral, lateral, n),
                             rng.uniform(0, 3, n)])
 
 
