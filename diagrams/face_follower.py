@@ -11,8 +11,8 @@
       │              │ face_circle
       │        RelativePositionEstimator (5.5)-(5.6)
       │              │ relative_position
-      │  OpticFlow ──┤ velocity_body     UltrasonicAltimeter ─> AltitudeObserver
-      │              │                                      └─> ChebyshevAltitudeRate
+      │  OpticFlow ──┤ velocity_body   UltrasonicAltimeter ─> AltitudeObserver
+      │              │                                  └─> ChebyshevAltitudeRate
       └──── FaceFollowingController (5.13)-(5.15) <── altitude_rate (selected)
 
 Event order within a camera frame: the camera's hold samples the render at

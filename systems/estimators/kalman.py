@@ -24,7 +24,6 @@ at the detection rate.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

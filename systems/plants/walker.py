@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -133,9 +133,9 @@ class WalkerParams:
         At 5-7 m a 1 m poster face looks 50-65 px wide, 1.8-2.3x the
         walker's face at 2 m: outside the detector's size bounds around the
         track; hung high (centres at 2.9-3 m) they stay above the walker's
-        face in the drone's view. (0.5 m posters at face height look exactly as big as
-        the target and the tracker jumped to one when the walker's face
-        crossed it in the image.)
+        face in the drone's view. (0.5 m posters at face height look exactly
+        as big as the target, and the tracker jumped to one when the
+        walker's face crossed it in the image.)
     """
 
     speed: float = 0.5
@@ -254,11 +254,6 @@ def _person(face_box: float, texture: str, shirt_rgba):
     for k, y in enumerate((-0.11, 0.11)):
         yield f"leg{k}", Box(0.14, 0.14, 0.80), \
             RigidTransform([-0.11, y, -1.20]), (0.2, 0.22, 0.35, 1.0), None
-
-
-def _person_rotation():
-    # A person's local +x (out of the face) must point along world -x.
-    return R_WALKER
 
 
 class Walker(LeafSystem):

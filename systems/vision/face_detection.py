@@ -10,18 +10,23 @@ Choices, measured by ``bench/face.py`` on 80 frames rendered with the drone
 tilted up to 7 deg (640x360, f = 354.6 px, d_f = 0.16 m); "found" = a
 detection within a quarter diameter of the true face circle:
 
-===========================  =====  ==============  =================
-variant                      found  other per frame  CPU per pass
-===========================  =====  ==============  =================
-full frame, none             0.45   1.0 (poster)    ~25-50 ms
-full frame, equalize         0.35   1.0             ~25-50 ms
-full frame, CLAHE            0.57   1.2             ~30-60 ms
-ROI, none (default)          0.99   0.01            ~3-5 ms
-ROI, equalize                0.94   0.01            ~3-5 ms
-ROI, CLAHE                   0.95   0.01            ~4-6 ms
-ROI, none, noise 12          0.99   0.03
-ROI, none, light x 0.5       0.99   0.00
-===========================  =====  ==============  =================
+=============================  =====  ===============  ============
+variant                        found  others/frame     CPU per pass
+=============================  =====  ===============  ============
+full frame, none               0.45   1.0 (poster)     36 ms
+full frame, equalize           0.35   1.0              31 ms
+full frame, CLAHE              0.57   1.2              43 ms
+ROI, none (default)            0.99   0.01             5.3 ms
+ROI, equalize                  0.94   0.01             4.9 ms
+ROI, CLAHE                     0.95   0.01             6.0 ms
+ROI, none, noise 12            0.99   0.03             7.9 ms
+ROI, none, no blur, noise 12   0.99   0.01             7.7 ms
+ROI, none, light x 0.5         0.99   0.00             5.0 ms
+ROI, none, bounds 0.6-1.6      1.00   0.01             7.3 ms
+=============================  =====  ===============  ============
+
+(CPU time of both OpenCV threads, so steady when other jobs share the
+cores; the blur makes no measurable difference on this renderer's noise.)
 
 * normalisation: ``none``. The thesis equalises the histogram, but on a
   frame that is mostly flat background equalisation stretches its few grey
@@ -30,7 +35,7 @@ ROI, none, light x 0.5       0.99   0.00
   at full frame but also more false faces, and inside the ROI neither
   helps. ``equalize`` and ``clahe`` stay selectable.
 * region of interest (ROI): a full-frame pass (scaleFactor 1.1) costs
-  25-50 ms, too slow for 30 Hz in real time beside a ~15 ms render, and
+  30-45 ms, too slow for 30 Hz in real time beside a ~16 ms render, and
   misses faces under the cascade's 20 px window (3 m: 19 px). Once the
   tracker holds a face the detector searches only a square of
   ``roi_scale`` x the predicted diameter around the predicted centre, the

@@ -119,7 +119,8 @@ class RelativePositionEstimator(LeafSystem):
     algebraic map, cheap enough to evaluate at any rate.
     """
 
-    def __init__(self, params: RelativePositionParams = RelativePositionParams()):
+    def __init__(self,
+                 params: RelativePositionParams = RelativePositionParams()):
         super().__init__()
         self._params = params
         self._circle = self.DeclareVectorInputPort("face_circle", 3)
