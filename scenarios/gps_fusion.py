@@ -74,6 +74,13 @@ def _outdoor_controller() -> SlidingModeParams:
     return SlidingModeParams(twisting=TwistingGains(k2=(3.0, 3.0, 3.0)))
 
 
+def _fusion() -> FusionParams:
+    """The filters at 50 Hz: a quarter of the IMU's rate, each tick using
+    the latest IMU sample. (The thesis gives no rate; 100 Hz changes the
+    RMSEs by a few per cent and costs ~40 % more time, see the report.)"""
+    return FusionParams(rate_hz=50.0)
+
+
 @dataclass(frozen=True)
 class GpsFusionConfig:
     """`gps-fusion` configuration.
@@ -82,7 +89,8 @@ class GpsFusionConfig:
     seed: offsets every sensor's, the wind's and the PF's seed.
     feedback: the estimate closing the sliding-mode loop.
     reference: the spiral (ch. 3.2.2).
-    quadrotor, plant_time_step: the outdoor platform (ch. 2.1), RK4 step.
+    quadrotor, plant_time_step: the outdoor platform (ch. 2.1), RK4 step
+        (the attitude PD's 150 Hz, so the plant samples each new torque).
     attitude: its embedded attitude/altitude PD (reads the true state).
     controller: sliding-mode law and gains (``controller.law``).
     wind, imu, gps, dropout, optic_flow, ultrasonic, barometer: sensors
@@ -98,7 +106,7 @@ class GpsFusionConfig:
     feedback: Literal["ekf", "pf", "bias_ekf", "truth"] = "ekf"
     reference: ReferenceConfig = field(default_factory=_spiral)
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
-    plant_time_step: float = 0.005
+    plant_time_step: float = 1.0 / 150.0  # RK4 at the DSP's 150 Hz
     attitude: AttitudeGains = field(default_factory=AttitudeGains)
     controller: SlidingModeParams = field(default_factory=_outdoor_controller)
     wind: WindParams = field(default_factory=WindParams)
@@ -108,7 +116,7 @@ class GpsFusionConfig:
     optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
     ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
     barometer: BarometerParams = field(default_factory=BarometerParams)
-    fusion: FusionParams = field(default_factory=FusionParams)
+    fusion: FusionParams = field(default_factory=_fusion)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
     log_period: float = 0.05
     settle_time: float = 5.0
@@ -157,7 +165,7 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     rec.add("wind", h.wind.GetOutputPort("force"), {"force": slice(0, 3)},
             period=c.log_period)
     rec.add("optic_flow", h.optic_flow.GetOutputPort("velocity_body"),
-            {"velocity_body": slice(0, 2)}, period=c.optic_flow.period)
+            {"velocity_body": slice(0, 2)}, period=c.log_period)
     for group, smc in (("command", h.controller),
                        ("shadow_command", h.shadow)):
         rec.add(group, smc.GetOutputPort("attitude_setpoint"),

@@ -32,7 +32,7 @@ dropout:
   random_rate_hz: 0.006666666666666667  # one random outage per 150 s
   random_mean_s: 3.0
 fusion:
-  rate_hz: 100.0
+  rate_hz: 50.0          # filter rate (100 works, ~40 % slower)
   gps_between_fixes: dead_reckoning  # (3.15) | skip
 pf:
   particles: 100         # N_p, 3.3.1

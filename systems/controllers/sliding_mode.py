@@ -235,8 +235,8 @@ class SlidingModeController(LeafSystem):
         self._x = self.DeclareVectorInputPort("estimated_state", 12)
         self._ref = self.DeclareVectorInputPort("reference", 9)
         self._offset = self.DeclareVectorInputPort("angle_offset", 2)
-        self._int = self.DeclareDiscreteState(3)
-        self._v = self.DeclareDiscreteState(3)
+        # int(e) (3) and the super-twisting integral v (3)
+        self._int = self.DeclareDiscreteState(6)
         hover = [p.mass * p.gravity, 0.0, 0.0, p.yaw_d]
         self._att = self.DeclareDiscreteState(np.array(hover))
         self._setpoint = self.DeclareDiscreteState(
@@ -249,34 +249,35 @@ class SlidingModeController(LeafSystem):
         self.DeclareStateOutputPort("virtual_control", self._u)
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
 
+    def integral(self, context) -> np.ndarray:
+        """int(e) dt (3) held in ``context``."""
+        return context.get_discrete_state(self._int).value()[0:3]
+
     def _update(self, context, discrete_state):
         p = self.params
-        x = self._x.Eval(context)
-        ref = self._ref.Eval(context)
-        e = [float(x[i] - ref[i]) for i in range(3)]
-        e_dot = [float(x[6 + i] - ref[3 + i]) for i in range(3)]
-        acc_d = [float(ref[6 + i]) for i in range(3)]
-        e_int = context.get_discrete_state(self._int).value()
-        if not (all(math.isfinite(a) for a in e + e_dot)):
+        x = self._x.Eval(context).tolist()
+        ref = self._ref.Eval(context).tolist()
+        e = [x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]]
+        e_dot = [x[6] - ref[3], x[7] - ref[4], x[8] - ref[5]]
+        if not math.isfinite(sum(e) + sum(e_dot)):
             return  # NaN feedback: hold the last command, state untouched
+        acc_d = ref[6:9]
+        internal = context.get_discrete_state(self._int).value().tolist()
+        e_int, v = internal[0:3], internal[3:6]
+        dt = self.dt
         if p.law == "twisting":
             u = twisting_control(e, e_dot, e_int, acc_d, p.twisting,
                                  p.mass, p.gravity)
         else:
-            v = context.get_discrete_state(self._v).value()
             u, v_dot = super_twisting_control(
                 e, e_dot, e_int, v, acc_d, p.super_twisting, p.mass,
                 p.gravity,
             )
-            discrete_state.set_value(
-                self._v, [v[i] + self.dt * v_dot[i] for i in range(3)]
-            )
+            v = [v[0] + dt * v_dot[0], v[1] + dt * v_dot[1],
+                 v[2] + dt * v_dot[2]]
         lim = p.integral_limit
-        discrete_state.set_value(
-            self._int,
-            [max(-lim, min(lim, e_int[i] + self.dt * e[i]))
-             for i in range(3)],
-        )
+        e_int = [min(lim, max(-lim, e_int[i] + dt * e[i])) for i in range(3)]
+        discrete_state.set_value(self._int, e_int + v)
         t_d, phi, theta = desired_attitude(u, p.yaw_d, p.max_tilt,
                                            self.max_thrust)
         if self._offset.HasValue(context):
@@ -285,14 +286,10 @@ class SlidingModeController(LeafSystem):
             theta += float(off[1])
         discrete_state.set_value(self._att, [t_d, phi, theta, p.yaw_d])
         discrete_state.set_value(
-            self._setpoint,
-            [phi, theta, p.yaw_d, float(ref[2]), float(ref[5])],
-        )
-        zdot_d = float(x[8]) + p.ardrone_vz_time_constant * (
-            u[2] / p.mass - p.gravity
-        )
-        psidot_d = -p.yaw_rate_gain * math.remainder(
-            float(x[5]) - p.yaw_d, 2 * math.pi
-        )
+            self._setpoint, [phi, theta, p.yaw_d, ref[2], ref[5]])
+        zdot_d = x[8] + p.ardrone_vz_time_constant * (
+            u[2] / p.mass - p.gravity)
+        psidot_d = -p.yaw_rate_gain * math.remainder(x[5] - p.yaw_d,
+                                                     2 * math.pi)
         discrete_state.set_value(self._ardrone, [phi, theta, zdot_d, psidot_d])
         discrete_state.set_value(self._u, u)

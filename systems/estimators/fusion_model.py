@@ -31,10 +31,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from systems.sensors.altimeter import BarometerParams, UltrasonicParams
 from systems.sensors.gps import GpsNoise
 from systems.sensors.imu import ImuParams
+from systems.sensors.kinematics import rotation_matrix
 from systems.sensors.optic_flow import OpticFlowParams
 
 POS = slice(0, 3)
@@ -212,6 +214,27 @@ class FusionModel:
             X[:, 12:15] *= self.bias_decay
         return X
 
+    def f_translational_batch(self, X: np.ndarray, thrust: float,
+                              attitude: np.ndarray):
+        """(3.16)'s translational rows for particles sharing one attitude
+        (Phi, Phi_dot), in place: R(Phi) e3 is one vector for all of them.
+        The attitude columns are set to ``attitude``."""
+        dt = self.dt
+        phi, theta, psi = float(attitude[0]), float(attitude[1]), \
+            float(attitude[2])
+        cf, sf = math.cos(phi), math.sin(phi)
+        ct, st = math.cos(theta), math.sin(theta)
+        cp, sp = math.cos(psi), math.sin(psi)
+        k = dt * thrust / self.mass
+        X[:, 0:3] += dt * X[:, 3:6]
+        X[:, 3:6] += (k * (cp * st * cf + sp * sf),
+                      k * (sp * st * cf - cp * sf),
+                      k * ct * cf - dt * self.gravity)
+        X[:, 6:12] = attitude
+        if self.has_bias:
+            X[:, 12:15] *= self.bias_decay
+        return X
+
     # --- measurements ----------------------------------------------------
 
     def _template(self, blocks):
@@ -296,8 +319,14 @@ class FusionModel:
         H[row + 1, 8] = ((-sp * st * sf - cp * cf) * vx
                          + (cp * st * sf - sp * cf) * vy)
 
-    def h_batch(self, X: np.ndarray, blocks) -> np.ndarray:
-        """Predicted measurements of every particle row, (N, m)."""
+    def h_batch(self, X: np.ndarray, blocks, attitude=None) -> np.ndarray:
+        """Predicted measurements of every particle row, (N, m).
+
+        ``attitude`` (Phi, ...) shared by all rows makes the flow a single
+        (N, 3) @ (3, 2) product and the range one division.
+        """
+        if attitude is not None:
+            return self._h_batch_common(X, blocks, attitude)
         cols = []
         trig = None
         if "flow" in blocks or "range" in blocks:
@@ -320,6 +349,33 @@ class FusionModel:
             elif b == "range":
                 cf, _, ct, _ = trig
                 cols.append((X[:, 2] / (cf * ct))[:, None])
+            elif b == "baro":
+                cols.append(X[:, 2:3])
+            elif b == "gps":
+                g = X[:, 0:3]
+                if self.has_bias:
+                    g = g + X[:, 12:15]
+                cols.append(g)
+            else:
+                raise ValueError(f"unknown measurement block {b!r}")
+        return np.concatenate(cols, axis=1)
+
+
+    def _h_batch_common(self, X, blocks, attitude):
+        R = None
+        cols = []
+        for b in blocks:
+            if b in ("flow", "range") and R is None:
+                R = rotation_matrix(float(attitude[0]), float(attitude[1]),
+                                    float(attitude[2]))
+            if b == "rpy":
+                cols.append(X[:, 6:9])
+            elif b == "rates":
+                cols.append(X[:, 9:12])
+            elif b == "flow":
+                cols.append(X[:, 3:6] @ R[:, 0:2])  # rows 0, 1 of R^T v
+            elif b == "range":
+                cols.append((X[:, 2] / R[2, 2])[:, None])
             elif b == "baro":
                 cols.append(X[:, 2:3])
             elif b == "gps":
@@ -367,7 +423,11 @@ def ekf_update(chi, P, z, z_pred, H, R_diag, wrap_rows=()):
     S = H @ PHt
     m = len(y)
     S.flat[::m + 1] += R_diag
-    K = np.linalg.solve(S, PHt.T).T  # S symmetric
+    # S is symmetric positive definite: Cholesky solve (LAPACK dposv)
+    _, Kt, info = _dposv(S, PHt.T)
+    if info != 0:  # not positive definite (cannot happen with R > 0)
+        Kt = np.linalg.solve(S, PHt.T)
+    K = Kt.T
     chi_new = chi + K @ y
     IKH = -(K @ H)
     IKH.flat[::P.shape[0] + 1] += 1.0

@@ -92,7 +92,10 @@ class ParticleFilterCore:
         self.model = model
         self.params = params
         self.n = params.particles
-        self.process_std = np.asarray(process_std, float)
+        self.translational = params.state == "translational"
+        std = np.asarray(process_std, float)
+        # the translational mode samples position and velocity only
+        self.process_std = std[0:6] if self.translational else std
         self.dim = len(self.process_std)
         pool_size = max(self.POOL, 4 * self.n * self.dim)
         rng = np.random.default_rng([params.seed, 801])
@@ -117,18 +120,18 @@ class ParticleFilterCore:
         before the step in the translational mode.
         """
         if attitude is not None:
-            X[:, 6:12] = attitude
-        self.model.f_batch(X, thrust, gamma)
-        X += self.process_std * self.process_noise(k)
-        if attitude is not None:
-            X[:, 6:12] = attitude
+            self.model.f_translational_batch(X, thrust, attitude)
+        else:  # full mode, or no IMU sample this tick: the model's own
+            self.model.f_batch(X, thrust, gamma)
+        X[:, 0:self.dim] += self.process_std * self.process_noise(k)
         return X
 
-    def log_likelihood(self, X, meas: Measurements) -> np.ndarray:
+    def log_likelihood(self, X, meas: Measurements,
+                       attitude=None) -> np.ndarray:
         """log p(Z | chi_i), (3.19)-(3.20), up to a constant."""
         if not meas.blocks:
             return np.zeros(len(X))
-        r = meas.z - self.model.h_batch(X, meas.blocks)
+        r = meas.z - self.model.h_batch(X, meas.blocks, attitude)
         for row in yaw_rows(meas.blocks):
             r[:, row] = (r[:, row] + math.pi) % (2.0 * math.pi) - math.pi
         r /= meas.std * self.params.likelihood_inflation
@@ -143,47 +146,61 @@ class ParticleFilterCore:
             return -0.5 * np.einsum("ij,ij->i", r, r) + ll_gps
         return -0.5 * np.einsum("ij,ij->i", r, r)
 
-    def update(self, X, w, meas: Measurements, k):
+    def update(self, X, w, meas: Measurements, k, attitude=None,
+               attitude_std=None):
         """Weights (3.19)-(3.21), estimate (3.23), resampling (3.22).
 
         Returns ``(X, w, mean, cov, n_eff)``, ``n_eff`` before resampling.
         """
-        logw = np.log(np.maximum(w, 1e-300)) + self.log_likelihood(X, meas)
+        logw = np.log(np.maximum(w, 1e-300)) + self.log_likelihood(
+            X, meas, attitude)
         logw -= logw.max()
         w = np.exp(logw)
         w /= w.sum()
-        mean = w @ X
-        # yaw: circular mean
-        mean[8] = math.atan2(float(w @ np.sin(X[:, 8])),
-                             float(w @ np.cos(X[:, 8])))
-        Xc = X - mean
-        Xc[:, 8] = (Xc[:, 8] + math.pi) % (2.0 * math.pi) - math.pi
-        cov = (Xc.T * w) @ Xc
+        if attitude is None:
+            mean = w @ X
+            # yaw: circular mean
+            mean[8] = math.atan2(float(w @ np.sin(X[:, 8])),
+                                 float(w @ np.cos(X[:, 8])))
+            Xc = X - mean
+            Xc[:, 8] = (Xc[:, 8] + math.pi) % (2.0 * math.pi) - math.pi
+            cov = (Xc.T * w) @ Xc
+        else:  # translational: the attitude is the IMU's, its noise given
+            mean = np.empty(X.shape[1])
+            mean[0:6] = w @ X[:, 0:6]
+            mean[6:12] = attitude
+            Xc = X[:, 0:6] - mean[0:6]
+            cov = np.zeros((X.shape[1], X.shape[1]))
+            cov[0:6, 0:6] = (Xc.T * w) @ Xc
+            cov[6:12, 6:12] = np.diag(attitude_std**2)
         n_eff = effective_sample_size(w)
         if n_eff < self.params.resample_threshold:
             idx = systematic_resample(w, self.uniforms.row(k)[1])
             X = X[idx]
             w = np.full(self.n, 1.0 / self.n)
-        X[:, 8] = (X[:, 8] + math.pi) % (2.0 * math.pi) - math.pi
+        if attitude is None:
+            X[:, 8] = (X[:, 8] + math.pi) % (2.0 * math.pi) - math.pi
         return X, w, mean, cov, n_eff
 
     def step(self, X, w, thrust, gamma, meas, k):
-        attitude = None
-        if self.params.state == "translational":
-            attitude, meas = split_attitude(meas)
+        attitude = attitude_std = None
+        if self.translational:
+            attitude, attitude_std, meas = split_attitude(meas)
         X = self.predict(X, thrust, gamma, k, attitude)
-        return self.update(X, w, meas, k)
+        return self.update(X, w, meas, k, attitude, attitude_std)
 
 
 def split_attitude(meas: Measurements):
-    """(IMU Phi and Phi_dot or None, the other blocks)."""
+    """(IMU Phi and Phi_dot, their std, the other blocks); (None, None,
+    meas) when the IMU sample is missing (the full model is used then)."""
     if "rpy" not in meas.blocks or "rates" not in meas.blocks:
-        return None, meas
-    keep, z, std, row, att = [], [], [], 0, {}
+        return None, None, meas
+    keep, z, std, row, att, att_std = [], [], [], 0, {}, {}
     for b in meas.blocks:
         n = BLOCK_SIZE[b]
         if b in ("rpy", "rates"):
             att[b] = meas.z[row:row + n]
+            att_std[b] = meas.std[row:row + n]
         else:
             keep.append(b)
             z.append(meas.z[row:row + n])
@@ -191,7 +208,8 @@ def split_attitude(meas: Measurements):
         row += n
     rest = Measurements(tuple(keep), np.concatenate(z) if z else np.zeros(0),
                         np.concatenate(std) if std else np.zeros(0))
-    return np.concatenate([att["rpy"], att["rates"]]), rest
+    return (np.concatenate([att["rpy"], att["rates"]]),
+            np.concatenate([att_std["rpy"], att_std["rates"]]), rest)
 
 
 class ParticleFilter(FusionEstimatorSystem):

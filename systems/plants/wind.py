@@ -131,19 +131,18 @@ class GustyWind(LeafSystem):
         self.params = params
         self.model = GustyWindModel(params)
         self._force = self.DeclareDiscreteState(3)
+        # the model's state and the tick count (last entry)
         self._model_state = self.DeclareDiscreteState(
-            self.model.initial_state()
+            np.append(self.model.initial_state(), 0.0)
         )
-        self._tick = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("force", self._force)
         self.DeclarePeriodicDiscreteUpdateEvent(
             params.period, 0.0, self._update
         )
 
     def _update(self, context, discrete_state):
-        k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
         s = context.get_discrete_state(self._model_state).value()
-        force, s_new = self.model.step(s, k)
+        k = int(s[-1])
+        force, s_new = self.model.step(s[:-1], k)
         discrete_state.set_value(self._force, force)
-        discrete_state.set_value(self._model_state, s_new)
-        discrete_state.set_value(self._tick, [k + 1])
+        discrete_state.set_value(self._model_state, np.append(s_new, k + 1))

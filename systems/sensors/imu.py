@@ -166,9 +166,9 @@ class Imu(LeafSystem):
         self._gyro = self.DeclareDiscreteState(3)
         self._euler = self.DeclareDiscreteState(3)
         self._accel = self.DeclareDiscreteState(3)
-        self._bias = self.DeclareDiscreteState(self.model.initial_bias())
-        self._prev_v = self.DeclareDiscreteState(3)
-        self._tick = self.DeclareDiscreteState(1)
+        # internal: biases (9), previous true velocity (3), tick count (1)
+        self._internal = self.DeclareDiscreteState(
+            np.concatenate([self.model.initial_bias(), np.zeros(4)]))
         self.DeclareStateOutputPort("rpy", self._rpy)
         self.DeclareStateOutputPort("angular_velocity", self._gyro)
         self.DeclareStateOutputPort("euler_rates", self._euler)
@@ -177,19 +177,21 @@ class Imu(LeafSystem):
             params.period, 0.0, self._update
         )
 
+    def ticks(self, context) -> int:
+        """How many samples the IMU has taken in ``context``."""
+        return int(context.get_discrete_state(self._internal).GetAtIndex(12))
+
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
-        k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
-        if k == 0:
-            prev_v = x[6:9]  # no acceleration history at the first tick
-        else:
-            prev_v = context.get_discrete_state(self._prev_v).value()
-        bias = context.get_discrete_state(self._bias).value()
-        rpy, gyro, eul, acc, new_bias = self.model.step(x, prev_v, bias, k)
+        internal = context.get_discrete_state(self._internal).value()
+        k = int(internal[12])
+        # no acceleration history at the first tick
+        prev_v = x[6:9] if k == 0 else internal[9:12]
+        rpy, gyro, eul, acc, new_bias = self.model.step(x, prev_v,
+                                                        internal[0:9], k)
         discrete_state.set_value(self._rpy, rpy)
         discrete_state.set_value(self._gyro, gyro)
         discrete_state.set_value(self._euler, eul)
         discrete_state.set_value(self._accel, acc)
-        discrete_state.set_value(self._bias, new_bias)
-        discrete_state.set_value(self._prev_v, x[6:9])
-        discrete_state.set_value(self._tick, [k + 1])
+        internal = np.concatenate([new_bias, x[6:9], [k + 1]])
+        discrete_state.set_value(self._internal, internal)

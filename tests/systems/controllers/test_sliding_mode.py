@@ -128,7 +128,7 @@ def test_leaf_system_hover_and_nan_hold():
     s.GetInputPort("estimated_state").FixValue(ctx, x3)
     ctx.SetDiscreteState(s.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert np.array_equal(s.GetOutputPort("attitude_command").Eval(ctx), held)
-    assert np.all(np.isfinite(ctx.get_discrete_state(s._int).value()))
+    assert np.all(np.isfinite(s.integral(ctx)))
 
 
 def test_angle_offset_adds_to_command():

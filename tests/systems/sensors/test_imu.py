@@ -48,8 +48,7 @@ def test_rate_is_200_hz():
     s.GetInputPort("state").FixValue(context, hover_state())
     sim = Simulator(s, context)
     sim.AdvanceTo(1.0 - 1e-9)
-    ticks = context.get_discrete_state(s._tick).GetAtIndex(0)
-    assert ticks == 200
+    assert s.ticks(context) == 200
 
 
 def test_noise_statistics_and_slow_bias():
