@@ -18,10 +18,15 @@ Log groups: ``truth/*`` (position, rpy, velocity, angular_velocity; 100 Hz),
 ``reference/position``, ``reference/velocity``, ``command/*`` (phi_d,
 theta_d, zdot_d, psidot_d, Fig. 4-8), ``avoidance/repulsive_force``,
 ``obstacle/*`` (distance_estimate, valid, num_points, distance_true,
-wall_distance; 30 Hz), and with SLAM ``slam/position`` (metric, fused),
-``slam/rpy``, ``slam/velocity``, ``slam/tracking`` (0/1), ``slam/scale``,
-``slam/map_points``, ``slam/timings`` and ``map/points`` (the final sparse
-map, world frame, N x 3).
+wall_distance; 30 Hz), ``feedback/*`` (the estimate fed to the controller,
+with localization=slam), and
+with SLAM: ``slam/*`` (30 Hz: ``position`` metric and fused, ``rpy``,
+``velocity``, ``position_std``, ``tracking`` 0/1, ``scale`` m per map unit,
+``visual_valid``), ``vision/*`` (the SLAM's rate: ``tracking``,
+``quality``, ``map_id``, ``frame_time``, ``map_points`` count,
+``timings_ms``, ``p_MC``), ``map/points`` (the final sparse map, world
+frame, N x 3) and ``map/points_M`` (the same in the map frame).
+Camera frames with the tracked features drawn go to ``frames/*.png``.
 """
 
 from __future__ import annotations
