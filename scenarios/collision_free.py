@@ -17,7 +17,7 @@ without avoidance.
 Log groups: ``truth/*`` (position, rpy, velocity, angular_velocity; 100 Hz),
 ``reference/position``, ``reference/velocity``, ``command/*`` (phi_d,
 theta_d, zdot_d, psidot_d, Fig. 4-8), ``avoidance/repulsive_force``,
-``obstacle/*`` (distance_estimate, valid, num_points, distance_true,
+``obstacle/*`` (distance_estimate, valid, distance_true,
 wall_distance; 30 Hz), ``feedback/*`` (the estimate fed to the controller,
 with localization=slam), and
 with SLAM: ``slam/*`` (30 Hz: ``position`` metric and fused, ``rpy``,
