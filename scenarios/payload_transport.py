@@ -30,6 +30,7 @@ from systems.controllers.swing_free_3d import SwingFree3dParams
 from systems.plants.ardrone import ArDroneParams
 from systems.plants.cable_payload import CablePayloadParams
 from systems.references import Waypoints, square_corners
+from scenarios.collision_free import CameraConfig, SlamConfig, WorldConfig
 from uavlab.config import require
 from uavlab.metrics import metric
 from uavlab.plotting import figure, interp_rows, save
@@ -92,8 +93,9 @@ class PayloadTransportConfig:
 
     duration: one lap of the square and a final hold [s].
     seed: unused (deterministic), kept for uniformity.
-    localization: feedback source; truth (the thesis used PTAM, ch. 4.3.2;
-        slam is not wired into this scenario yet).
+    localization: feedback: truth, or slam (as the thesis flew it, ch.
+        4.3.2 / 6.3: forward camera in a textured room, monocular SLAM and
+        visual EKF; slower, ~real time).
     controller: ida_pbc (6.5)-(6.6) | baseline (PD (5.13) + autopilot, no
         energy shaping) | swing_free_3d (coupled 3D, beyond the thesis).
     square, payload: path and load.
@@ -109,6 +111,9 @@ class PayloadTransportConfig:
         the same path for ``swing_comparison.png`` (about 1 s each).
     log_period: logging period [s].
     time_step: MultibodyPlant step (0: continuous, error-controlled).
+    slam, world, camera: the localization chain for ``localization=slam``
+        (the `collision-free` scenario's; the room's front wall 3 m ahead of
+        the square's centre).
     """
 
     duration: float = 38.0
@@ -127,10 +132,12 @@ class PayloadTransportConfig:
     compare_controllers: bool = True
     log_period: float = 0.01
     time_step: float = 0.0
+    slam: SlamConfig = field(default_factory=SlamConfig)
+    world: WorldConfig = field(
+        default_factory=lambda: WorldConfig(wall_distance=3.0))
+    camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self):
-        require(self.localization == "truth", "localization",
-                "only truth is wired in payload-transport (slam: not yet)")
         require(self.transfer_margin >= 0, "transfer_margin", "must be >= 0")
         require(self.corner_tolerance > 0, "corner_tolerance", "must be > 0")
         require(self.log_period > 0, "log_period", "must be > 0 s")
@@ -165,7 +172,9 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
     h = build_payload_transport(
         reference=square_reference(config.square), plant=plant,
         controller=config.controller, ida_pbc=ida, baseline=baseline,
-        swing_free_3d=config.swing_free_3d, time_step=config.time_step)
+        swing_free_3d=config.swing_free_3d, time_step=config.time_step,
+        slam=config if config.localization == "slam" else None,
+        room_centre=config.square.center)
     rec = SignalRecorder(h.builder)
     period = config.log_period
     rec.add("truth", h.plant.state_output,
@@ -179,6 +188,11 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
     rec.add("reference", h.reference.GetOutputPort("reference"),
             {"position": slice(0, 3), "velocity": slice(3, 6),
              "acceleration": slice(6, 9)}, period=period)
+    if h.slam is not None:  # what the controller was told
+        rec.add("estimate", h.feedback,
+                {"position": slice(0, 3), "rpy": slice(3, 6),
+                 "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
+                period=period)
     rec.add("control", h.controller.GetOutputPort("thrust_torque"),
             {"thrust": 0, "torque": slice(1, 4)}, period=period)
     if session is not None and session.meshcat is not None:

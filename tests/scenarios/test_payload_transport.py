@@ -12,11 +12,11 @@ from uavlab.runner import load_log, run_scenario
 SHORT = 15.0
 
 
-def _run(tmp_path, name, overrides, **kw):
+def _run(tmp_path, name, overrides, duration=SHORT, **kw):
     kw.setdefault("replay", False)
     kw.setdefault("plots", False)
     r = run_scenario("payload-transport", overrides=overrides,
-                     duration=SHORT, out=tmp_path / name, quiet=True, **kw)
+                     duration=duration, out=tmp_path / name, quiet=True, **kw)
     assert r.diverged is None
     return r
 
@@ -78,7 +78,7 @@ def test_coupled_3d_controller_beats_plane_at_a_time_on_the_diagonal(
 @pytest.mark.parametrize("key,value,field", [
     ("payload.mass", "0", "payload.mass"),
     ("payload.rod_length", "-0.2", "payload.rod_length"),
-    ("localization", "slam", "localization"),
+    ("localization", "gps", "localization"),
     ("controller", "lqr", "controller"),
 ])
 def test_bad_config_names_the_field(key, value, field):
@@ -107,8 +107,20 @@ def test_replay_has_the_drone_rod_and_payload(tmp_path):
     from scenarios.payload_transport import replay
     from uavlab.replay import Replay
 
-    r = _run(tmp_path, "rep", ["duration=2.0"])
+    r = _run(tmp_path, "rep", [], duration=2.0)
     rep = Replay()
     replay(r.config, r.log, rep)
     for path in ("drone", "rod", "payload", "reference", "payload_path"):
         assert rep.meshcat.HasPath(path), path
+
+
+def test_slam_feedback_is_wired(tmp_path):
+    """localization=slam: the controller reads the visual EKF's estimate
+    (short form: the chain runs and the estimate follows the truth)."""
+    r = _run(tmp_path, "slam", ["localization=slam"], duration=2.0)
+    log = r.log
+    assert "estimate/position" in log
+    err = log["estimate/position"] - log["truth/position"]
+    assert np.all(np.isfinite(err))
+    assert np.max(np.abs(err)) < 0.3
+    assert np.max(np.abs(err)) > 0.0  # an estimate, not the truth
