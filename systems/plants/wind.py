@@ -82,8 +82,7 @@ class GustyWindModel:
         self.a, self.s = gauss_markov_coefficients(
             dt, params.turbulence_tau_s, params.turbulence_std
         )
-        self.scale = np.array([1.0, 1.0, params.vertical_scale])
-        self.mean = np.array(params.mean, dtype=float)
+        self.mean = tuple(float(v) for v in params.mean)
         self.p_gust = 1.0 - math.exp(-params.gust_rate_hz * dt)
         self.normals = CounterNoise(params.seed, 701, 3)
         self.uniforms = CounterNoise(params.seed, 702, 4, kind="uniform")
@@ -94,27 +93,35 @@ class GustyWindModel:
         return s
 
     def step(self, state, k):
+        """Plain-float tick: returns (force (3 floats), next state)."""
         p = self.params
         t = k * self.dt
-        turb = state[0:3]
-        t0, dur, gx, gy = state[3], state[4], state[5], state[6]
+        st = state.tolist() if hasattr(state, "tolist") else list(state)
+        tx, ty, tz, t0, dur, gx, gy = st
         u = self.uniforms.row(k)
         if not (t0 >= 0 and t < t0 + dur) and u[0] < self.p_gust:
             t0 = t
             lo, hi = p.gust_duration_s
-            dur = lo + (hi - lo) * u[1]
-            amp = p.gust_amplitude * (0.5 + 0.5 * u[2])
-            ang = 2.0 * math.pi * u[3]
+            dur = lo + (hi - lo) * float(u[1])
+            amp = p.gust_amplitude * (0.5 + 0.5 * float(u[2]))
+            ang = 2.0 * math.pi * float(u[3])
             gx, gy = amp * math.cos(ang), amp * math.sin(ang)
-        force = self.mean + turb * self.scale
+        m = self.mean
+        fx, fy = m[0] + tx, m[1] + ty
+        fz = m[2] + tz * p.vertical_scale
         if t0 >= 0 and t < t0 + dur:
             shape = 0.5 * (1.0 - math.cos(2.0 * math.pi * (t - t0) / dur))
-            force = force + np.array([gx * shape, gy * shape, 0.0])
-        norm = float(np.linalg.norm(force))
+            fx += gx * shape
+            fy += gy * shape
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
         if norm > p.max_force:
-            force = force * (p.max_force / norm)
-        new_turb = self.a * turb + self.s * self.normals.row(k)
-        return force, np.concatenate([new_turb, [t0, dur, gx, gy]])
+            c = p.max_force / norm
+            fx, fy, fz = fx * c, fy * c, fz * c
+        n = self.normals.row(k)
+        a, s = self.a, self.s
+        new = [a * tx + s * n[0], a * ty + s * n[1], a * tz + s * n[2],
+               t0, dur, gx, gy]
+        return (fx, fy, fz), new
 
 
 class GustyWind(LeafSystem):
@@ -145,4 +152,4 @@ class GustyWind(LeafSystem):
         k = int(s[-1])
         force, s_new = self.model.step(s[:-1], k)
         discrete_state.set_value(self._force, force)
-        discrete_state.set_value(self._model_state, np.append(s_new, k + 1))
+        discrete_state.set_value(self._model_state, s_new + [k + 1])

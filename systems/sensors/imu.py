@@ -121,21 +121,24 @@ class ImuModel:
         return std * rng.standard_normal(9)
 
     def step(self, x, prev_velocity, bias, k):
+        """Plain-float tick: returns (rpy, gyro, euler_rates, accel, bias)."""
         n = self.noise.row(k)
         new_bias = self.bias_a * bias + self.bias_s * n[9:]
-        e = new_bias + self.white * n[:9]
-        phi, theta, psi = float(x[3]), float(x[4]), float(x[5])
-        p, q, r = euler_rates_to_body_rates(
-            phi, theta, float(x[9]), float(x[10]), float(x[11])
-        )
+        e = (new_bias + self.white * n[:9]).tolist()
+        x = x.tolist()
+        phi, theta, psi = x[3], x[4], x[5]
+        p, q, r = euler_rates_to_body_rates(phi, theta, x[9], x[10], x[11])
         rpy = (phi + e[0], theta + e[1], psi + e[2])
         gyro = (p + e[3], q + e[4], r + e[5])
         euler_rates = body_rates_to_euler_rates(rpy[0], rpy[1], *gyro)
-        v = x[6:9]
-        a_W = (v - prev_velocity) / self.dt
-        a_W[2] += self.params.gravity
-        f_B = rotation_matrix(phi, theta, psi).T @ a_W
-        accel = f_B + e[6:9]
+        inv_dt = 1.0 / self.dt
+        ax = (x[6] - prev_velocity[0]) * inv_dt
+        ay = (x[7] - prev_velocity[1]) * inv_dt
+        az = (x[8] - prev_velocity[2]) * inv_dt + self.params.gravity
+        R = rotation_matrix(phi, theta, psi)  # f_B = R^T (a_W + g e3)
+        accel = (R[0, 0] * ax + R[1, 0] * ay + R[2, 0] * az + e[6],
+                 R[0, 1] * ax + R[1, 1] * ay + R[2, 1] * az + e[7],
+                 R[0, 2] * ax + R[1, 2] * ay + R[2, 2] * az + e[8])
         return rpy, gyro, euler_rates, accel, new_bias
 
 
@@ -186,7 +189,7 @@ class Imu(LeafSystem):
         internal = context.get_discrete_state(self._internal).value()
         k = int(internal[12])
         # no acceleration history at the first tick
-        prev_v = x[6:9] if k == 0 else internal[9:12]
+        prev_v = (x[6:9] if k == 0 else internal[9:12]).tolist()
         rpy, gyro, eul, acc, new_bias = self.model.step(x, prev_v,
                                                         internal[0:9], k)
         discrete_state.set_value(self._rpy, rpy)
