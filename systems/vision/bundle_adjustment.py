@@ -150,7 +150,9 @@ def bundle_adjust(
                 Yt[fc, :, pf, :] = Yn
                 Wt = Wt.reshape(6 * F, 3 * P)
                 Yt = Yt.reshape(6 * F, 3 * P)
-                S = -(Yt @ Wt.T)
+                # einsum, not BLAS: a threaded dgemm of this shape costs
+                # several times more CPU on a loaded 2-core machine
+                S = -np.einsum("ik,jk->ij", Yt, Wt)
                 for k in range(F):
                     S[6 * k:6 * k + 6, 6 * k:6 * k + 6] += Ud[k]
                 rhs = -(gc.ravel() - Yt @ gp.ravel())

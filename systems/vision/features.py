@@ -170,11 +170,13 @@ def match_by_projection(
     radius: float,
     max_distance: int = 64,
     max_candidates: int = 10,
+    tree=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Guided matching: each projected map point against the (at most
     `max_candidates` nearest) frame keypoints within `radius` pixels (PTAM's
     fixed-range search), keeping the best Hamming distance.
 
+    ``tree``: a scipy cKDTree of ``frame.xy`` to reuse across passes.
     Returns (point_index, keypoint_index) one-to-one.
     """
     from scipy.spatial import cKDTree
@@ -183,7 +185,8 @@ def match_by_projection(
     if len(frame) == 0 or len(projected_xy) == 0:
         return empty, empty
     k = int(min(max_candidates, len(frame)))
-    dist_px, ti = cKDTree(frame.xy).query(
+    tree = tree if tree is not None else cKDTree(frame.xy)
+    dist_px, ti = tree.query(
         projected_xy, k=k, distance_upper_bound=radius)
     ti = np.asarray(ti).reshape(len(projected_xy), k)
     dist_px = np.asarray(dist_px).reshape(len(projected_xy), k)

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from systems.vision.bundle_adjustment import bundle_adjust
 from systems.vision.features import (
@@ -72,7 +73,9 @@ class MonocularSlamParams:
     homography_ratio: float = 0.8  # H tried when its inliers >= this x E's
     # --- tracking
     coarse_radius_px: float = 30.0  # search window around the prediction
+    coarse_max_points: int = 300  # points searched in the coarse pass
     fine_radius_px: float = 5.0  # after the coarse pose
+    fine_max_points: int = 1000  # points searched in the fine pass
     max_hamming: int = 64  # ORB distance for a match (of 256 bits)
     pnp_reprojection_px: float = 3.0  # RANSAC inlier threshold
     inlier_reprojection_px: float = 2.5  # final inlier threshold
@@ -210,6 +213,17 @@ class SlamResult:
     timings_ms: dict  # "extract", "track", "map"
 
 
+def _transform(R: np.ndarray, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """X @ R.T + t for (N, 3) X, column by column: avoids a multithreaded
+    BLAS call, which costs more than it saves at this size on 2 cores."""
+    x, y, z = X[:, 0], X[:, 1], X[:, 2]
+    return np.column_stack((
+        R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + t[0],
+        R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + t[1],
+        R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + t[2],
+    ))
+
+
 def _rodrigues(R: np.ndarray) -> np.ndarray:
     import cv2
 
@@ -325,7 +339,8 @@ class MonocularSlam:
         pid, kid = tracked
         center = -state.R_CM.T @ state.t_CM
         dists = [np.linalg.norm(center - kf.center) for kf in state.keyframes]
-        depth = np.median((state.points[pid] @ state.R_CM.T + state.t_CM)[:, 2])
+        depth = np.median(_transform(state.R_CM, state.t_CM,
+                                     state.points[pid])[:, 2])
         far = min(dists) > p.kf_distance_ratio * depth
         low_overlap = len(pid) < p.kf_overlap_ratio * state.last_kf_tracked
         if not (far or low_overlap):
@@ -456,7 +471,7 @@ class MonocularSlam:
         return R_d @ state.R_CM, R_d @ state.t_CM + t_d
 
     def _project(self, state, R, t_vec, ids):
-        Xc = state.points[ids] @ R.T + t_vec
+        Xc = _transform(R, t_vec, state.points[ids])
         z = Xc[:, 2]
         ok = z > 1e-6
         zs = np.where(ok, z, 1.0)
@@ -486,11 +501,18 @@ class MonocularSlam:
         ids = valid[vis]
         if len(ids) < p.weak_min_points:
             return None
-        pi, ki = match_by_projection(uv[vis], state.point_descriptors[ids],
+        tree = cKDTree(frame.xy)
+        # coarse pass (PTAM: a few points in a wide window) on the points
+        # found most reliably
+        coarse = self._best(state, ids, p.coarse_max_points)
+        pi, ki = match_by_projection(uv[vis][coarse],
+                                     state.point_descriptors[ids[coarse]],
                                      frame, radius=p.coarse_radius_px,
-                                     max_distance=p.max_hamming)
+                                     max_distance=p.max_hamming,
+                                     max_candidates=8, tree=tree)
         if len(pi) < p.weak_min_points:
             return None
+        pi = coarse[pi]
         obj = state.points[ids[pi]]
         img = frame.xy[ki]
         ok, rvec, tvec, inliers = cv2.solvePnPRansac(
@@ -504,10 +526,13 @@ class MonocularSlam:
         # fine pass: re-project with the coarse pose, small window, refine
         uv, vis = self._project(state, R, t_vec, valid)
         ids = valid[vis]
+        fine = self._best(state, ids, p.fine_max_points)
+        ids, uv_vis = ids[fine], uv[vis][fine]
         state.point_tried[ids] += 1
-        pi, ki = match_by_projection(uv[vis], state.point_descriptors[ids],
+        pi, ki = match_by_projection(uv_vis, state.point_descriptors[ids],
                                      frame, radius=p.fine_radius_px,
-                                     max_distance=p.max_hamming)
+                                     max_distance=p.max_hamming,
+                                     max_candidates=3, tree=tree)
         if len(pi) < p.weak_min_points:
             return None
         pid, kid = ids[pi], ki
@@ -526,8 +551,17 @@ class MonocularSlam:
                 break
         return _matrix(rvec), tvec.ravel(), pid, kid, len(ids)
 
+    @staticmethod
+    def _best(state, ids, n):
+        """Indices into ids of at most n points, the most often found first
+        (found / tried), in their original order."""
+        if len(ids) <= n:
+            return np.arange(len(ids))
+        ratio = state.point_found[ids] / np.maximum(state.point_tried[ids], 1)
+        return np.sort(np.argsort(-ratio, kind="stable")[:n])
+
     def _reprojection_error(self, X, xy, R, t_vec):
-        Xc = X @ R.T + t_vec
+        Xc = _transform(R, t_vec, X)
         z = np.maximum(Xc[:, 2], 1e-9)
         u = self._fx * Xc[:, 0] / z + self._cx
         v = self._fy * Xc[:, 1] / z + self._cy
@@ -642,7 +676,7 @@ class MonocularSlam:
         F = self.K_inv.T @ tx @ R_rel @ self.K_inv
         h_old = np.column_stack((x_old, np.ones(len(x_old))))
         h_new = np.column_stack((x_new, np.ones(len(x_new))))
-        lines = h_old @ F.T
+        lines = _transform(F, np.zeros(3), h_old)
         d = np.abs((lines * h_new).sum(1)) / np.maximum(
             np.hypot(lines[:, 0], lines[:, 1]), 1e-12)
         ep = d < p.epipolar_threshold_px
