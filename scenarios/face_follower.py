@@ -49,6 +49,7 @@ class TrackerConfig:
     measurement_std: tuple[float, float, float] = (2.0, 2.0, 2.0)
     lost_trigger: int = 8
     gate: float = 1.0
+    size_gate: float = 1.4
 
 
 def _altimeter() -> UltrasonicParams:
@@ -127,7 +128,7 @@ class FaceFollowerConfig:
             acceleration_std=self.tracker.acceleration_std,
             measurement_std=self.tracker.measurement_std,
             lost_trigger=self.tracker.lost_trigger, chi_init=chi_init,
-            gate=self.tracker.gate)
+            gate=self.tracker.gate, size_gate=self.tracker.size_gate)
 
     def luenberger_params(self):
         from systems.estimators.luenberger import LuenbergerParams

@@ -60,6 +60,12 @@ class FaceTrackerParams:
         a walking face moves < 10 px a pass, so one diameter (>= 19 px) keeps
         it while rejecting a face next to it: with 1.5 diameters the tracker
         jumped to a poster overlapping the walker's face in the image.
+    size_gate: and detections whose diameter differs from the estimate's
+        by more than this factor (either way) are not the tracked face
+        either (0 disables it). Without it, a full-frame detector with many
+        false positives fed the filter diameters from 20 to 150 px, and the
+        estimated d went negative.
+    min_diameter: the estimate's diameter is kept above this [px].
     """
 
     period: float = 1.0 / 15.0
@@ -69,6 +75,8 @@ class FaceTrackerParams:
     chi_init: tuple[float, float, float] = (319.5, 179.5, 28.37)
     initial_velocity_std: float = 50.0
     gate: float = 1.0
+    size_gate: float = 1.4
+    min_diameter: float = 5.0
 
     def __post_init__(self):
         if not self.period > 0:
@@ -82,6 +90,10 @@ class FaceTrackerParams:
             raise ConfigError("lost_trigger", "must be >= 0")
         if self.gate < 0:
             raise ConfigError("gate", "must be >= 0")
+        if self.size_gate != 0 and not self.size_gate > 1:
+            raise ConfigError("size_gate", "must be 0 (off) or > 1")
+        if not self.min_diameter > 0:
+            raise ConfigError("min_diameter", "must be > 0 [px]")
 
 
 def model_matrices(params: FaceTrackerParams):
@@ -127,9 +139,16 @@ def select_measurement(chi_prev, detections, lost, params: FaceTrackerParams):
 
     Returns ``(zeta, lost, case)``: the measurement (3,), the updated count
     I_lost of frames since the last valid detection and which case of (5.2)
-    applied (CASE_DETECTION, CASE_HOLD, CASE_INIT). A detection outside the
-    gate (``gate`` x tracked diameter from chi_prev) counts as no face.
+    applied (CASE_DETECTION, CASE_HOLD, CASE_INIT). Detections outside the
+    gates (farther than ``gate`` x the tracked diameter from chi_prev, or
+    of a diameter off by more than ``size_gate``) are not candidates; of
+    the others, the closest in (x, y) is chi_min (5.3).
     """
+    if len(detections) and params.size_gate > 0:
+        d = max(chi_prev[2], params.min_diameter)
+        keep = ((detections[:, 2] < d * params.size_gate)
+                & (detections[:, 2] > d / params.size_gate))
+        detections = detections[keep]
     if len(detections):
         i = closest_detection(chi_prev, detections)
         chi = detections[i]
@@ -189,6 +208,8 @@ def _tracker_step(x, P, lost, acquired, detections, params, matrices):
         # prediction itself: a zero innovation that keeps the motion going.
         zeta = x[0:3].copy()
     x, P = kf_update(x, P, zeta, H, R)
+    if x[2] < params.min_diameter:  # a circle has a positive diameter
+        x[2], x[5] = params.min_diameter, 0.0
     if case == CASE_INIT:
         # Lost for good: stop extrapolating, wait for a face anywhere.
         x[3:6] = 0.0

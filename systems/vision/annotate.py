@@ -33,7 +33,8 @@ def annotate_frame(rgb: np.ndarray, detections, tracked=None, *,
     out = np.ascontiguousarray(rgb.copy())
     for x, y, d in np.asarray(detections, dtype=float).reshape(-1, 3):
         dotted_circle(out, (x, y), 0.5 * d + 3, RED)
-    if tracked is not None and np.all(np.isfinite(tracked)):
+    if (tracked is not None and np.all(np.isfinite(tracked))
+            and tracked[2] > 0):
         x, y, d = tracked
         cv2.circle(out, (int(round(x)), int(round(y))),
                    int(round(0.5 * d)), YELLOW, 2, lineType=cv2.LINE_AA)

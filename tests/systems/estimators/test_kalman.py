@@ -79,6 +79,27 @@ def test_gate_ignores_a_lone_far_face():
     assert x2[0] == pytest.approx(300.0, abs=1.0)
 
 
+def test_size_gate_ignores_a_face_of_another_size():
+    x, P = _acquired_at([300.0, 180.0, 28.0])
+    # Right on the estimate, but 2x larger (a poster behind the face).
+    x2, _, lost, _, case = dut.tracker_step(
+        x, P, 0, True, np.array([[301.0, 181.0, 56.0]]), PARAMS, MATRICES)
+    assert case == dut.CASE_HOLD and x2[2] == pytest.approx(28.0, abs=0.5)
+    # Of two candidates the one of the right size wins even if farther.
+    x3, _, _, _, case = dut.tracker_step(
+        x, P, 0, True, np.array([[301.0, 181.0, 56.0], [306.0, 182.0, 29.0]]),
+        PARAMS, MATRICES)
+    assert case == dut.CASE_DETECTION and x3[2] < 30.0
+
+
+def test_diameter_stays_positive():
+    x = np.array([300.0, 180.0, 6.0, 0.0, 0.0, -400.0])
+    P = dut.initial_covariance(PARAMS)
+    x2, *_ = dut.tracker_step(x, P, 0, True, np.zeros((0, 3)), PARAMS,
+                              MATRICES)
+    assert x2[2] >= PARAMS.min_diameter and x2[5] == 0.0
+
+
 def test_smooths_noisy_detections():
     rng = np.random.default_rng(1)
     x, P = _acquired_at([320.0, 180.0, 28.0])
