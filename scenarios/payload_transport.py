@@ -95,7 +95,9 @@ class PayloadTransportConfig:
     seed: unused (deterministic), kept for uniformity.
     localization: feedback: truth, or slam (as the thesis flew it, ch.
         4.3.2 / 6.3: forward camera in a textured room, monocular SLAM and
-        visual EKF; slower, ~real time).
+        visual EKF; ~real time). With slam the EKF, which does not model
+        the load, errs at the swing's frequency and the swing grows (the
+        estimate/* group logs what the controller was told).
     controller: ida_pbc (6.5)-(6.6) | baseline (PD (5.13) + autopilot, no
         energy shaping) | swing_free_3d (coupled 3D, beyond the thesis).
     square, payload: path and load.

@@ -17,16 +17,17 @@ coupling between them. This controller is designed on the 3D model itself:
   so the swing is observable from its motion), plus a constant thrust
   offset (an unknown weight: integral action on altitude). No swing sensor,
   as ch. 6;
-* nonlinear corrections on the way out: the thrust is divided by
+* a nonlinear correction on the way out: the thrust is divided by
   cos(phi) cos(theta) so that tilting in both planes at once -- a diagonal
-  path -- keeps the vertical force, and the horizontal error is fed in the
-  world frame through the full linearised (x, y, yaw) coupling.
+  path -- keeps the vertical force.
 
 About hover the 3D linearisation splits into the two planes plus z and yaw
-(the machine is symmetric), so the coupled parts are the nonlinear thrust
-compensation, the estimator, and the shared optimisation of all channels;
-the comparison with the plane-at-a-time IDA-PBC on a diagonal square is in
-the `payload-transport` scenario (``square.diagonal=true``).
+(the machine is symmetric; the linearisation is about psi = 0, which the
+yaw channel holds), so what is coupled is the one optimisation over all
+channels, the 3D estimator and the thrust compensation. On a diagonal square
+the two planes move together; the comparison with the plane-at-a-time
+IDA-PBC is the `payload-transport` scenario with ``square.diagonal=true``
+(its ``swing_comparison.png``).
 """
 
 from __future__ import annotations
