@@ -50,9 +50,9 @@ class IdaPbcGains:
     2.9e-3 kg m^2) with the 0.05 kg load on a 0.4 m rod, tilt_per_metre =
     0.2 rad/m, min_decay = 0.8 1/s (every mode damped at zeta >= 0.14);
     the altitude pair is a critically damped 2.5 rad/s loop on M + m.
-    Units: k_a, k_c, k_f, K_px, K_ptheta on the torque [N m s, N m s,
-    N m s, N, N m]; k_b, k_d, k_e, K_pz on the thrust [N s/m, N s/m, N s,
-    N/m] (k_b, k_e on tau per the same).
+    Units: on the torque (6.6) k_a, k_c [N s], k_f [N m s], K_px [N],
+    K_ptheta [N m]; on the thrust (6.5) k_b, k_d [N s/m], k_e [N s],
+    K_pz [N/m] (k_b, k_e also enter (6.6) through k_b + k_e on zd).
     """
 
     k_a: float = 0.05288
