@@ -14,9 +14,17 @@ faces; ``lighting`` and ``detection.noise_std`` test robustness.
 Log groups: ``truth/*`` (100 Hz), ``walker/face_position`` (world, 30 Hz),
 ``vision/relative_position`` (estimated), ``vision/relative_position_true``
 (ground truth sampled at the image's time, same axes), ``vision/detections``
-(count per pass), ``vision/roi``, ``tracker/state`` (6), ``tracker/acquired``,
+(detections per pass, at the detection rate), ``vision/roi`` (the searched
+window, ``[x0, y0, x1, y1, full_frame]``), ``tracker/state`` (6), ``tracker/acquired``,
 ``tracker/lost``, ``tracker/case``, ``tracker/measurement`` (zeta of (5.2)),
 ``altitude/*`` (Luenberger, Chebyshev, measured), ``command/*`` (100 Hz).
+
+Measured (default config, 50 s): relative-position RMSE 0.015 / 0.049 /
+0.012 m in x / y / z (thesis 0.129 / 0.239 / 0.180), detection rate 1.00,
+no frame on another face, depth held at 2 +- 0.24 m rms while walking
+0.5 m/s; at 0.8 m/s on a 3 x 1 m rectangle 0.032 / 0.082 / 0.018 m. The
+vision samples' truth is taken at the image's time: the RMSE is the vision
+algorithm's, its ~70 ms latency shows in the following error instead.
 """
 
 from __future__ import annotations
