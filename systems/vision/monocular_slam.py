@@ -17,7 +17,7 @@ Tracking and mapping on real (rendered) images, without Drake in the core:
   the last keyframe's); map growth by triangulating new ORB matches between
   the new keyframe and its neighbours, epipolar- and parallax-checked;
 - relocalisation when lost: global descriptor matching against the map +
-  PnP-RANSAC; after `reinit_after_lost_frames` lost frames the map is dropped
+  PnP-RANSAC; after `reinit_after_lost_s` seconds lost the map is dropped
   and a new one initialised (its `map_id` increments).
 
 Camera convention: OpenCV (x right, y down, z forward). The pose of camera C in
@@ -102,15 +102,15 @@ class MonocularSlamParams:
     cull_min_tries: int = 20  # cull a point tried this often ...
     cull_min_ratio: float = 0.15  # ... and found in fewer than this fraction
     # --- relocalisation / reinitialisation
-    reloc_min_inliers: int = 25
-    reinit_after_lost_frames: int = 60  # 2 s at 30 Hz
+    reloc_min_inliers: int = 15
+    reinit_after_lost_s: float = 2.0  # lost this long: a new map
 
     def __post_init__(self):
         positive = (
             "init_min_matches", "init_min_points", "init_baseline",
             "coarse_radius_px", "fine_radius_px", "pnp_reprojection_px",
             "good_min_points", "weak_min_points", "kf_min_interval",
-            "max_keyframes", "reloc_min_inliers", "reinit_after_lost_frames",
+            "max_keyframes", "reloc_min_inliers", "reinit_after_lost_s",
         )
         for name in positive:
             if not getattr(self, name) > 0:
@@ -150,6 +150,7 @@ class SlamState:
     tracking: int = int(Tracking.LOST)
     frame_index: int = 0
     lost_frames: int = 0
+    lost_since: float = float("inf")  # time tracking was lost
     frames_since_kf: int = 0
     last_kf_tracked: int = 0
     # two-view initialisation
@@ -306,9 +307,11 @@ class MonocularSlam:
             guess = self._predict(state)
         found = None if guess is None else self._track_from(state, frame, *guess)
         if found is None:
+            if state.tracking != Tracking.LOST:
+                state.lost_since = float(t)
             state.tracking = int(Tracking.LOST)
             state.lost_frames += 1
-            if state.lost_frames >= p.reinit_after_lost_frames:
+            if t - state.lost_since >= p.reinit_after_lost_s:
                 self._reset_map(state)
             return None
         R, t_vec, pid, kid, n_visible = found

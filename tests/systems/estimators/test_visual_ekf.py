@@ -27,7 +27,7 @@ def velocity(t, h=1e-4):
     return (truth(t + h)[0] - truth(t - h)[0]) / (2 * h)
 
 
-def camera_in_map(t, t0, ekf):
+def camera_in_map(t, t0, ekf, scale=LAMBDA):
     """The SLAM's pose output for the image at t: map frame M = camera at t0."""
     p0, rpy0 = truth(t0)
     p, rpy = truth(t)
@@ -35,16 +35,17 @@ def camera_in_map(t, t0, ekf):
     p_WC0 = p0 + dut.rotation_rpy(*rpy0) @ ekf.p_BC
     R_WC = dut.rotation_rpy(*rpy) @ ekf.R_BC
     p_WC = p + dut.rotation_rpy(*rpy) @ ekf.p_BC
-    return R_WC0.T @ (p_WC - p_WC0) / LAMBDA, R_WC0.T @ R_WC
+    return R_WC0.T @ (p_WC - p_WC0) / scale, R_WC0.T @ R_WC
 
 
 def simulate(duration=30.0, lost=(14.0, 18.0), seed=0, visual_rate=15.0,
-             yaw_bias=0.03, params=None):
+             yaw_bias=0.03, params=None, maps=((1.2, 0.5, LAMBDA),)):
+    """maps: (first output time, origin time, scale) of each map in turn
+    (a SLAM reinitialisation starts a new one)."""
     rng = np.random.default_rng(seed)
     ekf = dut.VisualEkf(params or dut.VisualEkfParams())
     p_init, rpy_init = truth(0.0)
     s = ekf.new_state(p_init, yaw=rpy_init[2])
-    t0_map = 0.5
     every = round(RATE / visual_rate)
     log = []
     for k in range(int(duration * RATE)):
@@ -58,12 +59,16 @@ def simulate(duration=30.0, lost=(14.0, 18.0), seed=0, visual_rate=15.0,
         alt = p[2] / (math.cos(rpy[0]) * math.cos(rpy[1]))
         alt = round((alt + rng.normal(0, 0.02)) / 0.0254) * 0.0254
         vis = None
-        if k % every == 0 and t >= 1.2:  # initialised after the climb starts
+        current = [i for i, m in enumerate(maps) if t >= m[0]]
+        if k % every == 0 and current:  # initialised after the climb starts
+            i = current[-1]
+            _, t0_map, scale = maps[i]
             t_img = t - 1.0 / 30.0  # one camera frame of latency
             good = not (lost[0] <= t < lost[1])
-            p_MC, R_MC = camera_in_map(t_img, t0_map, ekf)
+            p_MC, R_MC = camera_in_map(t_img, t0_map, ekf, scale)
             p_MC = p_MC + rng.normal(0, 0.004, 3)
-            vis = dut.VisualMeasurement(t_img, p_MC, R_MC, 1, t0_map, good)
+            vis = dut.VisualMeasurement(t_img, p_MC, R_MC, i + 1, t0_map,
+                                        good)
         ekf.step(s, t, rpy_imu, flow, alt, vis)
         log.append((t, s.x[:3].copy(), p, s.scale_value, ekf.visual_valid(s),
                     s.rpy[2], rpy[2]))
@@ -97,6 +102,19 @@ def test_loss_falls_back_on_dead_reckoning(run):
     # drifts while blind (optic flow only) but stays bounded, then recovers
     assert err[lost].max() < 0.3
     assert np.sqrt(np.mean(err[(t > 20)] ** 2)) < 0.05
+
+
+def test_a_new_map_is_anchored_and_rescaled():
+    # lost 12-16 s; the SLAM reinitialises: a new map from the view at
+    # 15.2 s with another unit (1.9 m per unit), output from 15.5 s
+    ekf, s, log = simulate(duration=32.0, lost=(12.0, 15.5),
+                           maps=((1.2, 0.5, LAMBDA), (15.5, 15.2, 1.9)))
+    t = np.array([r[0] for r in log])
+    err = np.linalg.norm(np.array([r[1] - r[2] for r in log]), axis=1)
+    assert s.map_id == 2
+    assert s.scale_value == pytest.approx(1.9, rel=0.02)
+    assert err[(t > 12) & (t < 15.5)].max() < 0.3  # dead reckoning
+    assert np.sqrt(np.mean(err[t > 20] ** 2)) < 0.05
 
 
 def test_yaw_bias_is_estimated(run):

@@ -138,14 +138,14 @@ def test_loss_is_reported_then_relocalised(scene):
 
 
 def test_long_loss_reinitialises_a_new_map(scene):
-    params = dut.MonocularSlamParams(reinit_after_lost_frames=5)
+    params = dut.MonocularSlamParams(reinit_after_lost_s=0.1)
     slam = dut.MonocularSlam(K, SIZE, params)
     state = slam.new_state()
     run(slam, state, scene, 40)
     assert state.initialized and state.map_id == 1
     flat = np.full((360, 640), 90, np.uint8)
-    for _ in range(5):
-        slam.process(state, flat, 1.5)
+    for k in range(5):
+        slam.process(state, flat, 1.4 + k / RATE)
     assert not state.initialized and len(state.map_points()) == 0
     run(slam, state, scene, 60, start=60)
     assert state.initialized and state.map_id == 2
