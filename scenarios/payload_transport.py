@@ -103,6 +103,9 @@ class PayloadTransportConfig:
     square, payload: path and load.
     drone: the AR.Drone's mass, inertia and (for the baseline) autopilot.
     ida_pbc: the nine constants of (6.5)-(6.6).
+    ida_pbc_max_position_error: clip of the position error in (6.6) [m]
+        (.inf: the thesis's law; e.g. 0.7 bounds the tilt asked for by a
+        far set-point, gentler on near-step reference changes but slower).
     baseline_pd: PD gains of the baseline (the `tracking` defaults).
     swing_free_3d: LQR weights and observer noise of the 3D controller.
     transfer_margin: a transfer's swing window runs until this long after
@@ -126,6 +129,7 @@ class PayloadTransportConfig:
     payload: PayloadConfig = field(default_factory=PayloadConfig)
     drone: ArDroneParams = field(default_factory=ArDroneParams)
     ida_pbc: IdaPbcGains = field(default_factory=IdaPbcGains)
+    ida_pbc_max_position_error: float = math.inf
     baseline_pd: PDGains = field(default_factory=PDGains)
     swing_free_3d: SwingFree3dParams = field(
         default_factory=SwingFree3dParams)
@@ -140,6 +144,8 @@ class PayloadTransportConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     def __post_init__(self):
+        require(self.ida_pbc_max_position_error > 0,
+                "ida_pbc_max_position_error", "must be > 0 m (.inf: none)")
         require(self.transfer_margin >= 0, "transfer_margin", "must be >= 0")
         require(self.corner_tolerance > 0, "corner_tolerance", "must be > 0")
         require(self.log_period > 0, "log_period", "must be > 0 s")
@@ -167,6 +173,7 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
                        transverse_inertia_ratio=plant.inertia[0]
                        / plant.inertia[1],
                        max_thrust=2.0 * plant.total_mass * plant.gravity,
+                       max_position_error=config.ida_pbc_max_position_error,
                        gravity=plant.gravity)
     baseline = PayloadBaselineParams(
         pd=config.baseline_pd,

@@ -51,6 +51,7 @@ ida_pbc:
   k_px: 0.03272
   k_pz: 2.9375
   k_ptheta: 0.1636
+ida_pbc_max_position_error: .inf
 baseline_pd:
   k_px: 2.0
   k_py: 2.0

@@ -85,6 +85,10 @@ class IdaPbcParams:
         the roll axis's smaller inertia). AR.Drone 2.2e-3 / 2.9e-3.
     k_ppsi, k_dpsi: yaw hold PD on tau_psi [N m, N m s] (not in ch. 6).
     max_thrust: thrust ceiling [N] (twice the weight).
+    max_position_error: |x - x_D|, |y - y_D| are clipped to this in (6.6)
+        [m] (a saturated shaped potential: a far set-point asks for at
+        most K_px/K_ptheta * this tilt, as the AR.Drone's tilt limit does
+        for its own autopilot); inf: the law exactly as (6.6).
     period: control rate, 100 Hz (ch. 2.2.1) [s].
     gravity: g [m/s^2].
     """
@@ -95,12 +99,13 @@ class IdaPbcParams:
     k_ppsi: float = 0.05
     k_dpsi: float = 0.02
     max_thrust: float = 2.0 * 0.47 * 9.81
+    max_position_error: float = math.inf
     period: float = 0.01
     gravity: float = 9.81
 
     def __post_init__(self):
         for name in ("total_mass", "transverse_inertia_ratio", "max_thrust",
-                     "period", "gravity"):
+                     "max_position_error", "period", "gravity"):
             v = getattr(self, name)
             require(v > 0, name, f"must be > 0, got {v}")
 
@@ -125,8 +130,11 @@ def ida_pbc_command(state, reference, params: IdaPbcParams):
                                 state[4], state[5])
     xd, yd, zd, phid, thetad, psid = (state[6], state[7], state[8],
                                       state[9], state[10], state[11])
-    tau_theta = plane_torque(x - reference[0], xd, zd, theta, thetad, g)
-    tau_phi = -plane_torque(y - reference[1], yd, zd, -phi, -phid, g,
+    lim = params.max_position_error
+    ex = min(max(x - reference[0], -lim), lim)
+    ey = min(max(y - reference[1], -lim), lim)
+    tau_theta = plane_torque(ex, xd, zd, theta, thetad, g)
+    tau_phi = -plane_torque(ey, yd, zd, -phi, -phid, g,
                             params.transverse_inertia_ratio)
     f = (params.total_mass * params.gravity - g.k_pz * (z - reference[2])
          - g.k_d * zd - g.k_b * (xd + yd) - g.k_e * (thetad - phid))

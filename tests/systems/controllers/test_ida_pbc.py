@@ -127,3 +127,15 @@ def test_nan_state_holds_the_last_command():
     held = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector()
     np.testing.assert_array_equal(held.CopyToVector(), first.CopyToVector())
     assert np.all(np.isfinite(held.CopyToVector()))
+
+
+def test_position_error_clip_bounds_the_far_set_point_torque():
+    from dataclasses import replace
+
+    clipped = replace(PARAMS, max_position_error=0.5)
+    far = _hover_at(TARGET[:3] + [3.0, -3.0, 0])
+    near = _hover_at(TARGET[:3] + [0.5, -0.5, 0])
+    assert dut.ida_pbc_command(far, TARGET, clipped) == pytest.approx(
+        dut.ida_pbc_command(near, TARGET, PARAMS))
+    assert abs(dut.ida_pbc_command(far, TARGET, PARAMS)[2]) > 5 * abs(
+        dut.ida_pbc_command(far, TARGET, clipped)[2])
