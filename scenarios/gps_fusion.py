@@ -69,9 +69,12 @@ def _outdoor_controller() -> SlidingModeParams:
     quadrotor it puts the position loop (k2 + r2/epsilon ~ 28 rad/s) above
     its embedded attitude loop (~15 rad/s) and the time-scale separation of
     4.3.1 fails (a +-17 deg attitude limit cycle, measured). k2 = 3 keeps
-    the position poles under 5 rad/s.
+    the position poles under 5 rad/s. The embedded PD holds the altitude
+    (ch. 2.1.1), so the sliding-mode z channel is feed-forward only
+    (``vertical = "external"``).
     """
-    return SlidingModeParams(twisting=TwistingGains(k2=(3.0, 3.0, 3.0)))
+    return SlidingModeParams(twisting=TwistingGains(k2=(3.0, 3.0, 3.0)),
+                             vertical="external")
 
 
 def _fusion() -> FusionParams:
@@ -314,8 +317,10 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
             "GPS error": (tg, gerr, {"color": COLORS["gps"], "lw": 0.7}),
             f"{LABELS[name]} error": (te, err, {"color": COLORS[name],
                                                  **lw}),
-            "+-2 sigma": (tv, 2 * std, {"color": COLORS[name], "lw": 0.6,
-                                        "ls": ":"}),
+            "+-2 sigma (filter)": (tv, 2 * std, {"color": COLORS[name],
+                                                 "lw": 0.6, "ls": ":"}),
+            "_nolegend_": (tv, -2 * std, {"color": COLORS[name], "lw": 0.6,
+                                          "ls": ":"}),
         }
         path = _three_axes(log, te, series,
                            f"{LABELS[name]} position estimation error "

@@ -13,6 +13,7 @@ reference:
   ramp_time: 5.0
 controller:
   law: twisting          # twisting|super_twisting
+  vertical: external     # the embedded PD holds z (ch. 2.1.1)
   twisting:
     k1: [2.0, 2.0, 2.0]  # Table 4.1
     k2: [3.0, 3.0, 3.0]  # Table 4.1 has 25 for the AR.Drone (see module doc)

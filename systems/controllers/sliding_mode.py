@@ -20,11 +20,16 @@ Super-twisting (proposed in 4.5.1 and 7.3 against chattering), on the
 relative-degree-one surface s = sigma_dot + c sigma:
 
     u = m (g e3 + xi_dd_d - k1 e_dot - c sigma_dot
-           - lambda |s|^(1/2) sat(s/eps) + v),   v_dot = -alpha sat(s/eps)
+           - lambda |s|^(1/2) sat(s/eps) - k_s s + v),
+    v_dot = -alpha sat(s/eps)
 
-so that s_dot = -lambda |s|^(1/2) sgn(s) + v + w/m: continuous control,
-finite-time convergence if |d(w/m)/dt| <= L with lambda = 1.5 sqrt(L),
-alpha = 1.1 L (Levant's classical choice).
+so that s_dot = -lambda |s|^(1/2) sgn(s) - k_s s + v + w/m: continuous
+control, finite-time convergence if |d(w/m)/dt| <= L with lambda =
+1.5 sqrt(L), alpha = 1.1 L (Levant's classical choice). The linear term
+k_s s (Moreno's generalised super-twisting) damps the loop inside the
+boundary layer, where the pure STA linearises to s_dd + (alpha/eps) s = 0,
+an undamped oscillation that the attitude loop's lag destabilises
+(measured on the outdoor quadrotor: a growing +-3 m oscillation).
 
 Two adapters read the same core: ``attitude_command`` (T, phi_d, theta_d,
 psi_d) for the outdoor quadrotor's attitude controller and
@@ -85,12 +90,14 @@ class SuperTwistingGains:
     c: tuple[float, float, float] = (1.5, 1.5, 1.5)  # s = sigma_dot + c sigma
     lam: float = 1.85  # 1.5 sqrt(L) [m^0.5/s^1.5]
     alpha: float = 1.65  # 1.1 L [m/s^3]
-    epsilon: float = 0.05  # boundary layer of sgn(s) [m/s]
+    k_s: float = 2.0  # linear term on s (generalised STA) [1/s]
+    epsilon: float = 0.5  # boundary layer of sgn(s), Table 4.1's [m/s]
 
     def __post_init__(self):
         _three("k1", self.k1)
         _three("c", self.c)
         nonnegative("lam", self.lam)
+        nonnegative("k_s", self.k_s)
         nonnegative("alpha", self.alpha)
         positive("epsilon", self.epsilon)
 
@@ -100,6 +107,10 @@ class SlidingModeParams:
     """Controller configuration; ``mass`` and ``gravity`` of the airframe."""
 
     law: Literal["twisting", "super_twisting"] = "twisting"
+    # "external": an on-board altitude loop holds z (the outdoor platform's
+    # embedded PD, ch. 2.1.1); the z channel then gives u_z = m (g + zdd_d)
+    # and its integrators stay at zero instead of winding up.
+    vertical: Literal["sliding_mode", "external"] = "sliding_mode"
     twisting: TwistingGains = field(default_factory=TwistingGains)
     super_twisting: SuperTwistingGains = field(
         default_factory=SuperTwistingGains
@@ -172,7 +183,7 @@ def super_twisting_control(e, e_dot, e_int, v, acc_d,
         s = sigma_dot + c * sigma
         sg = sat_sign(s, gains.epsilon)
         a = (acc_d[i] - k1 * e_dot[i] - c * sigma_dot
-             - gains.lam * math.sqrt(abs(s)) * sg + v[i])
+             - gains.lam * math.sqrt(abs(s)) * sg - gains.k_s * s + v[i])
         u[i] = mass * (a + (gravity if i == 2 else 0.0))
         v_dot[i] = -gains.alpha * sg
     return u, v_dot
@@ -261,6 +272,8 @@ class SlidingModeController(LeafSystem):
         e_dot = [x[6] - ref[3], x[7] - ref[4], x[8] - ref[5]]
         if not math.isfinite(sum(e) + sum(e_dot)):
             return  # NaN feedback: hold the last command, state untouched
+        if p.vertical == "external":
+            e[2] = e_dot[2] = 0.0
         acc_d = ref[6:9]
         internal = context.get_discrete_state(self._int).value().tolist()
         e_int, v = internal[0:3], internal[3:6]

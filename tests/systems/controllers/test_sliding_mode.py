@@ -81,7 +81,7 @@ def test_twisting_converges_under_bounded_disturbance():
 
 def test_super_twisting_converges_and_chatters_less():
     a = 1.2
-    errs, us = simulate_point_mass("super_twisting", a)
+    errs, us = simulate_point_mass("super_twisting", a, duration=30.0)
     assert errs[-3000:].max() < 0.03
     _, u_tw = simulate_point_mass("twisting", a, noise=0.02, seed=1)
     _, u_st = simulate_point_mass("super_twisting", a, noise=0.02, seed=1)
@@ -149,3 +149,45 @@ def test_bad_gains():
         dut.TwistingGains(k1=(1.0, 2.0))
     with pytest.raises(ConfigError, match="max_tilt"):
         dut.SlidingModeParams(max_tilt=2.0)
+
+
+def test_external_vertical_keeps_z_feed_forward_only():
+    """With an on-board altitude loop the z channel must not integrate a
+    z error it does not control (windup would tilt the extraction)."""
+    p = dut.SlidingModeParams(law="super_twisting", vertical="external")
+    s = dut.SlidingModeController(p)
+    x = np.zeros(12)
+    x[2] = 2.5  # 0.5 m low, held there by someone else
+    ref = np.zeros(9)
+    ref[2] = 3.0
+    ref[8] = 0.2  # reference vertical acceleration
+    ctx = make_context(s, x, ref)
+    for _ in range(500):
+        ctx.SetDiscreteState(s.EvalUniquePeriodicDiscreteUpdate(ctx))
+    u = s.GetOutputPort("virtual_control").Eval(ctx)
+    assert u[2] == pytest.approx(M * (G + 0.2))
+    assert s.integral(ctx)[2] == 0.0
+    sp = s.GetOutputPort("attitude_setpoint").Eval(ctx)
+    assert np.allclose(sp[3:5], [3.0, 0.0])  # z_d, zdot_d for the PD
+
+
+def test_super_twisting_tolerates_the_attitude_loop_lag():
+    """First-order lag (0.12 s) between the commanded and the actual
+    acceleration: the linear k_s term keeps the loop damped."""
+    gains = dut.SuperTwistingGains()
+    dt, tau = 0.001, 0.12
+    xi, v, acc = np.array([1.0, -1.0, 0.0]), np.zeros(3), np.zeros(3)
+    e_int, st_v = np.zeros(3), np.zeros(3)
+    u = np.array([0.0, 0.0, M * G])
+    for k in range(40000):
+        if k % 10 == 0:
+            u, vd = dut.super_twisting_control(xi, v, e_int, st_v, [0, 0, 0],
+                                               gains, M, G)
+            u = np.array(u)
+            st_v += 0.01 * np.array(vd)
+            e_int += 0.01 * xi
+        w = 1.0 * np.array([math.sin(0.3 * k * dt), 0.0, 0.0])
+        acc += dt / tau * ((u / M + w) - np.array([0, 0, G]) - acc)
+        v += dt * acc
+        xi += dt * v
+    assert np.linalg.norm(xi) < 0.02
