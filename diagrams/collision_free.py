@@ -220,13 +220,16 @@ def _add_visual_ekf(h, config, VisualEkfSystem) -> None:
     h.sparse_map_port = ekf.GetOutputPort("map_points_world")
 
 
-def add_slam_logs(h: CollisionFreeHandles, rec, config):
+def add_slam_logs(h: CollisionFreeHandles, rec, *, slam_rate: float,
+                  estimate_rate: float):
     """Log groups of the SLAM and the EKF; returns the ``collect`` callable
     that adds the final sparse map (``map/points``, world frame) to the log.
 
     ``slam`` (camera rate): the fused metric estimate (``position``,
     ``rpy``, ``velocity``, ``position_std``), the SLAM's ``tracking`` (0/1),
     the EKF's ``scale`` (m per map unit) and ``visual_valid``;
+    ``slam_rate`` and ``estimate_rate`` [Hz] are the SLAM's processing rate
+    and the rate the fused estimate is logged at (the camera's).
     ``vision`` (SLAM rate): ``tracking``, ``quality``, ``map_id``,
     ``map_points`` (count), ``timings_ms`` (extract, track, map), ``p_MC``
     (camera position in map units, for the true-scale check).
@@ -243,7 +246,7 @@ def add_slam_logs(h: CollisionFreeHandles, rec, config):
     rec.add("vision", mux.get_output_port(),
             {"tracking": 0, "quality": 1, "map_id": 2, "frame_time": 4,
              "map_points": 5, "timings_ms": slice(6, 9),
-             "p_MC": slice(9, 12)}, period=1.0 / config.slam.rate)
+             "p_MC": slice(9, 12)}, period=1.0 / slam_rate)
     if h.estimator is not None:
         ekf = h.estimator
         mux = b.AddNamedSystem("slam_log", Multiplexer([12, 1, 1, 1, 3]))
@@ -256,7 +259,7 @@ def add_slam_logs(h: CollisionFreeHandles, rec, config):
                 {"position": slice(0, 3), "rpy": slice(3, 6),
                  "velocity": slice(6, 9), "tracking": 12, "scale": 13,
                  "visual_valid": 14, "position_std": slice(15, 18)},
-                period=1.0 / config.camera.rate)
+                period=1.0 / estimate_rate)
     slam = h.slam
 
     def collect(root_context):

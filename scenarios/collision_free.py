@@ -208,7 +208,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.slam is not None:
         from diagrams.collision_free import add_slam_logs
 
-        collect = add_slam_logs(h, rec, config)
+        collect = add_slam_logs(h, rec, slam_rate=config.slam.rate,
+                                estimate_rate=config.camera.rate)
     diagram = b.Build()
     return BuiltRun(diagram=diagram, recorder=rec,
                     check=truth_check(h.plant), collect=collect, handles=h)

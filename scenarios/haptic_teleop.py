@@ -127,7 +127,9 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
     if h.vision is not None:
         from diagrams.collision_free import add_slam_logs
 
-        collect = add_slam_logs(h.vision.slam, rec, config.obstacle)
+        collect = add_slam_logs(h.vision.slam, rec,
+                                slam_rate=config.obstacle.slam.rate,
+                                estimate_rate=config.obstacle.rate)
     diagram = h.builder.Build()
     return BuiltRun(diagram=diagram, recorder=rec, collect=collect,
                     check=truth_check(h.plant), handles=h)
