@@ -22,7 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.controllers.attitude import AttitudeAltitudeController, AttitudeGains
+from systems.controllers.attitude import (
+    AttitudeAltitudeController,
+    AttitudeGains,
+)
 from systems.controllers.sliding_mode import (
     SlidingModeController,
     SlidingModeParams,

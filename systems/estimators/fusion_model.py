@@ -50,7 +50,8 @@ BLOCK_SIZE = {"rpy": 3, "rates": 3, "flow": 2, "range": 1, "baro": 1,
 
 # plant order [xi Phi xi_dot Phi_dot] <-> thesis order [xi xi_dot Phi Phi_dot]
 PLANT_FROM_THESIS = np.r_[0:3, 6:9, 3:6, 9:12]
-THESIS_FROM_PLANT = np.r_[0:3, 6:9, 3:6, 9:12]  # the permutation is its own inverse
+# the permutation is its own inverse
+THESIS_FROM_PLANT = np.r_[0:3, 6:9, 3:6, 9:12]
 
 
 def to_plant_order(chi: np.ndarray) -> np.ndarray:

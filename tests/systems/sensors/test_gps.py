@@ -73,7 +73,8 @@ def test_nmea_parser_reads_real_ublox_log():
 
 
 def test_nmea_checksum_and_no_fix_are_skipped():
-    good = "$GNGGA,223745.00,3806.62964,N,12237.61382,W,2,12,0.54,83.1,M,-29.5,M,,0000*44"
+    good = ("$GNGGA,223745.00,3806.62964,N,12237.61382,W,2,12,0.54,83.1,"
+            "M,-29.5,M,,0000*44")
     bad = good[:-2] + "00"
     nofix = "$GPGGA,223746.00,,,,,0,00,99.99,,,,,,*60"
     t, *_ = dut.parse_nmea_gga("\n".join([good, bad, nofix]))
