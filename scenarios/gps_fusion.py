@@ -324,7 +324,8 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
         }
         path = _three_axes(log, te, series,
                            f"{LABELS[name]} position estimation error "
-                           f"(RMSE {rmse(err):.2f} m)", "[m]", folder, name)
+                           f"(RMSE {rmse(err):.2f} m)", "[m]", folder,
+                           names[name])
         out.append(path)
 
     # comparison of the error norms
