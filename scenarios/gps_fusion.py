@@ -415,6 +415,8 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+    top = float(np.nanmax(log["truth/position"][:, 2]))
+    ax.set_zlim(0.0, max(4.0, top + 1.0))  # from the ground, as Fig. 3-9
     ax.legend(fontsize=8)
     ax.set_title("3D (Figs. 3-9, 3-13)")
     out.append(save(fig, folder, "fig3_9_3d"))

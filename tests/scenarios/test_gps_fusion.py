@@ -43,5 +43,9 @@ def test_short_run_logs_metrics_and_plots(tmp_path):
         assert np.isfinite(m[name]["value"]), name
     # the estimators beat the raw GPS already on a short run
     assert m["best_estimator_rmse"]["value"] < m["gps_rmse"]["value"]
-    assert (tmp_path / "plots" / "fig3_1_gps_error.png").exists()
-    assert (tmp_path / "plots" / "estimator_comparison.png").exists()
+    for name in ("fig3_1_gps_error", "fig3_2_measured_velocity",
+                 "fig3_3_wind", "fig3_4_ekf_error", "fig3_5_orientation",
+                 "fig3_6_position", "fig3_7_tracking_error", "fig3_8_xy",
+                 "fig3_9_3d", "fig3_11_pf_error", "bias_ekf_error",
+                 "estimator_comparison"):
+        assert (tmp_path / "plots" / f"{name}.png").exists(), name
