@@ -553,6 +553,7 @@ def add_visual_localization(builder, *, camera_image_port, camera_params,
     for name in ("pose_visual", "tracking", "map_info", "map_points"):
         builder.Connect(slam.GetOutputPort(name), ekf.GetInputPort(name))
     builder.Connect(rpy_port, ekf.GetInputPort("rpy"))
+    builder.Connect(rpy_port, slam.GetInputPort("rpy"))  # rotation prior
     builder.Connect(velocity_body_port, ekf.GetInputPort("velocity_body"))
     builder.Connect(altitude_port, ekf.GetInputPort("altitude"))
     if euler_rates_port is not None:

@@ -74,6 +74,7 @@ class MonocularSlamParams:
     # --- tracking
     coarse_radius_px: float = 30.0  # search window around the prediction
     coarse_max_points: int = 300  # points searched in the coarse pass
+    widen_factor: float = 2.5  # coarse window x this on a failed frame
     fine_radius_px: float = 5.0  # after the coarse pose
     fine_max_points: int = 1000  # points searched in the fine pass
     max_hamming: int = 64  # ORB distance for a match (of 256 bits)
@@ -104,6 +105,7 @@ class MonocularSlamParams:
     # --- relocalisation / reinitialisation
     reloc_min_inliers: int = 15
     reinit_after_lost_s: float = 2.0  # lost this long: a new map
+    seed: int = 0  # OpenCV's RANSAC generator is reseeded every frame
 
     def __post_init__(self):
         positive = (
@@ -173,6 +175,7 @@ class SlamState:
     t_CM: np.ndarray = field(default_factory=lambda: np.zeros(3))
     R_CM_prev: np.ndarray = field(default_factory=lambda: np.eye(3))
     t_CM_prev: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R_WC_prior: np.ndarray | None = None  # orientation prior at R_CM
     # last frame, for drawing
     keypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     keypoint_tracked: np.ndarray = field(
@@ -260,12 +263,24 @@ class MonocularSlam:
     def new_state(self) -> SlamState:
         return SlamState()
 
-    def process(self, state: SlamState, image, t: float) -> SlamResult:
-        """Run extraction, tracking and mapping on one frame (mutates state)."""
+    def process(self, state: SlamState, image, t: float,
+                R_WC_prior=None) -> SlamResult:
+        """Run extraction, tracking and mapping on one frame (mutates state).
+
+        ``R_WC_prior``: optional camera orientation in any fixed frame W
+        (e.g. from the IMU attitude and the camera mount); its change since
+        the last tracked frame predicts the rotation, as tum_ardrone feeds
+        its filter's prediction to PTAM.
+        """
+        import cv2
+
+        # cv2's RANSAC draws from a process-global generator: reseed it so
+        # that the same frames give the same map, whatever ran before
+        cv2.setRNGSeed(self.params.seed + state.frame_index)
         t0 = time.perf_counter()
         frame = self.extract(image)
         t1 = time.perf_counter()
-        tracked = self.track(state, frame, t)
+        tracked = self.track(state, frame, t, R_WC_prior)
         t2 = time.perf_counter()
         new_kf = self.update_map(state, frame, tracked, t)
         t3 = time.perf_counter()
@@ -291,7 +306,8 @@ class MonocularSlam:
         """Stage 1: ORB keypoints of an RGBA/RGB/gray image."""
         return self.extractor.extract(to_gray(image))
 
-    def track(self, state: SlamState, frame: FeatureFrame, t: float):
+    def track(self, state: SlamState, frame: FeatureFrame, t: float,
+              R_WC_prior=None):
         """Stage 2: pose of this frame; sets state.tracking.
 
         Returns (point_ids, keypoint_ids) of the map points found, or None.
@@ -300,12 +316,19 @@ class MonocularSlam:
         state.keypoints = frame.xy
         state.keypoint_tracked = np.zeros(len(frame), bool)
         if not state.initialized:
-            return self._initialise(state, frame, t)
+            found = self._initialise(state, frame, t)
+            if state.initialized:
+                state.R_WC_prior = (None if R_WC_prior is None
+                                    else np.asarray(R_WC_prior, float))
+            return found
         if state.tracking == Tracking.LOST:
             guess = self._relocalise(state, frame)
         else:
-            guess = self._predict(state)
+            guess = self._predict(state, R_WC_prior)
         found = None if guess is None else self._track_from(state, frame, *guess)
+        if found is None and guess is not None and state.tracking != Tracking.LOST:
+            # fast rotation/acceleration: one wider search before giving up
+            found = self._track_from(state, frame, *guess, widen=True)
         if found is None:
             if state.tracking != Tracking.LOST:
                 state.lost_since = float(t)
@@ -323,6 +346,8 @@ class MonocularSlam:
         state.lost_frames = 0
         state.R_CM_prev, state.t_CM_prev = state.R_CM, state.t_CM
         state.R_CM, state.t_CM = R, t_vec
+        state.R_WC_prior = (None if R_WC_prior is None
+                            else np.asarray(R_WC_prior, float))
         state.point_found[pid] += 1
         state.keypoint_tracked[kid] = True
         return pid, kid
@@ -467,8 +492,16 @@ class MonocularSlam:
         state.__dict__.update(fresh.__dict__)
 
     # ------------------------------------------------------------ tracking
-    def _predict(self, state):
-        """Constant-velocity motion model on SE(3)."""
+    def _predict(self, state, R_WC_prior=None):
+        """Constant-velocity motion model on SE(3); with an orientation
+        prior, the rotation is the prior's change and the camera centre is
+        extrapolated at constant velocity."""
+        if R_WC_prior is not None and state.R_WC_prior is not None:
+            R_rel = np.asarray(R_WC_prior, float).T @ state.R_WC_prior
+            R = R_rel @ state.R_CM
+            c = -state.R_CM.T @ state.t_CM
+            c_prev = -state.R_CM_prev.T @ state.t_CM_prev
+            return R, -R @ (2.0 * c - c_prev)
         R_d = state.R_CM @ state.R_CM_prev.T
         t_d = state.t_CM - R_d @ state.t_CM_prev
         return R_d @ state.R_CM, R_d @ state.t_CM + t_d
@@ -492,11 +525,12 @@ class MonocularSlam:
         ok &= (ray * state.point_ray[ids]).sum(1) > self._cos_view * dist
         return uv, ok
 
-    def _track_from(self, state, frame, R, t_vec):
+    def _track_from(self, state, frame, R, t_vec, widen: bool = False):
         """Guided matching around the guessed pose, PnP-RANSAC, LM refine."""
         import cv2
 
         p = self.params
+        radius = p.coarse_radius_px * (p.widen_factor if widen else 1.0)
         if len(frame) < p.weak_min_points:
             return None
         valid = np.flatnonzero(state.point_valid)
@@ -510,9 +544,10 @@ class MonocularSlam:
         coarse = self._best(state, ids, p.coarse_max_points)
         pi, ki = match_by_projection(uv[vis][coarse],
                                      state.point_descriptors[ids[coarse]],
-                                     frame, radius=p.coarse_radius_px,
+                                     frame, radius=radius,
                                      max_distance=p.max_hamming,
-                                     max_candidates=8, tree=tree)
+                                     max_candidates=16 if widen else 8,
+                                     tree=tree)
         if len(pi) < p.weak_min_points:
             return None
         pi = coarse[pi]
@@ -788,6 +823,7 @@ class MonocularSlamSystem(LeafSystem):
         name: MonocularSlamSystem
         input_ports:
         - color_image
+        - rpy (optional)
         output_ports:
         - pose_visual
         - tracking
@@ -799,6 +835,9 @@ class MonocularSlamSystem(LeafSystem):
         - timings_ms
 
     ``color_image``: ImageRgba8U (RgbdSensor / ColorCamera ``color_image``).
+    ``rpy`` (3, optional): the body attitude (Imu ``rpy``); with the camera
+    mount ``rpy_BC`` it predicts each frame's rotation (tum_ardrone gives
+    PTAM its filter's prediction). Unconnected: constant-velocity model.
     A periodic unrestricted update at ``rate_hz`` (offset ``offset_s``, just
     after the camera's tick so that it reads the frame of that tick) runs
     extraction, tracking and mapping; the `SlamState` lives in the Context.
@@ -821,7 +860,8 @@ class MonocularSlamSystem(LeafSystem):
 
     def __init__(self, K, image_size, *, params: MonocularSlamParams = None,
                  rate_hz: float = 15.0, camera_rate_hz: float = 30.0,
-                 offset_s: float = 1e-3):
+                 offset_s: float = 1e-3,
+                 rpy_BC=(-np.pi / 2, 0.0, -np.pi / 2)):
         super().__init__()
         if not rate_hz > 0 or not camera_rate_hz > 0:
             raise ValueError("MonocularSlamSystem: rate_hz and camera_rate_hz "
@@ -834,6 +874,8 @@ class MonocularSlamSystem(LeafSystem):
         w, h = self.slam.width, self.slam.height
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U(w, h)))
+        self._rpy = self.DeclareVectorInputPort("rpy", 3)
+        self._R_BC = RollPitchYaw(*rpy_BC).ToRotationMatrix().matrix()
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(self.slam.new_state()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, offset_s,
@@ -864,6 +906,7 @@ class MonocularSlamSystem(LeafSystem):
     def from_camera(cls, camera_params, **kwargs) -> "MonocularSlamSystem":
         """From a `systems.sensors.cameras.CameraParams` (K, size, rate)."""
         kwargs.setdefault("camera_rate_hz", camera_params.rate)
+        kwargs.setdefault("rpy_BC", tuple(camera_params.rpy_BC))
         return cls(camera_params.intrinsic_matrix(),
                    (camera_params.width, camera_params.height), **kwargs)
 
@@ -875,7 +918,13 @@ class MonocularSlamSystem(LeafSystem):
         t = context.get_time()
         frame_time = np.floor(t * self._camera_rate + 1e-6) / self._camera_rate
         image = self._image.Eval(context)
-        self.slam.process(slam_state, np.asarray(image.data), frame_time)
+        prior = None
+        if self._rpy.HasValue(context):
+            rpy = self._rpy.Eval(context)
+            if np.all(np.isfinite(rpy)):
+                prior = RollPitchYaw(rpy).ToRotationMatrix().matrix() @ self._R_BC
+        self.slam.process(slam_state, np.asarray(image.data), frame_time,
+                          prior)
         state.get_mutable_abstract_state(self._state).set_value(slam_state)
 
     def _calc_pose(self, context, output):

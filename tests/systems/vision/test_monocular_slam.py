@@ -158,6 +158,20 @@ def test_params_are_validated():
         dut.MonocularSlamParams(weak_min_points=100, good_min_points=40)
 
 
+def test_same_frames_same_map_whatever_ran_before(scene):
+    import cv2
+
+    maps = []
+    for noise in (0, 1):
+        cv2.setRNGSeed(1234 + noise)  # disturb the global generator
+        cv2.randu(np.zeros(10), 0, 1)
+        slam = dut.MonocularSlam(K, SIZE)
+        state = slam.new_state()
+        run(slam, state, scene, 30)
+        maps.append(state.map_points())
+    np.testing.assert_array_equal(maps[0], maps[1])
+
+
 def test_stage_timings_are_reported(tracked_run):
     _, _, results = tracked_run
     for _, r in results[-10:]:
@@ -205,6 +219,7 @@ def test_leaf_system_ports_and_tracking(scene):
                  "map_points", "keypoints", "keypoint_tracked", "timings_ms"):
         assert system.HasOutputPort(name)
     assert system.GetOutputPort("pose_visual").size() == 6
+    assert system.HasInputPort("rpy")  # optional rotation prior
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     port = system.GetInputPort("color_image")
@@ -255,3 +270,39 @@ def test_state_copy_is_deep_where_it_must_be(tracked_run):
     assert not np.allclose(dup.points[0], state.points[0])
     assert (state.keyframes[0].point_ids >= 0).any()
     assert dup.keyframes[0].features is state.keyframes[0].features
+
+
+def swinging_pose(t, amplitude_deg=12.0):
+    """The sliding mode's attitude chatter: +-12 deg at 1.5 Hz (Fig. 4-7)."""
+    R_WB, p_WB = drone_pose(t)
+    swing = np.radians(amplitude_deg) * np.sin(2 * np.pi * 1.5 * t)
+    return R_WB @ sv.rpy_matrix(0.5 * swing, swing, 0.0), p_WB
+
+
+@pytest.mark.parametrize("use_prior, amplitude", [(True, 12.0),
+                                                  (False, 6.0)])
+def test_fast_attitude_swings_keep_tracking(scene, use_prior, amplitude):
+    """15 Hz processing of a swinging camera (up to 7.5 deg, 70 px, a
+    frame): the IMU rotation prior keeps the track; without it the widened
+    search copes with half that swing."""
+    slam = dut.MonocularSlam(K, SIZE)
+    state = slam.new_state()
+    lost_after_init = 0
+    est, true = [], []
+    for k in range(0, 150, 2):
+        t = k / RATE
+        R_WB, p_WB = swinging_pose(t, amplitude)
+        R_WC = R_WB @ sv.R_BC_FORWARD
+        image = sv.render_view(scene, K, R_WC, p_WB, SIZE)
+        r = slam.process(state, image, t, R_WC if use_prior else None)
+        if state.initialized and r.tracking == dut.Tracking.LOST:
+            lost_after_init += 1
+        if r.tracking != dut.Tracking.LOST:
+            est.append(r.p_MC)
+            true.append(p_WB)
+    assert state.initialized and state.map_id == 1
+    assert lost_after_init == 0
+    s, R, t = sv.umeyama(np.array(est), np.array(true))
+    err = np.linalg.norm(np.array(true) - (s * np.array(est) @ R.T + t),
+                         axis=1)
+    assert np.sqrt(np.mean(err ** 2)) < 0.03
