@@ -22,13 +22,17 @@ The GPS likelihood is Gaussian (3.20) by default, or Student-t
 (``gps_likelihood = "student_t"``), which a particle filter can use where an
 EKF cannot: it discounts multipath jumps.
 
-Process noise (FusionParams, per step) enters every state: acceleration
-noise on velocity and Euler rates, small direct noise on position and
-angles (which keeps the attitude cloud as wide as the IMU's noise, against
-sample impoverishment). For speed the noise of
-a step is a window of a seeded pool of standard normals at a random offset
-(drawn per tick from the seed): i.i.d. across the particles of a step, and
-a pure function of (seed, tick), without drawing N x 6 normals per tick.
+Process noise (FusionParams, per step) enters the sampled states:
+acceleration noise on velocity (and Euler rates in the full mode), small
+direct noise on position (and angles). For speed the noise of a step is a
+window of a seeded pool of standard normals at a random offset (drawn per
+tick from the seed): i.i.d. across the particles of a step, and a pure
+function of (seed, tick), without drawing N x 6 normals per tick.
+
+Known limitation, measured in ``gps-fusion``: the cloud's position spread
+(centimetres) is far below the GPS noise (metres), so the GPS likelihood
+hardly reweights it; the filter then dead-reckons from the known start and
+its covariance is over-confident (2 sigma ~ cm for errors of ~0.5-1 m).
 
 ``ParticleFilterCore`` is the numpy core (``step(X, w, ...)``);
 ``ParticleFilter`` the Drake adapter (ports: see the fusion base).
