@@ -443,14 +443,17 @@ def effective_sample_size(w: np.ndarray) -> float:
     return 1.0 / float(np.dot(w, w))
 
 
-def systematic_resample(w: np.ndarray, u0: float) -> np.ndarray:
+def systematic_resample(w: np.ndarray, u0: float,
+                        grid: np.ndarray | None = None) -> np.ndarray:
     """Kitagawa systematic resampling: indices of the survivors.
 
     One uniform ``u0`` in [0, 1) places N evenly spaced pointers
     (u0 + i) / N on the cumulative weights: vectorised cumsum + searchsorted.
+    ``grid`` (optional, precomputed) is ``arange(N) / N``.
     """
     n = len(w)
     c = np.cumsum(w)
     c[-1] = 1.0  # guard the round-off of the last cumulative weight
-    positions = (u0 + np.arange(n)) / n
-    return np.searchsorted(c, positions, side="right")
+    if grid is None:
+        grid = np.arange(n) / n
+    return np.searchsorted(c, grid + u0 / n, side="right")

@@ -107,6 +107,8 @@ class ParticleFilterCore:
         self.pool.flags.writeable = False
         self.window = self.n * self.dim
         self.uniforms = CounterNoise(params.seed, 802, 2, kind="uniform")
+        self._grid = np.arange(self.n) / self.n
+        self._grid.flags.writeable = False
 
     def initial_particles(self, chi0, std0) -> np.ndarray:
         rng = np.random.default_rng([self.params.seed, 803])
@@ -179,7 +181,8 @@ class ParticleFilterCore:
             cov[6:12, 6:12] = np.diag(attitude_std**2)
         n_eff = effective_sample_size(w)
         if n_eff < self.params.resample_threshold:
-            idx = systematic_resample(w, self.uniforms.row(k)[1])
+            idx = systematic_resample(w, self.uniforms.row(k)[1],
+                                      self._grid)
             X = X[idx]
             w = np.full(self.n, 1.0 / self.n)
         if attitude is None:
@@ -197,6 +200,9 @@ class ParticleFilterCore:
 def split_attitude(meas: Measurements):
     """(IMU Phi and Phi_dot, their std, the other blocks); (None, None,
     meas) when the IMU sample is missing (the full model is used then)."""
+    if meas.blocks[0:2] == ("rpy", "rates"):  # the adapter's order
+        return (meas.z[0:6], meas.std[0:6],
+                Measurements(meas.blocks[2:], meas.z[6:], meas.std[6:]))
     if "rpy" not in meas.blocks or "rates" not in meas.blocks:
         return None, None, meas
     keep, z, std, row, att, att_std = [], [], [], 0, {}, {}
