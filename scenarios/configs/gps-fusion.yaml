@@ -39,3 +39,5 @@ pf:
   particles: 100         # N_p, 3.3.1
   resample_threshold: 10.0  # N_th
   gps_likelihood: gaussian  # gaussian (3.20) | student_t
+  state: translational   # translational (attitude from the IMU) | full (3.11)
+  roughening: 0.0        # Gordon jitter after resampling; 0 = thesis PF

@@ -76,6 +76,9 @@ class ParticleFilterParams:
     student_dof: float = 3.0
     likelihood_inflation: float = 1.0  # std multiplier of p_theta
     state: Literal["translational", "full"] = "translational"
+    # Gordon-Salmond-Smith roughening after resampling: jitter of std
+    # K E N^(-1/d) per sampled state (E its spread); 0 = the thesis's PF
+    roughening: float = 0.0
     seed: int = 8
 
     def __post_init__(self):
@@ -84,6 +87,7 @@ class ParticleFilterParams:
                 "resample_threshold", "must be in (0, particles]")
         positive("student_dof", self.student_dof)
         positive("likelihood_inflation", self.likelihood_inflation)
+        require(self.roughening >= 0, "roughening", "must be >= 0")
 
 
 class ParticleFilterCore:
@@ -183,11 +187,26 @@ class ParticleFilterCore:
         if n_eff < self.params.resample_threshold:
             idx = systematic_resample(w, self.uniforms.row(k)[1],
                                       self._grid)
+            spread = None
+            if self.params.roughening > 0:  # E: the spread before selection
+                d = self.dim
+                spread = X[:, 0:d].max(axis=0) - X[:, 0:d].min(axis=0)
             X = X[idx]
             w = np.full(self.n, 1.0 / self.n)
+            if spread is not None:
+                self._roughen(X, k, spread)
         if attitude is None:
             X[:, 8] = (X[:, 8] + math.pi) % (2.0 * math.pi) - math.pi
         return X, w, mean, cov, n_eff
+
+    def _roughen(self, X, k, spread):
+        """Jitter of std K E N^(-1/d) on the sampled states (in place)."""
+        d = self.dim
+        std = self.params.roughening * spread * self.n ** (-1.0 / d)
+        # a second window of the pool, shifted by half the pool
+        off = (int(self.uniforms.row(k)[0] * (len(self.pool) - self.window))
+               + len(self.pool) // 2) % (len(self.pool) - self.window)
+        X[:, 0:d] += std * self.pool[off:off + self.window].reshape(self.n, d)
 
     def step(self, X, w, thrust, gamma, meas, k):
         attitude = attitude_std = None

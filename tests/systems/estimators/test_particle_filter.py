@@ -159,3 +159,18 @@ def test_translational_mode_holds_hover_where_full_mode_degenerates():
             assert np.allclose(x[3:6], 0.0, atol=0.05)  # IMU attitude
     assert n_eff["full"] < n_eff["translational"]
     assert err["full"] > err["translational"]
+
+
+def test_roughening_rejuvenates_duplicates():
+    m = model()
+    meas = Measurements(("gps",), np.zeros(3), np.full(3, 0.05))
+    unique = {}
+    for k_rough in (0.0, 0.2):
+        p = dut.ParticleFilterParams(particles=200, resample_threshold=100,
+                                     roughening=k_rough)
+        pf = dut.ParticleFilterCore(m, FusionParams().process_noise_std(), p)
+        X = pf.initial_particles(np.zeros(12), np.full(12, 1.0))
+        X2, *_ = pf.update(X.copy(), np.full(200, 1 / 200), meas, 0)
+        unique[k_rough] = len(np.unique(X2[:, 0]))
+        assert np.abs(X2[:, 0:3]).max() < 4.0
+    assert unique[0.0] < 100 and unique[0.2] == 200
