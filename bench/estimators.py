@@ -3,7 +3,8 @@
     python bench/estimators.py [--repeat 300]
 
 EKF (3.5)-(3.15) and bias EKF on their numpy cores, the particle filter
-(3.16)-(3.23) at N = 100, 1 000, 10 000, each with the full measurement set
+(3.16)-(3.23) at N = 100, 1 000, 10 000 (translational mode, the default)
+and at N = 100, 10 000 in the full 12-state mode, each with the measurement set
 of one 100 Hz tick (IMU attitude and rates, optic flow, ultrasonic, GPS).
 Also systematic resampling alone (vectorised cumsum + searchsorted).
 """
@@ -93,10 +94,13 @@ def main(argv=None) -> int:
 
     rows.append(("bias EKF (15 states)", bench(bekf_step, args.repeat)))
 
-    for n in (100, 1000, 10000):
+    cases = [("translational", n) for n in (100, 1000, 10000)]
+    cases += [("full", n) for n in (100, 10000)]
+    for state, n in cases:
         pf = ParticleFilterCore(
             model, fusion.process_noise_std(),
-            ParticleFilterParams(particles=n, resample_threshold=n / 10))
+            ParticleFilterParams(particles=n, resample_threshold=n / 10,
+                                 state=state))
         X = [pf.initial_particles(chi0, fusion.initial_std()),
              np.full(n, 1.0 / n), 0]
 
@@ -105,7 +109,9 @@ def main(argv=None) -> int:
             X[2] += 1
 
         reps = max(20, args.repeat // (n // 100))
-        rows.append((f"PF N={n}", bench(pf_step, reps)))
+        rows.append((f"PF {state} N={n}", bench(pf_step, reps)))
+        if state == "full":
+            continue
         w = rng.random(n)
         w /= w.sum()
         rows.append((f"  systematic resampling N={n}",
