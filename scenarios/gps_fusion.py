@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from pydrake.systems.primitives import Multiplexer
 
 from diagrams.gps_fusion import ESTIMATORS, build_gps_fusion
 from scenarios.tracking import log_reference, log_truth
@@ -146,13 +147,18 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     rec = SignalRecorder(h.builder)
     log_truth(rec, h.plant.GetOutputPort("state"), c.log_period)
     log_reference(rec, h.reference.GetOutputPort("reference"), c.log_period)
-    gps_period = c.gps.period
-    rec.add("gps", h.dropout.GetOutputPort("position"),
-            {"position": slice(0, 3)}, period=gps_period)
-    rec.add("gps_valid", h.dropout.GetOutputPort("valid"), {"valid": 0},
-            period=gps_period)
-    rec.add("gps_error", h.gps.GetOutputPort("error"),
-            {"error": slice(0, 3)}, period=gps_period)
+    # one "gps" group: the fix after the dropout (NaN when lost), the valid
+    # flag and the receiver's error, side by side (a C++ Multiplexer)
+    gps_mux = h.builder.AddNamedSystem("gps_log_mux", Multiplexer([3, 1, 3]))
+    h.builder.Connect(h.dropout.GetOutputPort("position"),
+                      gps_mux.GetInputPort("u0"))
+    h.builder.Connect(h.dropout.GetOutputPort("valid"),
+                      gps_mux.GetInputPort("u1"))
+    h.builder.Connect(h.gps.GetOutputPort("error"),
+                      gps_mux.GetInputPort("u2"))
+    rec.add("gps", gps_mux.GetOutputPort("y0"),
+            {"position": slice(0, 3), "valid": 3, "error": slice(4, 7)},
+            period=c.gps.period)
     state_signals = {"position": slice(0, 3), "rpy": slice(3, 6),
                      "velocity": slice(6, 9)}
     for name, est in h.estimators.items():
@@ -183,14 +189,14 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
 def gps_fix_errors(log):
     """Times, errors and validity of the GPS fixes against the truth."""
     t, err = position_errors(log, "gps")
-    valid = log["gps_valid/valid"] > 0.5
+    valid = log["gps/valid"] > 0.5
     n = min(len(t), len(valid))
     return t[:n], err[:n], valid[:n] & np.all(np.isfinite(err[:n]), axis=1)
 
 
 def outage_mask(log, t):
     """True where the GPS was lost (the dropout's flag, held per fix)."""
-    tv, v = log["gps_valid/t"], log["gps_valid/valid"]
+    tv, v = log["gps/t"], log["gps/valid"]
     idx = np.clip(np.searchsorted(tv, t, side="right") - 1, 0, len(tv) - 1)
     return v[idx] < 0.5
 
@@ -227,7 +233,7 @@ def metrics(config: GpsFusionConfig, log) -> dict:
     out["best_estimator_rmse"] = metric(best[1], "m", thesis=1.0,
                                         note=f"best: {best[0]}")
     out["gps_outage_fraction"] = metric(
-        float(np.mean(log["gps_valid/valid"] < 0.5)), "")
+        float(np.mean(log["gps/valid"] < 0.5)), "")
     t, err = position_errors(log, "truth", "reference")
     keep = t >= min(config.settle_time, t[-1])
     out["tracking_rmse"] = metric(rmse(err[keep]), "m",
@@ -247,7 +253,7 @@ def metrics(config: GpsFusionConfig, log) -> dict:
 
 
 def _shade_outages(ax, log):
-    t, v = log["gps_valid/t"], log["gps_valid/valid"] < 0.5
+    t, v = log["gps/t"], log["gps/valid"] < 0.5
     if not v.any():
         return
     edges = np.flatnonzero(np.diff(np.r_[0, v.astype(int), 0]))
@@ -278,8 +284,8 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
     tg, gerr, _ = gps_fix_errors(log)
     lw = {"lw": 1.0}
     out.append(_three_axes(
-        log, log["gps_error/t"], {"GPS error": (
-            log["gps_error/t"], log["gps_error/error"],
+        log, log["gps/t"], {"GPS error": (
+            log["gps/t"], log["gps/error"],
             {"color": "k", "lw": 0.8})},
         f"GPS measurement error ({config.gps.error_source})", "[m]",
         folder, "fig3_1_gps_error"))

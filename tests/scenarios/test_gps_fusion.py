@@ -29,11 +29,11 @@ def test_short_run_logs_metrics_and_plots(tmp_path):
     result = run_scenario(dut.SCENARIO, config=config, out=tmp_path,
                           replay=False, quiet=True)
     log = np.load(tmp_path / "log.npz")
-    for key in ("truth/t", "gps/t", "gps/position", "gps_valid/valid",
+    for key in ("truth/t", "gps/t", "gps/position", "gps/valid",
                 "ekf/t", "ekf/position", "pf/t", "pf/position",
                 "bias_ekf/t", "bias_ekf/position", "wind/t", "wind/force"):
         assert key in log.files, key
-    valid = log["gps_valid/valid"]
+    valid = log["gps/valid"]
     gps = log["gps/position"]
     assert np.any(valid < 0.5) and np.all(np.isnan(gps[valid < 0.5]))
     m = result.metrics
