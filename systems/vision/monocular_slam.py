@@ -71,6 +71,7 @@ class MonocularSlamParams:
     init_max_frames: int = 90  # the reference view is replaced after this
     essential_threshold_px: float = 1.0  # RANSAC threshold of E
     homography_ratio: float = 0.8  # H tried when its inliers >= this x E's
+    init_max_rotation_error_deg: float = 2.0  # vs the orientation prior
     # --- tracking
     coarse_radius_px: float = 30.0  # search window around the prediction
     coarse_max_points: int = 300  # points searched in the coarse pass
@@ -89,7 +90,7 @@ class MonocularSlamParams:
     # --- keyframes and mapping
     kf_distance_ratio: float = 0.1  # PTAM: distance / median depth
     kf_overlap_ratio: float = 0.6  # tracked / tracked at last keyframe
-    kf_min_interval: int = 5  # frames between keyframes
+    kf_min_interval_s: float = 0.5  # time between keyframes [s]
     kf_weak_min_points: int = 30  # keyframes also when WEAK with this many
     kf_neighbours: int = 2  # keyframes triangulated against
     max_keyframes: int = 80  # oldest keyframe dropped beyond (points stay)
@@ -111,7 +112,7 @@ class MonocularSlamParams:
         positive = (
             "init_min_matches", "init_min_points", "init_baseline",
             "coarse_radius_px", "fine_radius_px", "pnp_reprojection_px",
-            "good_min_points", "weak_min_points", "kf_min_interval",
+            "good_min_points", "weak_min_points", "kf_min_interval_s",
             "max_keyframes", "reloc_min_inliers", "reinit_after_lost_s",
         )
         for name in positive:
@@ -159,6 +160,7 @@ class SlamState:
     reference: FeatureFrame | None = None
     reference_time: float = float("nan")
     reference_age: int = 0
+    reference_prior: np.ndarray | None = None  # orientation prior there
     map_origin_time: float = float("nan")  # time of the view defining M
     # map
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -316,7 +318,7 @@ class MonocularSlam:
         state.keypoints = frame.xy
         state.keypoint_tracked = np.zeros(len(frame), bool)
         if not state.initialized:
-            found = self._initialise(state, frame, t)
+            found = self._initialise(state, frame, t, R_WC_prior)
             if state.initialized:
                 state.R_WC_prior = (None if R_WC_prior is None
                                     else np.asarray(R_WC_prior, float))
@@ -362,7 +364,7 @@ class MonocularSlam:
         if (state.tracking == Tracking.WEAK
                 and len(tracked[0]) < p.kf_weak_min_points):
             return False
-        if state.frames_since_kf < p.kf_min_interval:
+        if t - state.keyframes[-1].time < p.kf_min_interval_s - 1e-9:
             return False
         pid, kid = tracked
         center = -state.R_CM.T @ state.t_CM
@@ -378,15 +380,14 @@ class MonocularSlam:
         return True
 
     # ------------------------------------------------------ initialisation
-    def _initialise(self, state: SlamState, frame: FeatureFrame, t: float):
-        import cv2
-
+    def _initialise(self, state: SlamState, frame: FeatureFrame, t: float,
+                    R_WC_prior=None):
         p = self.params
         state.tracking = int(Tracking.LOST)
         if len(frame) < p.init_min_matches:
             return None
         if state.reference is None:
-            self._set_reference(state, frame, t)
+            self._set_reference(state, frame, t, R_WC_prior)
             return None
         state.reference_age += 1
         ref = state.reference
@@ -395,19 +396,36 @@ class MonocularSlam:
         if len(ia) < p.init_min_matches:
             if state.reference_age > p.init_max_frames or len(ia) < 0.2 * len(
                     ref):
-                self._set_reference(state, frame, t)
+                self._set_reference(state, frame, t, R_WC_prior)
             return None
         x0, x1 = ref.xy[ia], frame.xy[ib]
-        if np.median(np.linalg.norm(x1 - x0, axis=1)) < p.init_min_disparity_px:
+        R_prior = None
+        if R_WC_prior is not None and state.reference_prior is not None:
+            # rotation ref -> now from the prior; the disparity that counts
+            # is the one left after removing it (rotation gives no depth)
+            R_prior = np.asarray(R_WC_prior, float).T @ state.reference_prior
+            H_inf = self.K @ R_prior @ self.K_inv
+            h0 = _transform(H_inf, np.zeros(3),
+                            np.column_stack((x0, np.ones(len(x0)))))
+            x0_rotated = h0[:, :2] / h0[:, 2:3]
+        else:
+            x0_rotated = x0
+        if np.median(np.linalg.norm(x1 - x0_rotated, axis=1)) < \
+                p.init_min_disparity_px:
             return None
         found = self._two_view(x0, x1)
         if found is None:
             return None
         R, t_vec, inl, X, ok, parallax = found
+        if R_prior is not None:
+            cos = (np.trace(R_prior.T @ R) - 1.0) / 2.0
+            if np.degrees(np.arccos(np.clip(cos, -1, 1))) > \
+                    p.init_max_rotation_error_deg:
+                return None  # a wrong two-view solution: wait for more motion
         if ok.sum() < p.init_min_points or np.median(
                 parallax[ok]) < p.init_min_parallax_deg:
             if state.reference_age > p.init_max_frames:
-                self._set_reference(state, frame, t)
+                self._set_reference(state, frame, t, R_WC_prior)
             return None
         scale = p.init_baseline / np.linalg.norm(t_vec)
         X, t_vec = X[ok] * scale, t_vec * scale
@@ -477,10 +495,12 @@ class MonocularSlam:
             return None
         return best
 
-    def _set_reference(self, state, frame, t):
+    def _set_reference(self, state, frame, t, R_WC_prior=None):
         state.reference = frame
         state.reference_time = float(t)
         state.reference_age = 0
+        state.reference_prior = (None if R_WC_prior is None
+                                 else np.asarray(R_WC_prior, float))
 
     def _reset_map(self, state: SlamState):
         """Drop the map; a new one is initialised (reinitialisation)."""
