@@ -732,7 +732,7 @@ def plot_boxes(path: Path, records, grid_points, title="") -> Path | None:
     counts = {s: sum(r["status"] == s for r in records) for s in STATUSES}
     fig.suptitle(f"{title} (ok {counts['ok']}, diverged "
                  f"{counts['diverged']}, failed {counts['failed']})")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / fig.get_figheight()))
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
