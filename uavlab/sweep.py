@@ -506,8 +506,21 @@ def run_sweep(scenario, *, seeds, grid=(), overrides=(), duration=None,
     if box_plots:
         plot_boxes(out_dir / "boxplots.png", ordered, grid_points,
                    title=f"{scenario_obj.name}: {len(seeds)} seeds")
+    info["history"] = _history(out_dir / "sweep.json")
     _write_json_atomic(out_dir / "sweep.json", _json_safe(info))
     return result
+
+
+def _history(path: Path) -> list:
+    """Earlier sessions of a resumed sweep (when, how many runs, how fast),
+    kept in its ``sweep.json`` so that a resume does not erase them."""
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []
+    keys = ("started", "finished", "workers", "scheduler", "runs_executed",
+            "skipped_finished", "elapsed_s", "runs_per_minute")
+    return list(old.get("history", [])) + [{k: old.get(k) for k in keys}]
 
 
 # ------------------------------------------------------------ aggregation

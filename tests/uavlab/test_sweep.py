@@ -135,6 +135,9 @@ def test_resume_skips_finished_runs(tmp_path):
     assert second.skipped == 2 and second.runs_executed == 2
     assert marker.stat().st_mtime_ns == stamp  # not run again
     assert [r["status"] for r in second.records] == ["ok"] * 4
+    info = json.loads((tmp_path / "sweep.json").read_text())
+    assert info["runs_executed"] == 2 and info["skipped_finished"] == 2
+    assert [h["runs_executed"] for h in info["history"]] == [2]
     assert second.summary["all"]["metrics"]["final_z"]["n"] == 4
     # Different overrides: the old runs do not count as finished.
     third = dut.run_sweep(SPEC, seeds="1-2", overrides=["rate=2"],
