@@ -1,4 +1,4 @@
-"""Metric pose from monocular SLAM + IMU + ultrasonic + optic flow (section 4.2).
+"""Metric pose from monocular SLAM + IMU + ultrasonic + optic flow (4.2).
 
 The thesis localises the AR.Drone with PTAM fused with the inertial and
 altitude measurements by "an EKF and a scale estimator" [28, 29]. This is

@@ -1,4 +1,4 @@
-"""Feature front-end of the PTAM-like monocular SLAM: ORB keypoints and matching.
+"""Feature front-end of the PTAM-like SLAM: ORB keypoints and matching.
 
 PTAM [46] tracks FAST corners with patch search; the thesis uses PTAM through
 tum_ardrone [28, 29]. Here the corners are OpenCV ORB (oriented FAST + rotated
@@ -75,14 +75,15 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     elif image.shape[2] == 3:
         gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
     else:
-        raise ValueError(f"image must be HxW, HxWx3 or HxWx4, got {image.shape}")
+        raise ValueError(
+            f"image must be HxW, HxWx3 or HxWx4, got {image.shape}")
     if gray.dtype != np.uint8:
         gray = np.clip(gray, 0, 255).astype(np.uint8)
     return np.ascontiguousarray(gray)
 
 
 class OrbExtractor:
-    """Wraps a cv2.ORB detector (configuration only, no state between frames)."""
+    """Wraps a cv2.ORB detector (configuration only, no state per frame)."""
 
     def __init__(self, params: OrbParams = OrbParams()):
         import cv2
@@ -99,7 +100,7 @@ class OrbExtractor:
         self.level_scale = params.scale_factor ** np.arange(params.n_levels)
 
     def extract(self, gray: np.ndarray) -> FeatureFrame:
-        """ORB keypoints of a gray image; empty for a black/textureless frame."""
+        """ORB keypoints of a gray image; empty for a black/flat frame."""
         if gray.size == 0 or float(gray.std()) < self.params.min_contrast:
             return FeatureFrame.empty()
         keypoints, descriptors = self._orb.detectAndCompute(gray, None)

@@ -1,21 +1,29 @@
-"""PTAM-like monocular SLAM (section 4.2; PTAM [46] as used by tum_ardrone [28, 29]).
+"""PTAM-like monocular SLAM (section 4.2; PTAM [46] via tum_ardrone [28, 29]).
 
 Tracking and mapping on real (rendered) images, without Drake in the core:
 
 - features: ORB keypoints (`systems.vision.features`);
-- map initialisation: two views with enough parallax, essential matrix
-  (5-point RANSAC) + `cv2.recoverPose`, triangulated inliers; the map frame M
-  is the first view's camera frame and the map unit is PTAM's convention that
-  the initial stereo baseline is `init_baseline` (0.1) map units;
-- tracking: constant-velocity pose prediction, guided matching of the
-  projected map points in a coarse then a fine search radius, PnP-RANSAC and
-  Levenberg-Marquardt refinement; a tracking-quality flag good / weak / lost
-  from the number and fraction of map points found (PTAM's criterion);
-- keyframes when the camera is farther from every keyframe than
-  `kf_distance_ratio` times the median scene depth (PTAM's criterion) or the
-  overlap with the map drops (fewer tracked points than `kf_overlap_ratio` of
-  the last keyframe's); map growth by triangulating new ORB matches between
-  the new keyframe and its neighbours, epipolar- and parallax-checked;
+- map initialisation: two views with enough parallax; the essential matrix
+  (5-point RANSAC) + `cv2.recoverPose`, or the homography decomposition when
+  a plane explains the matches as well (PTAM's planar assumption; a wall
+  ahead makes E ill-conditioned), triangulated inliers. With an orientation
+  prior (IMU) the parallax is measured after removing the rotation and a
+  solution whose rotation disagrees with the prior is refused. The map frame
+  M is the first view's camera frame; the map unit follows PTAM's convention
+  that the initial stereo baseline is `init_baseline` (0.1) map units;
+- tracking: pose prediction (constant velocity, or the prior's rotation
+  change + constant-velocity position), guided matching of the projected map
+  points (only those near the scale and view angle they were seen at) in a
+  coarse then a fine window, PnP-RANSAC and Levenberg-Marquardt refinement;
+  one wider search before a frame is declared lost; a tracking-quality flag
+  good / weak / lost from the number and fraction of points found (PTAM);
+- keyframes (at most every `kf_min_interval_s`) when the camera is farther
+  from every keyframe than `kf_distance_ratio` times the median scene depth
+  (PTAM's criterion) or the overlap drops (fewer tracked points than
+  `kf_overlap_ratio` of the last keyframe's); map growth by triangulating
+  new ORB matches with the neighbouring keyframes (epipolar- and
+  parallax-checked), then a local bundle adjustment of the newest keyframes
+  and their points (`systems.vision.bundle_adjustment`, PTAM's mapper);
 - relocalisation when lost: global descriptor matching against the map +
   PnP-RANSAC; after `reinit_after_lost_s` seconds lost the map is dropped
   and a new one initialised (its `map_id` increments).
@@ -327,8 +335,10 @@ class MonocularSlam:
             guess = self._relocalise(state, frame)
         else:
             guess = self._predict(state, R_WC_prior)
-        found = None if guess is None else self._track_from(state, frame, *guess)
-        if found is None and guess is not None and state.tracking != Tracking.LOST:
+        found = (None if guess is None
+                 else self._track_from(state, frame, *guess))
+        if (found is None and guess is not None
+                and state.tracking != Tracking.LOST):
             # fast rotation/acceleration: one wider search before giving up
             found = self._track_from(state, frame, *guess, widen=True)
         if found is None:
@@ -627,7 +637,7 @@ class MonocularSlam:
         return np.where(Xc[:, 2] > 0, e, np.inf)
 
     def _relocalise(self, state, frame):
-        """Global matching against the map + PnP-RANSAC: a pose guess or None."""
+        """Global matching against the map + PnP-RANSAC: a pose or None."""
         import cv2
 
         p = self.params
@@ -942,7 +952,8 @@ class MonocularSlamSystem(LeafSystem):
         if self._rpy.HasValue(context):
             rpy = self._rpy.Eval(context)
             if np.all(np.isfinite(rpy)):
-                prior = RollPitchYaw(rpy).ToRotationMatrix().matrix() @ self._R_BC
+                R_WB = RollPitchYaw(rpy).ToRotationMatrix().matrix()
+                prior = R_WB @ self._R_BC
         self.slam.process(slam_state, np.asarray(image.data), frame_time,
                           prior)
         state.get_mutable_abstract_state(self._state).set_value(slam_state)

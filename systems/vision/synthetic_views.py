@@ -119,7 +119,7 @@ def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True):
-    """Similarity (s, R, t) minimising |dst - (s R src + t)|^2 (Umeyama 1991)."""
+    """Similarity (s, R, t) minimising |dst - (s R src + t)|^2 (Umeyama)."""
     src = np.asarray(src, float)
     dst = np.asarray(dst, float)
     mu_s, mu_d = src.mean(0), dst.mean(0)

@@ -1,4 +1,4 @@
-"""Visual EKF: scaled SLAM pose + IMU + ultrasonic + optic flow (section 4.2)."""
+"""Visual EKF: scaled SLAM pose + IMU + ultrasonic + optic flow (4.2)."""
 
 import math
 
