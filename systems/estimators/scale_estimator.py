@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uavlab.config import require
+
 
 @dataclass(frozen=True)
 class ScaleEstimatorParams:
@@ -49,11 +51,9 @@ class ScaleEstimatorParams:
 
     def __post_init__(self):
         for name in ("sigma_visual", "sigma_metric", "outlier_ratio"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"ScaleEstimatorParams.{name} must be > 0")
-        if self.max_pairs < 1 or self.min_pairs < 1:
-            raise ValueError("ScaleEstimatorParams.max_pairs and min_pairs "
-                             "must be >= 1")
+            require(getattr(self, name) > 0, name, "must be > 0")
+        require(self.max_pairs >= 1, "max_pairs", "must be >= 1")
+        require(self.min_pairs >= 1, "min_pairs", "must be >= 1")
 
 
 def ml_scale(x, y, sigma_x: float, sigma_y: float) -> float:

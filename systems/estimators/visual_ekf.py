@@ -40,6 +40,7 @@ from systems.estimators.scale_estimator import (
     ScaleEstimatorParams,
     ScaleState,
 )
+from uavlab.config import require
 
 # forward camera orientation in the body frame (DESIGN.md)
 _R_BC_FORWARD = (-math.pi / 2, 0.0, -math.pi / 2)
@@ -108,8 +109,7 @@ class VisualEkfParams:
                      "optic_flow_std", "altimeter_std", "visual_position_std",
                      "visual_yaw_std", "visual_gate", "initial_position_std",
                      "pair_max_interval_s", "history_s"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"VisualEkfParams.{name} must be > 0")
+            require(getattr(self, name) > 0, name, "must be > 0")
 
     @property
     def period(self) -> float:

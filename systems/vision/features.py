@@ -33,12 +33,12 @@ class OrbParams:
     #                            textureless and no extraction is attempted
 
     def __post_init__(self):
-        if self.n_features < 10:
-            raise ValueError("OrbParams.n_features must be >= 10")
-        if not 1.0 < self.scale_factor < 2.0:
-            raise ValueError("OrbParams.scale_factor must be in (1, 2)")
-        if self.n_levels < 1:
-            raise ValueError("OrbParams.n_levels must be >= 1")
+        from uavlab.config import require
+
+        require(self.n_features >= 10, "orb.n_features", "must be >= 10")
+        require(1.0 < self.scale_factor < 2.0, "orb.scale_factor",
+                "must be in (1, 2)")
+        require(self.n_levels >= 1, "orb.n_levels", "must be >= 1")
 
 
 @dataclass

@@ -55,13 +55,14 @@ from systems.vision.features import (
     match_descriptors,
     to_gray,
 )
+from uavlab.config import require
 
 
 class Tracking(IntEnum):
     """Tracking quality, as PTAM's good / dodgy / lost."""
 
     LOST = 0  # no pose this frame (also: not initialised yet)
-    WEAK = 1  # pose found from few points; no keyframe is added
+    WEAK = 1  # pose from few points; keyframes only with kf_weak_min_points
     GOOD = 2
 
 
@@ -124,12 +125,9 @@ class MonocularSlamParams:
             "max_keyframes", "reloc_min_inliers", "reinit_after_lost_s",
         )
         for name in positive:
-            if not getattr(self, name) > 0:
-                raise ValueError(f"MonocularSlamParams.{name} must be > 0")
-        if self.weak_min_points > self.good_min_points:
-            raise ValueError(
-                "MonocularSlamParams.weak_min_points must be <= good_min_points"
-            )
+            require(getattr(self, name) > 0, name, "must be > 0")
+        require(self.weak_min_points <= self.good_min_points,
+                "weak_min_points", "must be <= good_min_points")
 
 
 @dataclass
@@ -160,9 +158,9 @@ class SlamState:
     initialized: bool = False
     tracking: int = int(Tracking.LOST)
     frame_index: int = 0
-    lost_frames: int = 0
+    lost_frames: int = 0  # consecutive lost frames (informative)
     lost_since: float = float("inf")  # time tracking was lost
-    frames_since_kf: int = 0
+    frames_since_kf: int = 0  # frames processed since the last keyframe
     last_kf_tracked: int = 0
     # two-view initialisation
     reference: FeatureFrame | None = None
@@ -893,12 +891,10 @@ class MonocularSlamSystem(LeafSystem):
                  offset_s: float = 1e-3,
                  rpy_BC=(-np.pi / 2, 0.0, -np.pi / 2)):
         super().__init__()
-        if not rate_hz > 0 or not camera_rate_hz > 0:
-            raise ValueError("MonocularSlamSystem: rate_hz and camera_rate_hz "
-                             "must be > 0")
-        if not 0 <= offset_s < 1.0 / camera_rate_hz:
-            raise ValueError("MonocularSlamSystem.offset_s must be in "
-                             "[0, 1/camera_rate_hz)")
+        require(rate_hz > 0, "rate_hz", "must be > 0 Hz")
+        require(camera_rate_hz > 0, "camera_rate_hz", "must be > 0 Hz")
+        require(0 <= offset_s < 1.0 / camera_rate_hz, "offset_s",
+                "must be in [0, 1/camera_rate_hz) s")
         self.slam = MonocularSlam(K, image_size, params)
         self._camera_rate = float(camera_rate_hz)
         w, h = self.slam.width, self.slam.height
