@@ -50,6 +50,7 @@ from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.obstacle_distance import ObstacleDistanceParams
 from uavlab.config import require
+from uavlab.plotting import interp_rows
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
@@ -217,19 +218,11 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
 
 # -- metrics ---------------------------------------------------------------
 
-def _interp(t_src, values, t):
-    values = np.asarray(values, float)
-    if values.ndim == 1:
-        return np.interp(t, t_src, values)
-    return np.column_stack([np.interp(t, t_src, values[:, k])
-                            for k in range(values.shape[1])])
-
-
 def metrics(config: CollisionFreeConfig, log: dict) -> dict:
     out = {}
     t = np.asarray(log["truth/t"])
     p = np.asarray(log["truth/position"])
-    ref = _interp(log["reference/t"], log["reference/position"], t)
+    ref = interp_rows(log["reference/t"], log["reference/position"], t)
     err = p - ref
     d_true = np.asarray(log["obstacle/distance_true"])
     wall = np.asarray(log["obstacle/wall_distance"])
@@ -243,7 +236,8 @@ def metrics(config: CollisionFreeConfig, log: dict) -> dict:
                      float(np.min(d_true)) < config.collision_distance),
         "thesis": 0, "unit": ""}
     # Tracking where the repulsion is (almost) inactive, and overall.
-    f_rep = _interp(log["avoidance/t"], log["avoidance/repulsive_force"], t)
+    f_rep = interp_rows(log["avoidance/t"],
+                        log["avoidance/repulsive_force"], t)
     flying = t >= config.reference.start_time + config.reference.ramp_time
     away = flying & (np.abs(f_rep) < config.away_repulsion)
     xy = np.linalg.norm(err[:, :2], axis=1)
@@ -271,7 +265,7 @@ def metrics(config: CollisionFreeConfig, log: dict) -> dict:
     if "slam/t" in log and len(log["slam/t"]):
         ts = np.asarray(log["slam/t"])
         ps = np.asarray(log["slam/position"])
-        truth_s = _interp(t, p, ts)
+        truth_s = interp_rows(t, p, ts)
         ok = np.all(np.isfinite(ps), axis=1)
         e = np.linalg.norm(ps[ok] - truth_s[ok], axis=1)
         out["localization_rmse"] = {
@@ -288,8 +282,8 @@ def metrics(config: CollisionFreeConfig, log: dict) -> dict:
             "unit": "s", "note": "after the first map"}
         lam_true = true_map_scale(config, log)
         lam = np.asarray(log["slam/scale"])
-        map_id = np.round(_interp(log["vision/t"], log["vision/map_id"],
-                                  ts)) if "vision/t" in log else None
+        map_id = np.round(interp_rows(log["vision/t"], log["vision/map_id"],
+                                      ts)) if "vision/t" in log else None
         rel = []
         if map_id is not None:
             for k, lt in lam_true.items():
@@ -318,8 +312,8 @@ def true_map_scale(config, log) -> dict:
     ids = np.asarray(log["vision/map_id"]).round().astype(int)
     ok = np.asarray(log["vision/tracking"]) > 0.5
     t = np.asarray(log["truth/t"])
-    p = _interp(t, log["truth/position"], frame_t)
-    rpy = _interp(t, log["truth/rpy"], frame_t)
+    p = interp_rows(t, log["truth/position"], frame_t)
+    rpy = interp_rows(t, log["truth/rpy"], frame_t)
     p_BC = np.asarray(FORWARD_CAMERA.p_BC)
     cy, sy = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
     cp, sp = np.cos(rpy[:, 1]), np.sin(rpy[:, 1])
@@ -440,7 +434,7 @@ def plots(config: CollisionFreeConfig, log: dict, folder) -> list:
         save(fig, f"fig{fig_no}_{name}")
 
     # Fig. 4-7: tracking error.
-    ref_t = _interp(tr, r, t)
+    ref_t = interp_rows(tr, r, t)
     err = p - ref_t
     fig, ax = plt.subplots(figsize=(8, 3.2))
     for k, name in enumerate("xyz"):
@@ -514,7 +508,7 @@ def plots(config: CollisionFreeConfig, log: dict, folder) -> list:
         ts = np.asarray(log["slam/t"])
         fig, axes = plt.subplots(2, 1, figsize=(8, 4.5), sharex=True)
         ps = np.asarray(log["slam/position"])
-        truth_s = _interp(t, p, ts)
+        truth_s = interp_rows(t, p, ts)
         axes[0].plot(ts, np.linalg.norm(ps - truth_s, axis=1), lw=1)
         axes[0].set_ylabel("|error| [m]")
         axes[0].set_title("Visual-inertial localization error")
