@@ -6,17 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from uavlab.plotting import save
+
 AXES = ("x (lateral)", "y (depth)", "z (altitude)")
-
-
-def _save(fig, folder: Path, name: str) -> Path:
-    path = Path(folder) / name
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return path
 
 
 def make_plots(config, log: dict, folder) -> list:
@@ -45,7 +37,7 @@ def make_plots(config, log: dict, folder) -> list:
            title="Altitude speed estimation (Fig. 5-6)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    paths.append(_save(fig, folder, "fig5_6_altitude_speed.png"))
+    paths.append(save(fig, folder, "fig5_6_altitude_speed"))
 
     # Fig. 5-8: Kalman tracking on the image.
     st = np.asarray(log["tracker/state"])
@@ -66,7 +58,7 @@ def make_plots(config, log: dict, folder) -> list:
     axs[0].legend(fontsize=7, ncol=3)
     axs[0].set_title("Kalman filter tracking (Fig. 5-8)")
     axs[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, folder, "fig5_8_kalman_tracking.png"))
+    paths.append(save(fig, folder, "fig5_8_kalman_tracking"))
 
     # Fig. 5-9 and 5-10: estimated vs true relative position, errors.
     fig, axs = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
@@ -78,7 +70,7 @@ def make_plots(config, log: dict, folder) -> list:
     axs[0].legend(fontsize=8)
     axs[0].set_title("Relative position: vision vs ground truth (Fig. 5-9)")
     axs[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, folder, "fig5_9_relative_position.png"))
+    paths.append(save(fig, folder, "fig5_9_relative_position"))
 
     from scenarios.face_follower import THESIS_RMSE
 
@@ -94,7 +86,7 @@ def make_plots(config, log: dict, folder) -> list:
         axs[i].grid(alpha=0.3)
     axs[0].set_title("Vision estimation error (Fig. 5-10)")
     axs[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, folder, "fig5_10_estimation_error.png"))
+    paths.append(save(fig, folder, "fig5_10_estimation_error"))
 
     # Fig. 5-7 and 5-11: face and drone in the world.
     t_w = np.asarray(log["walker/t"])
@@ -108,7 +100,7 @@ def make_plots(config, log: dict, folder) -> list:
     ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
            title="3D trajectory (Fig. 5-7)")
     ax.legend()
-    paths.append(_save(fig, folder, "fig5_7_trajectory_3d.png"))
+    paths.append(save(fig, folder, "fig5_7_trajectory_3d"))
 
     fig, axs = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
     for i, name in enumerate("xyz"):
@@ -119,7 +111,7 @@ def make_plots(config, log: dict, folder) -> list:
     axs[0].legend(fontsize=8)
     axs[0].set_title("Relative position control performance (Fig. 5-11)")
     axs[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, folder, "fig5_11_following.png"))
+    paths.append(save(fig, folder, "fig5_11_following"))
 
     # Fig. 5-12: the drone's position relative to the face.
     fig, axs = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
@@ -133,7 +125,7 @@ def make_plots(config, log: dict, folder) -> list:
     axs[0].legend(fontsize=8)
     axs[0].set_title("Quadrotor position relative to the face (Fig. 5-12)")
     axs[-1].set_xlabel("t [s]")
-    paths.append(_save(fig, folder, "fig5_12_relative.png"))
+    paths.append(save(fig, folder, "fig5_12_relative"))
 
     paths.append(annotated_frames(config, log, folder))
     return paths
