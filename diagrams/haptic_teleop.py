@@ -14,7 +14,6 @@ that reaches it, so that the run without feedback shows the crash.
 
 from __future__ import annotations
 
-import math
 import types
 from dataclasses import dataclass, replace
 from typing import Any
@@ -31,7 +30,7 @@ from systems.sensors.wall_distance import (
     WallDistance,
     WallDistanceParams,
 )
-from uavlab.config import ConfigError
+from uavlab.config import ConfigError, require_nonnegative
 
 
 @dataclass(frozen=True)
@@ -43,10 +42,8 @@ class WallContactParams:
     damping: float = 4.0  # on the approach velocity only [N s/m]
 
     def __post_init__(self):
-        for name in ("hull_radius", "stiffness", "damping"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(name, f"must be >= 0, got {value}")
+        require_nonnegative(self, ("hull_radius", "stiffness", "damping"),
+                            finite=True)
 
 
 def wall_contact_force(x: float, vx: float, wall: FrontalWall,

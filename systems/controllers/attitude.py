@@ -26,7 +26,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.plants.quadrotor import QuadrotorParams
-from uavlab.config import require
+from uavlab.config import require, require_positive
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,7 @@ class AttitudeGains:
     period: float = 1.0 / 150.0
 
     def __post_init__(self):
-        for name in (
+        require_positive(self, (
             "k_p_att",
             "k_d_att",
             "k_p_psi",
@@ -66,9 +66,7 @@ class AttitudeGains:
             "k_p_z",
             "k_d_z",
             "period",
-        ):
-            value = getattr(self, name)
-            require(value > 0, name, f"must be > 0, got {value}")
+        ))
         require(
             self.max_thrust_to_weight > 1, "max_thrust_to_weight", "must be > 1"
         )

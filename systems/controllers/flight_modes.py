@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from uavlab.config import require
+from uavlab.config import require, require_positive
 
 LANDED, TAKEOFF, MISSION, LANDING = 0, 1, 2, 3
 MODE_NAMES = {
@@ -67,7 +67,7 @@ class FlightModeParams:
     period: float = 0.01
 
     def __post_init__(self):
-        for name in (
+        require_positive(self, (
             "hover_altitude",
             "climb_rate",
             "descent_rate",
@@ -75,9 +75,7 @@ class FlightModeParams:
             "flare_height",
             "touchdown_height",
             "period",
-        ):
-            value = getattr(self, name)
-            require(value > 0, name, f"must be > 0, got {value}")
+        ))
         require(
             self.landed_setpoint < 0,
             "landed_setpoint",

@@ -45,7 +45,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from systems.controllers.potential_field import (
     repulsive_force as potential_repulsion,
 )
-from uavlab.config import ConfigError
+from uavlab.config import (
+    ConfigError,
+    require_nonnegative,
+    require_positive,
+)
 
 
 @dataclass(frozen=True)
@@ -68,21 +72,11 @@ class HapticTeleopParams:
     rate: float = 100.0  # haptic loop [Hz]
 
     def __post_init__(self):
-        for name in ("k_pitch", "k_roll", "k_climb", "max_tilt",
-                     "max_climb_rate", "safe_distance", "min_distance",
-                     "rate"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(name, f"must be > 0, got {value}")
-        for name in ("h_rep", "distance_hold"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(name, f"must be >= 0, got {value}")
-        for name in ("k_p", "k_d"):
-            for i, value in enumerate(getattr(self, name)):
-                if not (math.isfinite(value) and value >= 0):
-                    raise ConfigError(f"{name}[{i}]",
-                                      f"must be >= 0, got {value}")
+        require_positive(self, ("k_pitch", "k_roll", "k_climb", "max_tilt",
+                                "max_climb_rate", "safe_distance",
+                                "min_distance", "rate"), finite=True)
+        require_nonnegative(self, ("h_rep", "distance_hold"), finite=True)
+        require_nonnegative(self, ("k_p", "k_d"), finite=True, entries=True)
         if self.min_distance >= self.safe_distance:
             raise ConfigError("min_distance", "must be < safe_distance")
 

@@ -39,7 +39,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.plants.cable_payload import CablePayloadParams
-from uavlab.config import require
+from uavlab.config import require, require_positive
 
 
 @dataclass(frozen=True)
@@ -66,9 +66,8 @@ class IdaPbcGains:
     k_ptheta: float = 0.16360
 
     def __post_init__(self):
-        for name in ("k_a", "k_d", "k_f", "k_px", "k_pz", "k_ptheta"):
-            v = getattr(self, name)
-            require(v > 0, name, f"must be > 0, got {v}")
+        require_positive(self, ("k_a", "k_d", "k_f", "k_px", "k_pz",
+                                "k_ptheta"))
         for name in ("k_b", "k_c", "k_e"):
             v = getattr(self, name)
             require(math.isfinite(v), name, f"must be finite, got {v}")
@@ -104,10 +103,9 @@ class IdaPbcParams:
     gravity: float = 9.81
 
     def __post_init__(self):
-        for name in ("total_mass", "transverse_inertia_ratio", "max_thrust",
-                     "max_position_error", "period", "gravity"):
-            v = getattr(self, name)
-            require(v > 0, name, f"must be > 0, got {v}")
+        require_positive(self, ("total_mass", "transverse_inertia_ratio",
+                                "max_thrust", "max_position_error", "period",
+                                "gravity"))
 
 
 def plane_torque(position_error, velocity, vertical_velocity, angle, rate,

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from uavlab.config import require
+from uavlab.config import require_nonnegative, require_positive
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ class PDGains:
     period: float = 0.01
 
     def __post_init__(self):
-        for name in (
+        require_nonnegative(self, (
             "k_px",
             "k_py",
             "k_dx",
@@ -77,12 +77,8 @@ class PDGains:
             "k_dz",
             "k_ppsi",
             "k_dpsi",
-        ):
-            value = getattr(self, name)
-            require(value >= 0, name, f"must be >= 0, got {value}")
-        for name in ("gravity", "max_tilt", "period"):
-            value = getattr(self, name)
-            require(value > 0, name, f"must be > 0, got {value}")
+        ))
+        require_positive(self, ("gravity", "max_tilt", "period"))
 
 
 def _wrap(a: float) -> float:

@@ -43,7 +43,7 @@ from systems.plants.cable_payload import (
     AddCablePayloadQuadrotor,
     CablePayloadParams,
 )
-from uavlab.config import require
+from uavlab.config import require_positive
 
 # Team 12-state -> MultibodyPlant order [x y z psi theta phi ...].
 _TEAM_TO_MBP = np.array([0, 1, 2, 5, 4, 3, 6, 7, 8, 11, 10, 9])
@@ -87,15 +87,13 @@ class SwingFree3dParams:
     max_thrust_to_weight: float = 2.0
 
     def __post_init__(self):
-        for name in ("position_scale", "altitude_scale", "swing_scale",
-                     "tilt_scale", "velocity_scale", "rate_scale",
-                     "yaw_scale", "thrust_scale", "torque_scale",
-                     "process_noise", "swing_process_noise",
-                     "thrust_offset_noise",
-                     "measurement_noise", "period",
-                     "max_thrust_to_weight"):
-            v = getattr(self, name)
-            require(v > 0, name, f"must be > 0, got {v}")
+        require_positive(self, ("position_scale", "altitude_scale",
+                                "swing_scale", "tilt_scale", "velocity_scale",
+                                "rate_scale", "yaw_scale", "thrust_scale",
+                                "torque_scale", "process_noise",
+                                "swing_process_noise", "thrust_offset_noise",
+                                "measurement_noise", "period",
+                                "max_thrust_to_weight"))
 
 
 def linearize_hover(plant: CablePayloadParams):

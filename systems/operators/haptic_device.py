@@ -30,7 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from uavlab.config import ConfigError
+from uavlab.config import (
+    ConfigError,
+    require_nonnegative,
+    require_positive,
+)
 
 
 @dataclass(frozen=True)
@@ -46,13 +50,9 @@ class FalconParams:
     initial_position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m]
 
     def __post_init__(self):
-        for name in ("workspace", "max_force", "resolution_dpi", "mass",
-                     "servo_rate"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(name, f"must be > 0, got {value}")
-        if not (math.isfinite(self.damping) and self.damping >= 0):
-            raise ConfigError("damping", f"must be >= 0, got {self.damping}")
+        require_positive(self, ("workspace", "max_force", "resolution_dpi",
+                                "mass", "servo_rate"), finite=True)
+        require_nonnegative(self, ("damping",), finite=True)
         half = 0.5 * self.workspace
         for i, p in enumerate(self.initial_position):
             if not (math.isfinite(p) and abs(p) <= half):

@@ -32,7 +32,11 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.operators.pilot import arm_force
-from uavlab.config import ConfigError
+from uavlab.config import (
+    ConfigError,
+    require_nonnegative,
+    require_positive,
+)
 
 ARROW_RGBA = Rgba(0.9, 0.1, 0.1, 0.9)
 
@@ -62,16 +66,11 @@ class MeshcatHandleParams:
     arm_damping: float = 3.0  # [N s/m]
 
     def __post_init__(self):
-        for name in ("step", "reach", "poll_rate"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(name, f"must be > 0, got {value}")
+        require_positive(self, ("step", "reach", "poll_rate"), finite=True)
         if not 0 <= self.dead_zone < 1:
             raise ConfigError("dead_zone", "must be in [0, 1)")
-        for name in ("arm_stiffness", "arm_damping"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(name, f"must be >= 0, got {value}")
+        require_nonnegative(self, ("arm_stiffness", "arm_damping"),
+                            finite=True)
 
 
 def gamepad_hand_point(axes, params: MeshcatHandleParams):

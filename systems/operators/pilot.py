@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from uavlab.config import ConfigError
+from uavlab.config import ConfigError, require_nonnegative
 
 
 @dataclass(frozen=True)
@@ -95,17 +95,13 @@ class PilotParams:
         if any(b <= a for a, b in zip(starts, starts[1:])):
             raise ConfigError("intent",
                               "segment starts must increase strictly")
-        for name in ("arm_stiffness", "arm_damping", "reaction_delay",
-                     "neuromuscular_lag", "position_gain", "reach"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise ConfigError(name, f"must be >= 0, got {value}")
+        require_nonnegative(self, ("arm_stiffness", "arm_damping",
+                                   "reaction_delay", "neuromuscular_lag",
+                                   "position_gain", "reach"), finite=True)
         if not (math.isfinite(self.rate) and self.rate > 0):
             raise ConfigError("rate", f"must be > 0 Hz, got {self.rate}")
-        for name in ("feedforward", "velocity_gain", "integral_gain"):
-            for i, v in enumerate(getattr(self, name)):
-                if not (math.isfinite(v) and v >= 0):
-                    raise ConfigError(f"{name}[{i}]", f"must be >= 0, got {v}")
+        require_nonnegative(self, ("feedforward", "velocity_gain",
+                                   "integral_gain"), finite=True, entries=True)
 
 
 def active_segment(intent, t: float) -> int:

@@ -36,7 +36,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.plants.quadrotor import QuadrotorParams, rk4_step
-from uavlab.config import require
+from uavlab.config import require, require_positive
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,7 @@ class ArDroneParams:
     ground: bool = True
 
     def __post_init__(self):
-        positive = (
+        require_positive(self, (
             "mass",
             "gravity",
             "euler_angle_max",
@@ -96,10 +96,7 @@ class ArDroneParams:
             "yaw_rate_time_constant",
             "vz_time_constant",
             "arm_length",
-        )
-        for name in positive:
-            value = getattr(self, name)
-            require(value > 0, name, f"must be > 0, got {value}")
+        ))
         require(
             self.euler_angle_max <= 0.52,
             "euler_angle_max",

@@ -54,7 +54,7 @@ from pydrake.multibody.tree import (
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.plants.ardrone import ArDroneParams
-from uavlab.config import require
+from uavlab.config import require, require_positive
 
 _ARDRONE = ArDroneParams()
 
@@ -88,9 +88,8 @@ class CablePayloadParams:
     gravity: float = 9.81
 
     def __post_init__(self):
-        for name in ("quadrotor_mass", "payload_mass", "rod_length", "gravity"):
-            v = getattr(self, name)
-            require(v > 0, name, f"must be > 0, got {v}")
+        require_positive(self, ("quadrotor_mass", "payload_mass",
+                                "rod_length", "gravity"))
         require(self.rod_mass >= 0, "rod_mass",
                 f"must be >= 0, got {self.rod_mass}")
         require(len(self.inertia) == 3 and all(i > 0 for i in self.inertia),

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from uavlab.config import require
+from uavlab.config import require, require_positive
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ class QuadrotorParams:
     ground_penalty_frequency: float = 300.0
 
     def __post_init__(self):
-        for name in (
+        require_positive(self, (
             "mass",
             "arm_length",
             "k_m",
@@ -84,9 +84,7 @@ class QuadrotorParams:
             "gravity",
             "ground_time_constant",
             "ground_penalty_frequency",
-        ):
-            value = getattr(self, name)
-            require(value > 0, name, f"must be > 0, got {value}")
+        ))
         require(
             len(self.inertia) == 3 and all(i > 0 for i in self.inertia),
             "inertia",

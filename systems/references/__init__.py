@@ -18,7 +18,12 @@ from systems.references.hold import Hold
 from systems.references.lemniscate import Lemniscate
 from systems.references.spiral import Spiral
 from systems.references.waypoints import Waypoints, square_corners
-from uavlab.config import ConfigError, require
+from uavlab.config import (
+    ConfigError,
+    require,
+    require_nonnegative,
+    require_positive,
+)
 
 __all__ = [
     "Circle",
@@ -74,18 +79,14 @@ class ReferenceConfig:
     loop: bool = True
 
     def __post_init__(self):
-        for name in ("radius", "size", "period", "segment_time"):
-            value = getattr(self, name)
-            require(value > 0, name, f"must be > 0, got {value}")
-        for name in (
+        require_positive(self, ("radius", "size", "period", "segment_time"))
+        require_nonnegative(self, (
             "spiral_growth",
             "ramp_time",
             "start_time",
             "dwell_time",
             "altitude",
-        ):
-            value = getattr(self, name)
-            require(value >= 0, name, f"must be >= 0, got {value}")
+        ))
         require(
             self.shape != "waypoints" or len(self.waypoints) >= 1,
             "waypoints",

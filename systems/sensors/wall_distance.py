@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from uavlab.config import ConfigError
+from uavlab.config import ConfigError, require_positive
 
 
 @dataclass(frozen=True)
@@ -34,10 +34,7 @@ class FrontalWall:
     thickness: float = 0.2  # behind the face, for drawing [m]
 
     def __post_init__(self):
-        for name in ("width", "height", "thickness"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(name, f"must be > 0, got {value}")
+        require_positive(self, ("width", "height", "thickness"), finite=True)
         for name in ("face_x", "center_y"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(name, "must be a finite number")
@@ -77,10 +74,7 @@ class WallDistanceParams:
     max_range: float = 10.0  # farthest distance reported valid [m]
 
     def __post_init__(self):
-        for name in ("rate", "max_range"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ConfigError(name, f"must be > 0, got {value}")
+        require_positive(self, ("rate", "max_range"), finite=True)
 
 
 class WallDistance(LeafSystem):

@@ -74,3 +74,26 @@ def test_missing_file_and_bad_yaml(tmp_path):
     bad.write_text("duration: [1,\n")
     with pytest.raises(dut.ConfigError, match="not valid YAML"):
         dut.load_config(Outer, bad)
+
+
+@dataclass(frozen=True)
+class Gains:
+    a: float = 1.0
+    b: float = 0.0
+    k: tuple[float, float] = (1.0, 2.0)
+
+
+def test_require_positive_and_nonnegative_name_the_first_bad_field():
+    dut.require_positive(Gains(), ("a",))
+    dut.require_nonnegative(Gains(), ("a", "b"))
+    dut.require_nonnegative(Gains(), ("k",), entries=True, finite=True)
+    with pytest.raises(dut.ConfigError, match="'b'.*must be > 0, got 0.0"):
+        dut.require_positive(Gains(), ("a", "b"))
+    with pytest.raises(dut.ConfigError, match="'a'.*must be >= 0, got nan"):
+        dut.require_nonnegative(Gains(a=float("nan")), ("a",))
+    # inf passes unless finite is asked for
+    dut.require_positive(Gains(a=float("inf")), ("a",))
+    with pytest.raises(dut.ConfigError, match="'a'.*got inf"):
+        dut.require_positive(Gains(a=float("inf")), ("a",), finite=True)
+    with pytest.raises(dut.ConfigError, match=r"'k\[1\]'.*must be >= 0"):
+        dut.require_nonnegative(Gains(k=(0.0, -1.0)), ("k",), entries=True)
