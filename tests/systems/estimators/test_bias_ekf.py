@@ -6,38 +6,25 @@ from pydrake.systems.analysis import Simulator
 
 from systems.estimators import bias_ekf as dut
 from systems.estimators.ekf import ExtendedKalmanFilter
-from systems.estimators.fusion_model import FusionModel, MeasurementNoise
 from systems.estimators.fusion_system import FusionParams
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
 from systems.sensors.gps import GpsNoise
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
+from tests.systems.estimators.fusion_helpers import (
+    MASS,
+    G,
+    J,
+    fix_hover_inputs,
+    model,
+    sensor_noise,
+)
 
-MASS, G, J = 1.38, 9.81, (0.016, 0.016, 0.03)
 GPS = GpsNoise(total_std=(5.2, 5.2, 8.4), white_std=(0.7, 0.7, 1.1),
                bias_std=(5.2, 5.2, 8.3), bias_tau_s=120.0)
-
-
-def hover_inputs(f, ctx, gps):
-    fixed = {"thrust_torque": [MASS * G, 0, 0, 0], "imu_rpy": [0, 0, 0],
-             "imu_euler_rates": [0, 0, 0], "optic_flow": [0, 0],
-             "altitude": [3.0], "altitude_valid": [1.0],
-             "gps_position": gps, "gps_valid": [1.0]}
-    for name, value in fixed.items():
-        f.GetInputPort(name).FixValue(ctx, value)
-
-
-def noise(gps_std):
-    return MeasurementNoise.from_sensors(ImuParams(), gps_std,
-                                         OpticFlowParams(),
-                                         UltrasonicParams(),
-                                         BarometerParams())
 
 
 def test_requires_bias_states():
     with pytest.raises(ValueError, match="bias"):
         dut.BiasExtendedKalmanFilter(
-            model=FusionModel(MASS, G, J, 0.01), noise=noise(GPS.white_std),
+            model=model(), noise=sensor_noise(GPS.white_std),
             gps=GPS, initial_state=np.zeros(12))
 
 
@@ -50,15 +37,15 @@ def test_constant_gps_offset_is_absorbed_by_the_bias():
     offset_fix = [8.0, 0.0, 3.0]
     bias_filter = dut.BiasExtendedKalmanFilter(
         model=dut.bias_model(MASS, G, J, 0.01, GPS),
-        noise=noise(GPS.white_std), gps=GPS, initial_state=x0)
-    plain = ExtendedKalmanFilter(model=FusionModel(MASS, G, J, 0.01),
-                                 noise=noise(GPS.total_std),
+        noise=sensor_noise(GPS.white_std), gps=GPS, initial_state=x0)
+    plain = ExtendedKalmanFilter(model=model(),
+                                 noise=sensor_noise(GPS.total_std),
                                  params=FusionParams(), initial_state=x0)
     out = {}
     for name, f in (("bias", bias_filter), ("plain", plain)):
         assert f.GetOutputPort("covariance").size() == 144  # kinematic
         ctx = f.CreateDefaultContext()
-        hover_inputs(f, ctx, offset_fix)
+        fix_hover_inputs(f, ctx, offset_fix)
         sim = Simulator(f, ctx)
         rng = np.random.default_rng(1)
         for k in range(150):  # a new noisy fix every 0.2 s for 30 s
@@ -79,9 +66,9 @@ def test_bias_covariance_is_psd():
     x0[2] = 3.0
     f = dut.BiasExtendedKalmanFilter(
         model=dut.bias_model(MASS, G, J, 0.01, GPS),
-        noise=noise(GPS.white_std), gps=GPS, initial_state=x0)
+        noise=sensor_noise(GPS.white_std), gps=GPS, initial_state=x0)
     ctx = f.CreateDefaultContext()
-    hover_inputs(f, ctx, [1.0, -2.0, 4.0])
+    fix_hover_inputs(f, ctx, [1.0, -2.0, 4.0])
     Simulator(f, ctx).AdvanceTo(5.0)
     P = ctx.get_discrete_state(f._P).value().reshape(15, 15)  # with bias
     assert np.allclose(P, P.T) and np.linalg.eigvalsh(P).min() > 0

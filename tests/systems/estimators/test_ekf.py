@@ -6,17 +6,14 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from systems.estimators import ekf as dut
-from systems.estimators.fusion_model import FusionModel, MeasurementNoise
 from systems.estimators.fusion_system import FusionParams, Measurements
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
-
-MASS, G, J = 1.38, 9.81, (0.016, 0.016, 0.03)
-
-
-def model():
-    return FusionModel(MASS, G, J, 0.01)
+from tests.systems.estimators.fusion_helpers import (
+    MASS,
+    G,
+    fix_hover_inputs,
+    model,
+    sensor_noise,
+)
 
 
 def test_linear_gaussian_case_matches_closed_form_kalman_filter():
@@ -86,20 +83,13 @@ def test_covariance_stays_symmetric_positive_definite_over_a_long_run():
 def make_filter(gps_between_fixes="dead_reckoning"):
     x0 = np.zeros(12)
     x0[2] = 3.0
-    noise = MeasurementNoise.from_sensors(
-        ImuParams(), (5.0, 5.0, 8.0), OpticFlowParams(), UltrasonicParams(),
-        BarometerParams())
+    noise = sensor_noise()
     f = dut.ExtendedKalmanFilter(
         model=model(), noise=noise,
         params=FusionParams(gps_between_fixes=gps_between_fixes),
         initial_state=x0)
     ctx = f.CreateDefaultContext()
-    fixed = {"thrust_torque": [MASS * G, 0, 0, 0], "imu_rpy": [0, 0, 0],
-             "imu_euler_rates": [0, 0, 0], "optic_flow": [0, 0],
-             "altitude": [3.0], "altitude_valid": [1.0],
-             "gps_position": [0.0, 0.0, 3.0], "gps_valid": [1.0]}
-    for name, value in fixed.items():
-        f.GetInputPort(name).FixValue(ctx, value)
+    fix_hover_inputs(f, ctx)
     return f, ctx
 
 

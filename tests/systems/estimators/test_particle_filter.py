@@ -6,17 +6,14 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from systems.estimators import particle_filter as dut
-from systems.estimators.fusion_model import FusionModel, MeasurementNoise
 from systems.estimators.fusion_system import FusionParams, Measurements
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
-
-MASS, G, J = 1.38, 9.81, (0.016, 0.016, 0.03)
-
-
-def model():
-    return FusionModel(MASS, G, J, 0.01)
+from tests.systems.estimators.fusion_helpers import (
+    MASS,
+    G,
+    fix_hover_inputs,
+    model,
+    sensor_noise,
+)
 
 
 def test_linear_gaussian_case_matches_closed_form_kalman_filter():
@@ -102,18 +99,11 @@ def test_student_t_likelihood_discounts_a_gps_jump():
 def make_filter(pf_params):
     x0 = np.zeros(12)
     x0[2] = 3.0
-    noise = MeasurementNoise.from_sensors(
-        ImuParams(), (5.0, 5.0, 8.0), OpticFlowParams(), UltrasonicParams(),
-        BarometerParams())
+    noise = sensor_noise()
     f = dut.ParticleFilter(model=model(), noise=noise, params=FusionParams(),
                            pf=pf_params, initial_state=x0)
     ctx = f.CreateDefaultContext()
-    fixed = {"thrust_torque": [MASS * G, 0, 0, 0], "imu_rpy": [0, 0, 0],
-             "imu_euler_rates": [0, 0, 0], "optic_flow": [0, 0],
-             "altitude": [3.0], "altitude_valid": [1.0],
-             "gps_position": [0.0, 0.0, 3.0], "gps_valid": [1.0]}
-    for name, value in fixed.items():
-        f.GetInputPort(name).FixValue(ctx, value)
+    fix_hover_inputs(f, ctx)
     return f, ctx
 
 
