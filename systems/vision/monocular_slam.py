@@ -73,7 +73,8 @@ class MonocularSlamParams:
     orb: OrbParams = field(default_factory=OrbParams)
     # --- map initialisation (two views)
     init_min_matches: int = 80  # ORB matches with the reference view
-    init_min_disparity_px: float = 40.0  # median disparity before trying
+    init_min_disparity_deg: float = 3.0  # median disparity (angle, after
+    #                          removing the prior's rotation) before trying
     init_min_points: int = 50  # triangulated points to accept a map
     init_min_parallax_deg: float = 3.0  # median ray angle to accept a map
     init_baseline: float = 0.1  # PTAM: first baseline := 0.1 map units
@@ -266,6 +267,8 @@ class MonocularSlam:
         self._fx, self._fy = self.K[0, 0], self.K[1, 1]
         self._cx, self._cy = self.K[0, 2], self.K[1, 2]
         self._cos_view = np.cos(np.radians(self.params.max_view_angle_deg))
+        self._min_disparity_px = self._fx * np.tan(
+            np.radians(self.params.init_min_disparity_deg))
 
     # ------------------------------------------------------------ public API
     def new_state(self) -> SlamState:
@@ -419,7 +422,7 @@ class MonocularSlam:
         else:
             x0_rotated = x0
         if np.median(np.linalg.norm(x1 - x0_rotated, axis=1)) < \
-                p.init_min_disparity_px:
+                self._min_disparity_px:
             return None
         found = self._two_view(x0, x1)
         if found is None:
@@ -487,20 +490,29 @@ class MonocularSlam:
                 t_vec = t_vec.ravel()
                 if np.linalg.norm(t_vec) > 1e-9:
                     candidates.append((R, t_vec / np.linalg.norm(t_vec), inl))
-        best, best_n, second_n = None, 0, 0
+        scored = []
         for R, t_vec, inl in candidates:
             if len(inl) < p.init_min_points:
                 continue
             X, ok, parallax = self._triangulate(np.eye(3), np.zeros(3), R,
                                                 t_vec, x0[inl], x1[inl])
-            n = int(ok.sum())
-            if n > best_n:
-                best, best_n, second_n = (R, t_vec, inl, X, ok, parallax), \
-                    n, best_n
-            elif n > second_n:
-                second_n = n
-        if best is None or second_n > 0.8 * best_n:  # ambiguous: wait
+            scored.append((int(ok.sum()), (R, t_vec, inl, X, ok, parallax)))
+        if not scored:
             return None
+        scored.sort(key=lambda c: -c[0])
+        best_n, best = scored[0]
+        for n, other in scored[1:]:
+            # a rival is a clearly different motion: the E solution and the
+            # homography's (or the homography's two when t is along the
+            # plane normal, i.e. flying at a wall) nearly coincide
+            cos_r = (np.trace(best[0].T @ other[0]) - 1.0) / 2.0
+            cos_t = float(best[1] @ other[1])
+            if cos_r > np.cos(np.radians(3.0)) and cos_t > np.cos(
+                    np.radians(25.0)):
+                continue
+            if n > 0.8 * best_n:  # ambiguous: wait for more motion
+                return None
+            break
         return best
 
     def _set_reference(self, state, frame, t, R_WC_prior=None):
