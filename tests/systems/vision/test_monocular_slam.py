@@ -306,3 +306,22 @@ def test_fast_attitude_swings_keep_tracking(scene, use_prior, amplitude):
     err = np.linalg.norm(np.array(true) - (s * np.array(est) @ R.T + t),
                          axis=1)
     assert np.sqrt(np.mean(err ** 2)) < 0.03
+
+
+def test_initialises_flying_straight_at_the_wall(scene):
+    """Pure forward motion (haptic teleoperation toward the wall): the
+    essential matrix and the homography agree, which is no ambiguity."""
+    slam = dut.MonocularSlam(K, SIZE)
+    state = slam.new_state()
+    R_WC = sv.R_BC_FORWARD  # level, facing +x (the wall at x = 3.5 m)
+    for k in range(0, 120, 2):
+        t = k / RATE
+        p_WC = np.array([min(0.3 * t, 1.2), 0.0, 1.0])
+        slam.process(state, sv.render_view(scene, K, R_WC, p_WC, SIZE), t,
+                     R_WC)
+        if state.initialized:
+            break
+    assert state.initialized and p_WC[0] < 1.0
+    # the camera moved along its optical axis: t ~ +z in the map frame
+    p_MC = -state.R_CM.T @ state.t_CM
+    assert p_MC[2] / np.linalg.norm(p_MC) > 0.99
