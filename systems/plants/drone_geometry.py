@@ -31,14 +31,12 @@ from pydrake.geometry import (
     Cylinder,
     FramePoseVector,
     GeometryFrame,
-    GeometryInstance,
-    MakePhongIllustrationProperties,
-    PerceptionProperties,
-    Rgba,
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
+
+from systems.plants.visuals import visual_instance
 
 STATE_SIZE = 12
 
@@ -128,15 +126,10 @@ class DroneGeometrySystem(LeafSystem):
         self._frame_id = scene_graph.RegisterFrame(
             self._source_id, GeometryFrame(f"{name}_body"))
         for part, shape, X_BG, rgba in _instances(params):
-            instance = GeometryInstance(X_BG, shape, f"{name}_{part}")
-            instance.set_illustration_properties(
-                MakePhongIllustrationProperties(list(rgba)))
-            if params.perception:
-                perception = PerceptionProperties()
-                perception.AddProperty("phong", "diffuse", Rgba(*rgba))
-                perception.AddProperty("label", "id",
-                                       _render_label(self._frame_id))
-                instance.set_perception_properties(perception)
+            instance = visual_instance(
+                X_BG, shape, f"{name}_{part}", rgba=rgba,
+                label=_render_label(self._frame_id),
+                perception=params.perception)
             scene_graph.RegisterGeometry(self._source_id, self._frame_id,
                                          instance)
         self._state_port = self.DeclareVectorInputPort("state", STATE_SIZE)

@@ -36,17 +36,13 @@ from pydrake.geometry import (
     Box,
     FramePoseVector,
     GeometryFrame,
-    GeometryInstance,
-    MakePhongIllustrationProperties,
-    PerceptionProperties,
-    RenderLabel,
-    Rgba,
     SceneGraph,
     Sphere,
 )
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
+from systems.plants.visuals import visual_instance, write_png
 from uavlab.config import ConfigError
 
 # Crop of skimage.data.astronaut() (512x512 RGB) around the face: rows, cols.
@@ -65,16 +61,6 @@ def cache_dir() -> Path:
                                Path.home() / ".cache" / "uavlab"))
     path.mkdir(parents=True, exist_ok=True)
     return path
-
-
-def _write_png(path: Path, rgb: np.ndarray) -> str:
-    import cv2
-
-    if not path.exists():
-        tmp = path.with_suffix(f".{os.getpid()}.png")
-        cv2.imwrite(str(tmp), np.ascontiguousarray(rgb[:, :, ::-1]))
-        os.replace(tmp, path)
-    return str(path)
 
 
 def face_texture(kind: str = "target") -> str:
@@ -105,7 +91,8 @@ def face_texture(kind: str = "target") -> str:
     else:
         raise ValueError(f"face_texture: kind {kind!r} not one of "
                          "target|bystander|poster|smiley")
-    return _write_png(cache_dir() / f"face_{kind}.png", rgb)
+    path = cache_dir() / f"face_{kind}.png"
+    return str(path) if path.exists() else write_png(path, rgb)
 
 
 @dataclass(frozen=True)
@@ -222,19 +209,9 @@ R_WALKER = RollPitchYaw(0.0, 0.0, math.pi)
 
 def _add_visual(scene_graph, source_id, frame_id, name, shape, X, *,
                 rgba=None, texture=None, label=1):
-    instance = GeometryInstance(X, shape, name)
-    perception = PerceptionProperties()
-    perception.AddProperty("label", "id", RenderLabel(label))
-    if texture is not None:
-        perception.AddProperty("phong", "diffuse_map", texture)
-        perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
-        illustration_rgba = [0.9, 0.8, 0.7, 1.0]
-    else:
-        perception.AddProperty("phong", "diffuse", Rgba(*rgba))
-        illustration_rgba = list(rgba)
-    instance.set_perception_properties(perception)
-    instance.set_illustration_properties(
-        MakePhongIllustrationProperties(illustration_rgba))
+    instance = visual_instance(
+        X, shape, name, label=label, rgba=rgba, texture=texture,
+        illustration_rgba=None if texture is None else (0.9, 0.8, 0.7, 1.0))
     if frame_id is None:
         scene_graph.RegisterAnchoredGeometry(source_id, instance)
     else:

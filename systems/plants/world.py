@@ -33,18 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import (
-    Box,
-    GeometryInstance,
-    MakePhongIllustrationProperties,
-    PerceptionProperties,
-    RenderLabel,
-    Rgba,
-    SceneGraph,
-)
+from pydrake.geometry import Box, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.plants.visuals import visual_instance, write_png
 from uavlab.config import require
 
 TEXTURE_VERSION = 3  # bump when make_texture changes (invalidates caches)
@@ -133,17 +126,12 @@ def texture_file(name: str, seed: int, width: int, height: int,
                  **kwargs) -> str:
     """Path of the PNG for ``make_texture(seed, width, height, **kwargs)``,
     generated on first use and cached by content key."""
-    import cv2
-
     key = repr((TEXTURE_VERSION, name, seed, width, height,
                 sorted(kwargs.items())))
     digest = hashlib.sha1(key.encode()).hexdigest()[:12]
     path = texture_cache_dir() / f"{name}-{digest}.png"
     if not path.exists():
-        rgb = make_texture(seed, width, height, **kwargs)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.png")
-        cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-        os.replace(tmp, path)
+        write_png(path, make_texture(seed, width, height, **kwargs))
     return str(path)
 
 
@@ -317,18 +305,11 @@ class World:
         perception roles. Returns the SourceId."""
         source_id = scene_graph.RegisterSource(name)
         for k, surf in enumerate(self.surfaces + [self.floor]):
-            instance = GeometryInstance(surf.X_WG, Box(*surf.size),
-                                        f"{name}_{surf.name}")
-            perception = PerceptionProperties()
-            perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
-            perception.AddProperty("phong", "diffuse_map", surf.texture)
-            perception.AddProperty("label", "id", RenderLabel(10 + k))
-            instance.set_perception_properties(perception)
             rgba = [0.8, 0.75, 0.7, 1.0] if surf.name == "floor" else [
                 0.85, 0.8, 0.7, 1.0]
-            instance.set_illustration_properties(
-                MakePhongIllustrationProperties(rgba))
-            scene_graph.RegisterAnchoredGeometry(source_id, instance)
+            scene_graph.RegisterAnchoredGeometry(source_id, visual_instance(
+                surf.X_WG, Box(*surf.size), f"{name}_{surf.name}",
+                label=10 + k, texture=surf.texture, illustration_rgba=rgba))
         return source_id
 
 
