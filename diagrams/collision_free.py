@@ -175,17 +175,11 @@ def add_slam(h: CollisionFreeHandles, config, camera_params) -> None:
     b.Connect(h.camera.GetOutputPort("color_image"),
               slam.GetInputPort("color_image"))
     h.slam = slam
-    try:
-        from systems.estimators.visual_ekf import VisualEkfSystem
-    except ImportError:
-        VisualEkfSystem = None
-    if VisualEkfSystem is None:
-        return
-    _add_visual_ekf(h, config, VisualEkfSystem)
+    _add_visual_ekf(h, config)
 
 
-def _add_visual_ekf(h, config, VisualEkfSystem) -> None:
-    from systems.estimators.visual_ekf import VisualEkfParams
+def _add_visual_ekf(h, config) -> None:
+    from systems.estimators.visual_ekf import VisualEkfParams, VisualEkfSystem
     from systems.sensors.altimeter import UltrasonicAltimeter
     from systems.sensors.imu import Imu
     from systems.sensors.optic_flow import OpticFlow
@@ -208,6 +202,9 @@ def _add_visual_ekf(h, config, VisualEkfSystem) -> None:
         VisualEkfParams(), initial_position=tuple(x0[:3]),
         initial_yaw=float(x0[5])))
     b.Connect(imu.GetOutputPort("rpy"), ekf.GetInputPort("rpy"))
+    # The IMU attitude as the tracker's rotation prior (tum_ardrone feeds
+    # PTAM its filter's prediction the same way).
+    b.Connect(imu.GetOutputPort("rpy"), h.slam.GetInputPort("rpy"))
     b.Connect(imu.GetOutputPort("euler_rates"),
               ekf.GetInputPort("euler_rates"))
     b.Connect(flow.GetOutputPort("velocity_body"),

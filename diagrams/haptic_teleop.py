@@ -30,7 +30,7 @@ from systems.sensors.wall_distance import (
     WallDistance,
     WallDistanceParams,
 )
-from uavlab.config import ConfigError, require_nonnegative
+from uavlab.config import require_nonnegative
 
 
 @dataclass(frozen=True)
@@ -123,10 +123,6 @@ def add_vision_distance(builder, plant, config) -> VisionDistance:
         sparse_map_port=None)
     add_slam(slam, types.SimpleNamespace(slam=config.obstacle.slam,
                                          seed=config.seed), camera_params)
-    if slam.sparse_map_port is None:
-        raise ConfigError("obstacle.source",
-                          "vision needs the visual EKF (systems/estimators/"
-                          "visual_ekf.py), which is not available")
     obstacle = builder.AddNamedSystem("obstacle_distance", ObstacleDistance(
         replace(config.obstacle.distance, rate=config.obstacle.rate)))
     builder.Connect(slam.sparse_map_port, obstacle.GetInputPort("sparse_map"))
