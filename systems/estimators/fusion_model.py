@@ -326,18 +326,23 @@ class FusionModel:
         ``attitude`` (Phi, ...) shared by all rows makes the flow a single
         (N, 3) @ (3, 2) product and the range one division.
         """
-        if attitude is not None:
-            return self._h_batch_common(X, blocks, attitude)
-        cols = []
-        trig = None
+        R = trig = None
         if "flow" in blocks or "range" in blocks:
-            phi, theta = X[:, 6], X[:, 7]
-            trig = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta))
+            if attitude is not None:
+                R = rotation_matrix(float(attitude[0]), float(attitude[1]),
+                                    float(attitude[2]))
+            else:
+                phi, theta = X[:, 6], X[:, 7]
+                trig = (np.cos(phi), np.sin(phi), np.cos(theta),
+                        np.sin(theta))
+        cols = []
         for b in blocks:
             if b == "rpy":
                 cols.append(X[:, 6:9])
             elif b == "rates":
                 cols.append(X[:, 9:12])
+            elif b == "flow" and R is not None:
+                cols.append(X[:, 3:6] @ R[:, 0:2])  # rows 0, 1 of R^T v
             elif b == "flow":
                 cf, sf, ct, st = trig
                 psi = X[:, 8]
@@ -347,36 +352,11 @@ class FusionModel:
                 by = ((cp * st * sf - sp * cf) * vx
                       + (sp * st * sf + cp * cf) * vy + ct * sf * vz)
                 cols.append(np.stack([bx, by], axis=1))
+            elif b == "range" and R is not None:
+                cols.append((X[:, 2] / R[2, 2])[:, None])
             elif b == "range":
                 cf, _, ct, _ = trig
                 cols.append((X[:, 2] / (cf * ct))[:, None])
-            elif b == "baro":
-                cols.append(X[:, 2:3])
-            elif b == "gps":
-                g = X[:, 0:3]
-                if self.has_bias:
-                    g = g + X[:, 12:15]
-                cols.append(g)
-            else:
-                raise ValueError(f"unknown measurement block {b!r}")
-        return np.concatenate(cols, axis=1)
-
-
-    def _h_batch_common(self, X, blocks, attitude):
-        R = None
-        cols = []
-        for b in blocks:
-            if b in ("flow", "range") and R is None:
-                R = rotation_matrix(float(attitude[0]), float(attitude[1]),
-                                    float(attitude[2]))
-            if b == "rpy":
-                cols.append(X[:, 6:9])
-            elif b == "rates":
-                cols.append(X[:, 9:12])
-            elif b == "flow":
-                cols.append(X[:, 3:6] @ R[:, 0:2])  # rows 0, 1 of R^T v
-            elif b == "range":
-                cols.append((X[:, 2] / R[2, 2])[:, None])
             elif b == "baro":
                 cols.append(X[:, 2:3])
             elif b == "gps":

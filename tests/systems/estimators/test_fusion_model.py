@@ -56,6 +56,10 @@ def test_batch_forms_match_single(bias):
     for i in range(len(X)):
         assert np.allclose(Xb[i], m.f(X[i], 14.0, gamma))
         assert np.allclose(Zb[i], m.h(X[i], BLOCKS)[0])
+    # the shared-attitude form (one rotation for all rows) agrees when the
+    # rows do share that attitude
+    X[:, 6:9] = (0.05, -0.1, 0.7)
+    assert np.allclose(m.h_batch(X, BLOCKS, X[0, 6:9]), m.h_batch(X, BLOCKS))
 
 
 def test_plant_order_round_trip():
