@@ -12,7 +12,11 @@ per wall second): on a shared machine other processes take cores too, so
 the ratio is a measurement of that moment, not a property of the code.
 
     python bench/sweep.py [--scenario NAME] [--runs N] [--duration S]
-                          [--workers 1,2] [--json FILE]
+                          [--workers 1,2] [--repeat K] [--json FILE]
+
+``--repeat K`` measures K rounds, alternating the order of the worker
+counts, and reports the median ratio: other processes' load changes from
+minute to minute, and alternating spreads it over both sides.
 """
 
 from __future__ import annotations
@@ -65,6 +69,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--workers", default="1,2")
+    parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--json", metavar="FILE")
     args = parser.parse_args(argv)
     scenario = args.scenario or default_scenario()
@@ -73,35 +78,46 @@ def main(argv=None) -> int:
           f"{os.cpu_count()} cores, load average before "
           f"{os.getloadavg()[0]:.2f}")
     rows = []
+    ratios = []
     with tempfile.TemporaryDirectory() as tmp:
-        for w in worker_counts:
-            row = measure(scenario, args.runs, args.duration, w,
-                          Path(tmp) / f"w{w}")
-            row["load_after"] = os.getloadavg()[0]
-            rows.append(row)
-            print(f"  {w} worker(s): {row['runs_per_minute']:7.1f} runs/min "
-                  f"({row['elapsed_s']:.1f} s for {args.runs} runs, "
-                  f"{row['mean_run_s']:.2f} s wall and "
-                  f"{row['mean_cpu_s']:.2f} s CPU a run in its worker; cluster "
-                  f"{row['cluster_start_s']:.1f} s + warm-up "
-                  f"{row['worker_warm_up_s']:.1f} s; ok {row['ok']}, "
-                  f"failed {row['failed']}; load {row['load_after']:.2f})")
-    base = rows[0]["runs_per_minute"]
-    for row in rows[1:]:
-        row["scaling_vs_first"] = row["runs_per_minute"] / base
-        print(f"scaling {row['workers']} vs {rows[0]['workers']} worker(s): "
-              f"{row['scaling_vs_first']:.2f}x")
-    for row in rows:
-        # CPU seconds the workers got per wall second: == workers when each
-        # had a core; lower when other processes took the cores.
-        row["cores_obtained"] = (row["mean_cpu_s"] * row["runs"]
-                                 / row["elapsed_s"])
-        print(f"  {row['workers']} worker(s) obtained "
-              f"{row['cores_obtained']:.2f} cores on average")
+        for k in range(args.repeat):
+            order = worker_counts if k % 2 == 0 else worker_counts[::-1]
+            round_rows = {}
+            for w in order:
+                row = measure(scenario, args.runs, args.duration, w,
+                              Path(tmp) / f"r{k}w{w}")
+                row["round"] = k
+                row["load_after"] = os.getloadavg()[0]
+                # CPU seconds the workers got per wall second: == workers
+                # when each had a core; lower when others took the cores.
+                row["cores_obtained"] = (row["mean_cpu_s"] * row["runs"]
+                                         / row["elapsed_s"])
+                rows.append(row)
+                round_rows[w] = row
+                print(f"  round {k} {w} worker(s): "
+                      f"{row['runs_per_minute']:7.1f} runs/min "
+                      f"({row['elapsed_s']:.1f} s for {args.runs} runs, "
+                      f"{row['mean_run_s']:.2f} s wall and "
+                      f"{row['mean_cpu_s']:.2f} s CPU a run; cores obtained "
+                      f"{row['cores_obtained']:.2f}; cluster "
+                      f"{row['cluster_start_s']:.1f} s + warm-up "
+                      f"{row['worker_warm_up_s']:.1f} s; ok {row['ok']}, "
+                      f"failed {row['failed']}; load {row['load_after']:.2f})",
+                      flush=True)
+            first = round_rows[worker_counts[0]]["runs_per_minute"]
+            ratios.append({w: round_rows[w]["runs_per_minute"] / first
+                           for w in worker_counts[1:]})
+    for w in worker_counts[1:]:
+        values = sorted(r[w] for r in ratios)
+        median = values[len(values) // 2] if len(values) % 2 else \
+            0.5 * (values[len(values) // 2 - 1] + values[len(values) // 2])
+        print(f"scaling {w} vs {worker_counts[0]} worker(s): median "
+              f"{median:.2f}x over {len(values)} round(s) "
+              f"({', '.join(f'{v:.2f}' for v in values)})")
     if args.json:
         Path(args.json).write_text(json.dumps(
             {"scenario": scenario, "duration": args.duration,
-             "rows": rows}, indent=2) + "\n")
+             "rows": rows, "ratios": ratios}, indent=2) + "\n")
     return 0
 
 
