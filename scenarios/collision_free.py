@@ -37,6 +37,7 @@ from typing import Literal
 
 import numpy as np
 
+from scenarios.tracking import log_truth, state_signals
 from systems.controllers.potential_field import PotentialFieldParams
 from systems.controllers.sliding_mode import (
     SlidingModeParams,
@@ -167,11 +168,6 @@ class CollisionFreeConfig:
                 "must be > 0.3 m (the drone starts at the centre)")
 
 
-def _truth_signals():
-    return {"position": slice(0, 3), "rpy": slice(3, 6),
-            "velocity": slice(6, 9), "angular_velocity": slice(9, 12)}
-
-
 def build(config: CollisionFreeConfig, session) -> BuiltRun:
     from pydrake.systems.primitives import Multiplexer
 
@@ -184,8 +180,7 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     b = h.builder
     rec = SignalRecorder(b)
     period = config.log_period
-    rec.add("truth", h.plant.GetOutputPort("state"), _truth_signals(),
-            period=period)
+    log_truth(rec, h.plant.GetOutputPort("state"), period)
     rec.add("reference", h.reference.get_output_port(),
             {"position": slice(0, 3), "velocity": slice(3, 6)}, period=period)
     rec.add("command", h.controller.GetOutputPort("ardrone_command"),
@@ -194,7 +189,7 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     rec.add("avoidance", h.avoidance.GetOutputPort("repulsive_force"),
             {"repulsive_force": 0}, period=period)
     if config.localization == "slam":
-        rec.add("feedback", h.feedback, _truth_signals(), period=period)
+        rec.add("feedback", h.feedback, state_signals(), period=period)
     mux = b.AddNamedSystem("obstacle_log", Multiplexer([1, 1, 1, 1]))
     b.Connect(h.obstacle.GetOutputPort("distance"), mux.get_input_port(0))
     b.Connect(h.obstacle.GetOutputPort("valid"), mux.get_input_port(1))

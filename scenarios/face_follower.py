@@ -35,6 +35,7 @@ from typing import Literal
 
 import numpy as np
 
+from scenarios.tracking import log_truth
 from systems.controllers.face_following import FaceFollowingParams
 from systems.plants.ardrone import ArDroneParams
 from systems.plants.walker import WalkerParams
@@ -161,10 +162,7 @@ def build(config: FaceFollowerConfig, session=None) -> BuiltRun:
     h = build_face_follower(config)
     b = h.builder
     rec = SignalRecorder(b)
-    rec.add("truth", h.plant.GetOutputPort("state"),
-            {"position": slice(0, 3), "rpy": slice(3, 6),
-             "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
-            period=config.log_period)
+    log_truth(rec, h.plant.GetOutputPort("state"), config.log_period)
     rec.add("walker", h.walker.GetOutputPort("face_position"),
             {"face_position": slice(0, 3)}, period=1.0 / config.camera_rate)
     period = config.detection.period

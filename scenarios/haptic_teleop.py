@@ -24,6 +24,7 @@ import numpy as np
 
 from diagrams.haptic_teleop import WallContactParams, build_haptic_teleop
 from scenarios.collision_free import SlamConfig
+from scenarios.tracking import log_truth
 from systems.controllers.haptic import HapticTeleopParams
 from systems.operators.haptic_device import FalconParams
 from systems.operators.pilot import PilotParams
@@ -86,11 +87,6 @@ class HapticTeleopConfig:
                 "start", "must be in front of the wall (x < wall.face_x)")
 
 
-def _truth_signals():
-    return {"position": slice(0, 3), "rpy": slice(3, 6),
-            "velocity": slice(6, 9), "angular_velocity": slice(9, 12)}
-
-
 def build(config: HapticTeleopConfig, session) -> BuiltRun:
     operator = None
     if session is not None and session.live:
@@ -103,8 +99,7 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
         live.connect(h)
     rec = SignalRecorder(h.builder)
     period = config.log_period
-    rec.add("truth", h.plant.GetOutputPort("state"), _truth_signals(),
-            period=period)
+    log_truth(rec, h.plant.GetOutputPort("state"), period)
     rec.add("haptic", h.haptic_signals.get_output_port(0),
             {"position": slice(0, 3), "force": slice(3, 6),
              "repulsive_force": 6, "hand_force": slice(7, 10)},

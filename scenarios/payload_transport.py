@@ -31,6 +31,7 @@ from systems.plants.ardrone import ArDroneParams
 from systems.plants.cable_payload import CablePayloadParams
 from systems.references import Waypoints, square_corners
 from scenarios.collision_free import CameraConfig, SlamConfig, WorldConfig
+from scenarios.tracking import log_reference, log_truth, state_signals
 from uavlab.config import require
 from uavlab.metrics import metric
 from uavlab.plotting import figure, interp_rows, save
@@ -186,22 +187,14 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
         room_centre=config.square.center)
     rec = SignalRecorder(h.builder)
     period = config.log_period
-    rec.add("truth", h.plant.state_output,
-            {"position": slice(0, 3), "rpy": slice(3, 6),
-             "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
-            period=period)
+    log_truth(rec, h.plant.state_output, period)
     rec.add("payload", h.plant.swing_output, {"swing": slice(0, 2)},
             period=period)
     rec.add("payload_position", h.plant.payload_position_output,
             {"position": slice(0, 3)}, period=period)
-    rec.add("reference", h.reference.GetOutputPort("reference"),
-            {"position": slice(0, 3), "velocity": slice(3, 6),
-             "acceleration": slice(6, 9)}, period=period)
+    log_reference(rec, h.reference.GetOutputPort("reference"), period)
     if h.slam is not None:  # what the controller was told
-        rec.add("estimate", h.feedback,
-                {"position": slice(0, 3), "rpy": slice(3, 6),
-                 "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
-                period=period)
+        rec.add("estimate", h.feedback, state_signals(), period=period)
     rec.add("control", h.controller.GetOutputPort("thrust_torque"),
             {"thrust": 0, "torque": slice(1, 4)}, period=period)
     if session is not None and session.meshcat is not None:

@@ -60,12 +60,15 @@ class TrackingConfig:
         require(self.settle_time >= 0, "settle_time", "must be >= 0 s")
 
 
+def state_signals() -> dict:
+    """The signals of a 12-state port (plant state or a full estimate)."""
+    return {"position": slice(0, 3), "rpy": slice(3, 6),
+            "velocity": slice(6, 9), "angular_velocity": slice(9, 12)}
+
+
 def log_truth(recorder: SignalRecorder, state_port, period: float) -> None:
     """The standard ``truth/*`` group of a 12-state plant."""
-    recorder.add("truth", state_port,
-                 {"position": slice(0, 3), "rpy": slice(3, 6),
-                  "velocity": slice(6, 9), "angular_velocity": slice(9, 12)},
-                 period=period)
+    recorder.add("truth", state_port, state_signals(), period=period)
 
 
 def log_reference(recorder: SignalRecorder, reference_port,
