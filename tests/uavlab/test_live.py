@@ -216,8 +216,22 @@ def test_live_plot_window_and_drawing(meshcat):
     assert t[-1] - t[0] == pytest.approx(1.0)
     assert 2.0 - 0.05 - 1e-9 <= t[-1] <= 2.0
     np.testing.assert_allclose(values[:, 1], 2.0 * np.sin(t), atol=1e-9)
-    assert meshcat.HasPath("/live_plots/toy/signal1")
     assert meshcat.HasPath("/live_plots/toy/grid")
+    # The drawn polyline (what the browser gets): inside the panel, the
+    # newest sample at its right edge, higher values higher up.
+    packed = msgpack.unpackb(meshcat._GetPackedObject(
+        "/live_plots/toy/signal1"), raw=False)
+    ext = packed["object"]["geometries"][0]["data"]["attributes"][
+        "position"]["array"]
+    xyz = np.frombuffer(ext.data, np.float32).reshape(-1, 3)
+    x0, y0, z0 = -2.0, 3.0, 0.5  # the default origin
+    assert len(xyz) == len(t)
+    assert np.all((xyz[:, 0] >= x0 - 1e-5) & (xyz[:, 0] <= x0 + 4.0 + 1e-5))
+    assert np.all((xyz[:, 2] >= z0 - 1e-5) & (xyz[:, 2] <= z0 + 2.0 + 1e-5))
+    assert np.allclose(xyz[:, 1], y0 - 0.01)
+    assert xyz[-1, 0] == pytest.approx(x0 + 4.0, abs=1e-5)
+    order = np.argsort(values[:, 1])
+    assert np.all(np.diff(xyz[order, 2]) >= -1e-5)
     assert meshcat.GetSliderValue(plot.readout_names[1]) == pytest.approx(
         2.0 * np.sin(t[-1]), abs=1e-3)
     u, v = dut.plot_polyline(t, values[:, 0], t[-1], window=1.0, lo=-1.0,
