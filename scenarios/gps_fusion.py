@@ -38,6 +38,7 @@ from systems.sensors.gps_dropout import GpsDropoutParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.kinematics import world_to_body_batch
 from systems.sensors.optic_flow import OpticFlowParams
+from uavlab.geo import GeoOrigin
 from uavlab.config import require
 from uavlab.metrics import (
     max_norm,
@@ -103,6 +104,8 @@ class GpsFusionConfig:
     pf: particle count N_p, threshold N_th, likelihood.
     log_period: logging period of truth and estimates [s].
     settle_time: first seconds left out of the tracking metric [s].
+    map_origin: the geodetic point of the world origin for the GPS map
+        files (``gps_map.geojson``/``.kml``, Fig. 2-5).
     """
 
     duration: float = 300.0
@@ -124,6 +127,7 @@ class GpsFusionConfig:
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
     log_period: float = 0.05
     settle_time: float = 5.0
+    map_origin: GeoOrigin = field(default_factory=GeoOrigin)
 
     def __post_init__(self):
         require(self.duration > 0, "duration", "must be > 0 s")

@@ -82,15 +82,30 @@ def log_reference(recorder: SignalRecorder, reference_port,
 def build(config: TrackingConfig, session) -> BuiltRun:
     h = build_tracking(reference=config.reference, drone=config.drone,
                        controller=config.controller)
+    reference_port = h.reference.GetOutputPort("reference")
+    command_port = h.controller.GetOutputPort("command")
+    collect = None
+    if session is not None and session.live:  # the ground station flies it
+        from uavlab.live import add_tracking_ground_station
+
+        station = add_tracking_ground_station(
+            h.builder, session.meshcat,
+            state_port=h.drone.GetOutputPort("state"),
+            reference_port=reference_port,
+            command_port=h.drone.GetInputPort("command"),
+            gains=config.controller, replaces=command_port)
+        reference_port, command_port = (station.reference_port,
+                                        station.command_port)
+        collect = station.collect
     rec = SignalRecorder(h.builder)
     log_truth(rec, h.drone.GetOutputPort("state"), config.log_period)
-    log_reference(rec, h.reference.GetOutputPort("reference"),
-                  config.log_period)
-    rec.add("command", h.controller.GetOutputPort("command"),
+    log_reference(rec, reference_port, config.log_period)
+    rec.add("command", command_port,
             {"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
             period=config.controller.period)
     diagram = h.builder.Build()
-    return BuiltRun(diagram, rec, check=truth_check(h.drone), handles=h)
+    return BuiltRun(diagram, rec, check=truth_check(h.drone), handles=h,
+                    collect=collect)
 
 
 def tracking_errors(log, settle_time: float):

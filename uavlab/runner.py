@@ -251,6 +251,10 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
 
         matplotlib.use("Agg")
         scenario.plots(config, log, plot_dir)
+    if "gps/position" in log:  # Fig. 2-5: every GPS run's map files
+        from uavlab.geo import write_gps_map
+
+        write_gps_map(config, log, out_dir, png=plots and not diverged)
     if replay:
         from uavlab.replay import Replay
 

@@ -1,43 +1,184 @@
 # gps-fusion: ch. 3 (Figs. 3-1 to 3-13) with the 2-sliding-mode loop of
-# 4.3.1. Defaults live in scenarios/gps_fusion.py (GpsFusionConfig); these
-# are the ones a user most often changes.
+# 4.3.1. Every default of GpsFusionConfig (scenarios/gps_fusion.py); copy,
+# edit and pass with --config FILE, or change one value with --set.
 duration: 300.0
 seed: 0
-feedback: ekf            # ekf|pf|bias_ekf|truth: the estimate closing the loop
+feedback: ekf
 reference:
   shape: spiral
-  altitude: 3.0          # "a constant altitude of 3m", 3.2.2
-  radius: 1.0            # starting radius [m]
-  spiral_growth: 0.5     # radius added per turn [m]
-  period: 30.0           # one turn [s]
+  center:
+  - 0.0
+  - 0.0
+  altitude: 3.0
+  radius: 1.0
+  size: 3.0
+  period: 30.0
+  spiral_growth: 0.5
+  rotation: 0.0
   ramp_time: 5.0
+  start_time: 0.0
+  segment_time: 3.0
+  dwell_time: 4.0
+  waypoints:
+  - - 0.0
+    - 0.0
+    - 1.0
+  loop: true
+quadrotor:
+  mass: 1.38
+  inertia:
+  - 0.016
+  - 0.016
+  - 0.03
+  arm_length: 0.225
+  k_m: 1.2e-05
+  b: 0.016
+  gravity: 9.81
+  ground: true
+  ground_time_constant: 0.02
+  ground_penalty_frequency: 300.0
+plant_time_step: 0.006666666666666667
+attitude:
+  k_p_att: 3.6
+  k_d_att: 0.384
+  k_p_psi: 1.08
+  k_d_psi: 0.324
+  k_p_z: 4.0
+  k_d_z: 3.6
+  max_thrust_to_weight: 2.0
+  max_tilt_compensation: 2.0
+  period: 0.006666666666666667
 controller:
-  law: twisting          # twisting|super_twisting
-  vertical: external     # the embedded PD holds z (ch. 2.1.1)
+  law: twisting
+  vertical: external
   twisting:
-    k1: [2.0, 2.0, 2.0]  # Table 4.1
-    k2: [3.0, 3.0, 3.0]  # Table 4.1 has 25 for the AR.Drone (see module doc)
-    r1: 3.5              # > r2 + a, (4.17)
-    r2: 1.6              # > a = max|w|/m = 1.45 m/s^2
-    epsilon: 0.5         # Table 4.1, (4.28)
+    k1:
+    - 2.0
+    - 2.0
+    - 2.0
+    k2:
+    - 3.0
+    - 3.0
+    - 3.0
+    r1: 3.5
+    r2: 1.6
+    epsilon: 0.5
+  super_twisting:
+    k1:
+    - 2.0
+    - 2.0
+    - 2.0
+    c:
+    - 1.5
+    - 1.5
+    - 1.5
+    lam: 1.85
+    alpha: 1.65
+    k_s: 2.0
+    epsilon: 0.5
+  rate_hz: 100.0
+  mass: 1.38
+  gravity: 9.81
+  yaw_d: 0.0
+  max_tilt: 0.5
+  max_thrust_to_weight: 2.0
+  integral_limit: 5.0
+  ardrone_vz_time_constant: 0.25
+  yaw_rate_gain: 1.0
 wind:
-  max_force: 2.0         # |w| bound [N]
-  gust_amplitude: 1.2    # [N]
+  rate_hz: 100.0
+  mean:
+  - 0.4
+  - -0.2
+  - 0.0
+  turbulence_std: 0.3
+  turbulence_tau_s: 2.0
+  vertical_scale: 0.3
+  gust_rate_hz: 0.05
+  gust_amplitude: 1.2
+  gust_duration_s:
+  - 2.0
+  - 6.0
+  max_force: 2.0
+  seed: 7
+imu:
+  rate_hz: 200.0
+  rpy_noise_std: 0.008726646259971648
+  rpy_bias_std: 0.005235987755982988
+  rpy_bias_tau_s: 300.0
+  gyro_noise_std: 0.01
+  gyro_bias_std: 0.005
+  gyro_bias_tau_s: 100.0
+  accel_noise_std: 0.05
+  accel_bias_std: 0.02
+  accel_bias_tau_s: 300.0
+  gravity: 9.81
+  seed: 1
 gps:
-  error_source: synthetic  # synthetic|csv|nmea (path: file, nmea_origin)
-  drift_std: 5.0         # [m]
-  drift_tau_s: 120.0     # [s]
+  rate_hz: 5.0
+  error_source: synthetic
+  path: ''
+  nmea_origin: []
+  drift_std: 5.0
+  drift_tau_s: 120.0
+  drift_velocity_tau_s: 15.0
+  multipath_rate_hz: 0.025
+  multipath_scale: 3.0
+  multipath_tau_s: 10.0
+  white_std: 0.7
+  vertical_scale: 1.6
+  seed: 2
 dropout:
-  period_s: 100.0        # the thesis's loss every 100 s
+  period_s: 100.0
   duration_s: 5.0
-  random_rate_hz: 0.006666666666666667  # one random outage per 150 s
+  first_s: 100.0
+  random_rate_hz: 0.006666666666666667
   random_mean_s: 3.0
+  horizon_s: 7200.0
+  seed: 3
+optic_flow:
+  rate_hz: 60.0
+  noise_std: 0.1
+  noise_std_per_m: 0.0
+  seed: 4
+ultrasonic:
+  rate_hz: 20.0
+  min_range: 0.1524
+  max_range: 6.45
+  resolution: 0.0254
+  noise_std: 0.02
+  max_tilt: 0.6981317007977318
+  seed: 5
+barometer:
+  rate_hz: 50.0
+  noise_std: 0.3
+  bias_std: 1.0
+  bias_tau_s: 300.0
+  seed: 6
 fusion:
-  rate_hz: 50.0          # filter rate (100 works, ~40 % slower)
-  gps_between_fixes: dead_reckoning  # (3.15) | skip
+  rate_hz: 50.0
+  phase_s: 0.0025
+  accel_noise_std: 0.5
+  angular_accel_noise_std: 0.5
+  position_noise_std: 0.02
+  angle_noise_std: 0.02
+  gps_between_fixes: dead_reckoning
+  initial_position_std: 0.5
+  initial_velocity_std: 0.2
+  initial_angle_std: 0.05
+  initial_rate_std: 0.1
 pf:
-  particles: 100         # N_p, 3.3.1
-  resample_threshold: 10.0  # N_th
-  gps_likelihood: gaussian  # gaussian (3.20) | student_t
-  state: translational   # translational (attitude from the IMU) | full (3.11)
-  roughening: 0.0        # Gordon jitter after resampling; 0 = thesis PF
+  particles: 100
+  resample_threshold: 10.0
+  gps_likelihood: gaussian
+  student_dof: 3.0
+  likelihood_inflation: 1.0
+  state: translational
+  roughening: 0.0
+  seed: 8
+log_period: 0.05
+settle_time: 5.0
+map_origin:
+  latitude: 49.40033
+  longitude: 2.80049
+  height: 41.0

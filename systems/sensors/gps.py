@@ -37,13 +37,9 @@ from systems.sensors.noise import (
     positive,
 )
 from uavlab.config import ConfigError, require
+from uavlab.geo import GeoOrigin, geodetic_to_enu
 
 DATA_DIR = Path(__file__).with_name("gps_data")
-
-# WGS-84
-_A = 6378137.0
-_F = 1.0 / 298.257223563
-_E2 = _F * (2.0 - _F)
 
 
 @dataclass(frozen=True)
@@ -177,31 +173,6 @@ def parse_nmea_gga(text: str):
     return a[order, 0], a[order, 1], a[order, 2], a[order, 3]
 
 
-def geodetic_to_ecef(lat_deg, lon_deg, h):
-    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
-    n = _A / np.sqrt(1.0 - _E2 * np.sin(lat) ** 2)
-    return np.stack(
-        [
-            (n + h) * np.cos(lat) * np.cos(lon),
-            (n + h) * np.cos(lat) * np.sin(lon),
-            (n * (1.0 - _E2) + h) * np.sin(lat),
-        ],
-        axis=-1,
-    )
-
-
-def geodetic_to_enu(lat_deg, lon_deg, h, origin):
-    """East-north-up [m] of geodetic points about ``origin`` (lat, lon, h)."""
-    lat0, lon0 = math.radians(origin[0]), math.radians(origin[1])
-    d = geodetic_to_ecef(lat_deg, lon_deg, h) - geodetic_to_ecef(*origin)
-    sl, cl = math.sin(lat0), math.cos(lat0)
-    so, co = math.sin(lon0), math.cos(lon0)
-    east = -so * d[..., 0] + co * d[..., 1]
-    north = -sl * co * d[..., 0] - sl * so * d[..., 1] + cl * d[..., 2]
-    up = cl * co * d[..., 0] + cl * so * d[..., 1] + sl * d[..., 2]
-    return np.stack([east, north, up], axis=-1)
-
-
 def load_recorded_error(params: GpsParams):
     """(t, error) of a csv or nmea error source; t starts at 0."""
     path = resolve_data_path(params.path)
@@ -211,7 +182,7 @@ def load_recorded_error(params: GpsParams):
             origin = tuple(float(v) for v in params.nmea_origin)
         else:
             origin = (float(lat.mean()), float(lon.mean()), float(h.mean()))
-        err = geodetic_to_enu(lat, lon, h, origin)
+        err = geodetic_to_enu(lat, lon, h, GeoOrigin(*origin))
     else:
         try:
             data = np.loadtxt(path, delimiter=",", comments="#", ndmin=2)

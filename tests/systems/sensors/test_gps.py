@@ -84,7 +84,7 @@ def test_nmea_checksum_and_no_fix_are_skipped():
 
 
 def test_enu_conversion_small_offsets():
-    origin = (45.0, 7.0, 100.0)
+    origin = dut.GeoOrigin(45.0, 7.0, 100.0)
     enu = dut.geodetic_to_enu(
         np.array([45.0 + 1e-4, 45.0]), np.array([7.0, 7.0 + 1e-4]),
         np.array([100.0, 102.0]), origin
