@@ -414,23 +414,30 @@ def plots(config: PayloadTransportConfig, log, folder) -> list:
 CONTROLLERS = ("ida_pbc", "baseline", "swing_free_3d")
 
 
-def fly(config: PayloadTransportConfig) -> dict:
-    """Simulate ``config`` quietly and return its log (for comparisons)."""
-    from uavlab.simulate import simulate
+def fly(config: PayloadTransportConfig) -> tuple[dict, str | None]:
+    """Simulate ``config`` quietly; its log (partial if it diverged) and
+    the divergence reason or None (for comparisons)."""
+    from uavlab.simulate import SimulationDiverged, simulate
 
     built = build(config)
     context = built.diagram.CreateDefaultContext()
     built.initialize(context)
-    sim = simulate(built.diagram, config.duration, context=context,
-                   check=built.check)
-    return built.recorder.collect(sim.get_context())
+    try:
+        sim = simulate(built.diagram, config.duration, context=context,
+                       check=built.check)
+    except SimulationDiverged as e:
+        return built.recorder.collect(context), str(e)
+    return built.recorder.collect(sim.get_context()), None
 
 
 def _swing_comparison(config, log, folder):
     logs = {config.controller: log}
+    diverged = {}
     for c in CONTROLLERS:
         if c not in logs:
-            logs[c] = fly(replace(config, controller=c))
+            logs[c], reason = fly(replace(config, controller=c))
+            if reason:
+                diverged[c] = reason
     fig, axes = figure(2, 1, size=(8.0, 6.0),
                        gridspec_kw={"height_ratios": [2, 1]})
     ax = axes[0, 0]
@@ -438,6 +445,12 @@ def _swing_comparison(config, log, folder):
     for c in CONTROLLERS:
         lg = logs[c]
         sw = np.degrees(swing_magnitude(lg["payload/swing"]))
+        if c in diverged:  # stopped early: drawn up to there, no peaks
+            t_stop = lg["payload/t"][-1] if len(lg["payload/t"]) else 0.0
+            ax.plot(lg["payload/t"], sw, lw=1.1,
+                    label=f"{c} (diverged, stopped at {t_stop:.1f} s)")
+            peaks.append((np.nan, np.nan))
+            continue
         ax.plot(lg["payload/t"], sw, lw=1.1, label=c)
         rows = corner_report(config, lg)
         peaks.append((_max(r["transfer_swing"] for r in rows) or 0.0,
