@@ -68,6 +68,10 @@ class _Progress:
         self.duration = duration
         self.start = time.perf_counter()
         self.shown = False
+        # On a terminal the bar redraws in place; into a file or a pipe it
+        # writes one line per tenth of the run instead of every chunk.
+        self.tty = sys.stderr.isatty()
+        self.next_tenth = 0
 
     def update(self, t: float) -> None:
         if self.label is None:
@@ -75,17 +79,21 @@ class _Progress:
         elapsed = time.perf_counter() - self.start
         if elapsed < 2.0 and not self.shown:
             return
-        self.shown = True
         frac = min(1.0, t / self.duration) if self.duration > 0 else 1.0
+        if not self.tty:
+            if int(10 * frac) < self.next_tenth:
+                return
+            self.next_tenth = int(10 * frac) + 1
+        self.shown = True
         bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
         rate = t / elapsed if elapsed > 0 else float("inf")
-        sys.stderr.write(
-            f"\r{self.label} [{bar}] {t:7.1f}/{self.duration:.1f} s "
-            f"({rate:.1f}x real time)")
+        line = (f"{self.label} [{bar}] {t:7.1f}/{self.duration:.1f} s "
+                f"({rate:.1f}x real time)")
+        sys.stderr.write(("\r" + line) if self.tty else (line + "\n"))
         sys.stderr.flush()
 
     def close(self) -> None:
-        if self.shown:
+        if self.shown and self.tty:
             sys.stderr.write("\n")
             sys.stderr.flush()
 
