@@ -57,11 +57,11 @@ def main() -> None:
     args = parser.parse_args()
     d = args.duration
     rows = []
-    best = min(tracking(d, replay=False) for _ in range(3))
-    rows.append(("tracking: simulation alone", best[0]))
-    rows.append(("tracking: whole run, no replay", best[1]))
+    runs = [tracking(d, replay=False) for _ in range(3)]  # best of three
+    rows.append(("tracking: simulation alone", min(r[0] for r in runs)))
+    rows.append(("tracking: whole run, no replay", min(r[1] for r in runs)))
     rows.append(("tracking: whole run, with replay",
-                 tracking(d, replay=True)[1]))
+                 min(tracking(d, replay=True)[1] for _ in range(3))))
     rows.append(("drake QuadrotorPlant + LQR (C++)", drake_lqr_hover(d)))
     print(f"{'system':36s} {'sim s':>7s} {'wall s':>8s} {'realtime x':>11s}")
     for name, wall in rows:
