@@ -9,7 +9,11 @@ missing=0
 for lib in libEGL.so.1 libEGL_mesa.so.0 libgbm.so.1 libgomp.so.1; do
   ldconfig -p 2>/dev/null | grep -q "$lib" || missing=1
 done
-ls /usr/lib/*/dri/swrast_dri.so /usr/lib/dri/swrast_dri.so >/dev/null 2>&1 || missing=1
+found_dri=0
+for f in /usr/lib/*/dri/swrast_dri.so /usr/lib/dri/swrast_dri.so; do
+  [ -e "$f" ] && found_dri=1
+done
+[ "$found_dri" = 1 ] || missing=1
 [ "$missing" = 0 ] && exit 0
 pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri libgbm1 libgl1 libgomp1"
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
