@@ -317,60 +317,15 @@ def test_live_run_logs_the_change_in_the_run_folder(meshcat, tmp_path):
     assert np.all(rate[log["gain/t"] > t_change] == 1.5)
 
 
-def _live_tracking_build(config, session):
-    """`scenarios.tracking.build` with the ground station wired in live
-    mode: the lines proposed for scenarios/tracking.py."""
-    from diagrams.tracking import build_tracking
-    from scenarios.tracking import log_reference, log_truth
-    from uavlab.simulate import truth_check
-
-    h = build_tracking(reference=config.reference, drone=config.drone,
-                       controller=config.controller)
-    reference_port = h.reference.GetOutputPort("reference")
-    command_port = h.controller.GetOutputPort("command")
-    collect = None
-    if session.live:  # the ground station (uavlab.live) flies the drone
-        station = dut.add_tracking_ground_station(
-            h.builder, session.meshcat,
-            state_port=h.drone.GetOutputPort("state"),
-            reference_port=reference_port,
-            command_port=h.drone.GetInputPort("command"),
-            gains=config.controller, replaces=command_port)
-        reference_port, command_port = (station.reference_port,
-                                        station.command_port)
-        collect = station.collect
-    rec = SignalRecorder(h.builder)
-    log_truth(rec, h.drone.GetOutputPort("state"), config.log_period)
-    log_reference(rec, reference_port, config.log_period)
-    rec.add("command", command_port,
-            {"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
-            period=config.controller.period)
-    return BuiltRun(h.builder.Build(), rec, check=truth_check(h.drone),
-                    handles=h, collect=collect)
-
-
-def _tracking_live_build(meshcat):
-    """`scenarios.tracking.build` once it wires the ground station in live
-    mode, else the proposed lines above."""
-    from scenarios.tracking import SCENARIO
-    from uavlab.scenario import Session
-
-    built = SCENARIO.build(SCENARIO.config_type(),
-                           Session(live=True, meshcat=meshcat))
-    names = [s.get_name() for s in built.diagram.GetSystems()]
-    return SCENARIO.build if "live_parameters" in names else \
-        _live_tracking_build
-
-
 def test_live_tracking_run_logs_a_gain_change(meshcat, tmp_path):
     import dataclasses
 
     from scenarios.tracking import SCENARIO
 
-    live_build = _tracking_live_build(meshcat)
-
     def build(config, session):
-        built = live_build(config, session)
+        built = SCENARIO.build(config, session)
+        names = [s.get_name() for s in built.diagram.GetSystems()]
+        assert "live_parameters" in names  # the ground station is wired
 
         def on_chunk(t):  # the user raises the altitude offset at 0.5 s
             session.meshcat.SetSliderValue("reference offset z [m]", 0.3)
