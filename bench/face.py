@@ -156,10 +156,10 @@ def tracker_cost():
 
 
 def scenario_rates(duration: float):
+    import tempfile
+
     from scenarios.face_follower import SCENARIO
     from uavlab.runner import run_scenario
-
-    import tempfile
 
     print(f"4. scenario, {duration:g} s simulated (30 Hz camera)")
     for rate in (6.0, 15.0, 30.0):

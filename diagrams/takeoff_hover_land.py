@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.controllers.attitude import (AttitudeAltitudeController,
-                                          AttitudeGains)
-from systems.controllers.flight_modes import (FlightModeManager,
-                                              FlightModeParams)
+from systems.controllers.attitude import (
+    AttitudeAltitudeController,
+    AttitudeGains,
+)
+from systems.controllers.flight_modes import FlightModeManager, FlightModeParams
 from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
 
 

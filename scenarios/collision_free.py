@@ -312,7 +312,6 @@ def true_map_scale(config, log) -> dict:
     p_BC = np.asarray(FORWARD_CAMERA.p_BC)
     cy, sy = np.cos(rpy[:, 2]), np.sin(rpy[:, 2])
     cp, sp = np.cos(rpy[:, 1]), np.sin(rpy[:, 1])
-    cr, sr = np.cos(rpy[:, 0]), np.sin(rpy[:, 0])
     # first column of R = Rz Ry Rx times p_BC (p_BC is along body x only)
     p_WC = p + p_BC[0] * np.column_stack([cy * cp, sy * cp, -sp])
     step = max(1, int(round(1.0 * config.slam.rate)))

@@ -225,10 +225,11 @@ def face_assignment(config: FaceFollowerConfig, log: dict):
     """Per vision sample: 0 on the target, 1 on another face, 2 on neither
     (or not tracking). The tracked circle is on a face when within one
     face diameter of that face's projected circle."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from systems.plants.walker import other_faces
     from systems.sensors.cameras import world_to_camera
     from systems.vision.relative_position import camera_to_thesis, face_circle
-    from systems.plants.walker import other_faces
-    from pydrake.math import RigidTransform, RollPitchYaw
 
     camera = config.camera_params()
     rp = config.relative_position_params(camera)

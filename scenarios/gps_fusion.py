@@ -38,8 +38,8 @@ from systems.sensors.gps_dropout import GpsDropoutParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.kinematics import world_to_body_batch
 from systems.sensors.optic_flow import OpticFlowParams
-from uavlab.geo import GeoOrigin
 from uavlab.config import require
+from uavlab.geo import GeoOrigin
 from uavlab.metrics import (
     max_norm,
     metric,

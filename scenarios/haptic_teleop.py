@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
 import numpy as np
 
 from diagrams.haptic_teleop import WallContactParams, build_haptic_teleop
@@ -34,7 +35,6 @@ from uavlab.config import require
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
-
 
 OBSTACLE_SOURCES = ("true", "vision")
 
@@ -220,8 +220,9 @@ def _shade_attempts(ax, segments):
 def plots(config: HapticTeleopConfig, log: dict, folder) -> list:
     """Figs. 4-9 (position toward the wall), 4-10 (feedback forces), 4-11
     (control inputs) and the handle with the wall distance."""
-    import matplotlib.pyplot as plt
     from pathlib import Path
+
+    import matplotlib.pyplot as plt
 
     folder = Path(folder)
     windows = _approach_segments(config, log)

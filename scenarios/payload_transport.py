@@ -23,6 +23,8 @@ from typing import Literal
 import numpy as np
 
 from diagrams.payload_transport import build_payload_transport
+from scenarios.collision_free import CameraConfig, SlamConfig, WorldConfig
+from scenarios.tracking import log_reference, log_truth, state_signals
 from systems.controllers.ida_pbc import IdaPbcGains, IdaPbcParams
 from systems.controllers.payload_baseline import PayloadBaselineParams
 from systems.controllers.pd import PDGains
@@ -30,8 +32,6 @@ from systems.controllers.swing_free_3d import SwingFree3dParams
 from systems.plants.ardrone import ArDroneParams
 from systems.plants.cable_payload import CablePayloadParams
 from systems.references import Waypoints, square_corners
-from scenarios.collision_free import CameraConfig, SlamConfig, WorldConfig
-from scenarios.tracking import log_reference, log_truth, state_signals
 from uavlab.config import require
 from uavlab.metrics import metric
 from uavlab.plotting import figure, interp_rows, save

@@ -17,8 +17,13 @@ import numpy as np
 from diagrams.takeoff_hover_land import build_takeoff_hover_land
 from scenarios.tracking import log_truth
 from systems.controllers.attitude import AttitudeGains
-from systems.controllers.flight_modes import (LANDED, LANDING, MISSION,
-                                              MODE_NAMES, FlightModeParams)
+from systems.controllers.flight_modes import (
+    LANDED,
+    LANDING,
+    MISSION,
+    MODE_NAMES,
+    FlightModeParams,
+)
 from systems.plants.quadrotor import QuadrotorParams
 from uavlab.config import require
 from uavlab.metrics import metric

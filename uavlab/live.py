@@ -52,7 +52,6 @@ from pydrake.systems.framework import LeafSystem
 
 from uavlab.config import ConfigError
 
-
 # ------------------------------------------------------------------ specs
 
 @dataclass(frozen=True)

@@ -70,9 +70,9 @@ class Scenario:
     def main(self, argv=None) -> int:
         """``python -m scenarios.<name> [options]``: the same as
         ``uavlab run <name> [options]``."""
-        from uavlab.cli import main as cli_main
-
         import sys
+
+        from uavlab.cli import main as cli_main
 
         args = list(sys.argv[1:] if argv is None else argv)
         code = cli_main(["run", self.name, *args])

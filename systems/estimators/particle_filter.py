@@ -65,7 +65,6 @@ from systems.sensors.noise import CounterNoise, positive
 from uavlab.config import require
 
 
-
 @dataclass(frozen=True)
 class ParticleFilterParams:
     """Particle-filter settings; N_p and N_th from section 3.3.1."""

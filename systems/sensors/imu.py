@@ -20,7 +20,6 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-
 from systems.sensors.kinematics import (
     body_rates_to_euler_rates,
     euler_rates_to_body_rates,

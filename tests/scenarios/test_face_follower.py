@@ -1,6 +1,7 @@
 """Short runs of the face-follower scenario through its YAML."""
 
 import json
+
 import numpy as np
 import pytest
 

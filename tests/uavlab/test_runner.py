@@ -58,6 +58,7 @@ TOY = Scenario("toy", "a climbing point", ToyConfig, build, metrics)
 def test_run_writes_every_output(tmp_path):
     result = dut.run_scenario(TOY, overrides=["rate=0.5"], out=tmp_path,
                               quiet=True)
+    assert result.diverged is None and result.out_dir == tmp_path
     for name in ("config.yaml", "log.npz", "log.mat", "metrics.json",
                  "replay.html"):
         assert (tmp_path / name).is_file(), name
@@ -69,7 +70,7 @@ def test_run_writes_every_output(tmp_path):
     assert m["final_z"]["value"] == pytest.approx(1.0)
     mat = scipy.io.loadmat(tmp_path / "log.mat")
     assert mat["truth"]["position"][0, 0].shape[1] == 3
-    assert "config.yaml" and "rate: 0.5" in (tmp_path / "config.yaml").read_text()
+    assert "rate: 0.5" in (tmp_path / "config.yaml").read_text()
 
 
 def test_divergence_is_stopped_with_when_and_which(tmp_path):

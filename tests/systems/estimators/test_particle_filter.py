@@ -8,7 +8,6 @@ from pydrake.systems.analysis import Simulator
 from systems.estimators import particle_filter as dut
 from systems.estimators.fusion_system import FusionParams, Measurements
 from tests.systems.estimators.fusion_helpers import (
-    MASS,
     G,
     fix_hover_inputs,
     model,

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from pydrake.geometry import (
     Box,
-    GeometryFrame,
     GeometryInstance,
     PerceptionProperties,
     Rgba,
