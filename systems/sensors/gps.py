@@ -2,13 +2,44 @@
 
 The thesis added to the simulated position the error of a u-blox receiver
 logged while static among buildings (Fig. 3-1): a slow, non-Gaussian drift
-reaching ~20 m with multipath jumps. Three error sources are offered:
+with multipath jumps, "measurement errors of until 20 meters" (3.3.2).
+Three error sources are offered:
 
-- ``synthetic`` (default): per axis a second-order Gauss-Markov drift (a
-  Gauss-Markov velocity integrated with mean reversion, so it wanders
-  smoothly over minutes), multipath jumps (Poisson arrivals, Laplace
-  amplitudes, exponential relaxation) and white noise. The vertical axis is
-  scaled by ``vertical_scale``.
+- ``synthetic`` (default), per axis:
+
+  - a second-order Gauss-Markov drift core g (a Gauss-Markov velocity,
+    ``drift_velocity_tau_s``, integrated with mean reversion
+    ``drift_tau_s``; stationary std ``drift_std``), so it wanders smoothly
+    over about a minute;
+  - multipath jumps j (Poisson arrivals, Laplace amplitudes, exponential
+    relaxation);
+  - a soft bound: the slow error is ``B tanh((g + j) / B)``, linear for
+    small errors and never beyond B = ``error_bound`` (8.5 m horizontal,
+    18.7 m vertical), so the worst case stays near the thesis's ~20 m
+    whatever the seed instead of growing with a Gaussian tail;
+  - white receiver noise; every term on z is scaled by ``vertical_scale``.
+
+  With the defaults (measured on 2 x 4000 s, seeds 4 and 11): stationary
+  std 3.6 m east/north and 7.6 m up (declared 3.63/3.63/7.98 m), vertical
+  std 1.4-1.6x the horizontal 2D RMS (VDOP ~ 1.5-2 HDOP); 1/e
+  autocorrelation time 57-62 s (``drift_tau_s`` = 60 s, declared as the
+  bias time); increments heavy tailed (kurtosis 5-35 over 300 s). Over
+  300 s, seeds 0-9 and the gps-fusion run seeds 0-9 (GPS seed 1000 N + 2):
+  max 3D error 13.6-21.2 m (median 18.2), 3D RMS 7.0-13.1 m, horizontal
+  RMS 3.3-6.4 m. The previous unbounded model (std 5 m, tau 120 s) gave
+  13.7-40.0 m maxima on the same seeds.
+
+  Against the real captures in ``gps_data/`` (open sky, 30-60 s, DGPS):
+  their errors are 10-30x smaller (std 0.04-0.99 m, max 3D 0.2-2.2 m), so
+  they do not calibrate the urban-canyon magnitude; their 1/e correlation
+  time, measured by :func:`correlation_time` on the capture's own window
+  (mean removed, which shortens it), is 6.8 s (Quectel L76K, 30 s at
+  5 Hz), 9.0 s (SiRFstarV, 58 s at 1 Hz) and 13.0 s (u-blox NEO-M9N, 60 s
+  at 1 Hz); the model measured the same way gives 4.2 s (30 s at 5 Hz,
+  IQR 3.2-5.4) and 9.0 s (60 s at 1 Hz, IQR 7-10). Their vertical/
+  horizontal-2D std ratio (0 for the Quectel's constant altitude, 0.8
+  SiRF, 0.5 u-blox) is below the model's 1.5: one open-sky minute does not
+  measure the long-run ratio (a 300 s model window scatters 0.8-2.6).
 - ``csv``: a recorded error, columns ``t, east, north, up`` (s, m).
 - ``nmea``: a real receiver log; GGA fixes are converted to ENU about a
   geodetic origin (``nmea_origin`` = lat deg, lon deg, ellipsoidal height m,
@@ -50,15 +81,19 @@ class GpsParams:
     error_source: Literal["synthetic", "csv", "nmea"] = "synthetic"
     path: str = ""  # csv/nmea file; relative names also looked up in gps_data
     nmea_origin: tuple[float, ...] = ()  # (lat deg, lon deg, h m); () = mean
-    # synthetic urban-canyon error, horizontal axes (z scaled below)
-    drift_std: float = 5.0  # stationary std of the slow drift [m]
-    drift_tau_s: float = 120.0  # mean-reversion time of the drift
-    drift_velocity_tau_s: float = 15.0  # smoothness of the wander
-    multipath_rate_hz: float = 1.0 / 40.0  # jump arrivals
+    # synthetic urban-canyon error, per horizontal axis (z scaled below);
+    # the resulting statistics are in the module docstring
+    drift_std: float = 4.0  # stationary std of the Gaussian drift core [m]
+    error_bound: float = 8.5  # soft bound of drift + multipath [m]
+    drift_tau_s: float = 60.0  # mean-reversion time of the drift
+    drift_velocity_tau_s: float = 10.0  # smoothness of the wander
+    multipath_rate_hz: float = 1.0 / 30.0  # jump arrivals, per axis
     multipath_scale: float = 3.0  # Laplace scale of a jump [m]
     multipath_tau_s: float = 10.0  # relaxation of a jump
-    white_std: float = 0.7  # receiver white noise [m]
-    vertical_scale: float = 1.6  # vertical error / horizontal error
+    white_std: float = 0.4  # receiver white noise [m]
+    # vertical / per-axis horizontal error; 2.2 puts the vertical std at
+    # ~1.55x the horizontal (2D) RMS, as VDOP ~ 1.5-2 HDOP
+    vertical_scale: float = 2.2
     seed: int = 2
 
     def __post_init__(self):
@@ -66,7 +101,7 @@ class GpsParams:
         for name in ("drift_std", "multipath_rate_hz", "multipath_scale",
                      "white_std", "vertical_scale"):
             nonnegative(name, getattr(self, name))
-        for name in ("drift_tau_s", "drift_velocity_tau_s",
+        for name in ("error_bound", "drift_tau_s", "drift_velocity_tau_s",
                      "multipath_tau_s"):
             positive(name, getattr(self, name))
         require(
@@ -220,14 +255,29 @@ def _floats(v):
     return tuple(float(a) for a in v)
 
 
+# Gauss-Hermite (probabilists') nodes for expectations over N(0, 1).
+_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(64)
+_GH_W = _GH_W / _GH_W.sum()
+
+
+def squashed_std(std: float, bound: float) -> float:
+    """Std of ``bound * tanh(x / bound)`` for x ~ N(0, std^2)."""
+    if std <= 0.0:
+        return 0.0
+    return bound * math.sqrt(float(np.dot(
+        _GH_W, np.tanh((std / bound) * _GH_X) ** 2)))
+
+
 # --- the error model ------------------------------------------------------
 
 
 class GpsErrorModel:
     """Numerical core of the error; ``step(state, k, t)`` -> (error, state).
 
-    ``state`` (9) is [drift (3), drift velocity (3), multipath (3)] for the
-    synthetic source and unused for the recorded ones.
+    ``state`` (9) is [drift core g (3), its velocity (3), multipath (3)]
+    for the synthetic source and unused for the recorded ones. Per axis the
+    slow error is ``B tanh((g + j) / B)`` (B = ``error_bound``, times
+    ``vertical_scale`` on z), so it never exceeds B whatever the seed.
     """
 
     STATE_SIZE = 9
@@ -245,28 +295,33 @@ class GpsErrorModel:
             # Loop length: one sample period past the last sample.
             gap = float(np.median(np.diff(t))) if len(t) > 1 else dt
             self.loop_s = float(t[-1] + gap)
-        a = 1.0 / params.drift_tau_s
-        b = 1.0 / params.drift_velocity_tau_s
-        v_std = params.drift_std * math.sqrt(a * (a + b))
         self.v_a, self.v_s = gauss_markov_coefficients(
-            dt, params.drift_velocity_tau_s, v_std
+            dt, params.drift_velocity_tau_s, self._core_velocity_std()
         )
-        self.d_a = math.exp(-dt * a)
+        self.d_a = math.exp(-dt / params.drift_tau_s)
+        self.bound = params.error_bound * axis_scale
+        self.inv_bound = 1.0 / params.error_bound
         self.j_a = math.exp(-dt / params.multipath_tau_s)
         self.j_p = 1.0 - math.exp(-params.multipath_rate_hz * dt)
         self.normals = CounterNoise(params.seed, 201, 6)
         self.uniforms = CounterNoise(params.seed, 202, 6, kind="uniform")
 
+    def _core_velocity_std(self) -> float:
+        """Velocity std giving the core g its stationary std.
+
+        For g' = -a g + v, v' = -b v + w: var g = var v / (a (a + b)).
+        """
+        a = 1.0 / self.params.drift_tau_s
+        b = 1.0 / self.params.drift_velocity_tau_s
+        return self.params.drift_std * math.sqrt(a * (a + b))
+
     def initial_state(self) -> np.ndarray:
         """Drift drawn from its stationary law (the error at t = 0)."""
         p = self.params
         rng = np.random.default_rng([p.seed, 203])
-        a = 1.0 / p.drift_tau_s
-        b = 1.0 / p.drift_velocity_tau_s
-        v_std = p.drift_std * math.sqrt(a * (a + b))
         s = np.zeros(self.STATE_SIZE)
         s[0:3] = p.drift_std * rng.standard_normal(3)
-        s[3:6] = v_std * rng.standard_normal(3)
+        s[3:6] = self._core_velocity_std() * rng.standard_normal(3)
         return s
 
     def declared_noise(self) -> GpsNoise:
@@ -283,11 +338,15 @@ class GpsErrorModel:
             tau = max(correlation_time(err, dt), 1.0)
             white = np.maximum(white, 0.05)  # the receiver's resolution
             return GpsNoise(_floats(std), _floats(white), _floats(bias), tau)
+        # shot noise: rate x E[amplitude^2] x tau / 2
         jump_var = (
             p.multipath_rate_hz * 2.0 * p.multipath_scale**2
             * p.multipath_tau_s / 2.0
         )
-        bias = np.sqrt(p.drift_std**2 + jump_var) * self.axis_scale
+        # the bound squashes drift + multipath; their sum taken Gaussian
+        slow = squashed_std(math.sqrt(p.drift_std**2 + jump_var),
+                            p.error_bound)
+        bias = slow * self.axis_scale
         white = p.white_std * self.axis_scale
         total = np.sqrt(bias**2 + white**2)
         return GpsNoise(_floats(total), _floats(white), _floats(bias),
@@ -308,8 +367,8 @@ class GpsErrorModel:
         n = self.normals.row(k)
         u = self.uniforms.row(k)
         p = self.params
-        d, v, j = state[0:3], state[3:6], state[6:9]
-        d_new = self.d_a * d + self.dt * v
+        g, v, j = state[0:3], state[3:6], state[6:9]
+        g_new = self.d_a * g + self.dt * v
         v_new = self.v_a * v + self.v_s * n[0:3]
         jump = u[0:3] < self.j_p
         centred = u[3:6] - 0.5
@@ -317,10 +376,9 @@ class GpsErrorModel:
             -2.0 * np.abs(centred)
         )
         j_new = self.j_a * j + np.where(jump, amp, 0.0)
-        error = (d + j) * self.axis_scale + p.white_std * self.axis_scale * n[
-            3:6
-        ]
-        return error, np.concatenate([d_new, v_new, j_new])
+        slow = self.bound * np.tanh((g + j) * self.inv_bound)
+        error = slow + p.white_std * self.axis_scale * n[3:6]
+        return error, np.concatenate([g_new, v_new, j_new])
 
 
 class Gps(LeafSystem):

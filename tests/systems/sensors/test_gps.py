@@ -62,6 +62,61 @@ def test_declared_noise_matches_synthetic_statistics():
     assert np.allclose(e.std(axis=0), noise.total_std, rtol=0.3)
 
 
+# 300 s at 5 Hz over seeds 0..9 (docstring of gps.py: 13.6-21.2 m maxima)
+MAX_3D_BAND = (10.0, 25.0)  # each seed's max 3D error [m]
+RMS_3D_BAND = (4.0, 15.0)  # each seed's 3D RMS [m]
+
+
+def test_synthetic_error_stays_near_thesis_worst_case_across_seeds():
+    maxima = []
+    for seed in range(10):
+        p = dut.GpsParams(seed=seed)
+        e = synthetic_error(p, 1500)
+        norm = np.linalg.norm(e, axis=1)
+        maxima.append(norm.max())
+        assert MAX_3D_BAND[0] < norm.max() < MAX_3D_BAND[1], seed
+        rms = np.sqrt(np.mean(norm**2))
+        assert RMS_3D_BAND[0] < rms < RMS_3D_BAND[1], seed
+        # soft bound per axis: |error| <= B (scaled) plus the white noise
+        scale = np.array([1.0, 1.0, p.vertical_scale])
+        limit = (p.error_bound + 5.0 * p.white_std) * scale
+        assert np.all(np.abs(e) <= limit), seed
+    # the worst seed is about the thesis's "errors of until 20 meters"
+    assert 15.0 < max(maxima) < 25.0
+
+
+@pytest.fixture(scope="module")
+def long_error():
+    """4000 s of default synthetic error on two seeds."""
+    return [synthetic_error(dut.GpsParams(seed=s), 20000) for s in (4, 11)]
+
+
+def test_vertical_error_is_1p5_to_2_times_horizontal(long_error):
+    for e in long_error:
+        horizontal_rms = np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))
+        ratio = e[:, 2].std() / horizontal_rms
+        assert 1.3 < ratio < 2.0
+
+
+def test_correlation_time_and_std_match_declared(long_error):
+    model = dut.GpsErrorModel(dut.GpsParams())
+    noise = model.declared_noise()
+    for e in long_error:
+        tau = dut.correlation_time(e, model.dt)
+        assert abs(tau - noise.bias_tau_s) < 0.3 * noise.bias_tau_s
+        assert np.allclose(e.std(axis=0), noise.total_std, rtol=0.2)
+
+
+def test_squashed_std_against_monte_carlo():
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal(400000)
+    for std, bound in ((1.0, 10.0), (4.0, 8.5), (20.0, 5.0)):
+        mc = (bound * np.tanh(std * x / bound)).std()
+        assert abs(dut.squashed_std(std, bound) - mc) < 0.01 * mc
+    assert dut.squashed_std(0.0, 3.0) == 0.0
+    assert dut.squashed_std(1e6, 3.0) <= 3.0  # never past the bound
+
+
 def test_nmea_parser_reads_real_ublox_log():
     text = (dut.DATA_DIR / "ublox-neo-m9n-nmea.log").read_text()
     t, lat, lon, h = dut.parse_nmea_gga(text)
@@ -127,6 +182,8 @@ def test_bad_config():
         dut.Gps(dut.GpsParams(error_source="csv", path="/no/such.csv"))
     with pytest.raises(ConfigError, match="nmea_origin"):
         dut.GpsParams(nmea_origin=(1.0, 2.0))
+    with pytest.raises(ConfigError, match="error_bound"):
+        dut.GpsParams(error_bound=0.0)
 
 
 def test_same_seed_same_error():
