@@ -207,6 +207,11 @@ def _add_visual_ekf(h, config) -> None:
     b.Connect(imu.GetOutputPort("rpy"), h.slam.GetInputPort("rpy"))
     b.Connect(imu.GetOutputPort("euler_rates"),
               ekf.GetInputPort("euler_rates"))
+    # The accelerometer drives the EKF's prediction (strapdown): a
+    # constant-velocity model lags the body's motion, e.g. a suspended
+    # load's ~1 Hz swing (payload-transport).
+    b.Connect(imu.GetOutputPort("acceleration"),
+              ekf.GetInputPort("acceleration"))
     b.Connect(flow.GetOutputPort("velocity_body"),
               ekf.GetInputPort("velocity_body"))
     b.Connect(sonar.GetOutputPort("altitude"), ekf.GetInputPort("altitude"))

@@ -193,8 +193,13 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
     rec.add("payload_position", h.plant.payload_position_output,
             {"position": slice(0, 3)}, period=period)
     log_reference(rec, h.reference.GetOutputPort("reference"), period)
+    collect = None
     if h.slam is not None:  # what the controller was told
+        from diagrams.collision_free import add_slam_logs
+
         rec.add("estimate", h.feedback, state_signals(), period=period)
+        collect = add_slam_logs(h.slam, rec, slam_rate=config.slam.rate,
+                                estimate_rate=config.camera.rate)
     rec.add("control", h.controller.GetOutputPort("thrust_torque"),
             {"thrust": 0, "torque": slice(1, 4)}, period=period)
     if session is not None and session.meshcat is not None:
@@ -209,7 +214,7 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
         h.plant.set_state(root_context, x0)
 
     return BuiltRun(diagram, rec, check=truth_check(h.plant.adapter),
-                    initialize=initialize, handles=h)
+                    initialize=initialize, collect=collect, handles=h)
 
 
 # --------------------------------------------------------------------------

@@ -6,8 +6,12 @@ that fusion for the project's sensors:
 
 - EKF state x = [p_W (3), v_W (3), b_psi] (position and velocity of the body
   in the world, the IMU's yaw bias); roll, pitch and yaw come from the IMU
-  (yaw corrected by b_psi). Constant-velocity prediction with white
-  acceleration noise.
+  (yaw corrected by b_psi). Prediction: strapdown on the accelerometer,
+  a_W = R(phi, theta, psi) f_B - g e_3 (the IMU's specific force, which
+  senses every force on the body: thrust, drag and a suspended load's pull),
+  with the accelerometer's and the attitude's noise as process noise; without
+  an accelerometer, constant velocity with white acceleration noise (a model
+  that lags the body's motion: a load swinging at ~1 Hz is not followed).
 - optic flow (body-frame horizontal velocity): h = [R(phi, theta, psi)^T v]_xy,
   psi = psi_imu - b_psi;
 - ultrasonic range (flat ground, slant range): h = z / (cos phi cos theta);
@@ -78,7 +82,13 @@ class VisualEkfParams:
     rate_hz: float = 60.0  # filter rate = optic-flow rate
     offset_s: float = 0.002  # event offset: just after the sensors' ticks
     altimeter_rate_hz: float = 20.0  # ultrasonic (LV-EZ4)
-    accel_std: float = 1.5  # white acceleration of the model [m/s^2]
+    accel_std: float = 1.5  # white acceleration, constant-velocity model
+    #                         (no accelerometer input) [m/s^2]
+    accel_input_std: float = 0.3  # error of the strapdown acceleration:
+    #   accelerometer noise 0.05 + bias 0.02, attitude noise/bias ~0.6 deg
+    #   times g (0.1), sample-and-hold of the 200 Hz IMU at the filter rate
+    #   and its 5 ms finite-difference lag [m/s^2]
+    gravity: float = 9.81  # ImuParams.gravity [m/s^2]
     yaw_bias_walk: float = 0.002  # yaw-bias random walk [rad/sqrt(s)]
     optic_flow_std: float = 0.1  # OpticFlowParams.noise_std [m/s]
     altimeter_std: float = 0.021  # UltrasonicParams.declared_std() [m]
@@ -106,6 +116,7 @@ class VisualEkfParams:
 
     def __post_init__(self):
         for name in ("rate_hz", "altimeter_rate_hz", "accel_std",
+                     "accel_input_std", "gravity",
                      "optic_flow_std", "altimeter_std", "visual_position_std",
                      "visual_yaw_std", "visual_gate", "initial_position_std",
                      "pair_max_interval_s", "history_s"):
@@ -219,14 +230,25 @@ class VisualEkf:
 
     # -------------------------------------------------------------- steps
     def step(self, s: VisualEkfState, t: float, rpy_imu, velocity_body,
-             altitude: float, visual: VisualMeasurement | None = None):
-        """One filter tick at time t (the optic-flow rate)."""
-        self.predict(s, t)
+             altitude: float, visual: VisualMeasurement | None = None,
+             accel_body=None):
+        """One filter tick at time t (the optic-flow rate). ``accel_body``:
+        the IMU's specific force (3, body) for the strapdown prediction, or
+        None (constant velocity)."""
         rpy_imu = np.asarray(rpy_imu, float)
-        if not s.yaw_initialized and np.all(np.isfinite(rpy_imu)):
+        rpy_ok = bool(np.all(np.isfinite(rpy_imu)))
+        if not s.yaw_initialized and rpy_ok:
             s.x[6] = _wrap(rpy_imu[2] - s.yaw0)  # yaw known at take-off
             s.yaw_initialized = True
-        if np.all(np.isfinite(rpy_imu)):
+        a_W = None
+        if accel_body is not None and rpy_ok:
+            f = np.asarray(accel_body, float)
+            if np.all(np.isfinite(f)):
+                R = rotation_rpy(rpy_imu[0], rpy_imu[1], rpy_imu[2] - s.x[6])
+                a_W = R @ f
+                a_W[2] -= self.params.gravity
+        self.predict(s, t, a_W)
+        if rpy_ok:
             s.rpy = np.array([rpy_imu[0], rpy_imu[1],
                               _wrap(rpy_imu[2] - s.x[6])])
         vb = np.asarray(velocity_body, float)
@@ -241,16 +263,23 @@ class VisualEkf:
             self.update_visual(s, visual)
         s.tick += 1
 
-    def predict(self, s: VisualEkfState, t: float):
+    def predict(self, s: VisualEkfState, t: float, a_W=None):
+        """To time t; ``a_W``: the world acceleration over the step (the
+        strapdown accelerometer), None for constant velocity."""
         dt = float(t) - s.t
         if dt <= 0:
             return
         p = self.params
         x = s.x
-        x[:3] += dt * x[3:6]
+        if a_W is None:
+            x[:3] += dt * x[3:6]
+            q = p.accel_std ** 2
+        else:
+            x[:3] += dt * x[3:6] + (0.5 * dt * dt) * a_W
+            x[3:6] += dt * a_W
+            q = p.accel_input_std ** 2
         F = np.eye(7)
         F[0, 3] = F[1, 4] = F[2, 5] = dt
-        q = p.accel_std ** 2
         Q = np.zeros((7, 7))
         for i in range(3):
             Q[i, i] = q * dt ** 4 / 4
@@ -424,6 +453,7 @@ class VisualEkfSystem(LeafSystem):
         - map_info
         - map_points (optional)
         - euler_rates (optional)
+        - acceleration (optional)
         output_ports:
         - estimated_state
         - position
@@ -436,7 +466,9 @@ class VisualEkfSystem(LeafSystem):
     (1, UltrasonicAltimeter slant range, NaN when invalid), and from
     `MonocularSlamSystem`: ``pose_visual`` (6), ``tracking`` (1), ``map_info``
     (4), ``map_points`` (abstract (N, 3) in M); ``euler_rates`` (3, Imu) only
-    fills the rates of ``estimated_state``.
+    fills the rates of ``estimated_state``; ``acceleration`` (3, Imu specific
+    force, body) drives the prediction when connected (constant velocity
+    otherwise).
 
     Outputs: ``estimated_state`` (12) [p, rpy, v, euler rates] in the world
     frame (metric), ``position`` (3), ``position_std`` (3), ``scale`` (1,
@@ -463,6 +495,7 @@ class VisualEkfSystem(LeafSystem):
         self._points = self.DeclareAbstractInputPort(
             "map_points", AbstractValue.Make(np.zeros((0, 3))))
         self._rates = self.DeclareVectorInputPort("euler_rates", 3)
+        self._accel = self.DeclareVectorInputPort("acceleration", 3)
         self._state = self.DeclareAbstractState(AbstractValue.Make(
             self.ekf.new_state(initial_position, yaw=initial_yaw)))
         self.DeclarePeriodicUnrestrictedUpdateEvent(p.period, p.offset_s,
@@ -505,9 +538,11 @@ class VisualEkfSystem(LeafSystem):
                 R_MC=rotation_rpy(*pose[3:]), map_id=int(info[0]),
                 map_origin_time=float(info[1]),
                 good=bool(self._tracking.Eval(context)[0] > 0.5))
+        accel = (self._accel.Eval(context) if self._accel.HasValue(context)
+                 else None)
         self.ekf.step(s, context.get_time(), self._rpy.Eval(context),
                       self._flow.Eval(context),
-                      float(self._alt.Eval(context)[0]), visual)
+                      float(self._alt.Eval(context)[0]), visual, accel)
         state.get_mutable_abstract_state(self._state).set_value(s)
 
     def _calc_state(self, context, output):
@@ -526,7 +561,8 @@ class VisualEkfSystem(LeafSystem):
 
 def add_visual_localization(builder, *, camera_image_port, camera_params,
                             rpy_port, velocity_body_port, altitude_port,
-                            euler_rates_port=None, initial_position,
+                            euler_rates_port=None, acceleration_port=None,
+                            initial_position,
                             initial_yaw, slam_params=None, ekf_params=None,
                             slam_rate_hz: float = 15.0):
     """Adds MonocularSlamSystem + VisualEkfSystem and wires them.
@@ -558,4 +594,6 @@ def add_visual_localization(builder, *, camera_image_port, camera_params,
     builder.Connect(altitude_port, ekf.GetInputPort("altitude"))
     if euler_rates_port is not None:
         builder.Connect(euler_rates_port, ekf.GetInputPort("euler_rates"))
+    if acceleration_port is not None:
+        builder.Connect(acceleration_port, ekf.GetInputPort("acceleration"))
     return slam, ekf

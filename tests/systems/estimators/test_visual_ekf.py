@@ -285,3 +285,47 @@ def test_end_to_end_slam_on_synthetic_views_with_sensor_models():
     assert len(pts) > 200
     near_wall = np.abs(pts[:, 0] - 3.5) < 0.15
     assert near_wall.mean() > 0.5
+
+
+def _swinging_body(accelerometer: bool, seed=0, duration=12.0):
+    """A body oscillating at 1 Hz (as under a swinging load) in x and z:
+    velocity error RMS of the filter on flow + altimeter (+ accelerometer)."""
+    rng = np.random.default_rng(seed)
+    ekf = dut.VisualEkf()
+    s = ekf.new_state((0.0, 0.0, 0.8))
+    w, a = 2 * math.pi * 1.0, 0.05  # 1 Hz, 5 cm (0.31 m/s peak)
+    err = []
+    for k in range(int(duration * RATE)):
+        t = k / RATE
+        p = np.array([a * math.sin(w * t), 0.0, 0.8 + a * math.sin(w * t)])
+        v = np.array([a * w * math.cos(w * t), 0.0, a * w * math.cos(w * t)])
+        acc = -a * w * w * math.sin(w * t)
+        f_B = (np.array([acc, 0.0, acc + 9.81])
+               + rng.normal(0, 0.05, 3)) if accelerometer else None
+        rpy = rng.normal(0, math.radians(0.5), 3)
+        flow = v[:2] + rng.normal(0, 0.1, 2)
+        alt = p[2] + rng.normal(0, 0.02)
+        ekf.step(s, t, rpy, flow, alt, None, f_B)
+        if t > 2.0:
+            err.append(s.x[3:6] - v)
+    return np.sqrt(np.mean(np.square(err), axis=0))
+
+
+def test_accelerometer_prediction_follows_a_swing_frequency_motion():
+    """The constant-velocity model lags / attenuates a 1 Hz motion (worst
+    vertically, where only the 20 Hz altimeter observes it); the strapdown
+    prediction on the accelerometer follows it."""
+    cv = _swinging_body(accelerometer=False)
+    sd = _swinging_body(accelerometer=True)
+    assert cv[2] > 0.08  # the altimeter alone misses most of 0.22 m/s RMS
+    assert sd[2] < 0.3 * cv[2]
+    assert sd[0] < 0.7 * cv[0]
+    assert sd[0] < 0.04 and sd[2] < 0.03
+
+
+def test_nan_acceleration_falls_back_on_constant_velocity():
+    ekf = dut.VisualEkf()
+    s = ekf.new_state((0.0, 0.0, 1.0))
+    ekf.step(s, 1 / RATE, (0, 0, 0), (0.0, 0.0), 1.0, None,
+             (math.nan, 0.0, 9.81))
+    assert np.all(np.isfinite(s.x)) and np.all(np.isfinite(s.P))
