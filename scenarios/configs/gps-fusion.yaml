@@ -119,14 +119,15 @@ gps:
   error_source: synthetic
   path: ''
   nmea_origin: []
-  drift_std: 5.0
-  drift_tau_s: 120.0
-  drift_velocity_tau_s: 15.0
-  multipath_rate_hz: 0.025
+  drift_std: 4.0
+  error_bound: 8.5
+  drift_tau_s: 60.0
+  drift_velocity_tau_s: 10.0
+  multipath_rate_hz: 0.03333333333333333
   multipath_scale: 3.0
   multipath_tau_s: 10.0
-  white_std: 0.7
-  vertical_scale: 1.6
+  white_std: 0.4
+  vertical_scale: 2.2
   seed: 2
 dropout:
   period_s: 100.0
