@@ -124,3 +124,26 @@ def test_slam_feedback_is_wired(tmp_path):
     assert np.all(np.isfinite(err))
     assert np.max(np.abs(err)) < 0.3
     assert np.max(np.abs(err)) > 0.0  # an estimate, not the truth
+
+
+def test_slam_feedback_keeps_the_swing_bounded(tmp_path):
+    """localization=slam as the thesis flew it (ch. 6.3-6.4): two transfers
+    on visual-inertial feedback (shortened holds; ~7 s of wall time) keep
+    the thesis's swing bounds. The EKF's strapdown prediction follows the
+    drone's swing-frequency motion: a constant-velocity model saw ~20 % of
+    the vertical speed (0.12 m/s RMS error) and the swing grew to 18 deg in
+    transfer, 12 deg holding on this run."""
+    r = _run(tmp_path, "slam", ["localization=slam", "square.dwell_time=3.0",
+                                "transfer_margin=1.0"], duration=13.0)
+    log, m = r.log, r.metrics
+    # the SLAM initialised and fed the controller for the second transfer
+    valid = log["slam/visual_valid"] > 0.5
+    assert valid.any() and log["slam/t"][np.argmax(valid)] < 8.0
+    assert m["transfer_2_max_swing"]["value"] is not None
+    assert m["max_swing_transfer"]["value"] < 15.0
+    assert m["max_swing_hold"]["value"] < 10.0
+    assert np.ptp(log["truth/position"][:, 0]) > 1.9
+    # what the controller was told: velocities at the swing's frequency
+    v_err = log["estimate/velocity"] - log["truth/velocity"]
+    rms = np.sqrt(np.mean(v_err ** 2, axis=0))
+    assert np.all(rms < 0.06), rms
