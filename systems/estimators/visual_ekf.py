@@ -4,13 +4,17 @@ The thesis localises the AR.Drone with PTAM fused with the inertial and
 altitude measurements by "an EKF and a scale estimator" [28, 29]. This is
 that fusion for the project's sensors:
 
-- EKF state x = [p_W (3), v_W (3), b_psi] (position and velocity of the body
-  in the world, the IMU's yaw bias); roll, pitch and yaw come from the IMU
-  (yaw corrected by b_psi). Prediction: strapdown on the accelerometer,
-  a_W = R(phi, theta, psi) f_B - g e_3 (the IMU's specific force, which
-  senses every force on the body: thrust, drag and a suspended load's pull),
-  with the accelerometer's and the attitude's noise as process noise; without
-  an accelerometer, constant velocity with white acceleration noise (a model
+- EKF state x = [p_W (3), v_W (3), b_psi, b_f (3)] (position and velocity
+  of the body in the world, the IMU's yaw bias, the specific force's body
+  bias); roll, pitch and yaw come from the IMU (yaw corrected by b_psi).
+  Prediction: strapdown on the accelerometer, a_W = R(phi, theta, psi)
+  (f_B - b_f) - g e_3 (the IMU's specific force senses every force on the
+  body: thrust, drag and a suspended load's pull), with the accelerometer's
+  and the attitude's noise as process noise. b_f holds the accelerometer's
+  bias and the attitude's: a tilt error (d_phi, d_theta) shows as
+  g (d_theta, -d_phi, 0) in the body; the optic flow makes it observable,
+  and (``tilt_bias_correction``) roll and pitch are corrected by it. Without
+  an accelerometer: constant velocity with white acceleration noise (a model
   that lags the body's motion: a load swinging at ~1 Hz is not followed).
 - optic flow (body-frame horizontal velocity): h = [R(phi, theta, psi)^T v]_xy,
   psi = psi_imu - b_psi;
@@ -45,6 +49,8 @@ from systems.estimators.scale_estimator import (
     ScaleState,
 )
 from uavlab.config import require
+
+_N = 10  # filter state size: p, v, b_psi, b_f
 
 # forward camera orientation in the body frame (DESIGN.md)
 _R_BC_FORWARD = (-math.pi / 2, 0.0, -math.pi / 2)
@@ -89,6 +95,11 @@ class VisualEkfParams:
     #   times g (0.1), sample-and-hold of the 200 Hz IMU at the filter rate
     #   and its 5 ms finite-difference lag [m/s^2]
     gravity: float = 9.81  # ImuParams.gravity [m/s^2]
+    initial_force_bias_std: float = 0.06  # b_f at start: accelerometer bias
+    #   0.02 and g times the attitude bias 0.3 deg (ImuParams) [m/s^2]
+    force_bias_walk: float = 0.005  # b_f random walk: the Gauss-Markov
+    #   biases' sigma sqrt(2 / tau) (tau 300 s) [m/s^2/sqrt(s)]
+    tilt_bias_correction: bool = True  # roll/pitch out = IMU - tilt of b_f
     yaw_bias_walk: float = 0.002  # yaw-bias random walk [rad/sqrt(s)]
     optic_flow_std: float = 0.1  # OpticFlowParams.noise_std [m/s]
     altimeter_std: float = 0.021  # UltrasonicParams.declared_std() [m]
@@ -97,6 +108,10 @@ class VisualEkfParams:
     visual_gate: float = 25.0  # chi-square (3 dof) gate of visual updates
     visual_gate_patience: int = 30  # frames refused before a jump is taken
     anchor_frames: int = 30  # R_WM averaged over the first frames of a map
+    anchor_position_frames: int = 10  # p_WM from the offset between the
+    #   filter's camera and the map's over the first frames (the two-view
+    #   initialisation's first view alone can be centimetres off); no
+    #   position update until it is fixed. 0: the first view only
     initial_position_std: float = 0.02  # the take-off pose is known [m]
     initial_velocity_std: float = 0.05
     initial_yaw_bias_std: float = 0.01  # [rad]
@@ -117,6 +132,7 @@ class VisualEkfParams:
     def __post_init__(self):
         for name in ("rate_hz", "altimeter_rate_hz", "accel_std",
                      "accel_input_std", "gravity",
+                     "initial_force_bias_std", "force_bias_walk",
                      "optic_flow_std", "altimeter_std", "visual_position_std",
                      "visual_yaw_std", "visual_gate", "initial_position_std",
                      "pair_max_interval_s", "history_s"):
@@ -143,8 +159,8 @@ class VisualMeasurement:
 class VisualEkfState:
     """Everything the filter changes (copyable)."""
 
-    x: np.ndarray  # [p (3), v (3), b_psi]
-    P: np.ndarray  # 7x7
+    x: np.ndarray  # [p (3), v (3), b_psi, b_f (3)]
+    P: np.ndarray  # 10x10
     t: float = 0.0
     tick: int = 0
     p_dr: np.ndarray = field(default_factory=lambda: np.zeros(3))  # dead
@@ -161,6 +177,9 @@ class VisualEkfState:
     R_WM: np.ndarray = field(default_factory=lambda: np.eye(3))
     anchor_count: int = 0  # frames averaged into R_WM so far
     anchor_rpy: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    anchor_sum_c: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    anchor_sum_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    anchor_n: int = 0  # samples (filter camera, map camera) in the sums
     scale: ScaleState = field(default_factory=ScaleState)
     pair_t: float = math.nan  # start of the current scale pair
     pair_visual: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -212,11 +231,12 @@ class VisualEkf:
         """Filter at the known take-off pose; yaw is the true initial yaw
         (the IMU yaw bias is estimated against it)."""
         p = self.params
-        x = np.zeros(7)
+        x = np.zeros(_N)
         x[:3] = position
         P = np.diag([p.initial_position_std ** 2] * 3
                     + [p.initial_velocity_std ** 2] * 3
-                    + [p.initial_yaw_bias_std ** 2])
+                    + [p.initial_yaw_bias_std ** 2]
+                    + [p.initial_force_bias_std ** 2] * 3)
         n = self._n_hist
         s = VisualEkfState(x=x, P=P, t=float(t))
         s.p_dr = np.array(position, float)
@@ -240,17 +260,16 @@ class VisualEkf:
         if not s.yaw_initialized and rpy_ok:
             s.x[6] = _wrap(rpy_imu[2] - s.yaw0)  # yaw known at take-off
             s.yaw_initialized = True
-        a_W = None
+        R = f = None
         if accel_body is not None and rpy_ok:
             f = np.asarray(accel_body, float)
             if np.all(np.isfinite(f)):
-                R = rotation_rpy(rpy_imu[0], rpy_imu[1], rpy_imu[2] - s.x[6])
-                a_W = R @ f
-                a_W[2] -= self.params.gravity
-        self.predict(s, t, a_W)
+                R = rotation_rpy(*self._attitude(s, rpy_imu))
+            else:
+                f = None
+        self.predict(s, t, R, f)
         if rpy_ok:
-            s.rpy = np.array([rpy_imu[0], rpy_imu[1],
-                              _wrap(rpy_imu[2] - s.x[6])])
+            s.rpy = np.array(self._attitude(s, rpy_imu, f is not None))
         vb = np.asarray(velocity_body, float)
         if np.all(np.isfinite(vb)) and np.all(np.isfinite(rpy_imu)):
             self.update_optic_flow(s, vb, rpy_imu)
@@ -263,28 +282,48 @@ class VisualEkf:
             self.update_visual(s, visual)
         s.tick += 1
 
-    def predict(self, s: VisualEkfState, t: float, a_W=None):
-        """To time t; ``a_W``: the world acceleration over the step (the
-        strapdown accelerometer), None for constant velocity."""
+    def _attitude(self, s: VisualEkfState, rpy_imu, corrected=True):
+        """(roll, pitch, yaw): the IMU's, yaw minus b_psi and, with
+        ``tilt_bias_correction``, roll/pitch minus the tilt that b_f holds
+        (b_f = g (d_theta, -d_phi, 0) + accelerometer bias)."""
+        roll, pitch = float(rpy_imu[0]), float(rpy_imu[1])
+        if corrected and self.params.tilt_bias_correction:
+            g = self.params.gravity
+            roll += s.x[8] / g
+            pitch -= s.x[7] / g
+        return roll, pitch, _wrap(float(rpy_imu[2]) - s.x[6])
+
+    def predict(self, s: VisualEkfState, t: float, R=None, f_B=None):
+        """To time t; ``R``, ``f_B``: attitude and specific force of the
+        strapdown prediction over the step, None for constant velocity."""
         dt = float(t) - s.t
         if dt <= 0:
             return
         p = self.params
         x = s.x
-        if a_W is None:
+        F = np.eye(_N)
+        F[0, 3] = F[1, 4] = F[2, 5] = dt
+        if f_B is None:
             x[:3] += dt * x[3:6]
             q = p.accel_std ** 2
         else:
+            a_B = R @ (f_B - x[7:10])  # world axes, before gravity
+            a_W = a_B.copy()
+            a_W[2] -= p.gravity
             x[:3] += dt * x[3:6] + (0.5 * dt * dt) * a_W
             x[3:6] += dt * a_W
             q = p.accel_input_std ** 2
-        F = np.eye(7)
-        F[0, 3] = F[1, 4] = F[2, 5] = dt
-        Q = np.zeros((7, 7))
+            F[3:6, 7:10] = -dt * R
+            F[0:3, 7:10] = (-0.5 * dt * dt) * R
+            # psi = psi_imu - b_psi: d a / d b_psi = -e_z x a_B
+            F[3, 6], F[4, 6] = dt * a_B[1], -dt * a_B[0]
+            F[0, 6], F[1, 6] = 0.5 * dt * F[3, 6], 0.5 * dt * F[4, 6]
+        Q = np.zeros((_N, _N))
         for i in range(3):
             Q[i, i] = q * dt ** 4 / 4
             Q[i, i + 3] = Q[i + 3, i] = q * dt ** 3 / 2
             Q[i + 3, i + 3] = q * dt ** 2
+            Q[7 + i, 7 + i] = p.force_bias_walk ** 2 * dt
         Q[6, 6] = p.yaw_bias_walk ** 2 * dt
         s.P = F @ s.P @ F.T + Q
         # dead reckoning: the world velocity from the flow, z from altimeter
@@ -295,7 +334,7 @@ class VisualEkf:
         S = H @ s.P @ H.T + R
         K = s.P @ H.T @ np.linalg.inv(S)
         s.x += K @ y
-        I_KH = np.eye(7) - K @ H
+        I_KH = np.eye(_N) - K @ H
         s.P = I_KH @ s.P @ I_KH.T + K @ R @ K.T  # Joseph form
         s.P = 0.5 * (s.P + s.P.T)
         return S
@@ -305,7 +344,7 @@ class VisualEkf:
         R = rotation_rpy(rpy_imu[0], rpy_imu[1], psi)
         v = s.x[3:6]
         h = (R.T @ v)[:2]
-        H = np.zeros((2, 7))
+        H = np.zeros((2, _N))
         H[:, 3:6] = R.T[:2]
         ez_v = np.array([-v[1], v[0], 0.0])  # [e_z]x v
         H[:, 6] = (R.T @ ez_v)[:2]  # d h / d b_psi
@@ -319,7 +358,7 @@ class VisualEkf:
     def update_altimeter(self, s: VisualEkfState, slant_range: float):
         c = math.cos(s.rpy[0]) * math.cos(s.rpy[1])
         c = max(c, 0.2)
-        H = np.zeros((1, 7))
+        H = np.zeros((1, _N))
         H[0, 2] = 1.0 / c
         y = np.array([slant_range - s.x[2] / c])
         self._update(s, y, H, np.array([[self.params.altimeter_std ** 2]]))
@@ -349,10 +388,11 @@ class VisualEkf:
         p_est, rpy, dr = self._lookup(s, m.time)
         p_WC_est, R_WC_est = self._camera(p_est, rpy)
         if m.map_id != s.map_id or not s.anchored:
-            self._anchor(s, m, R_WC_est)
+            self._anchor(s, m, p_WC_est, R_WC_est)
         elif s.anchor_count < p.anchor_frames:
-            self._refine_anchor(s, m, R_WC_est)
+            self._refine_anchor(s, m, p_WC_est, R_WC_est)
         averaging = s.anchor_count < p.anchor_frames
+        positioning = s.anchor_count < p.anchor_position_frames
         v_W = s.R_WM @ m.p_MC  # visual position, world axes, map units
         dr_C = self._camera(dr, rpy)[0]
         if math.isnan(s.pair_t):
@@ -373,13 +413,19 @@ class VisualEkf:
         lam = s.scale.scale
         if not math.isfinite(lam):
             return
+        if s.anchor_n > 0:
+            s.p_WM = (s.anchor_sum_c - lam * s.R_WM @ s.anchor_sum_m) \
+                / s.anchor_n
+            if positioning:
+                return
+            s.anchor_n = 0  # fixed from now on
         p_WC = s.p_WM + lam * v_W
         R_WC = s.R_WM @ m.R_MC
         R_WB = R_WC @ self.R_BC.T
         z_p = p_WC - R_WB @ self.p_BC
         yaw_vis = math.atan2(R_WB[1, 0], R_WB[0, 0])
         y = np.concatenate((z_p - p_est, [_wrap(yaw_vis - rpy[2])]))
-        H = np.zeros((4, 7))
+        H = np.zeros((4, _N))
         H[:3, :3] = np.eye(3)
         H[3, 6] = -1.0  # yaw = psi_imu - b
         R = self._R_vis
@@ -394,11 +440,19 @@ class VisualEkf:
         self._update(s, y, H, R)
         s.last_visual_time = m.time
 
-    def _anchor(self, s: VisualEkfState, m: VisualMeasurement, R_WC_est):
-        """A new map: its origin is the camera at map_origin_time."""
+    def _anchor(self, s: VisualEkfState, m: VisualMeasurement, p_WC_est,
+                R_WC_est):
+        """A new map: its origin is the camera at map_origin_time (with
+        ``anchor_position_averaging`` a first sample of the average)."""
         p0, rpy0, dr0 = self._lookup(s, m.map_origin_time)
         s.R_WM = R_WC_est @ m.R_MC.T
         s.p_WM = self._camera(p0, rpy0)[0]
+        if self.params.anchor_position_frames > 0:
+            s.anchor_sum_c = s.p_WM + p_WC_est
+            s.anchor_sum_m = np.array(m.p_MC, float)
+            s.anchor_n = 2
+        else:
+            s.anchor_n = 0
         s.map_id = m.map_id
         s.anchored = True
         s.anchor_count = 1
@@ -410,9 +464,14 @@ class VisualEkf:
         s.pair_t = math.nan
 
     def _refine_anchor(self, s: VisualEkfState, m: VisualMeasurement,
-                       R_WC_est):
+                       p_WC_est, R_WC_est):
         """Average the map's orientation over its first frames: a single IMU
-        sample's noise would tilt the whole map."""
+        sample's noise would tilt the whole map; and the samples of its
+        position."""
+        if s.anchor_count < self.params.anchor_position_frames:
+            s.anchor_sum_c = s.anchor_sum_c + p_WC_est
+            s.anchor_sum_m = s.anchor_sum_m + m.p_MC
+            s.anchor_n += 1
         sample = np.array(rpy_of(R_WC_est @ m.R_MC.T))
         d = sample - s.anchor_rpy
         d[2] = _wrap(d[2])
