@@ -264,7 +264,8 @@ class VisualEkf:
         if accel_body is not None and rpy_ok:
             f = np.asarray(accel_body, float)
             if np.all(np.isfinite(f)):
-                R = rotation_rpy(*self._attitude(s, rpy_imu))
+                # the IMU's raw tilt: b_f models its error (no double count)
+                R = rotation_rpy(*self._attitude(s, rpy_imu, False))
             else:
                 f = None
         self.predict(s, t, R, f)

@@ -329,3 +329,56 @@ def test_nan_acceleration_falls_back_on_constant_velocity():
     ekf.step(s, 1 / RATE, (0, 0, 0), (0.0, 0.0), 1.0, None,
              (math.nan, 0.0, 9.81))
     assert np.all(np.isfinite(s.x)) and np.all(np.isfinite(s.P))
+
+
+def test_tilt_bias_is_estimated_from_the_accelerometer_and_flow():
+    """A hovering body whose IMU pitch reads 0.6 deg high: the strapdown
+    prediction would see a 0.1 m/s^2 push; b_f takes it up (g d_theta), the
+    velocity stays unbiased and the output pitch is corrected."""
+    rng = np.random.default_rng(3)
+    ekf = dut.VisualEkf()
+    s = ekf.new_state((0.0, 0.0, 1.0))
+    bias = math.radians(0.6)
+    v_err, pitch_err = [], []
+    for k in range(int(40 * RATE)):
+        t = k / RATE
+        rpy = np.array([0.0, bias, 0.0]) + rng.normal(0, math.radians(0.1), 3)
+        f_B = np.array([0.0, 0.0, 9.81]) + rng.normal(0, 0.05, 3)
+        flow = rng.normal(0, 0.1, 2)
+        ekf.step(s, t, rpy, flow, 1.0 + rng.normal(0, 0.02), None, f_B)
+        if t > 30:
+            v_err.append(s.x[3])
+            pitch_err.append(s.rpy[1])
+    assert s.x[7] == pytest.approx(9.81 * bias, abs=0.3 * 9.81 * bias)
+    assert abs(np.mean(v_err)) < 0.01
+    assert abs(np.mean(pitch_err)) < 0.3 * bias
+    uncorrected = dut.VisualEkf(dut.VisualEkfParams(tilt_bias_correction=False))
+    s2 = uncorrected.new_state((0.0, 0.0, 1.0))
+    uncorrected.step(s2, 0.0, (0.0, bias, 0.0), (0.0, 0.0), 1.0, None,
+                     (0.0, 0.0, 9.81))
+    assert s2.rpy[1] == pytest.approx(bias)
+
+
+def test_map_position_is_anchored_on_many_frames(monkeypatch):
+    """A two-view initialisation whose first view is 6 cm off (the map's
+    origin is not exactly the camera at map_origin_time): anchoring p_WM on
+    the offset over the first frames removes most of it."""
+    offset_W = np.array([0.0, 0.06, 0.0])
+    exact = camera_in_map
+
+    def shifted(t, t0, ekf, scale=LAMBDA):
+        p_MC, R_MC = exact(t, t0, ekf, scale)
+        R_WC0 = dut.rotation_rpy(*truth(t0)[1]) @ ekf.R_BC
+        return p_MC - R_WC0.T @ offset_W / scale, R_MC
+
+    monkeypatch.setitem(globals(), "camera_in_map", shifted)
+    errs = {}
+    for n in (0, 10):
+        _, _, log = simulate(duration=14.0, lost=(20.0, 20.0),
+                             params=dut.VisualEkfParams(
+                                 anchor_position_frames=n))
+        t = np.array([r[0] for r in log])
+        e = np.array([r[1] - r[2] for r in log])
+        errs[n] = np.sqrt(np.mean(e[t > 6] ** 2, axis=0))
+    assert errs[0][1] > 0.04  # the first view's offset stays in the estimate
+    assert errs[10][1] < 0.6 * errs[0][1]
