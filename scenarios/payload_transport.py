@@ -96,9 +96,11 @@ class PayloadTransportConfig:
     seed: unused (deterministic), kept for uniformity.
     localization: feedback: truth, or slam (as the thesis flew it, ch.
         4.3.2 / 6.3: forward camera in a textured room, monocular SLAM and
-        visual EKF; ~real time). With slam the EKF, which does not model
-        the load, errs at the swing's frequency and the swing grows (the
-        estimate/* group logs what the controller was told).
+        visual EKF; ~2x real time). The EKF's prediction integrates the
+        IMU's specific force, which senses the load's pull, so it follows
+        the drone's swing-frequency motion (a constant-velocity model did
+        not: the swing grew past the thesis's bounds); the estimate/* group
+        logs what the controller was told, slam/* and vision/* the chain.
     controller: ida_pbc (6.5)-(6.6) | baseline (PD (5.13) + autopilot, no
         energy shaping) | swing_free_3d (coupled 3D, beyond the thesis).
     square, payload: path and load.
