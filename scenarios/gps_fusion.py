@@ -41,6 +41,7 @@ from systems.sensors.kinematics import world_to_body_batch
 from systems.sensors.optic_flow import OpticFlowParams
 from uavlab.config import require
 from uavlab.geo import GeoOrigin
+from uavlab.ground_station import live_capable
 from uavlab.metrics import (
     max_norm,
     metric,
@@ -149,6 +150,7 @@ class GpsFusionConfig:
                 "controller.mass", "must equal quadrotor.mass")
 
 
+@live_capable
 def build(config: GpsFusionConfig, session) -> BuiltRun:
     c = config
     h = build_gps_fusion(
@@ -158,10 +160,19 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
         imu=c.imu, gps=c.gps, dropout=c.dropout, optic_flow=c.optic_flow,
         ultrasonic=c.ultrasonic, barometer=c.barometer, fusion=c.fusion,
         pf=c.pf, seed=c.seed, sensor_profile=c.sensors.profile)
+    reference_port = h.reference.GetOutputPort("reference")
+    station = None
+    if session is not None and session.live:  # the ground station flies it
+        from uavlab.live import add_gps_ground_station
+
+        station = add_gps_ground_station(h.builder, session.meshcat, h,
+                                         config=c)
+        h.controller, reference_port = (station.controller,
+                                        station.reference_port)
     b, s = h.builder, h.sensors
     rec = SignalRecorder(b)
     log_truth(rec, h.plant.GetOutputPort("state"), c.log_period)
-    log_reference(rec, h.reference.GetOutputPort("reference"), c.log_period)
+    log_reference(rec, reference_port, c.log_period)
     # one "gps" group: the fix after the dropout (NaN when lost), the valid
     # flag and the receiver's error, side by side (a C++ Multiplexer)
     gps_mux = b.AddNamedSystem("gps_log_mux", Multiplexer([3, 1, 3]))
@@ -189,7 +200,9 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
         rec.add(group, smc.GetOutputPort("attitude_setpoint"),
                 {"phi_d": 0, "theta_d": 1}, period=c.controller.period)
     diagram = b.Build()
-    return BuiltRun(diagram, rec, check=truth_check(h.plant), handles=h)
+    return BuiltRun(diagram, rec, check=truth_check(h.plant), handles=h,
+                    collect=station and station.collect,
+                    initialize=station and station.initialize)
 
 
 # --- metrics --------------------------------------------------------------

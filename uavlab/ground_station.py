@@ -579,8 +579,10 @@ class MapProbe(LeafSystem):
     .. pydrake_system::
         name: MapProbe
         input_ports:
-        - <track name> (3, one per track; a 4th entry, when present, is a
-          validity flag: < 0.5 skips the sample)
+        - <track name> (one per track: the ENU position in its first 3
+          entries; a 4-vector's 4th entry is a validity flag, < 0.5 skips
+          the sample; longer vectors, a 12-state or a 9-reference, are
+          read for their first 3 only)
     """
 
     def __init__(self, station: GroundStationServer, *,
@@ -601,7 +603,7 @@ class MapProbe(LeafSystem):
         t = context.get_time()
         for name, port in self._ports:
             v = port.Eval(context)
-            if len(v) > 3 and v[3] < 0.5:
+            if len(v) == 4 and v[3] < 0.5:
                 continue
             if not np.all(np.isfinite(v[:3])):
                 continue

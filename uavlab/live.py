@@ -56,6 +56,7 @@ from pydrake.geometry import Box, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from systems.controllers.sliding_mode import SlidingModeController
 from systems.operators.meshcat_drawing import LiveDrone  # noqa: F401
 from uavlab.config import ConfigError
 
@@ -701,15 +702,17 @@ def regulation_only(law: Callable) -> Callable:
 
 @dataclass
 class GroundStation:
-    """The systems `add_tracking_ground_station` added (handles)."""
+    """The systems `add_tracking_ground_station` (or
+    `add_gps_ground_station`) added (handles)."""
 
     parameters: LiveParameters
     reference: LiveReference
-    controller: TunableLaw
-    switch: CommandSwitch
+    controller: LeafSystem  # TunableLaw (tracking), TunableSlidingMode
+    switch: CommandSwitch | None  # None: no manual piloting
     plots: list = field(default_factory=list)
     drone: LiveDrone | None = None
     station: object = None  # the page's GroundStationServer, or None
+    command_output: str = "command"  # the controller's, without a switch
 
     @property
     def reference_port(self):
@@ -719,11 +722,19 @@ class GroundStation:
     @property
     def command_port(self):
         """The command sent to the drone (autonomous or the pilot's)."""
-        return self.switch.GetOutputPort("command")
+        if self.switch is not None:
+            return self.switch.GetOutputPort("command")
+        return self.controller.GetOutputPort(self.command_output)
 
     def collect(self, root_context) -> dict:
         """The ``live/*`` log group, for `BuiltRun.collect`."""
         return self.parameters.collect(root_context)
+
+    def initialize(self, root_context) -> None:
+        """For `BuiltRun.initialize`: holds the start for the page
+        (``$UAVLAB_GROUND_STATION_WAIT``); nothing without a page."""
+        if self.station is not None:
+            self.station.wait_for_page()
 
 
 def _gain_docs(gains, tunable) -> dict:
@@ -751,6 +762,165 @@ def _flag(names):
     return fmt
 
 
+# ------------------------------ parts shared by the flying ground stations
+
+OFFSET_KEYS = (("KeyJ", "KeyU"), ("KeyK", "KeyI"), ("KeyN", "KeyY"))
+FLIGHT_CHOICES = ("landed", "flying")
+TAKE_OFF, LAND, SWITCH_LAW = ("Take off (T)", "Land (L)",
+                              "Switch control law (C)")
+
+
+def flight_controls(gain_sliders: Sequence[LiveSlider],
+                    law_names: Sequence[str], *, law: int = 0,
+                    offset_range: float = 2.0, offset_step: float = 0.05):
+    """``(sliders, selectors, buttons)`` of a flying ground station: the
+    gains, x/y/z reference offsets (J/U, K/I, N/Y), a control-law selector
+    and a Switch control law (C) button stepping it, a flight selector
+    (landed/flying) set by Take off (T) / Land (L)."""
+    sliders = list(gain_sliders)
+    for axis, keys in zip("xyz", OFFSET_KEYS):
+        sliders.append(LiveSlider(
+            f"reference offset {axis} [m]", -offset_range, offset_range,
+            0.0, step=offset_step, decrement_key=keys[0],
+            increment_key=keys[1]))
+    selectors = [LiveSelector("control law", tuple(law_names), initial=law),
+                 LiveSelector("flight", FLIGHT_CHOICES, initial=1)]
+    buttons = [LiveButton(TAKE_OFF, "KeyT", (("flight", 1.0),)),
+               LiveButton(LAND, "KeyL", (("flight", 0.0),)),
+               LiveButton(SWITCH_LAW, "KeyC", cycles="control law")]
+    return sliders, selectors, buttons
+
+
+@dataclass
+class _FlightLoop:
+    """`add_flight_loop`'s systems and ports."""
+
+    parameters: LiveParameters
+    reference: LiveReference
+    gains: object  # output port: the gain sliders' values
+    law: object  # output port (1): the control-law index
+    flying: object  # output port (1): 1 flying, 0 landed
+
+
+def add_flight_loop(builder, meshcat, reference_port, *, sliders,
+                    selectors, buttons, n_gains: int,
+                    pilot: PilotParams | None, period: float,
+                    ground: float = 0.0) -> _FlightLoop:
+    """The `LiveParameters` of `flight_controls` and the `LiveReference`
+    they shift and ground, fed by `reference_port` (9)."""
+    from pydrake.systems.primitives import Demultiplexer
+
+    parameters = builder.AddSystem(LiveParameters(
+        meshcat, sliders=sliders, selectors=selectors, buttons=buttons,
+        pilot=pilot, period=period))
+    parameters.set_name("live_parameters")
+    split_values = builder.AddSystem(Demultiplexer([n_gains, 3]))
+    builder.Connect(parameters.GetOutputPort("values"),
+                    split_values.get_input_port(0))
+    split_selections = builder.AddSystem(Demultiplexer([1, 1]))
+    builder.Connect(parameters.GetOutputPort("selections"),
+                    split_selections.get_input_port(0))
+    reference = builder.AddSystem(LiveReference(ground))
+    reference.set_name("live_reference")
+    builder.Connect(reference_port, reference.GetInputPort("reference"))
+    builder.Connect(split_values.get_output_port(1),
+                    reference.GetInputPort("offset"))
+    builder.Connect(split_selections.get_output_port(1),
+                    reference.GetInputPort("flying"))
+    return _FlightLoop(parameters, reference,
+                       split_values.get_output_port(0),
+                       split_selections.get_output_port(0),
+                       split_selections.get_output_port(1))
+
+
+def open_flight_page(builder, meshcat, loop: _FlightLoop, station, *,
+                     title: str, duration, thesis: str, law_names,
+                     gain_group: str, docs: dict | None = None,
+                     status: dict | None = None):
+    """The page of a flying ground station: every control of `loop`
+    (gains in `gain_group`, offsets in "reference"), the relay with the
+    flight, control-law (and piloting) status plus `status`. `station`: a
+    `GroundStationServer` to use, or True (the one of `meshcat`)."""
+    from uavlab import ground_station as gs
+
+    page = (station if isinstance(station, gs.GroundStationServer)
+            else gs.open_station(meshcat, title, duration=duration,
+                                 thesis=thesis))
+    parameters = loop.parameters
+    groups = {}
+    for s in parameters.sliders:
+        groups[s.name] = ("reference" if s.name.startswith(
+            "reference offset") else gain_group)
+    register_live_parameters(page, parameters, groups=groups, docs=docs)
+    relay_status = {"flight": (loop.flying, _flag(FLIGHT_CHOICES)),
+                    "control law": (loop.law, _flag(tuple(law_names)))}
+    if parameters.pilot is not None:
+        relay_status["piloting"] = (parameters.GetOutputPort("manual"),
+                                    _flag(("autonomous", "MANUAL (pilot)")))
+    relay_status.update(status or {})
+    gs.add_relay(builder, meshcat, page, status=relay_status)
+    return page
+
+
+def frame_live_view(meshcat, lower, upper, *, arm_length: float) -> float:
+    """Points `meshcat`'s camera at the box [lower, upper] as a replay is
+    framed (`uavlab.replay.framing_camera`) and returns the scale that
+    makes a drone of `arm_length` visible at that distance
+    (`uavlab.replay.visible_scale`)."""
+    from uavlab.replay import framing_camera, visible_scale
+
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    eye, target = framing_camera(lower, upper)
+    meshcat.SetCameraPose(eye, target)
+    return visible_scale(float(np.max(upper - lower)), arm_length)
+
+
+def position_plot(T: int, R: int, estimates=(), *,
+                  title: str = "Position and reference (Figs. 4-5, 4-6)",
+                  min_spans=(0.1, 0.1, 0.2), note: str = ""):
+    """x, y, z rows: the truth at `T`, each ``(label, index)`` of
+    `estimates` dotted, the reference at `R` dashed."""
+    from uavlab.ground_station import PlotRow, PlotSpec, Trace
+
+    rows = []
+    for i, axis in enumerate("xyz"):
+        traces = [Trace(f"{axis} true", T + i, color="#ff7f0e")]
+        for k, (label, index) in enumerate(estimates):
+            traces.append(Trace(f"{axis} {label}", index + i, dash="dot",
+                                color=("#2ca02c", "#d62728", "#9467bd",
+                                       "#8c564b")[k % 4]))
+        traces.append(Trace(f"{axis} reference", R + i, dash="dash",
+                            color="#1f77b4"))
+        rows.append(PlotRow(f"{axis} [m]", traces, min_span=min_spans[i]))
+    return PlotSpec("position", title, rows, note=note)
+
+
+def tracking_error_plot(T: int, R: int, *, title: str, min_span=0.05):
+    from uavlab.ground_station import PlotRow, PlotSpec, Trace
+
+    return PlotSpec("tracking_error", title, [PlotRow("error [m]", [
+        Trace(f"e_{a}", ((T + i, 1.0), (R + i, -1.0)))
+        for i, a in enumerate("xyz")], min_span=min_span)])
+
+
+def attitude_plot(T: int, phi_d: int, theta_d: int, psi_d=None, *,
+                  title: str = "Attitude and its commands"):
+    from uavlab.ground_station import PlotRow, PlotSpec, Trace
+
+    deg = 180.0 / math.pi
+    yaw = [Trace("ψ", T + 5, deg, color="#2ca02c")]
+    if psi_d is not None:
+        yaw.append(Trace("ψ_d", psi_d, deg, "dash", "#7f7f7f"))
+    return PlotSpec("attitude", title, [
+        PlotRow("roll φ [deg]", [Trace("φ", T + 3, deg, color="#d62728"),
+                                 Trace("φ_d", phi_d, deg, "dash",
+                                       "#7f7f7f")], min_span=2.0),
+        PlotRow("pitch θ [deg]", [Trace("θ", T + 4, deg, color="#1f77b4"),
+                                  Trace("θ_d", theta_d, deg, "dash",
+                                        "#7f7f7f")], min_span=2.0),
+        PlotRow("yaw ψ [deg]", yaw, min_span=2.0)])
+
+
 def tracking_plots(estimated: bool):
     """The page's plots of a tracking ground station (on the 37-vector
     [truth (12), feedback (12), reference (9), command (4)])."""
@@ -758,29 +928,10 @@ def tracking_plots(estimated: bool):
 
     T, F, R, C = 0, 12, 24, 33
     deg = 180.0 / math.pi
-    src = F if estimated else T
-    rows = []
-    for i, axis in enumerate("xyz"):
-        traces = [Trace(f"{axis} true", T + i, color="#ff7f0e"),
-                  Trace(f"{axis} reference", R + i, dash="dash",
-                        color="#1f77b4")]
-        if estimated:
-            traces.insert(1, Trace(f"{axis} estimated", F + i, dash="dot",
-                                   color="#2ca02c"))
-        rows.append(PlotRow(f"{axis} [m]", traces,
-                            min_span=0.2 if axis == "z" else 0.1))
-    position = PlotSpec(
-        "position", "Position and reference (Figs. 4-5, 4-6)", rows,
+    position = position_plot(
+        T, R, [("estimated", F)] if estimated else (),
         note="z axis spans >= 0.2 m: millimetre offsets are not magnified.")
-    attitude = PlotSpec("attitude", "Attitude and its commands", [
-        PlotRow("roll φ [deg]", [Trace("φ", T + 3, deg, color="#d62728"),
-                                 Trace("φ_d", C + 0, deg, "dash",
-                                       "#7f7f7f")], min_span=2.0),
-        PlotRow("pitch θ [deg]", [Trace("θ", T + 4, deg, color="#1f77b4"),
-                                  Trace("θ_d", C + 1, deg, "dash",
-                                        "#7f7f7f")], min_span=2.0),
-        PlotRow("yaw ψ [deg]", [Trace("ψ", T + 5, deg, color="#2ca02c")],
-                min_span=2.0)])
+    attitude = attitude_plot(T, C + 0, C + 1)
     commands = PlotSpec("commands", "Autopilot commands (Fig. 4-8)", [
         PlotRow("tilt [deg]", [Trace("φ_d roll", C + 0, deg),
                                Trace("θ_d pitch", C + 1, deg)],
@@ -789,16 +940,14 @@ def tracking_plots(estimated: bool):
                                     color="#2ca02c")], min_span=0.1),
         PlotRow("ψ̇_d [deg/s]", [Trace("ψ̇_d yaw rate", C + 3, deg,
                                       color="#9467bd")], min_span=5.0)])
-    error = PlotSpec("tracking_error", "Tracking error, true - reference "
-                     "(Fig. 4-7)", [PlotRow("error [m]", [
-                         Trace(f"e_{a}", ((T + i, 1.0), (R + i, -1.0)))
-                         for i, a in enumerate("xyz")], min_span=0.05)])
+    error = tracking_error_plot(
+        T, R, title="Tracking error, true - reference (Fig. 4-7)")
     plots = [position, error, attitude, commands]
     if estimated:
         plots.insert(2, PlotSpec(
             "estimator_error", "Estimator error, estimate - true", [
                 PlotRow("error [m]", [
-                    Trace(f"{a} error", ((src + i, 1.0), (T + i, -1.0)))
+                    Trace(f"{a} error", ((F + i, 1.0), (T + i, -1.0)))
                     for i, a in enumerate("xyz")], min_span=0.02)]))
     return plots
 
@@ -833,50 +982,25 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
     `GroundStationServer` uses that one; False draws the two in-scene
     `LivePlot` panels of Meshcat instead (no page).
     """
-    from pydrake.systems.primitives import Demultiplexer, Multiplexer
+    from pydrake.systems.primitives import Multiplexer
 
     from systems.controllers.pd import pd_position_command
 
     if replaces is not None:
         builder.Disconnect(replaces, command_port)
     period = getattr(gains, "period", 0.01)
-    sliders = []
+    gain_sliders = []
     for name in tunable:
         v = float(getattr(gains, name))
         top = max(4.0 * v, 1.0)
-        sliders.append(LiveSlider(name, 0.0, top, v, step=top / 400))
-    for axis, keys in zip("xyz", (("KeyJ", "KeyU"), ("KeyK", "KeyI"),
-                                  ("KeyN", "KeyY"))):
-        sliders.append(LiveSlider(f"reference offset {axis} [m]", -2.0, 2.0,
-                                  0.0, step=0.05, decrement_key=keys[0],
-                                  increment_key=keys[1]))
+        gain_sliders.append(LiveSlider(name, 0.0, top, v, step=top / 400))
     law_names = ("PD + feed-forward", "set-point PD (5.13)")
-    selectors = [LiveSelector("control law", law_names),
-                 LiveSelector("flight", ("landed", "flying"), initial=1)]
-    buttons = [LiveButton("Take off (T)", "KeyT", (("flight", 1.0),)),
-               LiveButton("Land (L)", "KeyL", (("flight", 0.0),)),
-               LiveButton("Switch control law (C)", "KeyC",
-                          cycles="control law")]
-    parameters = builder.AddSystem(LiveParameters(
-        meshcat, sliders=sliders, selectors=selectors, buttons=buttons,
-        pilot=pilot, period=period))
-    parameters.set_name("live_parameters")
-    n_gains = len(tunable)
-
-    split_values = builder.AddSystem(Demultiplexer([n_gains, 3]))
-    builder.Connect(parameters.GetOutputPort("values"),
-                    split_values.get_input_port(0))
-    split_selections = builder.AddSystem(Demultiplexer([1, 1]))
-    builder.Connect(parameters.GetOutputPort("selections"),
-                    split_selections.get_input_port(0))
-
-    reference = builder.AddSystem(LiveReference())
-    reference.set_name("live_reference")
-    builder.Connect(reference_port, reference.GetInputPort("reference"))
-    builder.Connect(split_values.get_output_port(1),
-                    reference.GetInputPort("offset"))
-    builder.Connect(split_selections.get_output_port(1),
-                    reference.GetInputPort("flying"))
+    sliders, selectors, buttons = flight_controls(gain_sliders, law_names)
+    loop = add_flight_loop(builder, meshcat, reference_port,
+                           sliders=sliders, selectors=selectors,
+                           buttons=buttons, n_gains=len(tunable),
+                           pilot=pilot, period=period)
+    parameters, reference = loop.parameters, loop.reference
 
     controller = builder.AddSystem(TunableLaw(
         [ControlLaw("PD + feed-forward", pd_position_command, gains),
@@ -887,10 +1011,8 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
     builder.Connect(state_port, controller.GetInputPort("state"))
     builder.Connect(reference.GetOutputPort("reference"),
                     controller.GetInputPort("reference"))
-    builder.Connect(split_values.get_output_port(0),
-                    controller.GetInputPort("gains"))
-    builder.Connect(split_selections.get_output_port(0),
-                    controller.GetInputPort("law"))
+    builder.Connect(loop.gains, controller.GetInputPort("gains"))
+    builder.Connect(loop.law, controller.GetInputPort("law"))
 
     switch = builder.AddSystem(CommandSwitch(4))
     switch.set_name("live_command_switch")
@@ -907,20 +1029,11 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
     if station is not False:
         from uavlab import ground_station as gs
 
-        page = (station if isinstance(station, gs.GroundStationServer)
-                else gs.open_station(meshcat, title, duration=duration,
-                                     thesis=thesis))
-        groups = {name: "gains (5.13)-(5.15)" for name in tunable}
-        groups.update({s.name: "reference" for s in sliders[n_gains:]})
-        register_live_parameters(page, parameters, groups=groups,
-                                    docs=_gain_docs(gains, tunable))
-        gs.add_relay(builder, meshcat, page, status={
-            "flight": (split_selections.get_output_port(1),
-                       _flag(("landed", "flying"))),
-            "control law": (split_selections.get_output_port(0),
-                            _flag(law_names)),
-            "piloting": (parameters.GetOutputPort("manual"),
-                         _flag(("autonomous", "MANUAL (pilot)")))})
+        page = open_flight_page(
+            builder, meshcat, loop, station, title=title, duration=duration,
+            thesis=thesis, law_names=law_names,
+            gain_group="gains (5.13)-(5.15)",
+            docs=_gain_docs(gains, tunable))
         truth = truth_port if truth_port is not None else state_port
         estimated = not _same_port(truth, state_port)
         mux = builder.AddSystem(Multiplexer([12, 12, 9, 4]))
@@ -939,20 +1052,20 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
         builder.Connect(state_port, mux.get_input_port(0))
         builder.Connect(reference.GetOutputPort("reference"),
                         mux.get_input_port(1))
-        position_plot = builder.AddSystem(LivePlot(
+        position_plot_ = builder.AddSystem(LivePlot(
             meshcat, title="position", size=21,
             signals={"x": 0, "x_ref": 12, "z": 2, "z_ref": 14, "y": 1,
                      "y_ref": 13},
             origin=(-2.0, 3.0, 0.3)))
         builder.Connect(mux.get_output_port(0),
-                        position_plot.GetInputPort("signal"))
+                        position_plot_.GetInputPort("signal"))
         command_plot = builder.AddSystem(LivePlot(
             meshcat, title="command", size=4,
             signals={"phi_d": 0, "theta_d": 1, "zdot_d": 2, "psidot_d": 3},
             origin=(-2.0, 3.0, 2.6)))
         builder.Connect(switch.GetOutputPort("command"),
                         command_plot.GetInputPort("signal"))
-        plots = [position_plot, command_plot]
+        plots = [position_plot_, command_plot]
         # Look at the flight area and, behind it, the two plot panels.
         meshcat.SetCameraPose(np.array([0.0, -6.0, 3.0]),
                               np.array([0.0, 1.5, 1.4]))
@@ -963,6 +1076,281 @@ def add_tracking_ground_station(builder, meshcat, *, state_port,
                         else state_port, drone.GetInputPort("state"))
     return GroundStation(parameters, reference, controller, switch,
                          plots, drone, page)
+
+
+# ----------------------------------------- the gps-fusion ground station
+
+# The twisting gains of (4.4)-(4.6), (4.28) on the page; k1 and k2 act on
+# x and y (with the embedded altitude PD, ``vertical="external"``, the z
+# channel is feed-forward only and its gains unused).
+SLIDING_GAINS = ("k1 (x, y) [1/s]", "k2 (x, y) [1/s]", "r1 [m/s^2]",
+                 "r2 [m/s^2]", "epsilon [m]")
+SLIDING_GAIN_DOCS = {
+    SLIDING_GAINS[0]: ("sigma = e + k1 int(e), (4.4) (Table 4.1)", "1/s"),
+    SLIDING_GAINS[1]: ("damping of sigma_dot, (4.6)", "1/s"),
+    SLIDING_GAINS[2]: ("gain of sat(sigma/epsilon), > r2 + a (4.17)",
+                       "m/s^2"),
+    SLIDING_GAINS[3]: ("gain of sat(sigma_dot/epsilon), > a (4.13)",
+                       "m/s^2"),
+    SLIDING_GAINS[4]: ("saturation width replacing sgn, (4.28)", "m"),
+}
+SLIDING_LAWS = ("twisting", "super_twisting")
+ESTIMATOR_LABELS = {"ekf": "EKF", "pf": "PF", "bias_ekf": "bias EKF",
+                    "pf_bias": "bias PF"}
+# the gps-fusion figures' colours (tab: palette), on the page and the map
+ESTIMATOR_COLORS = {"ekf": "#d62728", "pf": "#2ca02c",
+                    "bias_ekf": "#9467bd", "pf_bias": "#8c564b"}
+
+
+class TunableSlidingMode(SlidingModeController):
+    """`SlidingModeController` (4.4)-(4.21) whose twisting gains and
+    law come from input ports (the live sliders and selector).
+
+    Every control period the configured `SlidingModeParams` are
+    replaced by the inputs (``gains``: k1 and k2 of x and y, r1, r2,
+    epsilon; ``law``: 0 twisting, 1 super-twisting, with its
+    configured gains) and the law of the parent runs on them, so the
+    command is a function of the inputs and the controller's own
+    state only. Switching law keeps int(e); super-twisting's integral
+    v starts where it was.
+
+    .. pydrake_system::
+        name: TunableSlidingMode
+        input_ports:
+        - estimated_state
+        - reference
+        - angle_offset (optional)
+        - gains (5)
+        - law (1)
+        output_ports:
+        - attitude_command
+        - attitude_setpoint
+        - ardrone_command
+        - virtual_control
+    """
+
+    def __init__(self, params):
+        super().__init__(params)
+        self.configured = params
+        self._gains_in = self.DeclareVectorInputPort(
+            "gains", len(SLIDING_GAINS))
+        self._law_in = self.DeclareVectorInputPort("law", 1)
+        self._key = None
+
+    def params_for(self, gains, law_index):
+        """The `SlidingModeParams` of these input values."""
+        base = self.configured
+        k1, k2, r1, r2, eps = (float(g) for g in gains)
+        tw = base.twisting
+        law = SLIDING_LAWS[min(len(SLIDING_LAWS) - 1,
+                               max(0, int(round(float(law_index)))))]
+        return dataclasses.replace(
+            base, law=law, twisting=dataclasses.replace(
+                tw, k1=(k1, k1, tw.k1[2]), k2=(k2, k2, tw.k2[2]),
+                r1=max(0.0, r1), r2=max(0.0, r2),
+                epsilon=max(eps, 1e-3)))
+
+    def _update(self, context, discrete_state):
+        key = (tuple(self._gains_in.Eval(context)),
+               float(self._law_in.Eval(context)[0]))
+        if key != self._key:  # rebuilt (and validated) on a change only
+            self._key, self.params = key, self.params_for(*key)
+        super()._update(context, discrete_state)
+
+
+def gps_plots(estimators: Sequence[str], feedback: str, *, hover: float):
+    """The page's plots of the gps-fusion ground station, on the vector
+    [truth (12), feedback (12), reference (9), set-point (5),
+    thrust-torque (4), each estimator's state (12), GPS error (3), GPS
+    valid (1)]."""
+    from uavlab.ground_station import PlotRow, PlotSpec, Trace
+
+    T, F, R, C, U, E = 0, 12, 24, 33, 38, 42
+    G = E + 12 * len(estimators)
+    V = G + 3
+    deg = 180.0 / math.pi
+    fb = ESTIMATOR_LABELS.get(feedback, feedback)
+    position = position_plot(
+        T, R, [] if feedback == "truth" else [(f"{fb} (feedback)", F)],
+        title=f"Position, reference and the {fb} feedback "
+              "(Figs. 3-6, 3-10)", min_spans=(0.5, 0.5, 0.5))
+    rows = []
+    for i, axis in enumerate("xyz"):
+        traces = [Trace(f"{axis} {ESTIMATOR_LABELS.get(n, n)}",
+                        ((E + 12 * k + i, 1.0), (T + i, -1.0)),
+                        color=ESTIMATOR_COLORS.get(n, ""))
+                  for k, n in enumerate(estimators)]
+        traces.append(Trace(f"{axis} GPS fix", G + i, dash="dot",
+                            color="#999999"))
+        rows.append(PlotRow(f"{axis} error [m]", traces, min_span=0.5))
+    rows.append(PlotRow("GPS fix (1 valid, 0 lost)",
+                        [Trace("GPS valid", V, color="#1d232b")],
+                        min_span=1.0))
+    estimator_error = PlotSpec(
+        "estimator_error", "Estimator position error, estimate - true "
+        "(Figs. 3-4, 3-11), and the GPS fix's error", rows,
+        note="All estimators run on the same measurements; the feedback "
+             f"one ({fb}) closes the loop.")
+    error = tracking_error_plot(
+        T, R, title="Tracking error, true - reference (Fig. 3-7)",
+        min_span=0.2)
+    attitude = attitude_plot(T, C + 0, C + 1, C + 2,
+                             title="Orientation and its set-point "
+                                   "(Fig. 3-5)")
+    commands = PlotSpec("commands", "Sliding-mode set-point (4.18)-(4.21) "
+                        "and the embedded PD's thrust", [
+                            PlotRow("tilt [deg]", [
+                                Trace("φ_d roll", C + 0, deg),
+                                Trace("θ_d pitch", C + 1, deg)],
+                                min_span=2.0),
+                            PlotRow("thrust T [N]", [
+                                Trace("T", U + 0, color="#2ca02c"),
+                                Trace("hover m g", (), offset=hover,
+                                      dash="dot", color="#7f7f7f")],
+                                min_span=1.0)])
+    return [position, estimator_error, error, attitude, commands]
+
+
+def add_gps_ground_station(builder, meshcat, handles, *, config,
+                           station=True) -> GroundStation:
+    """The live ground station of ``gps-fusion`` (ch. 3, 4.3.1).
+
+    `handles`: `diagrams.gps_fusion.GpsFusionHandles`; `config`: the
+    scenario's `GpsFusionConfig` (``controller``, ``feedback``,
+    ``reference``, ``quadrotor``, ``duration``, ``map_origin``).
+
+    The scenario's sliding-mode controller is removed and a
+    `TunableSlidingMode` on the same feedback takes its place (the
+    handles' ``controller`` is stale afterwards: use the returned
+    ``controller``), on a `LiveReference` that the shadow controller
+    reads too. The page has the twisting gains, reference offsets (+-5 m),
+    the law selector and switch, take-off and landing (a landed
+    reference holds z = 0: the embedded altitude PD sets it down) —
+    no manual piloting: the outdoor platform's set-point is an attitude
+    and an altitude, not the AR.Drone's stick command; the plots of
+    `gps_plots`; the map (Fig. 2-5) with the reference, true, GPS-measured
+    and every estimator's track on geodetic axes around
+    ``config.map_origin``; the status of the flight, the law and the GPS
+    fix. The 3-D view shows the drone (enlarged to be seen) and the
+    planned path, framed like a replay."""
+    from pydrake.systems.primitives import Multiplexer
+
+    from systems.references import make_reference
+    from uavlab import ground_station as gs
+
+    c, h = config, handles
+    smc = c.controller
+    law = SLIDING_LAWS.index(smc.law) if smc.law in SLIDING_LAWS else 0
+    gain_values = (smc.twisting.k1[0], smc.twisting.k2[0], smc.twisting.r1,
+                   smc.twisting.r2, smc.twisting.epsilon)
+    gain_sliders = []
+    for name, v in zip(SLIDING_GAINS, gain_values):
+        low = 0.05 if name.startswith("epsilon") else 0.0
+        top = max(4.0 * float(v), 1.0)
+        gain_sliders.append(LiveSlider(name, low, top, float(v),
+                                       step=top / 400))
+    sliders, selectors, buttons = flight_controls(
+        gain_sliders, SLIDING_LAWS, law=law, offset_range=5.0,
+        offset_step=0.1)
+    source = h.reference.GetOutputPort("reference")
+    loop = add_flight_loop(builder, meshcat, source, sliders=sliders,
+                           selectors=selectors, buttons=buttons,
+                           n_gains=len(SLIDING_GAINS), pilot=None,
+                           period=smc.period)
+    flown = loop.reference.GetOutputPort("reference")
+
+    state = h.plant.GetOutputPort("state")
+    feedback = (state if c.feedback == "truth"
+                else h.estimators[c.feedback]["estimated_state"])
+    builder.RemoveSystem(h.controller)
+    controller = builder.AddSystem(TunableSlidingMode(smc))
+    controller.set_name("live_sliding_mode")
+    builder.Connect(feedback, controller.GetInputPort("estimated_state"))
+    builder.Connect(flown, controller.GetInputPort("reference"))
+    builder.Connect(loop.gains, controller.GetInputPort("gains"))
+    builder.Connect(loop.law, controller.GetInputPort("law"))
+    builder.Connect(controller.GetOutputPort("attitude_setpoint"),
+                    h.attitude.GetInputPort("setpoint"))
+    builder.Disconnect(source, h.shadow.GetInputPort("reference"))
+    builder.Connect(flown, h.shadow.GetInputPort("reference"))
+
+    result = GroundStation(loop.parameters, loop.reference, controller,
+                           None, command_output="attitude_setpoint")
+    if station is False:
+        return result
+    s = h.sensors
+    fb = ESTIMATOR_LABELS.get(c.feedback, c.feedback)
+    page = open_flight_page(
+        builder, meshcat, loop, station,
+        title=f"gps-fusion: {smc.law} on {fb} feedback",
+        duration=c.duration,
+        thesis="ch. 3, 4.3.1: EKF/PF on GPS, sliding mode (4.4)-(4.21)",
+        law_names=SLIDING_LAWS,
+        gain_group="twisting gains (4.4)-(4.6), (4.28)",
+        docs=SLIDING_GAIN_DOCS,
+        status={"GPS": (s["position_fix_valid"], _flag(("lost", "fix")))})
+    page.add_note("Super-twisting runs its configured gains; the sliders "
+                  "tune the twisting law. Land sets the reference to the "
+                  "ground; Take off climbs back to it.")
+    names = tuple(h.estimators)
+    sizes = [12, 12, 9, 5, 4] + [12] * len(names) + [3, 1]
+    mux = builder.AddSystem(Multiplexer(sizes))
+    mux.set_name("station_signals")
+    ports = ([state, feedback, flown,
+              controller.GetOutputPort("attitude_setpoint"),
+              h.attitude.GetOutputPort("thrust_torque")]
+             + [h.estimators[n]["estimated_state"] for n in names]
+             + [s["gps_error"], s["position_fix_valid"]])
+    for i, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(i))
+    hover = c.quadrotor.mass * c.quadrotor.gravity
+    result.plots = [gs.add_plot(builder, page, mux.get_output_port(0), plot)
+                    for plot in gps_plots(names, c.feedback, hover=hover)]
+
+    # The map (Fig. 2-5): the GPS fix with its valid flag (4 entries).
+    tracks = [gs.MapTrack("reference", "reference", color="#1f77b4"),
+              gs.MapTrack("true", "true", color="#ff7f0e"),
+              gs.MapTrack("GPS fixes", "measured", color="#7f7f7f",
+                          mode="markers")]
+    tracks += [gs.MapTrack(ESTIMATOR_LABELS.get(n, n), "estimated",
+                           color=ESTIMATOR_COLORS.get(n, ""))
+               for n in names]
+    page.add_map(c.map_origin, tracks)
+    fix = builder.AddSystem(Multiplexer([3, 1]))
+    fix.set_name("station_gps_fix")
+    builder.Connect(s["position_fix"], fix.get_input_port(0))
+    builder.Connect(s["position_fix_valid"], fix.get_input_port(1))
+    track_ports = {"reference": flown, "true": state,
+                   "GPS fixes": fix.get_output_port(0)}
+    track_ports.update({ESTIMATOR_LABELS.get(n, n):
+                        h.estimators[n]["estimated_state"] for n in names})
+    probe = builder.AddSystem(gs.MapProbe(
+        page, sizes={k: p.size() for k, p in track_ports.items()},
+        period=0.2))
+    probe.set_name("station_map")
+    for name, port in track_ports.items():
+        builder.Connect(port, gs.map_port(probe, name))
+    result.plots.append(probe)
+    result.station = page
+
+    # The 3-D view: the planned path from the ground up, framed like a
+    # replay, and the drone enlarged to be seen at that distance.
+    ref = make_reference(c.reference)
+    times = np.linspace(0.0, c.duration, 400)
+    path = np.array([ref.evaluate(float(t))[0] for t in times], float)
+    meshcat.SetLine("/reference", path.T, 2.0, Rgba(0.12, 0.47, 0.71, 1.0))
+    lower, upper = path.min(axis=0), path.max(axis=0)
+    lower[2] = 0.0
+    arm = c.quadrotor.arm_length
+    scale = frame_live_view(meshcat, lower, upper, arm_length=arm)
+    result.drone = builder.AddSystem(LiveDrone(meshcat,
+                                               arm_length=arm * scale))
+    result.drone.set_name("live_drone")
+    builder.Connect(state, result.drone.GetInputPort("state"))
+    if scale > 1.0:
+        page.add_note(f"3-D view: the drone is drawn x{scale:.3g} to be "
+                      "seen.")
+    return result
 
 
 # ------------------------------------------- the haptic ground station
