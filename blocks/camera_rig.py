@@ -29,32 +29,57 @@ from systems.sensors.cameras import (
     FORWARD_CAMERA,
     CameraParams,
     add_color_camera,
+    add_windowed_color_camera,
 )
 
 
 def add_drone_camera(builder, scene_graph, state_port, *,
                      camera: CameraParams = FORWARD_CAMERA,
                      geometry: DroneGeometryParams = DroneGeometryParams(),
-                     prefix: str = "", on_demand: bool = False) -> Block:
+                     prefix: str = "", on_demand: bool = False,
+                     windowed: bool = False) -> Block:
     """The drone's visual driven by ``state_port`` (12) and ``camera``
     mounted on it (a `ColorCamera`: colour only, held at ``camera.rate``).
 
+    ``windowed``: a `WindowedColorCamera` instead, which renders at each
+    tick only the window of the frame its ``window`` input asks for (the
+    full frame while unconnected or not valid); connect its consumer's
+    request with `connect_window` (the face detector's ``render_window``:
+    it depends on the tracker's state only, so the loop camera -> detector
+    -> camera is not algebraic). The block then also gives
+    ``image_window`` (where ``color_image`` lies in the frame, for the
+    detector's ``image_window``).
+
     Systems: ``geometry`` (``<prefix>drone_geometry``), ``camera``
     (``<prefix><camera.name>_camera``). Signals: ``color_image``
-    (ImageRgba8U) and ``camera_pose`` (the camera's pose in the world).
-    ``params``: ``camera`` and ``frame_id`` (the body's SceneGraph frame,
-    for more sensors on the same drone).
+    (ImageRgba8U), ``camera_pose`` (the camera's pose in the world) and,
+    windowed, ``image_window``. ``params``: ``camera`` and ``frame_id``
+    (the body's SceneGraph frame, for more sensors on the same drone).
     """
     drone = add_drone_geometry(builder, scene_graph, state_port,
                                name=f"{prefix}drone", params=geometry)
-    cam = add_color_camera(builder, scene_graph, drone.frame_id, camera,
-                           name=f"{prefix}{camera.name}_camera",
-                           on_demand=on_demand)
+    name = f"{prefix}{camera.name}_camera"
+    outputs = {}
+    if windowed:
+        cam = add_windowed_color_camera(builder, scene_graph,
+                                        drone.frame_id, camera, name=name)
+        outputs["image_window"] = cam.GetOutputPort("image_window")
+    else:
+        cam = add_color_camera(builder, scene_graph, drone.frame_id, camera,
+                               name=name, on_demand=on_demand)
+    outputs.update(color_image=cam.GetOutputPort("color_image"),
+                   camera_pose=cam.GetOutputPort("body_pose_in_world"))
     return Block(
         systems={"geometry": drone.system, "camera": cam},
-        outputs={"color_image": cam.GetOutputPort("color_image"),
-                 "camera_pose": cam.GetOutputPort("body_pose_in_world")},
+        outputs=outputs,
         params={"camera": camera, "frame_id": drone.frame_id})
+
+
+def connect_window(builder, camera_block: Block, window_port) -> None:
+    """Connects ``window_port`` (5: ``[x0, y0, x1, y1, valid]``) to a
+    windowed camera block's ``window`` input."""
+    builder.Connect(window_port,
+                    camera_block.system("camera").GetInputPort("window"))
 
 
 def drone_state_facing(face_xyz, distance: float,

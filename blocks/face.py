@@ -117,7 +117,8 @@ def add_face_tracking(builder, camera_image_port, *, camera: CameraParams,
                       detection: FaceDetectionParams = FaceDetectionParams(),
                       tracker: FaceTrackerParams | None = None,
                       face_diameter: float = 0.16, run_seed: int,
-                      prefix: str = "", instance: int = 0) -> Block:
+                      prefix: str = "", instance: int = 0,
+                      image_window_port=None) -> Block:
     """Haar detection, Kalman tracking and relative position on the frames
     of ``camera_image_port`` (ImageRgba8U, taken by ``camera``).
 
@@ -135,7 +136,12 @@ def add_face_tracking(builder, camera_image_port, *, camera: CameraParams,
     ``tracker_state`` ([chi, V]), ``tracker_status`` ([acquired, I_lost,
     case of (5.2)]), ``tracker_measurement`` (zeta of (5.2)),
     ``face_valid`` (1 while a face is tracked, 0 on chi_init) and
-    ``relative_position`` ((x_w, y_w, z_w) [m], thesis camera axes).
+    ``relative_position`` ((x_w, y_w, z_w) [m], thesis camera axes),
+    ``render_window`` ([x0, y0, x1, y1, valid]: the pixels the next pass
+    reads, for a windowed camera's ``window``: `blocks.camera_rig.
+    connect_window`). ``image_window_port`` (4): where the camera's image
+    lies in the frame (a windowed camera's ``image_window``); None: the
+    image is the full frame.
     ``params``: ``camera``, ``detection`` (seeded), ``tracker``,
     ``relative_position``.
     """
@@ -150,7 +156,8 @@ def add_face_tracking(builder, camera_image_port, *, camera: CameraParams,
     detection = seeded(detection, run_seed, instance)
     rp = relative_position_params(camera, face_diameter)
     detector = builder.AddNamedSystem(f"{prefix}face_detection", FaceDetection(
-        detection, offset=DETECTION_OFFSET))
+        detection, offset=DETECTION_OFFSET,
+        image_size=(camera.width, camera.height)))
     track = builder.AddNamedSystem(f"{prefix}face_tracker", FaceTracker(
         tracker, offset=TRACKER_OFFSET))
     relative = builder.AddNamedSystem(f"{prefix}relative_position",
@@ -158,6 +165,9 @@ def add_face_tracking(builder, camera_image_port, *, camera: CameraParams,
     status = builder.AddNamedSystem(f"{prefix}face_tracker_status",
                                     Demultiplexer([1, 1, 1]))
     builder.Connect(camera_image_port, detector.GetInputPort("color_image"))
+    if image_window_port is not None:
+        builder.Connect(image_window_port,
+                        detector.GetInputPort("image_window"))
     builder.Connect(track.GetOutputPort("predicted_circle"),
                     detector.GetInputPort("predicted_circle"))
     builder.Connect(detector.GetOutputPort("detections"),
@@ -166,7 +176,8 @@ def add_face_tracking(builder, camera_image_port, *, camera: CameraParams,
                     relative.GetInputPort("face_circle"))
     builder.Connect(track.GetOutputPort("status"), status.get_input_port())
     out = {name: detector.GetOutputPort(name) for name in
-           ("detections", "detection_count", "searched_roi")}
+           ("detections", "detection_count", "searched_roi",
+            "render_window")}
     out.update({name: track.GetOutputPort(name) for name in
                 ("face_circle", "predicted_circle", "tracker_state")})
     out.update(tracker_status=track.GetOutputPort("status"),

@@ -37,7 +37,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
 from blocks import Block
-from blocks.camera_rig import add_drone_camera
+from blocks.camera_rig import add_drone_camera, connect_window
 from blocks.face import (
     add_altitude_rate_estimators,
     add_face_tracking,
@@ -144,11 +144,16 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
                     control: FaceFollowingParams, altitude_rate: str,
                     separations: SeparationsParams,
                     repulsion: SeparationRepulsionParams,
-                    seed: int) -> FormationHandles:
+                    seed: int, windowed_camera: bool = True
+                    ) -> FormationHandles:
     """The formation: a leader on ``reference`` and ``len(slots)``
     followers, follower i in ``slots[i-1]`` behind drone ``targets[i-1]``.
     ``control.distance`` is replaced per follower by its slot's distance;
-    ``separations.targets`` and ``p_BF`` by ``targets`` and ``plate``'s."""
+    ``separations.targets`` and ``p_BF`` by ``targets`` and ``plate``'s.
+    ``windowed_camera``: each follower's camera renders only the window its
+    detector reads next (the ROI around the tracker's prediction, the full
+    frame while no face is tracked: `WindowedColorCamera`), else the whole
+    frame every tick."""
     if len(slots) != len(targets) or not slots:
         raise ConfigError("formation.followers",
                           "needs one slot and one target per follower (>= 1)")
@@ -205,7 +210,7 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
             optic_flow=optic_flow, ultrasonic=ultrasonic,
             luenberger=luenberger, chebyshev=chebyshev, control=control,
             altitude_rate=altitude_rate, seps=seps, repulsion=repulsion,
-            n=n, seed=seed))
+            n=n, seed=seed, windowed_camera=windowed_camera))
     return FormationHandles(
         builder=b, scene_graph=scene_graph, reference=ref, leader=leader,
         leader_pd=pd, leader_sensors=leader_sensors,
@@ -227,12 +232,13 @@ def _connect_repulsion(b, repulsion, command_port, rpy_port, seps, k,
 def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
                   plates, camera, detection, tracker, face_diameter, ardrone,
                   imu, optic_flow, ultrasonic, luenberger, chebyshev, control,
-                  altitude_rate, seps, repulsion, n, seed) -> Follower:
+                  altitude_rate, seps, repulsion, n, seed,
+                  windowed_camera) -> Follower:
     prefix = f"{name}_"
     plant = b.AddNamedSystem(name, ArDrone(ardrone, x0))
     state = plant.GetOutputPort("state")
     cam = add_drone_camera(b, scene_graph, state, camera=camera,
-                           prefix=prefix)
+                           prefix=prefix, windowed=windowed_camera)
     if plate is not None:
         plates[i] = add_face_plate(b, scene_graph, cam.system("geometry"),
                                    state, params=plate,
@@ -240,7 +246,11 @@ def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
     face = add_face_tracking(b, cam["color_image"], camera=camera,
                              detection=detection, tracker=tracker,
                              face_diameter=face_diameter, run_seed=seed,
-                             prefix=prefix, instance=i)
+                             prefix=prefix, instance=i,
+                             image_window_port=cam["image_window"]
+                             if windowed_camera else None)
+    if windowed_camera:
+        connect_window(b, cam, face["render_window"])
     # targets[i-1] < i: the target's plate is already in the diagram.
     truth = add_true_relative_position(
         b, state, plates[target].GetOutputPort("face_position"),

@@ -205,6 +205,7 @@ class FormationConfig:
     room: RoomConfig = field(default_factory=RoomConfig)
     lighting: float = 1.0
     camera_rate: float = 15.0  # renders only the frames the detector reads
+    windowed_camera: bool = True  # render only the window the detector reads
     detection: FaceDetectionParams = field(
         default_factory=FaceDetectionParams)
     tracker: TrackerTuning = field(default_factory=TrackerTuning)
@@ -276,7 +277,8 @@ def build(config: FormationConfig, session=None) -> BuiltRun:
         luenberger=c.luenberger_params(), chebyshev=c.chebyshev_params(),
         control=FaceFollowingParams(c.formation.distance, c.follower_gains),
         altitude_rate=c.altitude_rate, separations=c.separations,
-        repulsion=c.repulsion, seed=c.seed)
+        repulsion=c.repulsion, seed=c.seed,
+        windowed_camera=c.windowed_camera)
     b = h.builder
     rec = SignalRecorder(b)
     log_truth(rec, h.leader.GetOutputPort("state"), c.log_period)

@@ -280,6 +280,159 @@ def add_color_camera(
     return camera
 
 
+def render_window(params: CameraParams, window) -> tuple[int, int, int, int]:
+    """The integer window (x0, y0, x1, y1) [px, full-frame, x1/y1
+    exclusive] that `WindowedColorCamera` renders for a requested
+    ``window`` (x0, y0, x1, y1): clipped to the image and widened, if
+    needed, to contain the principal point (Drake's `CameraInfo` requires
+    c_x in (0, w), c_y in (0, h)). None or a window of < 8 px: the full
+    frame."""
+    w, h = params.width, params.height
+    if window is None:
+        return 0, 0, w, h
+    x0, y0, x1, y1 = (float(v) for v in window)
+    if not all(math.isfinite(v) for v in (x0, y0, x1, y1)):
+        return 0, 0, w, h
+    x0, y0 = max(int(math.floor(x0)), 0), max(int(math.floor(y0)), 0)
+    x1, y1 = min(int(math.ceil(x1)), w), min(int(math.ceil(y1)), h)
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return 0, 0, w, h
+    K = params.intrinsic_matrix()
+    cx, cy = float(K[0, 2]), float(K[1, 2])
+    x0 = min(x0, int(math.ceil(cx)) - 1)
+    y0 = min(y0, int(math.ceil(cy)) - 1)
+    x1 = max(x1, int(math.floor(cx)) + 1)
+    y1 = max(y1, int(math.floor(cy)) + 1)
+    return x0, y0, x1, y1
+
+
+def window_camera_info(params: CameraParams, window) -> CameraInfo:
+    """The `CameraInfo` of the pixels ``window`` = (x0, y0, x1, y1) of
+    ``params``' image: the same focal lengths, the principal point moved by
+    (-x0, -y0). Its pixel (u, v) is the full frame's (x0 + u, y0 + v)."""
+    x0, y0, x1, y1 = window
+    K = params.intrinsic_matrix()
+    return CameraInfo(int(x1 - x0), int(y1 - y0), float(K[0, 0]),
+                      float(K[1, 1]), float(K[0, 2]) - x0,
+                      float(K[1, 2]) - y0)
+
+
+class WindowedColorCamera(LeafSystem):
+    """A colour camera that renders, at ``params.rate``, only the window of
+    its image that its consumer asks for: the full frame, or the pixels
+    (x0, y0, x1, y1) of the ``window`` input (e.g. a face detector's
+    region of interest around its tracker's prediction). The window is
+    rendered as its own pinhole (`window_camera_info`: same focal length,
+    shifted principal point), so its pixels are those of the same window of
+    the full frame (measured: at most 1 grey level apart) at a cost that
+    scales with its area (``bench/formation.py``). `render_window` says
+    which window is rendered (the principal point must lie inside it).
+
+    .. pydrake_system::
+        name: WindowedColorCamera
+        input_ports:
+        - query_object
+        - window (optional)
+        output_ports:
+        - color_image
+        - image_window
+        - body_pose_in_world
+
+    ``window`` (5): ``[x0, y0, x1, y1, valid]`` full-frame pixels; valid 0
+    or unconnected: the full frame. ``color_image`` (ImageRgba8U, the
+    window's size) and ``image_window`` (4): ``[x0, y0, x1, y1]`` of the
+    frame rendered at the last tick ``k / rate`` (abstract state: one
+    render per tick); ``body_pose_in_world``: the camera's live pose.
+    """
+
+    def __init__(self, frame_id, params: CameraParams, *,
+                 renderer: str = DEFAULT_RENDERER, offset: float = 0.0):
+        super().__init__()
+        from pydrake.geometry import QueryObject
+
+        self.params = params
+        self._frame_id = frame_id
+        self._X_BC = params.X_BC
+        self._clipping = ClippingRange(params.near, params.far)
+        self._renderer = renderer
+        self._cameras = {}  # window -> ColorRenderCamera (reused)
+        self._query = self.DeclareAbstractInputPort(
+            "query_object", AbstractValue.Make(QueryObject()))
+        self._window = self.DeclareVectorInputPort("window", 5)
+        self._image_state = self.DeclareAbstractState(AbstractValue.Make(
+            ImageRgba8U(params.width, params.height)))
+        self._window_state = self.DeclareDiscreteState(
+            [0.0, 0.0, float(params.width), float(params.height)])
+        self.DeclarePeriodicUnrestrictedUpdateEvent(params.period, offset,
+                                                    self._render)
+        self.DeclareAbstractOutputPort(
+            "color_image",
+            lambda: AbstractValue.Make(ImageRgba8U(params.width,
+                                                   params.height)),
+            lambda c, o: o.set_value(
+                c.get_abstract_state(self._image_state).get_value()),
+            prerequisites_of_calc={
+                self.abstract_state_ticket(self._image_state)})
+        self.DeclareStateOutputPort("image_window", self._window_state)
+        self.DeclareAbstractOutputPort(
+            "body_pose_in_world", lambda: AbstractValue.Make(
+                RigidTransform()), self._calc_pose)
+
+    def _camera(self, window) -> ColorRenderCamera:
+        camera = self._cameras.get(window)
+        if camera is None:
+            if len(self._cameras) > 256:
+                self._cameras.clear()
+            core = RenderCameraCore(
+                self._renderer, window_camera_info(self.params, window),
+                self._clipping, RigidTransform())
+            camera = self._cameras[window] = ColorRenderCamera(core, False)
+        return camera
+
+    def requested_window(self, context):
+        """The window the next tick renders (`render_window`)."""
+        w = (self._window.Eval(context)
+             if self._window.HasValue(context) else None)
+        if w is None or not w[4] > 0.5:
+            return render_window(self.params, None)
+        return render_window(self.params, w[:4])
+
+    def _render(self, context, state):
+        window = self.requested_window(context)
+        query = self._query.Eval(context)
+        image = query.RenderColorImage(self._camera(window), self._frame_id,
+                                       self._X_BC)
+        state.get_mutable_abstract_state(int(self._image_state)).set_value(
+            image)
+        state.get_mutable_discrete_state(int(self._window_state)) \
+            .SetFromVector(np.asarray(window, dtype=float))
+
+    def _calc_pose(self, context, output):
+        query = self._query.Eval(context)
+        X_WB = query.GetPoseInWorld(self._frame_id)
+        output.set_value(X_WB @ self._X_BC)
+
+
+def add_windowed_color_camera(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    frame_id,
+    params: CameraParams,
+    name: str | None = None,
+    *,
+    renderer: str = DEFAULT_RENDERER,
+) -> WindowedColorCamera:
+    """Adds a `WindowedColorCamera` (and the VTK renderer if missing) and
+    connects its query port; its ``window`` input is the caller's."""
+    add_renderer(scene_graph, renderer)
+    camera = builder.AddNamedSystem(
+        name or f"{params.name}_camera",
+        WindowedColorCamera(frame_id, params, renderer=renderer))
+    builder.Connect(scene_graph.get_query_output_port(),
+                    camera.GetInputPort("query_object"))
+    return camera
+
+
 # --- pinhole helpers used by the vision code --------------------------------
 
 def project(params: CameraParams, p_C) -> np.ndarray:

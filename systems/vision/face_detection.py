@@ -243,30 +243,41 @@ class FaceDetection(LeafSystem):
         input_ports:
         - color_image
         - predicted_circle (optional)
+        - image_window (optional)
         output_ports:
         - detections
         - detection_count
         - searched_roi
+        - render_window
 
     ``color_image``: ImageRgba8U (the forward camera). ``predicted_circle``
     (4): ``[x_im, y_im, d, valid]`` from the face tracker; while valid (and
     ``params.roi``) only the ROI around it is searched; unconnected means
-    full frame every pass. ``detections``: abstract (N, 3) circles [px];
+    full frame every pass. ``image_window`` (4, optional): ``[x0, y0, x1,
+    y1]``, where ``color_image`` lies in the full frame (a
+    `WindowedColorCamera`'s); unconnected: the image is the full frame.
+    ``detections``: abstract (N, 3) circles [px, full frame];
     ``detection_count`` (1); ``searched_roi`` (5): ``[x0, y0, x1, y1,
-    full_frame]`` of the last pass. Abstract state holds the last pass's
-    result; the update at the detection rate reads the image.
+    full_frame]`` of the last pass; ``render_window`` (5): ``[x0, y0, x1,
+    y1, valid]``, the pixels the next pass will read (the ROI around
+    ``predicted_circle``; valid 0: the full frame), for a windowed camera's
+    ``window`` (needs ``image_size`` = the full frame's (w, h)). Abstract
+    state holds the last pass's result; the update at the detection rate
+    reads the image.
     """
 
     def __init__(self, params: FaceDetectionParams = FaceDetectionParams(), *,
-                 offset: float = 0.0):
+                 offset: float = 0.0, image_size: tuple | None = None):
         super().__init__()
         self._params = params
+        self._image_size = image_size
         _cascade(params.cascade)  # fail early on a bad name
         from pydrake.systems.sensors import ImageRgba8U
 
         self._image = self.DeclareAbstractInputPort(
             "color_image", AbstractValue.Make(ImageRgba8U()))
         self._predicted = self.DeclareVectorInputPort("predicted_circle", 4)
+        self._window = self.DeclareVectorInputPort("image_window", 4)
         # State: (detections (N, 3), roi (5,), pass counter).
         self._state = self.DeclareAbstractState(
             AbstractValue.Make((EMPTY.copy(), np.zeros(5), 0)))
@@ -280,6 +291,30 @@ class FaceDetection(LeafSystem):
                                      prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("searched_roi", 5, self._calc_roi,
                                      prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "render_window", 5, self._calc_render_window,
+            prerequisites_of_calc={self._predicted.ticket()})
+
+    def _roi_for(self, hint, width: int, height: int):
+        """The ROI window of the next pass for the tracker's ``hint``, or
+        None (full frame)."""
+        p = self._params
+        if (p.roi and hint is not None and hint[3] > 0.5
+                and np.all(np.isfinite(hint[:3])) and hint[2] > 0):
+            return roi_window(hint[0], hint[1], hint[2], p, width, height)
+        return None
+
+    def _calc_render_window(self, context, output: BasicVector):
+        # What the next pass reads: the ROI around the tracker's prediction
+        # (the tracker's state does not change between the camera's tick
+        # and this pass), or the full frame (valid 0).
+        window = None
+        if self._image_size is not None and self._predicted.HasValue(
+                context):
+            window = self._roi_for(self._predicted.Eval(context),
+                                   *self._image_size)
+        output.SetFromVector([*window, 1.0] if window is not None
+                             else [0.0, 0.0, 0.0, 0.0, 0.0])
 
     def _update(self, context, state):
         p = self._params
@@ -293,18 +328,27 @@ class FaceDetection(LeafSystem):
             hint = (self._predicted.Eval(context)
                     if self._predicted.HasValue(context) else None)
             h, w = rgba.shape[:2]
-            window = None
-            if (p.roi and hint is not None and hint[3] > 0.5
-                    and np.all(np.isfinite(hint[:3])) and hint[2] > 0):
-                window = roi_window(hint[0], hint[1], hint[2], p, w, h)
+            # The image may be a window (x0, y0) + (w, h) of the full frame
+            # (a WindowedColorCamera rendering only what this pass reads).
+            ox = oy = 0
+            if self._window.HasValue(context):
+                x0, y0, x1, y1 = (int(v) for v in self._window.Eval(context))
+                ox, oy = x0, y0
+                full_w, full_h = self._image_size or (x1, y1)
+            else:
+                full_w, full_h = w, h
+            window = self._roi_for(hint, full_w, full_h)
             if window is not None:
-                found = detect_in_roi(rgba, hint[0], hint[1], hint[2], p, rng)
+                found = detect_in_roi(rgba, hint[0] - ox, hint[1] - oy,
+                                      hint[2], p, rng)
                 roi = np.array([*window, 0.0], dtype=float)
             elif count % p.acquire_every == 0 or hint is None:
                 found = detect_full_frame(rgba, p, rng)
-                roi = np.array([0, 0, w, h, 1.0], dtype=float)
+                roi = np.array([ox, oy, ox + w, oy + h, 1.0], dtype=float)
             else:
                 found, roi = EMPTY.copy(), np.zeros(5)
+            if len(found) and (ox or oy):
+                found = found + np.array([ox, oy, 0.0])
             result = (found, roi, count + 1)
         state.get_mutable_abstract_state(int(self._state)).set_value(result)
 

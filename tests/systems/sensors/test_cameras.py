@@ -171,3 +171,83 @@ def test_drone_geometry_pose_follows_state():
                                atol=1e-12)
     inspector = scene_graph.model_inspector()
     assert inspector.NumGeometriesForFrame(system.frame_id) >= 7
+
+
+def test_render_window_clips_and_contains_principal_point():
+    cam = dut.FORWARD_CAMERA  # 640x360, c = (319.5, 179.5)
+    assert dut.render_window(cam, None) == (0, 0, 640, 360)
+    assert dut.render_window(cam, (250.2, 110.7, 390.1, 250.0)) == (
+        250, 110, 391, 250)
+    # Off-centre: widened to hold the principal point (Drake's CameraInfo).
+    assert dut.render_window(cam, (500, 250, 700, 400)) == (319, 179, 640,
+                                                            360)
+    assert dut.render_window(cam, (10, 10, 60, 60)) == (10, 10, 320, 180)
+    # Degenerate or NaN: the full frame.
+    assert dut.render_window(cam, (100, 100, 104, 200)) == (0, 0, 640, 360)
+    assert dut.render_window(cam, (math.nan, 0, 10, 10)) == (0, 0, 640, 360)
+
+
+def _windowed_frames(cam, state, p_W_marker, windows):
+    """(full frame, [(window, rendered window)]) of a red cube seen by a
+    WindowedColorCamera fed each requested window in turn."""
+    from pydrake.systems.framework import BasicVector  # noqa: F401
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    dut.add_renderer(scene_graph)
+    source = scene_graph.RegisterSource("marker")
+    instance = GeometryInstance(RigidTransform(p_W_marker),
+                                Box(0.3, 0.3, 0.3), "marker")
+    props = PerceptionProperties()
+    props.AddProperty("phong", "diffuse", Rgba(1, 0, 0, 1))
+    instance.set_perception_properties(props)
+    scene_graph.RegisterAnchoredGeometry(source, instance)
+    state_source = builder.AddSystem(ConstantVectorSource(state))
+    drone = add_drone_geometry(builder, scene_graph,
+                               state_source.get_output_port())
+    camera = dut.add_windowed_color_camera(builder, scene_graph,
+                                           drone.frame_id, cam)
+    request = builder.AddSystem(ConstantVectorSource(np.zeros(5)))
+    builder.Connect(request.get_output_port(), camera.GetInputPort("window"))
+    diagram = builder.Build()
+    out = []
+    for w in [None] + list(windows):
+        context = diagram.CreateDefaultContext()
+        value = np.zeros(5) if w is None else np.r_[w, 1.0]
+        request.get_mutable_source_value(
+            request.GetMyMutableContextFromRoot(context)).SetFromVector(value)
+        simulator = Simulator(diagram, context)
+        simulator.AdvanceTo(1e-4)
+        c = camera.GetMyContextFromRoot(simulator.get_context())
+        image = camera.GetOutputPort("color_image").Eval(c)
+        where = tuple(int(v) for v in
+                      camera.GetOutputPort("image_window").Eval(c))
+        out.append((where, np.asarray(image.data)[:, :, :3].astype(int)))
+    return out[0][1], out[1:]
+
+
+def test_windowed_camera_renders_the_full_frame_pixels_of_its_window():
+    cam = dut.FORWARD_CAMERA
+    state = np.zeros(12)
+    state[:6] = [0.0, 0.0, 1.0, 0.03, -0.05, 0.2]
+    p_W = (pose_from_state_for_test(state) @ cam.X_BC).multiply(
+        [0.3, -0.1, 2.0])
+    full, windows = _windowed_frames(
+        cam, state, p_W, [(300, 100, 460, 260), (20, 20, 100, 100)])
+    assert full.shape == (360, 640, 3)
+    assert windows[0][0] == (300, 100, 460, 260)
+    assert windows[1][0] == (20, 20, 320, 180)  # holds the principal point
+    red = (full[:, :, 0] > 150) & (full[:, :, 1] < 80)
+    assert red.sum() > 50, "the marker is not in the frame"
+    for (x0, y0, x1, y1), image in windows:
+        assert image.shape == (y1 - y0, x1 - x0, 3)
+        assert np.max(np.abs(image - full[y0:y1, x0:x1])) <= 2
+    # The marker is inside the first window, and really rendered there.
+    assert ((windows[0][1][:, :, 0] > 150)
+            & (windows[0][1][:, :, 1] < 80)).sum() == red.sum()
+
+
+def pose_from_state_for_test(state):
+    from systems.plants.drone_geometry import pose_from_state
+
+    return pose_from_state(state)

@@ -128,6 +128,51 @@ def test_system_searches_the_roi_when_tracking(frames):
     assert system.GetOutputPort("searched_roi").Eval(context)[4] == 1.0
 
 
+def _image(rgb):
+    from pydrake.systems.sensors import ImageRgba8U
+
+    image = ImageRgba8U(rgb.shape[1], rgb.shape[0])
+    image.mutable_data[:, :, :3] = rgb
+    image.mutable_data[:, :, 3] = 255
+    return image
+
+
+def test_render_window_is_the_roi_the_next_pass_reads_on_a_window(frames):
+    """The detector asks for the ROI around the prediction; fed only that
+    window of the frame (and where it lies), it finds the same face, in
+    full-frame pixels, as on the whole frame."""
+    from pydrake.systems.analysis import Simulator
+
+    p = dut.FaceDetectionParams()
+    exp = _expected(2) + np.array([6.0, -4.0, 1.0])  # a slightly off track
+    results = {}
+    for windowed in (False, True):
+        system = dut.FaceDetection(p, image_size=(640, 360))
+        simulator = Simulator(system)
+        context = simulator.get_mutable_context()
+        system.GetInputPort("predicted_circle").FixValue(context, [*exp, 1.0])
+        request = system.GetOutputPort("render_window").Eval(context)
+        assert request[4] == 1.0
+        x0, y0, x1, y1 = (int(v) for v in request[:4])
+        assert (x0, y0, x1, y1) == dut.roi_window(*exp, p, 640, 360)
+        rgb = frames[2]
+        if windowed:
+            rgb = rgb[y0:y1, x0:x1]
+            system.GetInputPort("image_window").FixValue(
+                context, [x0, y0, x1, y1])
+        system.GetInputPort("color_image").FixValue(context, _image(rgb))
+        simulator.AdvanceTo(0.5 * p.period)
+        roi = system.GetOutputPort("searched_roi").Eval(context)
+        assert list(roi) == [x0, y0, x1, y1, 0.0]
+        results[windowed] = system.GetOutputPort("detections").Eval(context)
+        # No track: the request is the full frame (valid 0).
+        system.GetInputPort("predicted_circle").FixValue(context, [*exp, 0.0])
+        assert system.GetOutputPort("render_window").Eval(context)[4] == 0.0
+    assert len(results[False]) == 1
+    np.testing.assert_array_equal(results[True], results[False])
+    assert results[True][0, :2] == pytest.approx(_expected(2)[:2], abs=3.0)
+
+
 def test_bad_params_name_the_field():
     with pytest.raises(ConfigError, match="blur"):
         dut.FaceDetectionParams(blur=4)
