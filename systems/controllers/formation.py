@@ -55,8 +55,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.controllers.potential_field import (
     PotentialFieldParams,
@@ -252,16 +253,30 @@ class FormationSeparations(LeafSystem):
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
                                                 self._update)
+        # The tree (every drone's position from the leader and its valid
+        # flag) is computed once per (time, state) in a cache entry that
+        # every output reads.
+        self._tree_cache = self.DeclareCacheEntry(
+            "tree", ValueProducer(
+                allocate=lambda: AbstractValue.Make(
+                    (np.zeros((n + 1, 3)), np.ones(n + 1, bool))),
+                calc=self._calc_tree),
+            prerequisites_of_calc={self.time_ticket(),
+                                   self.discrete_state_ticket(self._state)})
         for k in range(n + 1):
             self.DeclareVectorOutputPort(
                 f"neighbours_{k}", 3 * n,
                 lambda c, o, k=k: o.SetFromVector(
-                    self._neighbours(c, k)[0].reshape(-1)))
+                    self._neighbours(c, k)[0].reshape(-1)),
+                prerequisites_of_calc={self._tree_cache.ticket()})
             self.DeclareVectorOutputPort(
                 f"neighbours_valid_{k}", n,
-                lambda c, o, k=k: o.SetFromVector(self._neighbours(c, k)[1]))
+                lambda c, o, k=k: o.SetFromVector(self._neighbours(c, k)[1]),
+                prerequisites_of_calc={self._tree_cache.ticket()})
         self.DeclareVectorOutputPort("separations", n * (n + 1) // 2,
-                                     self._calc_separations)
+                                     self._calc_separations,
+                                     prerequisites_of_calc={
+                                         self._tree_cache.ticket()})
 
     @property
     def params(self) -> SeparationsParams:
@@ -280,12 +295,16 @@ class FormationSeparations(LeafSystem):
                 x[4 * i + 3] = t
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
-    def _tree(self, context):
+    def _calc_tree(self, context, value):
         x = np.asarray(context.get_discrete_state(self._state).value())
         t = context.get_time()
         links = x.reshape(self._n, 4)
         valid = t - links[:, 3] <= self._params.hold_time + 1e-9
-        return tree_positions(self._params.targets, links[:, :3], valid)
+        value.set_value(tree_positions(self._params.targets, links[:, :3],
+                                       valid))
+
+    def _tree(self, context):
+        return self._tree_cache.Eval(context)
 
     def _neighbours(self, context, k):
         return neighbour_offsets(*self._tree(context), k)
@@ -327,9 +346,14 @@ def separation_repulsion(neighbours, valid, yaw: float,
     """(d phi_d, d theta_d, d zdot_d) of (4.23)-(4.25) for the drones at
     offsets ``neighbours`` (N, 3, world) with ``valid`` (N,)."""
     f = np.zeros(3)
+    reach = params.field.safe_distance
     for s, v in zip(np.asarray(neighbours, float).reshape(-1, 3), valid):
         if v > 0.5 and np.all(np.isfinite(s)):
-            f += repulsion_vector(float(np.linalg.norm(s)), s, params.field)
+            d = math.sqrt(float(s @ s))
+            if d < reach:  # (4.23) is zero from d_s on
+                f += repulsion_vector(d, s, params.field)
+    if not f.any():
+        return np.zeros(3)
     n = float(np.linalg.norm(f))
     if n > params.field.max_command:
         f *= params.field.max_command / n
