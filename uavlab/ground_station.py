@@ -30,10 +30,21 @@ the status inputs and the clock to the server; `StationProbe` systems
 sample the plotted signals. The page polls ``/api/data?since=N`` (JSON)
 four times a second.
 
+A gamepad plugged into the pilot's computer is read by the page itself
+(the browser's Gamepad API, ``navigator.getGamepads()`` polled by the
+page's script), not only inside the Meshcat view: when the run reads one
+(`GroundStationServer.accept_gamepad`, e.g. tracking's manual piloting
+and haptic-teleop's handle), the page POSTs each new stick/button state to
+``/api/gamepad`` and the relay hands it to Meshcat as the browser's own
+gamepad message, so `Meshcat.GetGamepad` (what the live systems poll)
+sees it the same way, and it is logged the same way.
+
 Endpoints: ``/`` (the page), ``/plotly.min.js``, ``/api/spec`` (controls,
 plots, map: what the page draws), ``/api/data`` (new samples, control
 values, status, clock), ``POST /api/set`` (``{"name": ..., "value": ...}``;
-a button's value is ignored: one click).
+a button's value is ignored: one click), ``POST /api/gamepad``
+(``{"index": 0, "axes": [...], "buttons": [...]}``, the button values;
+``"index": null``: the gamepad is gone).
 """
 
 from __future__ import annotations
@@ -181,6 +192,9 @@ class GroundStationServer:
             self._map_samples: dict[str, deque] = {}
             self._seq = 0
             self._inbox: list = []
+            self.gamepad_doc = ""  # what the run's gamepad does ("": none)
+            self._gamepad = None  # the newest state not yet handed over
+            self.gamepad_messages = 0  # states handed to Meshcat
             self._values: dict[str, float] = {}
             self._status: dict[str, str] = {}
             self._clock = deque(maxlen=200)  # (sim t, wall t)
@@ -219,6 +233,12 @@ class GroundStationServer:
         with self._lock:
             self.notes.append(text)
 
+    def accept_gamepad(self, doc: str) -> None:
+        """The run reads a gamepad (`doc`: what its sticks do): the page
+        then polls the browser's gamepad and sends it here."""
+        with self._lock:
+            self.gamepad_doc = str(doc)
+
     # -- the simulation's side
     def record(self, key: str, t: float, values) -> None:
         """One sample of a plot (values: one per trace, row by row)."""
@@ -253,6 +273,15 @@ class GroundStationServer:
             inbox, self._inbox = self._inbox, []
         return inbox
 
+    def drain_gamepad(self):
+        """The page's newest gamepad state since the last call, or None:
+        ``{"index": int | None, "axes": [...], "button_values": [...]}``."""
+        with self._lock:
+            pad, self._gamepad = self._gamepad, None
+            if pad is not None:
+                self.gamepad_messages += 1
+        return pad
+
     def finish(self) -> None:
         with self._lock:
             self.finished = True
@@ -280,6 +309,35 @@ class GroundStationServer:
             self._inbox.append((control, value))
         return None
 
+    def post_gamepad(self, body) -> str | None:
+        """Queues the page's gamepad state (only the newest one counts);
+        an error text or None."""
+        if not isinstance(body, dict):
+            return "expected {\"index\": ..., \"axes\": [...]}"
+        index = body.get("index")
+        pad = {"index": None, "axes": [], "button_values": []}
+        if index is not None:
+            try:
+                pad["index"] = int(index)
+            except (TypeError, ValueError):
+                return "gamepad index must be an integer or null"
+            for key, out in (("axes", "axes"), ("buttons", "button_values")):
+                values = body.get(key, [])
+                if not isinstance(values, list) or len(values) > 64:
+                    return f"gamepad {key} must be a list (<= 64 numbers)"
+                try:
+                    values = [float(v) for v in values]
+                except (TypeError, ValueError):
+                    return f"gamepad {key} must be numbers"
+                if not all(math.isfinite(v) for v in values):
+                    return f"gamepad {key} must be finite"
+                pad[out] = [min(1.0, max(-1.0, v)) for v in values]
+        with self._lock:
+            if not self.gamepad_doc:
+                return "this run reads no gamepad"
+            self._gamepad = pad
+        return None
+
     def spec(self) -> dict:
         with self._lock:
             return {
@@ -302,6 +360,7 @@ class GroundStationServer:
                                self.map_origin.longitude],
                     "tracks": [asdict(t) for t in self.map_tracks]},
                 "notes": list(self.notes),
+                "gamepad": self.gamepad_doc,
             }
 
     def data(self, since: int = 0) -> dict:
@@ -403,13 +462,21 @@ def _handler(server: GroundStationServer):
                 self._send("not found", "text/plain", 404)
 
         def do_POST(self):
-            if urlparse(self.path).path != "/api/set":
+            path = urlparse(self.path).path
+            if path not in ("/api/set", "/api/gamepad"):
                 self._send("not found", "text/plain", 404)
                 return
             try:
                 length = int(self.headers.get("Content-Length", "0"))
                 body = json.loads(self.rfile.read(min(length, 65536))
                                   or b"{}")
+                if path == "/api/gamepad":
+                    error = server.post_gamepad(body)
+                    if error:
+                        self._json({"error": error}, 400)
+                    else:
+                        self._json({"ok": True})
+                    return
                 name = str(body["name"])
             except (ValueError, KeyError, TypeError):
                 self._json({"error": "expected {\"name\": ..., "
@@ -492,13 +559,61 @@ def button_message(name: str) -> bytes:
             + _msgpack_str(name))
 
 
+def _msgpack(obj) -> bytes:
+    """msgpack of the few types a Meshcat message holds (dict, list, str,
+    float as float64, int, None, bool)."""
+    import struct
+
+    if obj is None:
+        return b"\xc0"
+    if obj is True or obj is False:
+        return b"\xc3" if obj else b"\xc2"
+    if isinstance(obj, str):
+        return _msgpack_str(obj)
+    if isinstance(obj, int):
+        if 0 <= obj < 128:
+            return bytes([obj])
+        if -32 <= obj < 0:
+            return struct.pack("b", obj)
+        return b"\xd3" + struct.pack(">q", obj)
+    if isinstance(obj, float):
+        return b"\xcb" + struct.pack(">d", obj)
+    if isinstance(obj, dict):
+        n = len(obj)
+        head = (bytes([0x80 | n]) if n < 16
+                else b"\xde" + struct.pack(">H", n))
+        return head + b"".join(_msgpack(k) + _msgpack(v)
+                               for k, v in obj.items())
+    if isinstance(obj, (list, tuple)):
+        n = len(obj)
+        head = (bytes([0x90 | n]) if n < 16
+                else b"\xdc" + struct.pack(">H", n))
+        return head + b"".join(_msgpack(v) for v in obj)
+    raise TypeError(f"cannot encode {type(obj).__name__}")
+
+
+def gamepad_message(pad: dict) -> bytes:
+    """The browser's websocket message for a gamepad state (what Meshcat's
+    page sends: ``{"type": "gamepad", "name": "", "gamepad": {"index",
+    "button_values", "axes"}}``; no index: the gamepad is gone)."""
+    # Without a pad: no axes, no buttons (Meshcat may keep the old index;
+    # the live systems read no stick from fewer than 4 axes).
+    state = {"button_values": [float(v) for v in pad.get(
+        "button_values", [])],
+             "axes": [float(v) for v in pad.get("axes", [])]}
+    if pad.get("index") is not None:
+        state["index"] = int(pad["index"])
+    return _msgpack({"type": "gamepad", "name": "", "gamepad": state})
+
+
 class StationRelay(LeafSystem):
     """Applies the page's changes to Meshcat and reports back, in the
     simulation thread (Meshcat's own), every `period`.
 
     Sliders and selectors: ``meshcat.SetSliderValue``; buttons: a click
     message injected as if the Meshcat page sent it (the live systems
-    count it like any click). Then every registered slider's current
+    count it like any click); the page's newest gamepad state, a gamepad
+    message injected the same way. Then every registered slider's current
     value, each status input (``status_<name>``, shown with its
     `status` formatter) and the clock go to the server.
 
@@ -522,6 +637,9 @@ class StationRelay(LeafSystem):
 
     def _publish(self, context):
         mc, station = self._meshcat, self._station
+        pad = station.drain_gamepad()
+        if pad is not None:
+            mc._InjectWebsocketMessage(gamepad_message(pad))
         for control, value in station.drain():
             if control.kind == "button":
                 mc._InjectWebsocketMessage(button_message(

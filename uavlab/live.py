@@ -151,6 +151,9 @@ class PilotParams:
             raise ConfigError("pilot.deadzone", "must be within [0, 1)")
 
 
+PILOT_GAMEPAD_DOC = ("mode 2: left stick climb (up) and yaw, right stick "
+                     "pitch (up: forward) and roll; a stick out of its dead "
+                     "zone takes over (manual)")
 PILOT_NAMES = ("pilot roll [rad]", "pilot pitch [rad]",
                "pilot climb rate [m/s]", "pilot yaw rate [rad/s]")
 # (decrement, increment) keys of the four pilot sliders: A/D roll right,
@@ -859,20 +862,63 @@ def open_flight_page(builder, meshcat, loop: _FlightLoop, station, *,
                                     _flag(("autonomous", "MANUAL (pilot)")))
     relay_status.update(status or {})
     gs.add_relay(builder, meshcat, page, status=relay_status)
+    if parameters.pilot is not None:
+        page.accept_gamepad(PILOT_GAMEPAD_DOC)
     return page
 
 
-def frame_live_view(meshcat, lower, upper, *, arm_length: float) -> float:
+# Meshcat's camera: a 75 deg vertical field of view; the page's 3-D view
+# is about 1.2 times as wide as it is high.
+VIEW_FOV_DEG, VIEW_ASPECT = 75.0, 1.2
+
+
+def fit_camera(lower, upper, direction, *, margin: float = 1.1,
+               fov_deg: float = VIEW_FOV_DEG, aspect: float = VIEW_ASPECT):
+    """(eye, target): looking at the centre of the box [lower, upper]
+    from `direction` (target toward eye), at the least distance from
+    which every corner of the box is inside the view (times `margin`)."""
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    target = 0.5 * (lower + upper)
+    back = np.asarray(direction, float)
+    back = back / np.linalg.norm(back)
+    forward = -back
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:  # looking straight down
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_v = math.tan(math.radians(fov_deg) / 2)
+    tan_h = tan_v * aspect
+    need = 0.5
+    for corner in np.array(np.meshgrid(*zip(lower, upper))).T.reshape(-1, 3):
+        c = corner - target
+        depth = float(c @ forward)  # beyond the target: positive
+        need = max(need, abs(float(c @ right)) / tan_h - depth,
+                   abs(float(c @ up)) / tan_v - depth)
+    return target + margin * need * back, target
+
+
+def frame_live_view(meshcat, lower, upper, *, arm_length: float,
+                    direction=None) -> float:
     """Points `meshcat`'s camera at the box [lower, upper] as a replay is
-    framed (`uavlab.replay.framing_camera`) and returns the scale that
-    makes a drone of `arm_length` visible at that distance
-    (`uavlab.replay.visible_scale`)."""
+    framed (its centre, from the south-west above as
+    `uavlab.replay.framing_camera`, or from `direction`, a vector from the
+    target toward the eye), as close as the whole box allows
+    (`fit_camera`), and returns the scale that makes a drone of
+    `arm_length` visible in it (`uavlab.replay.visible_scale`)."""
     from uavlab.replay import framing_camera, visible_scale
 
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
-    eye, target = framing_camera(lower, upper)
+    if direction is None:
+        eye, target = framing_camera(lower, upper)
+        direction = eye - target
+    eye, target = fit_camera(lower, upper, direction)
     meshcat.SetCameraPose(eye, target)
-    return visible_scale(float(np.max(upper - lower)), arm_length)
+    # the view's width at the target, as a scene's span: the drone's
+    # two arms at least 1/15 of it (the page's view is ~500 px wide)
+    width = (2.0 * float(np.linalg.norm(eye - target)) * VIEW_ASPECT
+             * math.tan(math.radians(VIEW_FOV_DEG) / 2))
+    return visible_scale(width, arm_length, fraction=1 / 15)
 
 
 def position_plot(T: int, R: int, estimates=(), *,
@@ -1340,20 +1386,22 @@ def add_gps_ground_station(builder, meshcat, handles, *, config,
     path = np.array([ref.evaluate(float(t))[0] for t in times], float)
     meshcat.SetLine("/reference", path.T, 2.0, Rgba(0.12, 0.47, 0.71, 1.0))
     lower, upper = path.min(axis=0), path.max(axis=0)
-    lower[2] = 0.0
+    lower[2] = max(0.0, lower[2] - 1.0)  # a little ground under the path
     arm = c.quadrotor.arm_length
     scale = frame_live_view(meshcat, lower, upper, arm_length=arm)
-    result.drone = builder.AddSystem(LiveDrone(meshcat,
-                                               arm_length=arm * scale))
+    result.drone = builder.AddSystem(LiveDrone(meshcat, arm_length=arm))
     result.drone.set_name("live_drone")
     builder.Connect(state, result.drone.GetInputPort("state"))
     if scale > 1.0:
-        page.add_note(f"3-D view: the drone is drawn x{scale:.3g} to be "
+        result.drone.set_scale(scale)
+        page.add_note(f"3-D view: the drone is drawn x{scale:.2g} to be "
                       "seen.")
     return result
 
 
 # ------------------------------------------- the haptic ground station
+
+HAPTIC_DRONE_ARM = 0.18  # `LiveDrone`'s default arm, the AR.Drone's [m]
 
 def add_haptic_ground_station(builder, meshcat, handles, live_handle, *,
                               config, title: str = "haptic-teleop"):
@@ -1374,13 +1422,17 @@ def add_haptic_ground_station(builder, meshcat, handles, live_handle, *,
         page.add_control(gs.ControlSpec(
             name, "button", group="handle (Falcon) from the keyboard",
             keys=(key,), doc=f"moves the hand point "
-            f"{1000 * live_handle.handle._params.step:g} mm"))
+            f"{1000 * live_handle.handle.params.step:g} mm"))
     page.add_control(gs.ControlSpec(
         mh.RELEASE[0], "button", group="handle (Falcon) from the keyboard",
         keys=(mh.RELEASE[1],), doc="hand point back to the centre"))
     page.add_note("Keys W/S A/D R/F move the hand point; the arm impedance "
                   "couples it to the handle, whose force feedback pushes "
                   "back near the wall.")
+    reach = 100 * live_handle.handle.params.reach
+    page.accept_gamepad(f"right stick: hand point forward/back (up: toward "
+                        f"the wall) and left/right, left stick: up/down; a "
+                        f"full stick is {reach:g} cm")
     gs.add_relay(builder, meshcat, page)
     mux = builder.AddSystem(Multiplexer([12, 10, 3, 4, 3]))
     mux.set_name("station_signals")
@@ -1432,8 +1484,23 @@ def add_haptic_ground_station(builder, meshcat, handles, live_handle, *,
     ]
     probes = [gs.add_plot(builder, page, mux.get_output_port(0), plot)
               for plot in plots]
-    meshcat.SetCameraPose(np.array([face - 1.5, -3.5, 2.2]),
-                          np.array([face - 1.0, 0.0, 1.0]))
+    # The room, framed as a replay is (`frame_live_view`): along x from
+    # the wall's back face to where the repulsive force holds a hands-off
+    # drone (d = d_s) or the start, whichever is farther; the wall's width
+    # and height; seen from behind the pilot's side, above, so that the
+    # wall's face and the gap to it show.
+    wall = config.wall
+    back = min(config.start[0], face - config.haptic.safe_distance) - 0.3
+    lower = [back, wall.center_y - 0.5 * wall.width, 0.0]
+    upper = [face + wall.thickness, wall.center_y + 0.5 * wall.width,
+             max(wall.height, config.start[2] + 0.5)]
+    scale = frame_live_view(meshcat, lower, upper,
+                            arm_length=HAPTIC_DRONE_ARM,
+                            direction=(-1.0, -0.8, 0.7))
+    if scale > 1.0 and live_handle.drone is not None:
+        live_handle.drone.set_scale(scale)
+        page.add_note(f"3-D view: the drone is drawn x{scale:.2g} to be "
+                      "seen.")
     return page, probes
 
 

@@ -33,19 +33,25 @@ class LiveDrone(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 12)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         L = arm_length
-        meshcat.SetObject(f"{path}/body", Box(0.6 * L, 0.6 * L, 0.2 * L),
+        meshcat.SetObject(f"{path}/model/body", Box(0.6 * L, 0.6 * L, 0.2 * L),
                           Rgba(0.25, 0.25, 0.28, 1.0))
         for i, angle in enumerate((45.0, 135.0, 225.0, 315.0)):
             a = math.radians(angle)
             color = (Rgba(0.85, 0.15, 0.1, 0.7) if i in (0, 3)
                      else Rgba(0.1, 0.35, 0.85, 0.7))
-            meshcat.SetObject(f"{path}/rotor{i}", Cylinder(0.5 * L, 0.03 * L),
+            meshcat.SetObject(f"{path}/model/rotor{i}", Cylinder(0.5 * L, 0.03 * L),
                               color)
-            meshcat.SetTransform(f"{path}/rotor{i}", RigidTransform(
+            meshcat.SetTransform(f"{path}/model/rotor{i}", RigidTransform(
                 [L * math.cos(a), L * math.sin(a), 0.1 * L]))
-        meshcat.SetObject(f"{path}/nose", Sphere(0.12 * L),
+        meshcat.SetObject(f"{path}/model/nose", Sphere(0.12 * L),
                           Rgba(0.85, 0.15, 0.1, 1.0))
-        meshcat.SetTransform(f"{path}/nose", RigidTransform([0.4 * L, 0, 0]))
+        meshcat.SetTransform(f"{path}/model/nose", RigidTransform([0.4 * L, 0, 0]))
+
+    def set_scale(self, scale: float) -> None:
+        """Draws the drone `scale` times its size (to be seen in a large
+        scene; its pose is unchanged). Build time."""
+        self._meshcat.SetProperty(f"{self.path}/model", "scale",
+                                  [float(scale)] * 3)
 
     def _publish(self, context):
         x = self._state.Eval(context)

@@ -122,6 +122,10 @@ class MeshcatHandle(LeafSystem):
             "hand_point", 3, self._calc_hand_point,
             prerequisites_of_calc={self.xd_ticket()})
 
+    @property
+    def params(self) -> MeshcatHandleParams:
+        return self._params
+
     def _poll(self, context, discrete_state):
         mc, params = self._meshcat, self._params
         x = context.get_discrete_state(self._state).get_value().copy()
@@ -261,6 +265,7 @@ class LiveHandle:
     meshcat: object
     handle: MeshcatHandle
     display: ForceDisplay | None = None
+    drone: LiveDrone | None = None  # drawn at the drone's state
 
     def connect(self, handles) -> None:
         """Adds the force display and the drone/wall to the live scene,
@@ -279,8 +284,8 @@ class LiveHandle:
         builder.Connect(state, self.display.GetInputPort("drone_state"))
         builder.Connect(handles.obstacle.GetOutputPort("distance"),
                         self.display.GetInputPort("distance"))
-        drone = builder.AddNamedSystem("live_drone", LiveDrone(mc))
-        builder.Connect(state, drone.GetInputPort("state"))
+        self.drone = builder.AddNamedSystem("live_drone", LiveDrone(mc))
+        builder.Connect(state, self.drone.GetInputPort("state"))
 
 
 def add_live_handle(config, meshcat) -> LiveHandle:

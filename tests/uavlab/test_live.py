@@ -500,3 +500,94 @@ def test_replay_frames_the_path_enlarges_a_tiny_drone_opens_timeline(
     assert "viewer.gui.open()" in html and "drone drawn x" in html
     lower, upper = rep.bounding_box()
     assert upper[0] - lower[0] == pytest.approx(80.0, rel=0.01)
+
+
+# ------------------------------------------- the page's gamepad (no browser)
+
+def test_page_gamepad_reaches_the_pilot_and_the_live_log(meshcat):
+    """A gamepad state POSTed by the page (what its Gamepad API poll
+    sends) is handed to Meshcat by the relay, flies the pilot's command
+    (manual taken over) and is in ``live/*``; a release gives the sticks
+    back."""
+    from uavlab import ground_station as gs
+
+    builder = DiagramBuilder()
+    drone = builder.AddSystem(ArDrone(initial_state=[0, 0, 1.0] + [0] * 9))
+    ref = builder.AddSystem(ReferenceSource(Hold((0.0, 0.0, 1.0))))
+    station = dut.add_tracking_ground_station(
+        builder, meshcat, state_port=drone.GetOutputPort("state"),
+        reference_port=ref.GetOutputPort("reference"),
+        command_port=drone.GetInputPort("command"), gains=PDGains(),
+        title="gamepad toy", duration=1.0)
+    page = station.station
+    gamepad(meshcat, [])  # no pad left over from an earlier test
+    assert page.spec()["gamepad"].startswith("mode 2")
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.1)
+    url = page.url + "api/gamepad"
+    assert _http(url, {"index": 0, "axes": [0, 0, 0], "buttons": []})[0] \
+        == 200  # < 4 axes: read as no stick
+    assert _http(url, {"index": 0, "axes": ["x"]})[0] == 400
+    assert _http(url, {"index": 0, "axes": [float("nan")]})[0] == 400
+    # left stick 80 % up: climb at 0.8 of the limit
+    assert _http(url, {"index": 0, "axes": [0.0, -0.8, 0.0, 0.0],
+                       "buttons": [0.0] * 17})[0] == 200
+    simulator.AdvanceTo(0.3)
+    assert page.gamepad_messages == 1  # the newest of the two POSTs only
+    pad = meshcat.GetGamepad()
+    assert pad.index == 0 and list(pad.axes)[1] == pytest.approx(-0.8)
+    log = station.collect(simulator.get_context())
+    rows = [(str(log["live/names"][i]), t, v) for i, t, v in zip(
+        log["live/parameter_index"], log["live/t"], log["live/value"])]
+    climb = [(t, v) for n, t, v in rows if n == "pilot climb rate [m/s]"]
+    manual = [(t, v) for n, t, v in rows if n == "manual"]
+    assert manual and manual[-1][1] == 1.0 and 0.1 <= manual[0][0] <= 0.2
+    assert climb[-1][1] == pytest.approx(0.8 * dut.PilotParams().max_climb_rate)
+    command = station.command_port.Eval(
+        station.switch.GetMyContextFromRoot(simulator.get_context()))
+    assert command[2] == pytest.approx(0.56)
+    # The pad is unplugged: Meshcat sees no gamepad, the sliders fly.
+    assert _http(url, {"index": None})[0] == 200
+    simulator.AdvanceTo(0.4)
+    assert list(meshcat.GetGamepad().axes) == []  # what Meshcat's page
+    # sends when its pad is gone (Meshcat may keep the old index)
+    log = station.collect(simulator.get_context())
+    names = [str(log["live/names"][i]) for i in log["live/parameter_index"]]
+    # the climb rate back to its slider's 0 after the release
+    assert names[-1] == "pilot climb rate [m/s]"
+    assert log["live/value"][-1] == 0.0 and log["live/t"][-1] > 0.3
+
+
+def test_page_gamepad_moves_the_haptic_hand_point(meshcat):
+    """haptic-teleop's handle reads the page's gamepad too; a run that
+    reads none refuses it."""
+    from systems.operators.meshcat_handle import (
+        MeshcatHandle,
+        MeshcatHandleParams,
+    )
+    from uavlab import ground_station as gs
+
+    page = gs.open_station(meshcat, "no gamepad")
+    status, body = _http(page.url + "api/gamepad", {"index": 0,
+                                                    "axes": [0, 0, 0, 1]})
+    assert status == 400 and b"reads no gamepad" in body
+    page = gs.open_station(meshcat, "handle toy")
+    page.accept_gamepad("right stick: hand point")
+    gamepad(meshcat, [])
+    builder = DiagramBuilder()
+    params = MeshcatHandleParams()
+    handle = builder.AddSystem(MeshcatHandle(meshcat, params))
+    still = builder.AddSystem(ConstantVectorSource([0.0] * 6))
+    builder.Connect(still.get_output_port(),
+                    handle.GetInputPort("handle_state"))
+    gs.add_relay(builder, meshcat, page)
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.1)
+    # right stick fully up: the hand point reaches forward
+    assert _http(page.url + "api/gamepad", {
+        "index": 0, "axes": [0.0, 0.0, 0.0, -1.0]})[0] == 200
+    simulator.AdvanceTo(0.3)
+    point = handle.GetOutputPort("hand_point").Eval(
+        handle.GetMyContextFromRoot(simulator.get_context()))
+    np.testing.assert_allclose(point, [params.reach, 0.0, 0.0], atol=1e-12)
+    gamepad(meshcat, [])
