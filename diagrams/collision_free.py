@@ -19,6 +19,8 @@
         --distance, direction, valid--> 3-D repulsion (CollisionAvoidance3d)
         --angle_offset--> sliding mode; --climb_rate_offset--> added to the
         sliding mode's zdot_d before the AR.Drone
+        [heading given: lemniscate --> travel heading --yaw_reference-->
+        sliding mode: the camera turned toward the direction of travel]
 
 Built from `blocks`. ``localization`` picks the controller's feedback: the
 visual EKF (``slam``), the true state (``truth``) or a chapter-3 fusion
@@ -89,6 +91,8 @@ from systems.references import (
     long_axis_yaw,
     make_reference,
 )
+from systems.references.governor import GovernorParams, ReferenceGovernor
+from systems.references.heading import TravelHeading, TravelHeadingParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import ImageSnapshots
 from systems.sensors.imu import ImuParams
@@ -111,7 +115,7 @@ class CollisionFreeHandles:
     scene_graph: SceneGraph
     world: World
     plant: ArDrone
-    reference: ReferenceSource
+    reference: Any  # ReferenceSource, or ReferenceGovernor when governed
     controller: SlidingModeController
     avoidance: Any  # CollisionAvoidance (frontal) | CollisionAvoidance3d
     true_distance: WorldDistance
@@ -126,6 +130,8 @@ class CollisionFreeHandles:
     snapshots: Any = None
     clearance: WorldClearance | None = None  # avoidance_mode=3d only
     climb_command: Any = None  # the 3-D mode's AR.Drone command (with climb)
+    heading: Any = None  # TravelHeading (yaw reference), when given
+    reference_port: Any = None  # the flown (p, v, a): source or governor
 
 
 def build_collision_free(
@@ -141,6 +147,8 @@ def build_collision_free(
         avoidance_mode: str = "frontal",
         distance3d: ObstacleDistance3dParams = ObstacleDistance3dParams(),
         repulsion3d: Repulsion3dParams | None = None,
+        heading: TravelHeadingParams | None = None,
+        governor: GovernorParams | None = None,
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
@@ -152,7 +160,13 @@ def build_collision_free(
     (and the cluttered layout) is seeded from ``seed``. ``avoidance_mode="3d"``:
     `ObstacleDistance3d` (``distance3d``) and `CollisionAvoidance3d`
     (``repulsion3d``; by default ``repulsion`` with the climb rate added
-    to zdot_d) replace the frontal pair.
+    to zdot_d) replace the frontal pair. ``heading``: the yaw reference
+    toward the direction of travel (`TravelHeading` on the reference, into
+    the sliding mode's ``yaw_reference``); None holds the front wall's yaw.
+    ``governor``: the lemniscate flown at a governed pace
+    (`ReferenceGovernor`: slower without a metric map, while the camera
+    looks away from the path, near obstacles of the sparse map); the
+    travel heading then follows the path at the governed phase.
     """
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
@@ -183,12 +197,27 @@ def build_collision_free(
     plant = builder.AddNamedSystem("ardrone", ArDrone(ardrone,
                                                       initial_state=x0))
     state = plant.GetOutputPort("state")
-    source = builder.AddNamedSystem(
-        "reference", ReferenceSource(make_reference(reference)))
+    if governor is None:
+        source = builder.AddNamedSystem(
+            "reference", ReferenceSource(make_reference(reference)))
+        reference_port = path_port = source.get_output_port()
+    else:
+        source = builder.AddNamedSystem(
+            "reference", ReferenceGovernor(make_reference(reference),
+                                           governor))
+        reference_port = source.GetOutputPort("reference")
+        path_port = source.GetOutputPort("path")
     smc = builder.AddNamedSystem("sliding_mode", SlidingModeController(
         replace(controller, mass=ardrone.mass, yaw_d=yaw,
                 max_tilt=min(controller.max_tilt, ardrone.euler_angle_max))))
-    builder.Connect(source.get_output_port(), smc.GetInputPort("reference"))
+    builder.Connect(reference_port, smc.GetInputPort("reference"))
+    heading_system = None
+    if heading is not None:
+        heading_system = builder.AddNamedSystem(
+            "travel_heading", TravelHeading(heading, initial_yaw=yaw))
+        builder.Connect(path_port, heading_system.GetInputPort("reference"))
+        builder.Connect(heading_system.GetOutputPort("yaw_reference"),
+                        smc.GetInputPort("yaw_reference"))
 
     drone = add_drone_geometry(builder, scene_graph, state)
     true_distance = builder.AddNamedSystem(
@@ -199,7 +228,8 @@ def build_collision_free(
         builder=builder, scene_graph=scene_graph, world=room, plant=plant,
         reference=source, controller=smc, avoidance=None,
         true_distance=true_distance, obstacle=None, drone=drone,
-        plant_initial_state=x0, feedback=state)
+        plant_initial_state=x0, feedback=state, heading=heading_system,
+        reference_port=reference_port)
 
     if camera.render:
         h.camera = add_forward_camera(builder, scene_graph, drone.frame_id,
@@ -258,6 +288,18 @@ def build_collision_free(
                         smc.GetInputPort("angle_offset"))
         builder.Connect(smc.GetOutputPort("ardrone_command"),
                         plant.GetInputPort("command"))
+
+    if governor is not None:
+        builder.Connect(h.feedback, source.GetInputPort("estimated_state"))
+        if avoidance_mode == "3d":
+            for name in ("distance", "valid"):
+                builder.Connect(h.obstacle.GetOutputPort(name),
+                                source.GetInputPort(name))
+        if h.visual is not None and avoidance_source == "map":
+            builder.Connect(h.visual["tracking"],
+                            source.GetInputPort("map_tracking"))
+            builder.Connect(h.visual["scale"],
+                            source.GetInputPort("map_scale"))
 
     if frames_dir is not None and h.camera is not None and frames:
         h.snapshots = add_snapshots(builder, h.camera, h.visual, frames,

@@ -87,6 +87,8 @@ from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDroneParams
 from systems.references import ReferenceConfig, long_axis_yaw
+from systems.references.governor import GovernorParams
+from systems.references.heading import TravelHeadingParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
@@ -153,6 +155,50 @@ class AvoidanceConfig:
 
 
 @dataclass(frozen=True)
+class YawConfig:
+    """Where the forward camera looks.
+
+    mode: auto (travel in the cluttered world, fixed by the wall) | fixed
+        (the thesis's constant psi_d (4.20): the camera on the front wall)
+        | travel (turned toward the direction of travel,
+        `systems.references.heading.TravelHeading`, so that the sparse map
+        holds what lies ahead; with the fixed yaw the lemniscate's sideways
+        and backward legs are flown blind).
+    travel: the travel heading's lead, lag and rate limits.
+    """
+
+    mode: Literal["auto", "fixed", "travel"] = "auto"
+    travel: TravelHeadingParams = field(default_factory=TravelHeadingParams)
+
+    def resolved_mode(self, layout: str) -> str:
+        """fixed | travel: ``mode``, or by the world's layout when auto."""
+        if self.mode != "auto":
+            return self.mode
+        return "travel" if layout == "cluttered" else "fixed"
+
+
+@dataclass(frozen=True)
+class GovernorConfig:
+    """The lemniscate's pace (`systems.references.governor`).
+
+    mode: auto (governed in the cluttered world, nominal by the wall) |
+        nominal (the thesis's reference, its own pace) | governed (slower
+        without a metric map, while the camera looks away from the path
+        and near obstacles of the sparse map).
+    params: the governor's factors.
+    """
+
+    mode: Literal["auto", "nominal", "governed"] = "auto"
+    params: GovernorParams = field(default_factory=GovernorParams)
+
+    def resolved(self, layout: str) -> bool:
+        """True when governed: ``mode``, or by the layout when auto."""
+        if self.mode != "auto":
+            return self.mode == "governed"
+        return layout == "cluttered"
+
+
+@dataclass(frozen=True)
 class SlamConfig(VisualLocalizationParams):
     """The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and visual
     EKF settings) and whether it runs (``enabled``; with
@@ -195,6 +241,11 @@ class CollisionFreeConfig:
         around and across the lemniscate, placed from the run's seed
         (`blocks.visual.room_clutter_seed`: stream 11 of `blocks.seeding`).
     avoidance: the distance and repulsion pair (``avoidance.mode``).
+    yaw: the camera's heading (``yaw.mode``: fixed on the front wall, or
+        toward the direction of travel; auto: travel when cluttered).
+    governor: the reference's pace (``governor.mode``: nominal, or slowed
+        where the sparse map cannot vouch for the path; auto: governed
+        when cluttered).
     hull_radius: the drone's body radius for the clearance metrics: half
         the indoor hull's 53 cm length [m] (body clearance = distance from
         the centre to the nearest obstacle box - hull_radius).
@@ -213,6 +264,8 @@ class CollisionFreeConfig:
     controller: SlidingModeParams = field(default_factory=_ardrone_controller)
     ardrone: ArDroneParams = field(default_factory=ArDroneParams)
     avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
+    yaw: YawConfig = field(default_factory=YawConfig)
+    governor: GovernorConfig = field(default_factory=GovernorConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
     imu: ImuParams = field(default_factory=ImuParams)
     optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
@@ -249,6 +302,17 @@ class CollisionFreeConfig:
         """frontal | 3d (`AvoidanceConfig.resolved_mode`)."""
         return self.avoidance.resolved_mode(self.world.layout)
 
+    @property
+    def governed(self) -> bool:
+        """Whether the reference's pace is governed
+        (`GovernorConfig.resolved`)."""
+        return self.governor.resolved(self.world.layout)
+
+    @property
+    def yaw_mode(self) -> str:
+        """fixed | travel (`YawConfig.resolved_mode`)."""
+        return self.yaw.resolved_mode(self.world.layout)
+
 
 def build(config: CollisionFreeConfig, session) -> BuiltRun:
     from pydrake.systems.primitives import Multiplexer
@@ -268,13 +332,19 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
         avoidance_mode=c.avoidance_mode, distance3d=c.avoidance.distance_3d,
         repulsion3d=Repulsion3dParams(repulsion=c.avoidance.repulsion_3d,
                                       climb_unit=c.avoidance.climb_unit,
-                                      command_offsets="climb"))
+                                      command_offsets="climb"),
+        heading=c.yaw.travel if c.yaw_mode == "travel" else None,
+        governor=c.governor.params if c.governed else None)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)
     period = c.log_period
     log_truth(rec, h.plant.GetOutputPort("state"), period)
-    log_reference(rec, h.reference.get_output_port(), period)
+    log_reference(rec, h.reference_port, period)
+    if c.governed:
+        rec.add("governor", h.reference.GetOutputPort("pace"),
+                {"phase": 0, "pace": 1, "pace_rate": 2, "map_factor": 3,
+                 "view_factor": 4, "obstacle_factor": 5}, period=period)
     log_command(rec, h.controller.GetOutputPort("ardrone_command"),
                 ARDRONE_COMMAND, period)
     if three_d:
@@ -289,6 +359,9 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     else:
         rec.add("avoidance", h.avoidance.GetOutputPort("repulsive_force"),
                 {"repulsive_force": 0}, period=period)
+    if h.heading is not None:
+        rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
+                {"psi_d": 0, "psidot_d": 1}, period=period)
     if c.localization != "truth":
         rec.add("feedback", h.feedback, STATE_SIGNALS, period=period)
     for name, estimator in h.estimators.items():
@@ -925,6 +998,20 @@ def replay(config: CollisionFreeConfig, log: dict, rep) -> None:
     rep.set_camera(back + [0, 0, 3.0], c)
 
 
+def phases_duration(config: CollisionFreeConfig) -> float:
+    """The ramp into the lemniscate, then one lap of it (every leg flown:
+    the wall's approach, every obstacle of the cluttered world)."""
+    r = config.reference
+    return r.start_time + r.ramp_time + r.period
+
+
+def has_randomness(config: CollisionFreeConfig) -> bool:
+    """The SLAM's RANSAC and the inertial sensors' noise (whenever the
+    SLAM runs) and the cluttered world's obstacles are drawn from the seed;
+    truth feedback and a truth map in the wall room are deterministic."""
+    return config.slam.enabled or config.world.layout == "cluttered"
+
+
 SCENARIO = Scenario(
     name="collision-free",
     description="Lemniscate near a wall: camera, monocular SLAM, sparse-map "
@@ -935,6 +1022,8 @@ SCENARIO = Scenario(
     plots=plots,
     replay=replay,
     thesis_reference="4.2, 4.3, 4.5.1, Table 4.1, Figs. 4-2 to 4-8",
+    min_duration=phases_duration,
+    randomness=has_randomness,
 )
 
 main = SCENARIO.main

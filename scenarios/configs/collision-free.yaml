@@ -112,8 +112,32 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     horizontal_fov: 1.4684364760190824  # the forward camera's
     vertical_fov: 0.9395460284860964  # the forward camera's
     statistic: min  # mean | median | min of the `nearest` distances
+    proximity_radius: 0.0  # points closer than this, in any direction, count too (0: the... [m]
+    hold_s: 0.0  # the nearest obstacle is held this long (0: none) [s]
     rate: 30.0  # update rate (the forward camera's) [Hz]
   climb_unit: 0.5  # the 3-D field's climb rate per normalised unit [m/s]
+yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
+  mode: auto  # auto (travel in the cluttered world, fixed by the wall) | fix...
+  travel:  # the travel heading's lead, lag and rate limits
+    lookahead: 0.5  # the target is the heading of v + lookahead a [s]
+    min_speed: 0.02  # below this reference speed the target is held [m/s]
+    time_constant: 0.4  # first-order lag toward the target [s]
+    max_rate: 0.4  # yaw-rate limit of the reference (the AR.Drone's control_yaw i... [rad/s]
+    max_acceleration: 2.0  # limit on the change of that rate [rad/s^2]
+    start_time: 0.0  # the initial yaw is held until then (the SLAM builds its first... [s]
+    rate: 100.0  # update rate (the sliding mode's 100 Hz) [Hz]
+governor:  # the reference's pace (`governor.mode`: nominal, or slowed whe...
+  mode: auto  # auto (governed in the cluttered world, nominal by the wall) |...
+  params:  # the governor's factors
+    no_map_factor: 0.6  # pace while the SLAM has no metric map
+    view_full_angle: 0.6108652381980153  # camera-to-path angles of full pace and of `view_min_factor`
+    view_stop_angle: 1.5707963267948966  # camera-to-path angles of full pace and of `view_min_factor`
+    view_min_factor: 0.4  # pace when the camera looks away from the path
+    go_distance: 2.0  # sparse-map distances ahead of full pace and of `obstacle_min_...
+    stop_distance: 0.8  # sparse-map distances ahead of full pace and of `obstacle_min_...
+    obstacle_min_factor: 0.4  # pace at `stop_distance` and closer
+    max_pace_change: 0.8  # limit on d(sigma)/dt [1/s]
+    rate: 100.0  # update rate [Hz]
 slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
   rate: 15.0
   slam:  # PTAM-like SLAM settings. Pixel values are for a 640x360 image

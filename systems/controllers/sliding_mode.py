@@ -220,6 +220,7 @@ class SlidingModeController(LeafSystem):
         - estimated_state
         - reference
         - angle_offset (optional)
+        - yaw_reference (optional)
         output_ports:
         - attitude_command
         - attitude_setpoint
@@ -228,7 +229,13 @@ class SlidingModeController(LeafSystem):
 
     ``estimated_state``: the 12-state (truth or an estimate); ``reference``:
     (9) position, velocity, acceleration; ``angle_offset`` (2): added to
-    (phi_d, theta_d) after extraction, e.g. the repulsive force of (4.24).
+    (phi_d, theta_d) after extraction, e.g. the repulsive force of (4.24);
+    ``yaw_reference`` (2): (psi_d, psi_d_dot) replacing the constant
+    ``yaw_d`` (e.g. `systems.references.heading.TravelHeading`): then
+    psidot_d = psi_d_dot - k (psi - psi_d) and the angles are extracted
+    (4.20)-(4.21) at the estimated yaw psi (the AR.Drone's phi_d, theta_d
+    are body-frame tilts: with a moving psi_d the body lags it); unconnected,
+    the constant ``yaw_d`` is used in both, as in the thesis.
     ``attitude_command`` = (T_d [N], phi_d, theta_d, psi_d);
     ``ardrone_command`` = (phi_d, theta_d, zdot_d, psidot_d) with
     zdot_d = zdot + tau_vz (u_z / m - g) (the AR.Drone's vertical-speed loop
@@ -246,6 +253,7 @@ class SlidingModeController(LeafSystem):
         self._x = self.DeclareVectorInputPort("estimated_state", 12)
         self._ref = self.DeclareVectorInputPort("reference", 9)
         self._offset = self.DeclareVectorInputPort("angle_offset", 2)
+        self._yaw_ref = self.DeclareVectorInputPort("yaw_reference", 2)
         # int(e) (3) and the super-twisting integral v (3)
         self._int = self.DeclareDiscreteState(6)
         hover = [p.mass * p.gravity, 0.0, 0.0, p.yaw_d]
@@ -291,18 +299,24 @@ class SlidingModeController(LeafSystem):
         lim = p.integral_limit
         e_int = [min(lim, max(-lim, e_int[i] + dt * e[i])) for i in range(3)]
         discrete_state.set_value(self._int, e_int + v)
-        t_d, phi, theta = desired_attitude(u, p.yaw_d, p.max_tilt,
+        psi_d, psi_d_dot, psi_extract = p.yaw_d, 0.0, p.yaw_d
+        if self._yaw_ref.HasValue(context):
+            yaw_ref = self._yaw_ref.Eval(context)
+            if math.isfinite(yaw_ref[0]) and math.isfinite(yaw_ref[1]):
+                psi_d, psi_d_dot = float(yaw_ref[0]), float(yaw_ref[1])
+                psi_extract = x[5] if math.isfinite(x[5]) else psi_d
+        t_d, phi, theta = desired_attitude(u, psi_extract, p.max_tilt,
                                            self.max_thrust)
         if self._offset.HasValue(context):
             off = self._offset.Eval(context)
             phi += float(off[0])
             theta += float(off[1])
-        discrete_state.set_value(self._att, [t_d, phi, theta, p.yaw_d])
+        discrete_state.set_value(self._att, [t_d, phi, theta, psi_d])
         discrete_state.set_value(
-            self._setpoint, [phi, theta, p.yaw_d, ref[2], ref[5]])
+            self._setpoint, [phi, theta, psi_d, ref[2], ref[5]])
         zdot_d = x[8] + p.ardrone_vz_time_constant * (
             u[2] / p.mass - p.gravity)
-        psidot_d = -p.yaw_rate_gain * math.remainder(x[5] - p.yaw_d,
-                                                     2 * math.pi)
+        psidot_d = psi_d_dot - p.yaw_rate_gain * math.remainder(
+            x[5] - psi_d, 2 * math.pi)
         discrete_state.set_value(self._ardrone, [phi, theta, zdot_d, psidot_d])
         discrete_state.set_value(self._u, u)

@@ -36,12 +36,24 @@ hovering) instead of the heading, and keep the points of the map that
     r_i = p_i - p,  a_i = v_hat . r_i,  Omega = {i : a_i > forward_min,
     |r_i - a_i v_hat| <= radius, |r_i| <= max_range, p_i in view}.
 
+``proximity_radius`` > 0 also keeps every point closer than it to the drone,
+in any direction (a hanging box just above, a crate just beside, an
+obstacle passed: the corridor ahead no longer holds it):
+
+    Omega = corridor ahead  U  {i : |r_i| <= proximity_radius}.
+
 The distance is the mean (or median, or min) Euclidean distance |r_i| of
 the ``nearest`` closest points of Omega and the direction the normalised
 sum of their unit vectors r_i / |r_i| (world frame, drone -> obstacle): an
 obstacle above the path gives a direction tilted up, one to the left a
 direction tilted left. Fewer than ``min_points`` points: invalid, d =
 ``max_range`` and the direction of travel.
+
+:class:`ObstacleDistance3d` can hold the nearest obstacle for ``hold_s``
+seconds: each update reports the nearest of this update's estimate and the
+held one (its distance grown by the distance flown since it was held), so
+that an obstacle that drops out of the corridor for a frame (a noisy
+velocity turns the corridor) keeps repelling.
 """
 
 from __future__ import annotations
@@ -135,6 +147,9 @@ class ObstacleDistance3dParams:
     use_field_of_view: keep only points inside the camera's frustum.
     horizontal_fov, vertical_fov: the forward camera's [rad].
     statistic: mean | median | min of the ``nearest`` distances.
+    proximity_radius: points closer than this, in any direction, count
+        too [m] (0: the corridor only).
+    hold_s: the nearest obstacle is held this long [s] (0: none).
     rate: update rate [Hz] (the forward camera's).
     """
 
@@ -148,10 +163,17 @@ class ObstacleDistance3dParams:
     horizontal_fov: float = FORWARD_HFOV
     vertical_fov: float = FORWARD_VFOV
     statistic: Literal["mean", "median", "min"] = "mean"
+    proximity_radius: float = 0.0
+    hold_s: float = 0.0
     rate: float = 30.0
 
     def __post_init__(self):
         require(self.radius > 0, "radius", "must be > 0 m")
+        require(math.isfinite(self.proximity_radius)
+                and self.proximity_radius >= 0, "proximity_radius",
+                "must be >= 0 m")
+        require(math.isfinite(self.hold_s) and self.hold_s >= 0, "hold_s",
+                "must be >= 0 s")
         require(self.nearest >= 1, "nearest", "must be >= 1")
         require(self.min_points >= 1, "min_points", "must be >= 1")
         require(0 <= self.forward_min < self.max_range, "forward_min",
@@ -224,6 +246,8 @@ def nearest_in_travel(points, state, params: ObstacleDistance3dParams =
     if params.use_field_of_view:
         keep &= in_field_of_view(pts, p, x[3:6], params.horizontal_fov,
                                  params.vertical_fov)
+    if params.proximity_radius > 0:
+        keep |= dist <= params.proximity_radius
     n = int(np.count_nonzero(keep))
     if n < params.min_points:
         return params.max_range, v, n, False
@@ -326,6 +350,9 @@ class ObstacleDistance3d(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("estimated_state", 12)
         self._held = self.DeclareDiscreteState(
             BasicVector([params.max_range, 1.0, 0.0, 0.0, 0.0, 0.0]))
+        # the held nearest obstacle: d, u (3), time held, position then (3)
+        self._memory = self.DeclareDiscreteState(
+            BasicVector([math.inf, 1.0, 0.0, 0.0, -math.inf, 0.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / params.rate, 0.0,
                                                 self._update)
         self.DeclareStateOutputPort("estimate", self._held)
@@ -349,5 +376,16 @@ class ObstacleDistance3d(LeafSystem):
         if not np.all(np.isfinite(state[:9])):
             return
         d, u, n, valid = nearest_in_travel(points, state, self._params)
+        if self._params.hold_s > 0:
+            t = context.get_time()
+            mem = context.get_discrete_state(self._memory).get_value()
+            fresh = t - mem[4] <= self._params.hold_s + 1e-9
+            d_held = (mem[0] + float(np.linalg.norm(state[:3] - mem[5:8]))
+                      if fresh else math.inf)
+            if valid and d <= d_held:
+                mem = [d, *u, t, *state[:3]]
+            elif fresh:
+                d, u, valid = d_held, np.asarray(mem[1:4]), True
+            discrete_state.get_mutable_vector(self._memory).SetFromVector(mem)
         discrete_state.get_mutable_vector(self._held).SetFromVector(
             [d, *u, 1.0 if valid else 0.0, float(n)])

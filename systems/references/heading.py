@@ -1,0 +1,146 @@
+"""A yaw reference that turns the forward camera toward the direction of
+travel (future work 7.3: 3-D avoidance among many obstacles).
+
+The thesis's collision-free flight (4.5.1) holds a constant yaw psi_d
+(4.20), the forward camera on the front wall: its sparse map then holds
+points only where the camera looks, and the legs of the lemniscate flown
+sideways or backwards are flown blind. This reference turns the camera
+toward where the drone is going, so that the SLAM maps what lies ahead.
+
+The target heading is that of the reference velocity ``lookahead`` seconds
+ahead (to first order, ``v + lookahead a``: the camera leads the turns),
+
+    psi_t = atan2(v_y + T a_y, v_x + T a_x),
+
+held while the reference is slower than ``min_speed``. The yaw reference
+follows it through a first-order lag (``time_constant``) whose rate is
+limited to ``max_rate`` and whose rate changes are limited to
+``max_acceleration`` (a smooth command the SLAM's tracker can follow):
+
+    r_t = clip(wrap(psi_t - psi_d) / tau, +-max_rate),
+    psi_d_dot += clip(r_t - psi_d_dot, +-max_acceleration dt),
+    psi_d += psi_d_dot dt.
+
+The output ``yaw_reference`` (2) = (psi_d, psi_d_dot) feeds the sliding
+mode's yaw channel (`systems.controllers.sliding_mode`: psidot_d = psi_d_dot
+- k (psi - psi_d)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.validation import require
+
+
+@dataclass(frozen=True)
+class TravelHeadingParams:
+    """The yaw reference toward the direction of travel (module doc).
+
+    lookahead: the target is the heading of v + lookahead a [s].
+    min_speed: below this reference speed the target is held [m/s].
+    time_constant: first-order lag toward the target [s].
+    max_rate: yaw-rate limit of the reference [rad/s] (the AR.Drone's
+        control_yaw is 1.75 rad/s; the lemniscate's heading turns at up to
+        1 rad/s).
+    max_acceleration: limit on the change of that rate [rad/s^2].
+    start_time: the initial yaw is held until then [s] (the SLAM builds
+        its first map on the view it started with).
+    rate: update rate [Hz] (the sliding mode's 100 Hz).
+    """
+
+    lookahead: float = 0.5
+    min_speed: float = 0.02
+    time_constant: float = 0.4
+    max_rate: float = 0.4
+    max_acceleration: float = 2.0
+    start_time: float = 0.0
+    rate: float = 100.0
+
+    def __post_init__(self):
+        for name in ("lookahead", "min_speed", "start_time"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, name, "must be >= 0")
+        for name in ("time_constant", "max_rate", "max_acceleration",
+                     "rate"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, "must be > 0")
+
+
+def travel_heading(reference, lookahead: float, min_speed: float
+                   ) -> float | None:
+    """Heading [rad] of v + lookahead a of a 9-reference (p, v, a), or
+    None when the reference's horizontal speed is below ``min_speed``."""
+    r = np.asarray(reference, float)
+    vx, vy = float(r[3]), float(r[4])
+    if not (math.isfinite(vx) and math.isfinite(vy)) or \
+            math.hypot(vx, vy) < max(min_speed, 1e-9):
+        return None
+    hx = vx + lookahead * float(r[6])
+    hy = vy + lookahead * float(r[7])
+    if math.hypot(hx, hy) < 1e-9:
+        return math.atan2(vy, vx)
+    return math.atan2(hy, hx)
+
+
+def heading_step(psi: float, rate: float, target: float | None, dt: float,
+                 params: TravelHeadingParams) -> tuple[float, float]:
+    """One update of (psi_d, psi_d_dot) toward ``target`` (None: come to
+    rest, rate to 0 within the acceleration limit)."""
+    if target is None:
+        wanted = 0.0
+    else:
+        err = math.remainder(target - psi, 2.0 * math.pi)
+        wanted = max(-params.max_rate,
+                     min(params.max_rate, err / params.time_constant))
+    dv = params.max_acceleration * dt
+    rate = rate + max(-dv, min(dv, wanted - rate))
+    psi = math.remainder(psi + rate * dt, 2.0 * math.pi)
+    return psi, rate
+
+
+class TravelHeading(LeafSystem):
+    """The yaw reference toward the direction of travel (module doc).
+
+    .. pydrake_system::
+        name: TravelHeading
+        input_ports:
+        - reference
+        output_ports:
+        - yaw_reference
+
+    ``reference`` (9): position, velocity, acceleration (a
+    `ReferenceSource`); ``yaw_reference`` (2): (psi_d [rad], psi_d_dot
+    [rad/s]), held in discrete state, updated every ``1/rate`` s, starting
+    at ``initial_yaw`` at rest (held until ``start_time``).
+    """
+
+    def __init__(self, params: TravelHeadingParams = TravelHeadingParams(),
+                 initial_yaw: float = 0.0):
+        super().__init__()
+        self._params = params
+        self._dt = 1.0 / params.rate
+        self._ref = self.DeclareVectorInputPort("reference", 9)
+        self._held = self.DeclareDiscreteState(
+            BasicVector([float(initial_yaw), 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareStateOutputPort("yaw_reference", self._held)
+
+    @property
+    def params(self) -> TravelHeadingParams:
+        return self._params
+
+    def _update(self, context, discrete_state):
+        psi, rate = context.get_discrete_state(self._held).get_value()
+        p = self._params
+        target = None
+        if context.get_time() >= p.start_time - 1e-9:
+            target = travel_heading(self._ref.Eval(context), p.lookahead,
+                                    p.min_speed)
+        psi, rate = heading_step(float(psi), float(rate), target, self._dt, p)
+        discrete_state.get_mutable_vector(self._held).SetFromVector(
+            [psi, rate])

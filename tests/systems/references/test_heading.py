@@ -1,0 +1,81 @@
+"""The yaw reference toward the direction of travel."""
+
+import math
+
+import numpy as np
+import pytest
+
+import systems.references.heading as dut
+from systems.references import Lemniscate, ReferenceSource
+from systems.validation import ConfigError
+
+
+def test_target_is_the_heading_of_the_velocity_ahead():
+    ref = [0, 0, 1, 0.0, 1.0, 0, 0, 0, 0]
+    assert dut.travel_heading(ref, 0.5, 0.1) == pytest.approx(math.pi / 2)
+    # accelerating along -x while moving along +y: the target leads left
+    ref = [0, 0, 1, 0.0, 1.0, 0, -2.0, 0, 0]
+    assert dut.travel_heading(ref, 0.5, 0.1) == pytest.approx(
+        math.atan2(1.0, -1.0))
+    assert dut.travel_heading([0] * 9, 0.5, 0.1) is None  # at rest: hold
+
+
+def test_step_is_rate_and_acceleration_limited_and_wraps():
+    p = dut.TravelHeadingParams(max_rate=0.5, max_acceleration=1.0,
+                                time_constant=0.2)
+    psi, rate = 0.0, 0.0
+    rates = []
+    for _ in range(700):
+        psi, rate = dut.heading_step(psi, rate, math.pi * 0.9, 0.01, p)
+        rates.append(rate)
+    rates = np.array(rates)
+    assert np.max(np.abs(rates)) <= 0.5 + 1e-12
+    assert np.max(np.abs(np.diff(rates))) <= 0.01 + 1e-12
+    assert abs(psi - math.pi * 0.9) < 0.05  # 2.8 rad at 0.5 rad/s: reached in 7 s
+    # the short way round: from 170 deg to -170 deg turns +20 deg
+    psi, rate = dut.heading_step(math.radians(170), 0.0, math.radians(-170),
+                                 0.01, p)
+    assert rate > 0
+    # nothing to follow: the rate comes back to 0
+    for _ in range(100):
+        psi, rate = dut.heading_step(psi, rate, None, 0.01, p)
+    assert rate == 0.0
+
+
+def test_bad_params_name_the_field():
+    with pytest.raises(ConfigError, match="max_rate"):
+        dut.TravelHeadingParams(max_rate=0.0)
+    with pytest.raises(ConfigError, match="lookahead"):
+        dut.TravelHeadingParams(lookahead=-1.0)
+
+
+def test_system_follows_the_lemniscate_heading():
+    """On a 3 m lemniscate flown in 40 s (the governed pace) the
+    reference's yaw stays within a few tens of degrees of the travel
+    heading once moving, at a bounded rate."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import VectorLogSink
+
+    lem = Lemniscate(size=3.0, period=40.0, ramp_time=3.0)
+    b = DiagramBuilder()
+    src = b.AddSystem(ReferenceSource(lem))
+    params = dut.TravelHeadingParams()
+    heading = b.AddSystem(dut.TravelHeading(params, initial_yaw=math.pi / 2))
+    b.Connect(src.get_output_port(), heading.GetInputPort("reference"))
+    log = b.AddSystem(VectorLogSink(2, publish_period=0.05))
+    b.Connect(heading.GetOutputPort("yaw_reference"), log.get_input_port())
+    d = b.Build()
+    sim = Simulator(d)
+    ctx = heading.GetMyContextFromRoot(sim.get_context())
+    assert list(heading.GetOutputPort("yaw_reference").Eval(ctx)) == [
+        pytest.approx(math.pi / 2), 0.0]
+    sim.AdvanceTo(45.0)
+    data = log.FindLog(sim.get_context())
+    t, psi, rate = data.sample_times(), data.data()[0], data.data()[1]
+    assert np.max(np.abs(rate)) <= params.max_rate + 1e-9
+    target = np.array([math.atan2(v[1], v[0]) for v in
+                       (lem.evaluate(tt)[1] for tt in t)])
+    err = np.abs(np.remainder(psi - target + np.pi, 2 * np.pi) - np.pi)
+    moving = t > 5.0
+    assert np.percentile(np.degrees(err[moving]), 90) < 30.0
