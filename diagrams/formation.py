@@ -73,6 +73,10 @@ from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.validation import ConfigError
 from systems.vision.face_detection import FaceDetectionParams
+from systems.vision.relative_position import (
+    FaceVelocityEstimator,
+    FaceVelocityParams,
+)
 
 
 @dataclass
@@ -91,6 +95,7 @@ class Follower:
     slot_system: FormationSlot
     controller: FaceFollowingController
     repulsion: SeparationRepulsion
+    face_velocity: FaceVelocityEstimator | None = None  # the feed-forward
 
 
 @dataclass
@@ -144,7 +149,8 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
                     control: FaceFollowingParams, altitude_rate: str,
                     separations: SeparationsParams,
                     repulsion: SeparationRepulsionParams,
-                    seed: int, windowed_camera: bool = True
+                    seed: int, windowed_camera: bool = True,
+                    feedforward: FaceVelocityParams | None = None
                     ) -> FormationHandles:
     """The formation: a leader on ``reference`` and ``len(slots)``
     followers, follower i in ``slots[i-1]`` behind drone ``targets[i-1]``.
@@ -153,7 +159,10 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
     ``windowed_camera``: each follower's camera renders only the window its
     detector reads next (the ROI around the tracker's prediction, the full
     frame while no face is tracked: `WindowedColorCamera`), else the whole
-    frame every tick."""
+    frame every tick. ``feedforward``: each follower's PD gets the face's
+    velocity over the ground, estimated from its own tracker's circle rate,
+    optic flow, altitude rate and yaw rate (`FaceVelocityEstimator`), as
+    its reference velocity; None or gain 0: none (the PD alone)."""
     if len(slots) != len(targets) or not slots:
         raise ConfigError("formation.followers",
                           "needs one slot and one target per follower (>= 1)")
@@ -210,7 +219,8 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
             optic_flow=optic_flow, ultrasonic=ultrasonic,
             luenberger=luenberger, chebyshev=chebyshev, control=control,
             altitude_rate=altitude_rate, seps=seps, repulsion=repulsion,
-            n=n, seed=seed, windowed_camera=windowed_camera))
+            n=n, seed=seed, windowed_camera=windowed_camera,
+            feedforward=feedforward))
     return FormationHandles(
         builder=b, scene_graph=scene_graph, reference=ref, leader=leader,
         leader_pd=pd, leader_sensors=leader_sensors,
@@ -233,7 +243,7 @@ def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
                   plates, camera, detection, tracker, face_diameter, ardrone,
                   imu, optic_flow, ultrasonic, luenberger, chebyshev, control,
                   altitude_rate, seps, repulsion, n, seed,
-                  windowed_camera) -> Follower:
+                  windowed_camera, feedforward) -> Follower:
     prefix = f"{name}_"
     plant = b.AddNamedSystem(name, ArDrone(ardrone, x0))
     state = plant.GetOutputPort("state")
@@ -276,6 +286,21 @@ def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
             ("imu_rpy", sensors["imu_rpy"]),
             ("imu_euler_rates", sensors["imu_euler_rates"])):
         b.Connect(port, controller.GetInputPort(port_name))
+    velocity = None
+    if feedforward is not None and feedforward.gain > 0:
+        velocity = b.AddNamedSystem(f"{prefix}face_velocity",
+                                    FaceVelocityEstimator(
+                                        face.params["relative_position"],
+                                        feedforward))
+        for port_name, port in (
+                ("tracker_state", face["tracker_state"]),
+                ("face_valid", face["face_valid"]),
+                ("velocity_body", sensors["optic_flow"]),
+                ("altitude_rate", altitude["altitude_rate"]),
+                ("imu_euler_rates", sensors["imu_euler_rates"])):
+            b.Connect(port, velocity.GetInputPort(port_name))
+        b.Connect(velocity.GetOutputPort("face_velocity"),
+                  controller.GetInputPort("face_velocity"))
     b.Connect(face["relative_position"],
               seps.GetInputPort(f"relative_position_{i}"))
     b.Connect(face["face_valid"], seps.GetInputPort(f"face_valid_{i}"))
@@ -288,4 +313,5 @@ def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
     return Follower(name=name, target=target, slot=slot, plant=plant,
                     camera=cam, face=face, truth=truth, sensors=sensors,
                     altitude=altitude, slot_system=slot_system,
-                    controller=controller, repulsion=rep)
+                    controller=controller, repulsion=rep,
+                    face_velocity=velocity)

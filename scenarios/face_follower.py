@@ -324,6 +324,22 @@ def replay(config: FaceFollowerConfig, log: dict, rep) -> None:
     make_replay(config, log, rep)
 
 
+def phases_duration(config: FaceFollowerConfig) -> float:
+    """The walker's whole programme (walks, pauses, head dips: the
+    metrics of Figs. 5-7..5-12 look at all of it)."""
+    return config.walker.duration
+
+
+def has_randomness(config: FaceFollowerConfig) -> bool:
+    """The IMU's, the optic flow's and the ultrasonic's noise (and the
+    detector's image noise, when on) are seeded from the run's seed."""
+    imu = any(v > 0 for k, v in vars(config.imu).items()
+              if k.endswith("_std"))
+    return (imu or config.optic_flow.noise_std > 0
+            or config.altimeter.noise_std > 0
+            or config.detection.noise_std > 0)
+
+
 SCENARIO = Scenario(
     name="face-follower",
     description="Face-follower UAV: Haar + Kalman + PD, 2 m from a walking "
@@ -334,6 +350,8 @@ SCENARIO = Scenario(
     plots=plots,
     replay=replay,
     thesis_reference="5.3-5.5, Figs. 5-4, 5-6 to 5-12",
+    min_duration=phases_duration,
+    randomness=has_randomness,
 )
 
 main = SCENARIO.main

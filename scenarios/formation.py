@@ -72,6 +72,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.face_detection import FaceDetectionParams
+from systems.vision.relative_position import FaceVelocityParams
 from uavlab.config import require
 from uavlab.metrics import metric
 from uavlab.recording import SignalRecorder
@@ -190,6 +191,17 @@ def _altimeter() -> UltrasonicParams:
     return UltrasonicParams(rate_hz=75.0, noise_std=0.003, resolution=0.001)
 
 
+def _detection() -> FaceDetectionParams:
+    # The face-follower's pipeline at the thesis's 6 Hz (ch. 5.2).
+    return FaceDetectionParams(rate=6.0)
+
+
+def _tracker() -> TrackerTuning:
+    # n of (5.2): 3 passes at 6 Hz, 0.5 s without a face before chi_init
+    # (face-follower: 8 at 15 Hz).
+    return TrackerTuning(lost_trigger=3)
+
+
 def _follower_gains() -> PDGains:
     return FaceFollowingParams().pd
 
@@ -204,13 +216,22 @@ class FormationConfig:
     plate: FacePlateParams = field(default_factory=FacePlateParams)
     room: RoomConfig = field(default_factory=RoomConfig)
     lighting: float = 1.0
-    camera_rate: float = 15.0  # renders only the frames the detector reads
-    windowed_camera: bool = True  # render only the window the detector reads
+    # The forward camera streams 640x360 at 30 fps (ch. 2.2.1); only the
+    # frames the detector reads are rendered (6 Hz: the rate the thesis's
+    # face node published at, ch. 5.2), and of each only the window the
+    # detector reads next (the ROI around the tracker's prediction).
+    camera_rate: float = 6.0  # rendered frames: the detection rate [Hz]
+    windowed_camera: bool = True  # render the detector's ROI, full frame when lost
     detection: FaceDetectionParams = field(
-        default_factory=FaceDetectionParams)
-    tracker: TrackerTuning = field(default_factory=TrackerTuning)
+        default_factory=_detection)
+    tracker: TrackerTuning = field(default_factory=_tracker)
     face_diameter: float = 0.16  # d_f assumed by (5.5) [m]
     follower_gains: PDGains = field(default_factory=_follower_gains)
+    # The leader's velocity from each follower's own tracker (circle
+    # rate), optic flow, altitude and yaw rates, fed to its PD (5.13) as
+    # the reference velocity (gains 0: none, the thesis's PD alone).
+    feedforward: FaceVelocityParams = field(
+        default_factory=FaceVelocityParams)
     leader_gains: PDGains = field(default_factory=PDGains)
     altitude_rate: Literal["luenberger", "chebyshev"] = "luenberger"
     luenberger_bandwidth: float = 8.0  # [rad/s]
@@ -278,7 +299,7 @@ def build(config: FormationConfig, session=None) -> BuiltRun:
         control=FaceFollowingParams(c.formation.distance, c.follower_gains),
         altitude_rate=c.altitude_rate, separations=c.separations,
         repulsion=c.repulsion, seed=c.seed,
-        windowed_camera=c.windowed_camera)
+        windowed_camera=c.windowed_camera, feedforward=c.feedforward)
     b = h.builder
     rec = SignalRecorder(b)
     log_truth(rec, h.leader.GetOutputPort("state"), c.log_period)
@@ -297,6 +318,10 @@ def build(config: FormationConfig, session=None) -> BuiltRun:
             ("hovering", f.slot_system.GetOutputPort("hovering"), 1),
             ("detections", f.face["detection_count"], 1)],
             c.detection.period)
+        if f.face_velocity is not None:
+            rec.add(f"{f.name}_feedforward",
+                    f.face_velocity.GetOutputPort("face_velocity"),
+                    {"face_velocity": slice(0, 3)}, period=c.log_period)
     pairs = list(combinations(range(len(h.followers) + 1), 2))
     rec.add("separations", h.separations.GetOutputPort("separations"),
             {f"estimated_{a}{b_}": k for k, (a, b_) in enumerate(pairs)},
@@ -492,6 +517,25 @@ def replay(config: FormationConfig, log: dict, rep) -> None:
                       body_color=color)
 
 
+def phases_duration(config: FormationConfig) -> float:
+    """One lap of the leader's path: the lemniscate's period, or the
+    rectangle's five legs (each side flown and dwelt at) after the start."""
+    f = config.formation
+    if f.path == "lemniscate":
+        return f.period
+    return f.start_time + 5 * (f.segment_time + f.dwell_time)
+
+
+def has_randomness(config: FormationConfig) -> bool:
+    """The followers' IMU, optic flow and ultrasonic noise (and the
+    detector's image noise) are seeded: any noise makes the seed matter."""
+    imu = any(v > 0 for k, v in vars(config.imu).items()
+              if k.endswith("_std"))
+    return (imu or config.optic_flow.noise_std > 0
+            or config.altimeter.noise_std > 0
+            or config.detection.noise_std > 0)
+
+
 SCENARIO = Scenario(
     name="formation",
     description="Formation flight by face following: a leader with a face "
@@ -503,6 +547,8 @@ SCENARIO = Scenario(
     plots=plots,
     replay=replay,
     thesis_reference="7.4 (future work), 5.3-5.5, (4.23)-(4.25)",
+    min_duration=phases_duration,
+    randomness=has_randomness,
 )
 
 main = SCENARIO.main

@@ -29,7 +29,8 @@ room:  # The textured room of ch. 4 (`systems/plants/world.py`) around...
   obstacles: false
   texture_seed: 7
 lighting: 1.0
-camera_rate: 15.0  # renders only the frames the detector reads
+camera_rate: 6.0  # rendered frames: the detection rate [Hz]
+windowed_camera: true  # render the detector's ROI, full frame when lost
 detection:  # Tuning of the Fig. 5-3 pipeline (see the module docstring for...
   cascade: haarcascade_frontalface_alt2.xml
   scale_factor: 1.1
@@ -38,7 +39,7 @@ detection:  # Tuning of the Fig. 5-3 pipeline (see the module docstring for...
   normalization: none
   clahe_clip: 2.0
   min_size: 20  # smallest full-frame window [px]
-  rate: 15.0  # detection passes per second [Hz]
+  rate: 6.0  # detection passes per second [Hz]
   roi: true  # search around the track when one is held
   roi_scale: 4.0  # ROI side / predicted diameter
   roi_min: 48  # smallest ROI side [px]
@@ -51,7 +52,7 @@ detection:  # Tuning of the Fig. 5-3 pipeline (see the module docstring for...
 tracker:  # Tuning of the Kalman tracker (5.1)-(5.3)
   acceleration_std: [200.0, 200.0, 50.0]
   measurement_std: [2.0, 2.0, 2.0]
-  lost_trigger: 8
+  lost_trigger: 3
   gate: 1.0
   size_gate: 1.4
 face_diameter: 0.16  # d_f assumed by (5.5) [m]
@@ -68,6 +69,13 @@ follower_gains:  # Gains of (5.13)-(5.15) and the loop's rate
   gravity: 9.81  # g (T/m at hover) [m/s^2]
   max_tilt: 0.21  # clip of phi_d, theta_d (the firmware's 30 deg ceiling [rad]
   period: 0.01  # control rate, 100 Hz (ch. 2.2.1) [s]
+feedforward:  # The feed-forward of the face's velocity to the face follower'...
+  gain: 1.0  # share of the lateral (x_w) velocity fed forward (0 none, 1 all)
+  forward_gain: 0.5  # share of the forward (y_w) velocity fed forward
+  vertical_gain: 0.0  # share of the vertical (z_w) velocity fed forward
+  time_constant: 1.0  # first-order low-pass on the estimate [s]
+  period: 0.01  # the low-pass's update period [s]
+  max_speed: 1.0  # the estimate's norm is limited to this [m/s]
 leader_gains:  # Gains of (5.13)-(5.15) and the loop's rate
   k_px: 2.0  # horizontal PD (5.12) [1/s^2]
   k_py: 2.0  # horizontal PD (5.12) [1/s^2]

@@ -59,11 +59,16 @@ class FaceFollowingParams:
 
 
 def face_following_command(relative_position, velocity_body, altitude_rate,
-                           psi, psi_rate, params: FaceFollowingParams):
+                           psi, psi_rate, params: FaceFollowingParams,
+                           face_velocity=None):
     """(phi_d, theta_d, zdot_d, psidot_d): (5.13)-(5.15) via the PD core.
 
     A NaN relative position commands no motion (as chi_init does); NaN
-    speeds count as zero."""
+    speeds count as zero. ``face_velocity`` (3, thesis axes: lateral
+    right, forward, up [m/s]), when given, is the face's velocity over the
+    ground: the reference velocity of (5.13) and (5.15) (feed-forward: the
+    follower moves with the face instead of trailing it by k_d v / k_p);
+    None or NaN: zero, the thesis's unknown dynamics."""
     x_w, y_w, z_w = (float(v) for v in relative_position)
     if not (math.isfinite(x_w) and math.isfinite(y_w) and math.isfinite(z_w)):
         x_w, y_w, z_w = 0.0, params.distance, 0.0
@@ -77,8 +82,14 @@ def face_following_command(relative_position, velocity_body, altitude_rate,
     c, s = math.cos(psi), math.sin(psi)
     state = (0.0, 0.0, 0.0, 0.0, 0.0, psi,
              c * vx - s * vy, s * vx + c * vy, zd, 0.0, 0.0, psi_rate)
+    rvx = rvy = rvz = 0.0
+    if face_velocity is not None:
+        fx, fy, fz = (float(v) for v in face_velocity)
+        if math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz):
+            # (forward, left) = (fy, -fx), turned by psi like e_B.
+            rvx, rvy, rvz = c * fy + s * fx, s * fy - c * fx, fz
     reference = (c * ex - s * ey, s * ex + c * ey, z_w,
-                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                 rvx, rvy, rvz, 0.0, 0.0, 0.0)
     return pd_position_command(state, reference, params.pd)
 
 
@@ -93,6 +104,7 @@ class FaceFollowingController(LeafSystem):
         - altitude_rate
         - imu_rpy
         - imu_euler_rates
+        - face_velocity (optional)
         output_ports:
         - command
 
@@ -100,7 +112,10 @@ class FaceFollowingController(LeafSystem):
     ``velocity_body`` (2): optic flow [m/s]; ``altitude_rate`` (1): the
     selected zdot estimate [m/s]; ``imu_rpy`` (3) and ``imu_euler_rates``
     (3): the IMU's, of which psi and psidot are read (the controller never
-    sees the true state); ``command`` (4): ``[phi_d, theta_d, zdot_d, psidot_d]``, held in
+    sees the true state); ``face_velocity`` (3, optional): the face's
+    velocity over the ground (``systems.vision.relative_position.
+    FaceVelocityEstimator``), the feed-forward of `face_following_command`;
+    unconnected: none (the thesis); ``command`` (4): ``[phi_d, theta_d, zdot_d, psidot_d]``, held in
     discrete state between updates.
     """
 
@@ -112,6 +127,7 @@ class FaceFollowingController(LeafSystem):
         self._rate = self.DeclareVectorInputPort("altitude_rate", 1)
         self._rpy = self.DeclareVectorInputPort("imu_rpy", 3)
         self._rates = self.DeclareVectorInputPort("imu_euler_rates", 3)
+        self._face_velocity = self.DeclareVectorInputPort("face_velocity", 3)
         self._command = self.DeclareDiscreteState(4)
         self.DeclarePeriodicDiscreteUpdateEvent(params.pd.period, 0.0,
                                                 self._update)
@@ -122,5 +138,7 @@ class FaceFollowingController(LeafSystem):
             self._relative.Eval(context), self._velocity.Eval(context),
             float(self._rate.Eval(context)[0]),
             float(self._rpy.Eval(context)[2]),
-            float(self._rates.Eval(context)[2]), self._params)
+            float(self._rates.Eval(context)[2]), self._params,
+            self._face_velocity.Eval(context)
+            if self._face_velocity.HasValue(context) else None)
         discrete_state.get_mutable_vector(self._command).SetFromVector(u)

@@ -183,3 +183,165 @@ class TrueRelativePosition(LeafSystem):
     def _sample(self, context, discrete_state):
         discrete_state.get_mutable_vector(0).SetFromVector(
             self._relative(context))
+
+
+# --------------------------------------------------------------------------
+# The face's velocity from the tracker's circle rate (feed-forward)
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FaceVelocityParams:
+    """The feed-forward of the face's velocity to the face follower's PD.
+
+    gain: share of the lateral (x_w) velocity fed forward (0 none, 1 all)
+    forward_gain: share of the forward (y_w) velocity fed forward
+    vertical_gain: share of the vertical (z_w) velocity fed forward
+    time_constant: first-order low-pass on the estimate [s]
+    period: the low-pass's update period [s]
+    max_speed: the estimate's norm is limited to this [m/s]
+
+    The sum relative + own velocity is the face's only at low frequency:
+    unfiltered (or with the depth rate, from the circle's noisy size rate,
+    at full gain) the tracker's lag against the optic flow cancels the
+    PD's damping and a chain of followers oscillates in depth
+    (``scenarios/formation.py`` gives the measured effect of each).
+    """
+
+    gain: float = 1.0
+    forward_gain: float = 0.5
+    vertical_gain: float = 0.0
+    time_constant: float = 1.0
+    period: float = 0.01
+    max_speed: float = 1.0
+
+    def __post_init__(self):
+        if not 0.0 <= self.gain <= 1.5:
+            raise ConfigError("gain", "must be in [0, 1.5]")
+        if not 0.0 <= self.forward_gain <= 1.5:
+            raise ConfigError("forward_gain", "must be in [0, 1.5]")
+        if not 0.0 <= self.vertical_gain <= 1.5:
+            raise ConfigError("vertical_gain", "must be in [0, 1.5]")
+        if not self.time_constant >= 0:
+            raise ConfigError("time_constant", "must be >= 0 [s]")
+        if not self.period > 0:
+            raise ConfigError("period", "must be > 0 [s]")
+        if not self.max_speed > 0:
+            raise ConfigError("max_speed", "must be > 0 [m/s]")
+
+
+def relative_velocity(chi, chi_rate, params: RelativePositionParams
+                      ) -> np.ndarray:
+    """d/dt of (5.5)-(5.6): the face's velocity relative to the camera
+    (x_w, y_w, z_w axes) [m/s] from its circle chi = (x_im, y_im, d) and the
+    circle's rate (the tracker's V of (5.1)) [px/s]:
+
+        y_w' = -y_w d'/d,  x_w' = d_f x_im'/d - x_w d'/d,
+        z_w' = -(f_x/f_y) d_f y_im'/d - z_w d'/d.
+    NaN for a non-positive diameter."""
+    x_im, y_im, d = (float(v) for v in chi)
+    vx, vy, vd = (float(v) for v in chi_rate)
+    if not d > 0 or not math.isfinite(d):
+        return np.full(3, math.nan)
+    x_w, y_w, z_w = relative_position(x_im, y_im, d, params)
+    k = params.intrinsics
+    g = vd / d
+    s = params.face_diameter / d
+    return np.array([s * vx - x_w * g, -y_w * g,
+                     -s * vy * k.fx / k.fy - z_w * g])
+
+
+def face_velocity(relative, relative_rate, velocity_body, altitude_rate,
+                  yaw_rate, params: FaceVelocityParams) -> np.ndarray:
+    """The face's velocity over the ground in the camera's heading frame,
+    thesis axes (lateral right, forward, up) [m/s]: its velocity relative
+    to the camera, plus the drone's own (optic flow v_x forward, v_y left;
+    the altitude rate), plus the yaw's transport term psi' e_z x r (a yaw
+    moves a still face across the image), limited to ``max_speed``
+    (unfiltered, gains not applied). Zero when an input is not finite."""
+    x_w, y_w, _ = (float(v) for v in relative)
+    vr = np.asarray(relative_rate, dtype=float).reshape(3)
+    own = np.array([-float(velocity_body[1]), float(velocity_body[0]),
+                    float(altitude_rate)])
+    yaw = float(yaw_rate)
+    v = vr + own + np.array([-yaw * y_w, yaw * x_w, 0.0])
+    if not np.all(np.isfinite(v)):
+        return np.zeros(3)
+    n = float(np.linalg.norm(v))
+    if n > params.max_speed:
+        v *= params.max_speed / n
+    return v
+
+
+class FaceVelocityEstimator(LeafSystem):
+    """The tracked face's velocity over the ground, for the PD's
+    feed-forward (a face follower following a moving face, e.g. a leader
+    drone in formation).
+
+    .. pydrake_system::
+        name: FaceVelocityEstimator
+        input_ports:
+        - tracker_state
+        - face_valid
+        - velocity_body
+        - altitude_rate
+        - imu_euler_rates
+        output_ports:
+        - face_velocity
+        - face_velocity_raw
+
+    ``tracker_state`` (6): the Kalman tracker's [chi, V] of (5.1) [px,
+    px/s]; ``face_valid`` (1): 1 while tracked; ``velocity_body`` (2): the
+    optic flow (forward, left) [m/s]; ``altitude_rate`` (1) [m/s];
+    ``imu_euler_rates`` (3): psi' is read [rad/s]. ``face_velocity`` (3):
+    `face_velocity` [m/s] in the thesis's camera axes (lateral right,
+    forward, up) low-passed (``time_constant``, discrete state updated
+    every ``period``) and times ``gain`` (horizontal) / ``vertical_gain``;
+    ``face_velocity_raw`` (3): unfiltered, no gains. While the face is not
+    tracked the filter decays to zero (no feed-forward while hovering).
+    """
+
+    def __init__(self, params: RelativePositionParams,
+                 velocity: FaceVelocityParams = FaceVelocityParams()):
+        super().__init__()
+        self._params = params
+        self._velocity = velocity
+        self._tracker = self.DeclareVectorInputPort("tracker_state", 6)
+        self._valid = self.DeclareVectorInputPort("face_valid", 1)
+        self._flow = self.DeclareVectorInputPort("velocity_body", 2)
+        self._rate = self.DeclareVectorInputPort("altitude_rate", 1)
+        self._rates = self.DeclareVectorInputPort("imu_euler_rates", 3)
+        self._filtered = self.DeclareDiscreteState(3)
+        self.DeclarePeriodicDiscreteUpdateEvent(velocity.period, 0.0,
+                                                self._update)
+        self._gains = np.array([velocity.gain, velocity.forward_gain,
+                                velocity.vertical_gain])
+        self.DeclareVectorOutputPort(
+            "face_velocity", 3, lambda c, o: o.SetFromVector(
+                self._gains * c.get_discrete_state(self._filtered).value()),
+            prerequisites_of_calc={
+                self.discrete_state_ticket(self._filtered)})
+        self.DeclareVectorOutputPort("face_velocity_raw", 3, self._calc)
+
+    def _update(self, context, discrete_state):
+        v = np.asarray(context.get_discrete_state(self._filtered).value())
+        raw = self._raw(context)
+        tau = self._velocity.time_constant
+        a = 1.0 if tau <= 0 else min(self._velocity.period / tau, 1.0)
+        discrete_state.get_mutable_vector(self._filtered).SetFromVector(
+            v + a * (raw - v))
+
+    def _calc(self, context, output: BasicVector):
+        output.SetFromVector(self._raw(context))
+
+    def _raw(self, context) -> np.ndarray:
+        if not self._valid.Eval(context)[0] > 0.5:
+            return np.zeros(3)
+        s = self._tracker.Eval(context)
+        chi, rate = s[0:3], s[3:6]
+        rel = relative_position(float(chi[0]), float(chi[1]), float(chi[2]),
+                                self._params)
+        return face_velocity(
+            rel, relative_velocity(chi, rate, self._params),
+            self._flow.Eval(context), float(self._rate.Eval(context)[0]),
+            float(self._rates.Eval(context)[2]), self._velocity)

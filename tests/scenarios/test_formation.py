@@ -85,7 +85,7 @@ def test_follower_hovers_while_its_leader_is_out_of_view_and_reacquires():
             hovering.append(t)
             speeds.append(np.linalg.norm(x[6:8]))
             heights.append(x[2] - z0)
-    # Lost after lost_trigger passes (8 at 15 Hz ~ 0.53 s), hovering since.
+    # Lost after lost_trigger passes (3 at 6 Hz: 0.5 s), hovering since.
     assert hovering and hovering[0] < 1.0 + 1.0
     assert len(hovering) >= 0.9 * round((3.0 - hovering[0]) / 0.05)
     assert max(speeds) < 0.3 and speeds[-1] < 0.1
