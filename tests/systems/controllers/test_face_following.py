@@ -70,3 +70,41 @@ def test_bad_distance_names_the_field():
 
     with pytest.raises(ConfigError, match="distance"):
         dut.FaceFollowingParams(distance=0.0)
+
+
+def test_face_velocity_is_the_reference_velocity_of_the_pd():
+    g = P.pd
+    # Zero or None: the thesis's PD, bit for bit.
+    assert dut.face_following_command((0.1, 2.3, 0.05), (0.2, -0.1), 0.1,
+                                      0.4, 0.0, P, (0.0, 0.0, 0.0)) == \
+        dut.face_following_command((0.1, 2.3, 0.05), (0.2, -0.1), 0.1, 0.4,
+                                   0.0, P)
+    # A face moving with the drone (same velocity): no tilt, and the climb
+    # rate command (5.15) is the face's climb rate.
+    phi, theta, zdot, _ = dut.face_following_command(
+        (0.0, 2.0, 0.0), (0.3, 0.2), 0.1, 0.7, 0.0, P, (-0.2, 0.3, 0.1))
+    assert (phi, theta, zdot) == pytest.approx((0.0, 0.0, 0.1), abs=1e-12)
+    # A face walking to the image's right (x_w' > 0, body -y) at 0.25 m/s,
+    # the drone still: roll towards it by k_d v / g.
+    phi, theta, _, _ = dut.face_following_command(
+        (0.0, 2.0, 0.0), (0.0, 0.0), 0.0, 0.0, 0.0, P, (0.25, 0.0, 0.0))
+    assert phi == pytest.approx(g.k_dy * 0.25 / g.gravity)
+    assert theta == pytest.approx(0.0)
+    # NaN: ignored.
+    assert dut.face_following_command(
+        (0.0, 2.0, 0.0), (0.0, 0.0), 0.0, 0.0, 0.0, P,
+        (math.nan, 0.0, 0.0)) == pytest.approx((0.0, 0.0, 0.0, 0.0))
+
+
+def test_system_reads_the_optional_face_velocity():
+    system = dut.FaceFollowingController(P)
+    context = system.CreateDefaultContext()
+    for name, value in (("relative_position", [0, 2.0, 0]),
+                        ("velocity_body", [0, 0]), ("altitude_rate", [0]),
+                        ("imu_rpy", np.zeros(3)),
+                        ("imu_euler_rates", np.zeros(3))):
+        system.GetInputPort(name).FixValue(context, value)
+    system.GetInputPort("face_velocity").FixValue(context, [0.25, 0, 0])
+    state = system.EvalUniquePeriodicDiscreteUpdate(context)
+    assert state.get_vector().get_value()[0] == pytest.approx(
+        P.pd.k_dy * 0.25 / P.pd.gravity)

@@ -87,3 +87,74 @@ def test_true_relative_position_in_the_thesis_axes():
     system.GetInputPort("face_position").FixValue(context, face)
     out = system.GetOutputPort("relative_position_true").Eval(context)
     assert out[1] < 0.5
+
+
+def test_relative_velocity_is_the_derivative_of_5_5_and_5_6():
+    params = dut.RelativePositionParams(
+        intrinsics=dut.Intrinsics(fx=354.6, fy=360.0, cx=319.5, cy=179.5))
+
+    def r(t):  # a face moving relative to the camera
+        return np.array([0.3 + 0.2 * t, 1.8 - 0.3 * t, -0.1 + 0.05 * t])
+
+    def chi(t):
+        return np.array(dut.face_circle(*r(t), params))
+
+    h = 1e-6
+    rate = (chi(0.5 + h) - chi(0.5 - h)) / (2 * h)
+    v = dut.relative_velocity(chi(0.5), rate, params)
+    assert v == pytest.approx([0.2, -0.3, 0.05], rel=1e-6)
+    assert np.all(np.isnan(dut.relative_velocity((1, 1, 0), (0, 0, 0),
+                                                 params)))
+
+
+def test_face_velocity_adds_the_drones_own_motion_and_yaw():
+    p = dut.FaceVelocityParams(max_speed=10.0)
+    # A still face: the drone flying forward 0.4 m/s and left 0.1 m/s sees
+    # it approach and move right; the sum is zero.
+    v = dut.face_velocity((0.0, 2.0, 0.0), (0.1, -0.4, 0.0), (0.4, 0.1),
+                          0.0, 0.0, p)
+    assert v == pytest.approx([0, 0, 0], abs=1e-12)
+    # The drone yawing left at 0.2 rad/s: a still face 2 m ahead moves
+    # right at 0.4 m/s in the camera's axes; again zero.
+    v = dut.face_velocity((0.0, 2.0, 0.0), (0.4, 0.0, 0.0), (0.0, 0.0),
+                          0.0, 0.2, p)
+    assert v == pytest.approx([0, 0, 0], abs=1e-12)
+    # Limited to max_speed; NaN gives no feed-forward.
+    v = dut.face_velocity((0, 2, 0), (3.0, 0, 0), (0, 0), 0.0, 0.0,
+                          dut.FaceVelocityParams(max_speed=1.0))
+    assert v == pytest.approx([1.0, 0, 0])
+    assert np.all(dut.face_velocity((0, 2, 0), (math.nan, 0, 0), (0, 0),
+                                    0.0, 0.0, p) == 0)
+
+
+def test_face_velocity_estimator_filters_and_scales():
+    from pydrake.systems.analysis import Simulator
+
+    params = dut.RelativePositionParams()
+    fv = dut.FaceVelocityParams(gain=1.0, forward_gain=0.5,
+                                vertical_gain=0.0, time_constant=0.5)
+    system = dut.FaceVelocityEstimator(params, fv)
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    chi = dut.face_circle(0.0, 2.0, 0.0, params)
+    # The face moving right at 0.2 m/s, away at 0.1 m/s; the drone still.
+    rate = np.array([354.6 * 0.2 / 2.0, 0.0, -chi[2] * 0.1 / 2.0])
+    system.GetInputPort("tracker_state").FixValue(ctx, [*chi, *rate])
+    system.GetInputPort("face_valid").FixValue(ctx, [1.0])
+    system.GetInputPort("velocity_body").FixValue(ctx, [0.0, 0.0])
+    system.GetInputPort("altitude_rate").FixValue(ctx, [0.0])
+    system.GetInputPort("imu_euler_rates").FixValue(ctx, np.zeros(3))
+    raw = system.GetOutputPort("face_velocity_raw").Eval(ctx)
+    assert raw == pytest.approx([0.2, 0.1, 0.0])
+    sim.AdvanceTo(0.5)  # one time constant: ~63 %
+    out = system.GetOutputPort("face_velocity").Eval(ctx)
+    assert out[0] == pytest.approx(0.2 * (1 - math.exp(-1)), rel=0.03)
+    assert out[1] == pytest.approx(0.5 * 0.1 * (1 - math.exp(-1)), rel=0.03)
+    sim.AdvanceTo(5.0)
+    out = system.GetOutputPort("face_velocity").Eval(ctx)
+    assert out == pytest.approx([0.2, 0.05, 0.0], rel=1e-3)
+    # Lost: decays to zero.
+    system.GetInputPort("face_valid").FixValue(ctx, [0.0])
+    sim.AdvanceTo(10.0)
+    assert np.abs(system.GetOutputPort("face_velocity").Eval(ctx)).max() \
+        < 1e-3
