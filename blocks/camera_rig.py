@@ -1,7 +1,8 @@
 """A drone's rendered camera in a SceneGraph, and a hand-posed camera rig.
 
 `add_drone_camera` puts one drone's primitive visual and one colour camera
-into a scene: several drones share one SceneGraph (and its renderer), each
+(`add_camera_on_frame`, the camera alone on a given SceneGraph frame) into
+a scene: several drones share one SceneGraph (and its renderer), each
 with its own ``prefix``, so their systems and SceneGraph sources never clash
 (``<prefix>drone_geometry`` registering source ``<prefix>drone``, and
 ``<prefix><camera.name>_camera``). Its ``color_image`` feeds an image
@@ -58,21 +59,35 @@ def add_drone_camera(builder, scene_graph, state_port, *,
     """
     drone = add_drone_geometry(builder, scene_graph, state_port,
                                name=f"{prefix}drone", params=geometry)
+    block = add_camera_on_frame(builder, scene_graph, drone.frame_id,
+                                camera, prefix=prefix, on_demand=on_demand,
+                                windowed=windowed)
+    block.systems["geometry"] = drone.system
+    return block
+
+
+def add_camera_on_frame(builder, scene_graph, frame_id, camera: CameraParams,
+                        *, prefix: str = "", on_demand: bool = False,
+                        windowed: bool = False) -> Block:
+    """``camera`` mounted on SceneGraph frame ``frame_id`` (a body some
+    other system poses), with the VTK renderer if the scene has none: the
+    camera half of `add_drone_camera` (``on_demand``, ``windowed`` as
+    there). System ``camera`` (``<prefix><camera.name>_camera``); signals
+    ``color_image``, ``camera_pose`` (and ``image_window`` windowed);
+    ``params``: ``camera``, ``frame_id``."""
     name = f"{prefix}{camera.name}_camera"
     outputs = {}
     if windowed:
-        cam = add_windowed_color_camera(builder, scene_graph,
-                                        drone.frame_id, camera, name=name)
+        cam = add_windowed_color_camera(builder, scene_graph, frame_id,
+                                        camera, name=name)
         outputs["image_window"] = cam.GetOutputPort("image_window")
     else:
-        cam = add_color_camera(builder, scene_graph, drone.frame_id, camera,
+        cam = add_color_camera(builder, scene_graph, frame_id, camera,
                                name=name, on_demand=on_demand)
     outputs.update(color_image=cam.GetOutputPort("color_image"),
                    camera_pose=cam.GetOutputPort("body_pose_in_world"))
-    return Block(
-        systems={"geometry": drone.system, "camera": cam},
-        outputs=outputs,
-        params={"camera": camera, "frame_id": drone.frame_id})
+    return Block(systems={"camera": cam}, outputs=outputs,
+                 params={"camera": camera, "frame_id": frame_id})
 
 
 def connect_window(builder, camera_block: Block, window_port) -> None:
