@@ -84,7 +84,7 @@ class HapticTeleopConfig:
     """The experiment of 4.5.2; Table 4.1 gains in ``haptic``."""
 
     duration: float = 28.0
-    seed: int = 0  # sensor noise of the vision source (the rest is exact)
+    seed: int = 0  # the pilot's variability and the vision's noise
     feedback: bool = True  # false: no repulsive force (PD centring kept)
     start: tuple[float, float, float] = (0.0, 0.0, 1.0)  # hovering [m]
     wall: FrontalWall = field(default_factory=FrontalWall)
@@ -172,14 +172,40 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
                     initialize=initialize)
 
 
-def attempt_windows(config: HapticTeleopConfig):
-    """(start, end) of every attempt: from an intent segment that aims at or
-    past the wall to the next one (or the end of the run)."""
-    starts = [s.start for s in config.pilot.intent
-              if s.target[0] >= config.wall.face_x
-              and s.start < config.duration]
-    ends = starts[1:] + [config.duration]
-    return list(zip(starts, ends))
+def _aims_at_wall(config, segment) -> bool:
+    return segment.target[0] >= config.wall.face_x
+
+
+def segment_starts(config: HapticTeleopConfig, log=None) -> list:
+    """When each intent segment began: from the log's ``pilot/segment``
+    (the pilot's own, jittered start, `systems.operators.pilot`:
+    ``intent_timing_std``), None for a segment the run did not reach;
+    without that log, the scripted starts before the run's end."""
+    intent = config.pilot.intent
+    if log is None or "pilot/segment" not in log:
+        return [s.start if s.start < config.duration else None
+                for s in intent]
+    t = np.asarray(log["pilot/t"], float)
+    seg = np.asarray(log["pilot/segment"], float)
+    out = []
+    for i in range(len(intent)):
+        hit = np.flatnonzero(np.isfinite(seg) & (np.round(seg) == i))
+        out.append(float(t[hit[0]]) if hit.size else None)
+    return out
+
+
+def attempt_windows(config: HapticTeleopConfig, log=None):
+    """(start, end) of every attempt: from the start of an intent segment
+    that aims at or past the wall to the next such start (or the end of
+    the run). With a log, the pilot's actual starts (`segment_starts`);
+    without, the scripted ones."""
+    starts = [t for seg, t in zip(config.pilot.intent,
+                                  segment_starts(config, log))
+              if _aims_at_wall(config, seg) and t is not None]
+    end = config.duration
+    if log is not None and "truth/t" in log and len(log["truth/t"]):
+        end = float(np.asarray(log["truth/t"])[-1]) + 1e-9
+    return list(zip(starts, starts[1:] + [end]))
 
 
 def true_wall_distance(config, log) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +219,7 @@ def metrics(config: HapticTeleopConfig, log: dict) -> dict:
     t, d = true_wall_distance(config, log)
     out = {}
     # The scripted intent's attempts; a live run (no "pilot/intent") has none.
-    windows = attempt_windows(config) if "pilot/intent" in log else []
+    windows = attempt_windows(config, log) if "pilot/intent" in log else []
     out["attempts"] = {"value": len(windows), "thesis": 4, "unit": ""}
     minima, speeds = [], []
     vx = np.asarray(log["truth/velocity"])[:, 0]
@@ -239,15 +265,18 @@ def metrics(config: HapticTeleopConfig, log: dict) -> dict:
 
 
 def _approach_segments(config, log):
-    """(start, end) of the intent segments that aim at the wall (shaded)."""
+    """(start, end) of the intent segments that aim at the wall (shaded),
+    at the pilot's actual times (`segment_starts`)."""
     if "pilot/intent" not in log:
         return []
-    intent = config.pilot.intent
+    starts = segment_starts(config, log)
     out = []
-    for i, seg in enumerate(intent):
-        end = intent[i + 1].start if i + 1 < len(intent) else config.duration
-        if seg.target[0] >= config.wall.face_x and seg.start < config.duration:
-            out.append((seg.start, min(end, config.duration)))
+    for i, seg in enumerate(config.pilot.intent):
+        if not _aims_at_wall(config, seg) or starts[i] is None:
+            continue
+        later = [t for t in starts[i + 1:] if t is not None]
+        out.append((starts[i], min(later[0] if later else config.duration,
+                                   config.duration)))
     return out
 
 
@@ -390,6 +419,29 @@ def replay(config: HapticTeleopConfig, log: dict, rep) -> None:
     rep.set_camera([mid, -4.0, 2.5], [mid, 0.0, 1.0])
 
 
+def phases_duration(config: HapticTeleopConfig) -> float:
+    """The end of the last attempt at the wall (the next segment's start,
+    or 4 s after its own), plus three spreads of the pilot's timing (the
+    attempt metrics need every attempt's closest approach)."""
+    intent = config.pilot.intent
+    last = max((i for i, seg in enumerate(intent)
+                if _aims_at_wall(config, seg)), default=None)
+    if last is None:
+        return 0.0
+    end = (intent[last + 1].start if last + 1 < len(intent)
+           else intent[last].start + 4.0)
+    return end + 3.0 * config.pilot.intent_timing_std
+
+
+def is_random(config: HapticTeleopConfig) -> bool:
+    """The seed moves the pilot's reaction delay, timing and tremor, and
+    the vision source's sensor noise; with none of them it moves
+    nothing."""
+    p = config.pilot
+    return (p.reaction_delay_std > 0 or p.intent_timing_std > 0
+            or p.tremor_amplitude > 0 or config.obstacle.source == "vision")
+
+
 SCENARIO = Scenario(
     name="haptic-teleop",
     description="Haptic teleoperation toward a wall, 4.5.2 (Figs. 4-9..4-11)",
@@ -399,6 +451,8 @@ SCENARIO = Scenario(
     plots=plots,
     replay=replay,
     thesis_reference="4.4, 4.5.2, Figs. 4-9 to 4-11",
+    min_duration=phases_duration,
+    randomness=is_random,
 )
 
 main = SCENARIO.main

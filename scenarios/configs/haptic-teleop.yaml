@@ -4,7 +4,7 @@
 # with --config FILE, or set one key with --set key=value (`uavlab run
 # haptic-teleop --help` lists them).
 duration: 28.0  # simulated seconds (--duration) [s]
-seed: 0  # sensor noise of the vision source (the rest is exact)
+seed: 0  # the pilot's variability and the vision's noise
 feedback: true  # false: no repulsive force (PD centring kept)
 start: [0.0, 0.0, 1.0]  # hovering [m]
 wall:  # A wall in front of the drone's start (x forward)

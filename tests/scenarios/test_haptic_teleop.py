@@ -77,6 +77,29 @@ def test_feedback_prevents_the_crash_that_happens_without_it(tmp_path):
     speeds = [with_fb.metrics[f"attempt{k}_max_speed"]["value"]
               for k in range(1, 5)]
     assert speeds[-1] == max(speeds) and on[-1] == min(on)
+    # The attempt windows start when the pilot went (the jittered starts
+    # of `pilot_variability`, seen within two log periods), not when the
+    # script says (up to ~0.3 s apart).
+    from blocks.seeding import seeded
+    from systems.operators.pilot import pilot_variability
+
+    config = dut.HapticTeleopConfig()
+    went = pilot_variability(seeded(config.pilot, config.seed)).starts
+    aims = [i for i, seg in enumerate(config.pilot.intent)
+            if seg.target[0] >= config.wall.face_x]
+    windows = dut.attempt_windows(config, with_fb.log)
+    assert len(windows) == len(aims) == 4
+    for (start, _), i in zip(windows, aims):
+        assert 0.0 <= start - went[i] <= 0.02 + 1e-9
+    assert max(abs(start - config.pilot.intent[i].start)
+               for (start, _), i in zip(windows, aims)) > 0.1
+    assert [a for a, _ in dut.attempt_windows(config)] == [
+        config.pilot.intent[i].start for i in aims]  # no log: the script
+    assert dut.phases_duration(config) <= config.duration
+    assert dut.is_random(config)
+    assert not dut.is_random(load_config(dut.HapticTeleopConfig, None, [
+        "pilot.reaction_delay_std=0", "pilot.intent_timing_std=0",
+        "pilot.tremor_amplitude=0"]))
     # The force on the hand stays within the device's 8.9 N, though the
     # repulsive term asked for more.
     force = np.linalg.norm(with_fb.log["haptic/force"], axis=1)
