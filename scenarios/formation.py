@@ -25,18 +25,33 @@ Built by ``diagrams/formation.py`` on the blocks (drone camera, face
 tracking, altitude rate, inertial sensors); follower i's systems are
 ``follower<i>_*`` and its noise streams instance i (:mod:`blocks.seeding`).
 
-Measured (seed 0, chain of 2, load ~5-8 on 2 shared cores): a 50 s lap
+Each follower's camera is rendered only at the detection rate (6 Hz, the
+rate the thesis's face node published at, ch. 5.2) and, while it tracks,
+only the window its detector reads next (`WindowedColorCamera`: the ROI
+around the tracker's prediction, the same pixels as that window of the
+640x360 frame; the full frame while lost); ``bench/formation.py`` prints
+what each part costs. Each follower's PD gets its leader's velocity as
+the reference velocity of (5.13) (``feedforward``: from its own tracker's
+circle rate, optic flow, altitude and yaw rates, low-passed 1 s; lateral
+gain 1, forward 0.5), which removes most of the PD's lag k_d v / k_p.
+
+Measured (seed 0, chain of 2, load ~8-10 on 2 shared cores): a 50 s lap
 (the default: leader <= 0.27 m/s) gives following RMSE vs the slot of
-0.124/0.120/0.013 m (follower 1) and 0.118/0.126/0.018 m (follower 2) in
-x/y/z (thesis 0.129/0.239/0.180), vision RMSE 0.005/0.04/0.008 m, no frame
-lost, min separation 1.76 m, 0.16x real time; a 40 s lap (0.33 m/s) lags
-laterally, 0.149/0.145 m in x (the leader's speed is unknown to the PD:
-lag ~ k_d v / k_p). ``shape=v`` (12 s): 0.13-0.15/0.12/0.02 m, 1.57 m.
+0.035/0.090/0.023 m (follower 1) and 0.039/0.117/0.037 m (follower 2) in
+x/y/z (thesis 0.129/0.239/0.180; without the feed-forward, at 15 Hz:
+0.124/0.120/0.013 and 0.118/0.126/0.018), vision RMSE 0.005/0.05/0.014
+m, no frame lost, min separation 1.59 m, 0.36x real time under that load
+(0.10-0.16x before the windowed 6 Hz render); a 40 s lap (0.33 m/s):
+0.049/0.104/0.026 and 0.055/0.146/0.049 m (x was 0.149/0.145 without the
+feed-forward). ``shape=v`` (12 s, before the feed-forward):
+0.13-0.15/0.12/0.02 m, 1.57 m.
 
 Log groups: ``truth/*`` (the leader), ``follower<i>_truth/*``,
 ``reference/*``, ``follower<i>_vision/{relative_position,
 relative_position_true, face_valid, hovering, detections}`` (at the
-detection rate, thesis camera axes), ``follower<i>_command/*`` and
+detection rate, thesis camera axes), ``follower<i>_feedforward/
+face_velocity`` (the leader's velocity fed to the PD, thesis axes),
+``follower<i>_command/*`` and
 ``command/*`` (the leader's), ``separations/estimated_<a><b>`` (the
 vision-estimated centre-to-centre distance of pair a, b; NaN unknown).
 """
