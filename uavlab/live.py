@@ -21,7 +21,10 @@ when ``session.live`` is true:
   four pilot sliders (A/D roll, W/S pitch, R/F climb rate, Q/E yaw rate,
   Space centres them, M toggles manual/auto); a browser gamepad (standard
   mapping, mode 2: left stick climb/yaw, right stick pitch/roll) overrides
-  them and, when a stick leaves its dead zone, takes over (manual on).
+  them and, when a stick leaves its dead zone, takes over (manual on). The
+  gamepad is read by the ground station page itself as well as by the
+  Meshcat view (`uavlab.ground_station`: ``/api/gamepad``), and its
+  changes are logged in ``live/*`` like the keys'.
   `CommandSwitch` passes the pilot's command to the drone while manual.
 - `LivePlot`: plots inside the 3-D scene, for a Meshcat without the page
   (``add_tracking_ground_station(..., station=False)``); the page's Plotly
@@ -39,6 +42,16 @@ when ``session.live`` is true:
 - `add_tracking_ground_station`: all of the above wired around an AR.Drone
   trajectory-tracking loop (PD (5.13)-(5.15)); the ``tracking`` scenario's
   live mode is one call to it.
+- `add_gps_ground_station`: the same flight controls (`flight_controls`,
+  `add_flight_loop`, `open_flight_page`, shared with tracking's) around
+  gps-fusion's sliding-mode loop (`TunableSlidingMode`: the twisting
+  gains and the law live), every estimator's error beside the GPS fix's,
+  and the map (Fig. 2-5) of the reference, true, GPS-measured and
+  estimated tracks; ``gps-fusion --live`` is one call to it.
+- `add_haptic_ground_station`: haptic-teleop's handle keys, gamepad and
+  plots (Figs. 4-9 to 4-11).
+- `frame_live_view`, `fit_camera`: a live 3-D view framed on the flown
+  area as a replay is, the drone enlarged when it would be a speck.
 - `LiveDrone` (from `systems.operators.meshcat_drawing`, re-exported):
   the drone drawn at its state for scenes without a SceneGraph.
 """

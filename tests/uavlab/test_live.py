@@ -591,3 +591,81 @@ def test_page_gamepad_moves_the_haptic_hand_point(meshcat):
         handle.GetMyContextFromRoot(simulator.get_context()))
     np.testing.assert_allclose(point, [params.reach, 0.0, 0.0], atol=1e-12)
     gamepad(meshcat, [])
+
+
+# ------------------------------------------------ gps-fusion's station
+
+def test_gps_ground_station_tunes_lands_and_maps(meshcat):
+    """gps-fusion --live without a browser: the page's controls are the
+    sliding mode's, a gain change reaches the flying controller, Land
+    grounds the flown reference, the map gets every track in degrees."""
+    import json
+
+    from scenarios import gps_fusion
+    from uavlab.config import load_config
+    from uavlab.geo import GeoOrigin
+    from uavlab.scenario import Session
+
+    config = load_config(gps_fusion.GpsFusionConfig, None, ["duration=2"])
+    built = gps_fusion.build(config, Session(live=True, meshcat=meshcat))
+    h = built.handles
+    assert isinstance(h.controller, dut.TunableSlidingMode)  # flying
+    from uavlab import ground_station as gs
+
+    page = gs.station_of(meshcat)
+    spec = page.spec()
+    controls = {c["name"]: c for c in spec["controls"]}
+    assert controls["k1 (x, y) [1/s]"]["unit"] == "1/s"
+    assert controls["k1 (x, y) [1/s]"]["value"] == pytest.approx(2.0)
+    assert list(controls["control law"]["choices"]) == ["twisting",
+                                                        "super_twisting"]
+    assert {"Take off (T)", "Land (L)"} <= set(controls)
+    assert not spec["gamepad"]  # no manual piloting outdoors
+    assert {p["key"] for p in spec["plots"]} == {
+        "position", "estimator_error", "tracking_error", "attitude",
+        "commands"}
+    assert [t["name"] for t in spec["map"]["tracks"]] == [
+        "reference", "true", "GPS fixes", "EKF", "bias EKF", "PF",
+        "bias PF"]
+    simulator = Simulator(built.diagram)
+    simulator.AdvanceTo(0.5)
+    assert _http(page.url + "api/set", {"name": "k1 (x, y) [1/s]",
+                                        "value": 3.0})[0] == 200
+    assert _http(page.url + "api/set", {"name": "Land (L)"})[0] == 200
+    simulator.AdvanceTo(1.0)
+    context = h.controller.GetMyContextFromRoot(simulator.get_context())
+    assert h.controller.params.twisting.k1[:2] == (3.0, 3.0)
+    flown = built.handles.controller.GetInputPort("reference").Eval(context)
+    assert flown[2] == 0.0  # landed: the reference on the ground
+    log = built.collect(simulator.get_context())
+    names = [str(log["live/names"][i]) for i in log["live/parameter_index"]]
+    assert "k1 (x, y) [1/s]" in names and "Land (L)" in names
+    data = json.loads(_http(page.url + "api/data?since=0")[1])
+    origin = GeoOrigin()
+    for name in ("true", "GPS fixes", "EKF", "PF"):
+        rows = data["map"][name]
+        assert len(rows) >= 3, name
+        _, lat, lon = rows[-1]
+        assert abs(lat - origin.latitude) < 1e-3, name
+        assert abs(lon - origin.longitude) < 1e-3, name
+    assert data["status"]["GPS"] in ("fix", "lost")
+    assert data["status"]["control law"] == "twisting"
+
+
+def test_fit_camera_sees_every_corner():
+    lower, upper = np.array([-3.0, -2.0, 0.0]), np.array([2.7, 2.0, 2.5])
+    eye, target = dut.fit_camera(lower, upper, (-1.0, -0.8, 0.7))
+    np.testing.assert_allclose(target, 0.5 * (lower + upper))
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0, 0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_v = np.tan(np.radians(dut.VIEW_FOV_DEG) / 2)
+    worst = 0.0
+    for corner in np.array(np.meshgrid(*zip(lower, upper))).T.reshape(-1, 3):
+        c = corner - eye
+        depth = c @ forward
+        assert depth > 0
+        worst = max(worst, abs(c @ up) / (depth * tan_v),
+                    abs(c @ right) / (depth * tan_v * dut.VIEW_ASPECT))
+    assert 0.8 < worst <= 1.0  # inside, and not needlessly far
