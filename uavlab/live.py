@@ -881,8 +881,9 @@ def open_flight_page(builder, meshcat, loop: _FlightLoop, station, *,
 
 
 # Meshcat's camera: a 75 deg vertical field of view; the page's 3-D view
-# is about 1.2 times as wide as it is high.
-VIEW_FOV_DEG, VIEW_ASPECT = 75.0, 1.2
+# is about 1.2 times as wide as it is high above a map, 0.7 without one
+# (it then fills the left column; a 1600 x 1000 window).
+VIEW_FOV_DEG, VIEW_ASPECT, VIEW_ASPECT_NO_MAP = 75.0, 1.2, 0.7
 
 
 def fit_camera(lower, upper, direction, *, margin: float = 1.1,
@@ -912,7 +913,7 @@ def fit_camera(lower, upper, direction, *, margin: float = 1.1,
 
 
 def frame_live_view(meshcat, lower, upper, *, arm_length: float,
-                    direction=None) -> float:
+                    direction=None, aspect: float = VIEW_ASPECT) -> float:
     """Points `meshcat`'s camera at the box [lower, upper] as a replay is
     framed (its centre, from the south-west above as
     `uavlab.replay.framing_camera`, or from `direction`, a vector from the
@@ -925,11 +926,11 @@ def frame_live_view(meshcat, lower, upper, *, arm_length: float,
     if direction is None:
         eye, target = framing_camera(lower, upper)
         direction = eye - target
-    eye, target = fit_camera(lower, upper, direction)
+    eye, target = fit_camera(lower, upper, direction, aspect=aspect)
     meshcat.SetCameraPose(eye, target)
     # the view's width at the target, as a scene's span: the drone's
     # two arms at least 1/15 of it (the page's view is ~500 px wide)
-    width = (2.0 * float(np.linalg.norm(eye - target)) * VIEW_ASPECT
+    width = (2.0 * float(np.linalg.norm(eye - target)) * aspect
              * math.tan(math.radians(VIEW_FOV_DEG) / 2))
     return visible_scale(width, arm_length, fraction=1 / 15)
 
@@ -1509,7 +1510,8 @@ def add_haptic_ground_station(builder, meshcat, handles, live_handle, *,
              max(wall.height, config.start[2] + 0.5)]
     scale = frame_live_view(meshcat, lower, upper,
                             arm_length=HAPTIC_DRONE_ARM,
-                            direction=(-1.0, -0.8, 0.7))
+                            direction=(-1.0, -0.8, 0.7),
+                            aspect=VIEW_ASPECT_NO_MAP)
     if scale > 1.0 and live_handle.drone is not None:
         live_handle.drone.set_scale(scale)
         page.add_note(f"3-D view: the drone is drawn x{scale:.2g} to be "
