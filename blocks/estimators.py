@@ -16,7 +16,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from systems.estimators.bias_ekf import BiasExtendedKalmanFilter, bias_model
+from systems.estimators.bias_ekf import (
+    BiasEkfParams,
+    BiasExtendedKalmanFilter,
+    bias_model,
+)
 from systems.estimators.contract import connect_inputs
 from systems.estimators.ekf import ExtendedKalmanFilter
 from systems.estimators.fusion_model import FusionModel, MeasurementNoise
@@ -87,8 +91,10 @@ def measurement_noise(sensor_params: dict, position_std) -> MeasurementNoise:
 
 def make_fusion_estimator(kind: str, *, body: RigidBody, sensor_params: dict,
                           fusion: FusionParams, pf: ParticleFilterParams,
-                          initial_state, run_seed: int, instance: int = 0):
-    """The estimator system ``kind`` (one of `FUSION_ESTIMATORS`)."""
+                          initial_state, run_seed: int, instance: int = 0,
+                          bias_ekf: BiasEkfParams = BiasEkfParams()):
+    """The estimator system ``kind`` (one of `FUSION_ESTIMATORS`);
+    ``bias_ekf`` the bias EKF's own process noise."""
     if kind not in FUSION_ESTIMATORS:
         raise ValueError(f"estimator must be one of "
                          f"{'|'.join(FUSION_ESTIMATORS)}, got {kind!r}")
@@ -116,13 +122,14 @@ def make_fusion_estimator(kind: str, *, body: RigidBody, sensor_params: dict,
     return BiasExtendedKalmanFilter(
         model=bias_model(*args, pos),
         noise=measurement_noise(sensor_params, pos.white_std), gps=pos,
-        params=fusion, initial_state=initial_state)
+        params=fusion, bias_params=bias_ekf, initial_state=initial_state)
 
 
 def add_fusion_estimator(builder, kind: str, sources: Block, *,
                          body: RigidBody, initial_state, run_seed: int,
                          fusion: FusionParams = FusionParams(),
                          pf: ParticleFilterParams = ParticleFilterParams(),
+                         bias_ekf: BiasEkfParams = BiasEkfParams(),
                          name: str | None = None,
                          instance: int = 0) -> Block:
     """Adds estimator ``kind`` named ``name`` (default: ``kind``) and wires
@@ -134,7 +141,8 @@ def add_fusion_estimator(builder, kind: str, sources: Block, *,
     """
     estimator = builder.AddNamedSystem(name or kind, make_fusion_estimator(
         kind, body=body, sensor_params=sources.params, fusion=fusion, pf=pf,
-        initial_state=initial_state, run_seed=run_seed, instance=instance))
+        initial_state=initial_state, run_seed=run_seed, instance=instance,
+        bias_ekf=bias_ekf))
     connect_inputs(builder, estimator, sources.outputs)
     return Block(
         systems={"estimator": estimator},

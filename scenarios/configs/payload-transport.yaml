@@ -230,7 +230,7 @@ fusion:  # the localization chain for `localization` other than truth (`...
   rate_hz: 100.0  #  [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
   accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 0.5  # rad/s^2/sqrt(Hz), (3.14) is good
+  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
   position_noise_std: 0.02  # m/sqrt(s)
   angle_noise_std: 0.02  # rad/sqrt(s)
   gps_between_fixes: dead_reckoning

@@ -70,12 +70,20 @@ class FusionParams:
     Process noise is continuous white noise on the accelerations that the
     model (3.13) misses (the unknown wind w, the attitude loop); the
     measurement noise is not here: it comes from the sensor models.
+
+    ``angular_accel_noise_std``: Gamma_bar = tau/J (3.14) held over one
+    filter step misses the attitude loop's torque changes inside the step
+    (a 150 Hz PD against a 50-100 Hz filter) and the IMU sample's age at
+    the tick. Measured on gps-fusion seeds 0-9
+    (``bench/consistency_tuning.py``): with 0.5 the Euler-rate innovations
+    were ~3x their predicted std (that block's NIS/dof ~10, the EKFs' whole
+    NIS/dof 3.6); 1.6 brings it to ~1.
     """
 
     rate_hz: float = 100.0
     phase_s: float = 0.0025  # half an IMU period after the sensor ticks
     accel_noise_std: float = 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-    angular_accel_noise_std: float = 0.5  # rad/s^2/sqrt(Hz), (3.14) is good
+    angular_accel_noise_std: float = 1.6  # rad/s^2/sqrt(Hz), see the doc
     position_noise_std: float = 0.02  # m/sqrt(s)
     angle_noise_std: float = 0.02  # rad/sqrt(s)
     gps_between_fixes: Literal["dead_reckoning", "skip"] = "dead_reckoning"

@@ -72,3 +72,39 @@ def test_bias_covariance_is_psd():
     Simulator(f, ctx).AdvanceTo(5.0)
     P = ctx.get_discrete_state(f._P).value().reshape(15, 15)  # with bias
     assert np.allclose(P, P.T) and np.linalg.eigvalsh(P).min() > 0
+
+
+def _q_of(bias_params, fusion):
+    x0 = np.zeros(12)
+    x0[2] = 3.0
+    f = dut.BiasExtendedKalmanFilter(
+        model=dut.bias_model(MASS, G, J, fusion.period, GPS),
+        noise=sensor_noise(GPS.white_std), gps=GPS, params=fusion,
+        bias_params=bias_params, initial_state=x0)
+    return np.diag(f.core.Q)
+
+
+def test_own_process_noise_overrides_the_shared_one():
+    """BiasEkfParams' fields replace FusionParams' on their rows of Q
+    (per step: std^2 Ts), the vertical acceleration row apart; the rest
+    (angles, the GPS bias) is untouched."""
+    fusion = FusionParams(rate_hz=50.0)
+    dt = fusion.period
+    own = dut.BiasEkfParams(position_noise_std=0.007, accel_noise_std=0.1,
+                            vertical_accel_noise_std=0.03,
+                            angular_accel_noise_std=2.0)
+    q = _q_of(own, fusion)
+    assert q[0:3] == pytest.approx([0.007**2 * dt] * 3)
+    assert q[3:5] == pytest.approx([0.1**2 * dt] * 2)
+    assert q[5] == pytest.approx(0.03**2 * dt)
+    assert q[6:9] == pytest.approx([fusion.angle_noise_std**2 * dt] * 3)
+    assert q[9:12] == pytest.approx([2.0**2 * dt] * 3)
+    shared = _q_of(dut.BiasEkfParams(None, None, None, None), fusion)
+    assert shared[0:12] == pytest.approx(fusion.process_noise_std() ** 2)
+    assert q[12:15] == pytest.approx(shared[12:15])  # Gauss-Markov bias
+
+
+def test_negative_process_noise_is_a_config_error():
+    from systems.validation import ConfigError
+    with pytest.raises(ConfigError, match="position_noise_std"):
+        dut.BiasEkfParams(position_noise_std=-0.01)
