@@ -222,7 +222,7 @@ def profiled_run(duration: float):
     sim = r.simulate_time
     total = 0.0
     advance = next((v for k, v in stats.items()
-                    if k[2].endswith("AdvanceTo")), None)
+                    if "AdvanceTo" in k[2]), None)
     for label, path, name in GROUPS:
         cum = sum(v[3] for k, v in stats.items()
                   if k[0].endswith(path) and k[2] == name)

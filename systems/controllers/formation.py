@@ -55,9 +55,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from systems.controllers.potential_field import (
     PotentialFieldParams,
@@ -232,7 +231,9 @@ class FormationSeparations(LeafSystem):
     order; NaN when unknown) and ``neighbours_valid_k`` (N). ``separations``
     (N(N+1)/2): |p_b - p_a| for a < b in lexicographic order, NaN when
     unknown. Discrete state: per link, its held w_i and the time it was
-    last valid, updated every ``period``.
+    last valid, and per drone its neighbours (the outputs), updated every
+    ``period`` (a lost link is dropped at the first update past
+    ``hold_time``).
     """
 
     def __init__(self, camera, params: SeparationsParams = SeparationsParams()):
@@ -253,30 +254,21 @@ class FormationSeparations(LeafSystem):
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(params.period, 0.0,
                                                 self._update)
-        # The tree (every drone's position from the leader and its valid
-        # flag) is computed once per (time, state) in a cache entry that
-        # every output reads.
-        self._tree_cache = self.DeclareCacheEntry(
-            "tree", ValueProducer(
-                allocate=lambda: AbstractValue.Make(
-                    (np.zeros((n + 1, 3)), np.ones(n + 1, bool))),
-                calc=self._calc_tree),
+        # Each drone's neighbours (offsets, valid flags) are computed in the
+        # update, from the updated links at the update's time, and held in
+        # discrete state: the outputs the repulsion reads at 100 Hz per drone
+        # are plain state outputs (no Python per evaluation).
+        self._neighbour_states = []
+        for k in range(n + 1):
+            offsets = self.DeclareDiscreteState(np.full(3 * n, np.nan))
+            flags = self.DeclareDiscreteState(np.zeros(n))
+            self._neighbour_states.append((offsets, flags))
+            self.DeclareStateOutputPort(f"neighbours_{k}", offsets)
+            self.DeclareStateOutputPort(f"neighbours_valid_{k}", flags)
+        self.DeclareVectorOutputPort(
+            "separations", n * (n + 1) // 2, self._calc_separations,
             prerequisites_of_calc={self.time_ticket(),
                                    self.discrete_state_ticket(self._state)})
-        for k in range(n + 1):
-            self.DeclareVectorOutputPort(
-                f"neighbours_{k}", 3 * n,
-                lambda c, o, k=k: o.SetFromVector(
-                    self._neighbours(c, k)[0].reshape(-1)),
-                prerequisites_of_calc={self._tree_cache.ticket()})
-            self.DeclareVectorOutputPort(
-                f"neighbours_valid_{k}", n,
-                lambda c, o, k=k: o.SetFromVector(self._neighbours(c, k)[1]),
-                prerequisites_of_calc={self._tree_cache.ticket()})
-        self.DeclareVectorOutputPort("separations", n * (n + 1) // 2,
-                                     self._calc_separations,
-                                     prerequisites_of_calc={
-                                         self._tree_cache.ticket()})
 
     @property
     def params(self) -> SeparationsParams:
@@ -294,23 +286,21 @@ class FormationSeparations(LeafSystem):
                     self._params.p_BF)
                 x[4 * i + 3] = t
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+        tree = self._tree(x, t)
+        for k, (offsets, flags) in enumerate(self._neighbour_states):
+            s, v = neighbour_offsets(*tree, k)
+            discrete_state.get_mutable_vector(offsets).SetFromVector(
+                s.reshape(-1))
+            discrete_state.get_mutable_vector(flags).SetFromVector(v)
 
-    def _calc_tree(self, context, value):
-        x = np.asarray(context.get_discrete_state(self._state).value())
-        t = context.get_time()
-        links = x.reshape(self._n, 4)
+    def _tree(self, x, t: float):
+        links = np.asarray(x).reshape(self._n, 4)
         valid = t - links[:, 3] <= self._params.hold_time + 1e-9
-        value.set_value(tree_positions(self._params.targets, links[:, :3],
-                                       valid))
-
-    def _tree(self, context):
-        return self._tree_cache.Eval(context)
-
-    def _neighbours(self, context, k):
-        return neighbour_offsets(*self._tree(context), k)
+        return tree_positions(self._params.targets, links[:, :3], valid)
 
     def _calc_separations(self, context, output):
-        p, ok = self._tree(context)
+        p, ok = self._tree(context.get_discrete_state(self._state).value(),
+                           context.get_time())
         out = [float(np.linalg.norm(p[b] - p[a])) if ok[a] and ok[b]
                else math.nan
                for a in range(len(p)) for b in range(a + 1, len(p))]
@@ -345,6 +335,17 @@ def separation_repulsion(neighbours, valid, yaw: float,
                          params: SeparationRepulsionParams) -> np.ndarray:
     """(d phi_d, d theta_d, d zdot_d) of (4.23)-(4.25) for the drones at
     offsets ``neighbours`` (N, 3, world) with ``valid`` (N,)."""
+    f = separation_vector(neighbours, valid, params)
+    if not f.any() or not math.isfinite(yaw):
+        return np.zeros(3)
+    return repulsion_offsets(f, yaw, params.field.command_unit,
+                             params.climb_unit)
+
+
+def separation_vector(neighbours, valid,
+                      params: SeparationRepulsionParams) -> np.ndarray:
+    """F (3, world, normalised): the sum of (4.23) over the valid drones,
+    saturated in norm at ``max_command``; zero when none is within d_s."""
     f = np.zeros(3)
     reach = params.field.safe_distance
     for s, v in zip(np.asarray(neighbours, float).reshape(-1, 3), valid):
@@ -353,14 +354,11 @@ def separation_repulsion(neighbours, valid, yaw: float,
             if d < reach:  # (4.23) is zero from d_s on
                 f += repulsion_vector(d, s, params.field)
     if not f.any():
-        return np.zeros(3)
+        return f
     n = float(np.linalg.norm(f))
     if n > params.field.max_command:
         f *= params.field.max_command / n
-    if not math.isfinite(yaw):
-        return np.zeros(3)
-    return repulsion_offsets(f, yaw, params.field.command_unit,
-                             params.climb_unit)
+    return f
 
 
 class SeparationRepulsion(LeafSystem):
@@ -400,9 +398,15 @@ class SeparationRepulsion(LeafSystem):
             "repulsion", 3, lambda c, o: o.SetFromVector(self._offsets(c)))
 
     def _offsets(self, context) -> np.ndarray:
-        return separation_repulsion(
-            self._neighbours.Eval(context), self._nvalid.Eval(context),
-            float(self._rpy.Eval(context)[2]), self._params)
+        f = separation_vector(self._neighbours.Eval(context),
+                              self._nvalid.Eval(context), self._params)
+        if not f.any():  # nobody within d_s: the attitude is not needed
+            return np.zeros(3)
+        yaw = float(self._rpy.Eval(context)[2])
+        if not math.isfinite(yaw):
+            return np.zeros(3)
+        return repulsion_offsets(f, yaw, self._params.field.command_unit,
+                                 self._params.climb_unit)
 
     def _calc_command(self, context, output):
         u = np.array(self._command.Eval(context), float)
