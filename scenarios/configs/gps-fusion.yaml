@@ -184,7 +184,7 @@ pf:  # particle count N_p, threshold N_th, likelihood
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.012  # m/sqrt(s)
+  position_noise_std: 0.02  # m/sqrt(s)
   accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
 log_period: 0.05  # logging period of truth and estimates [s]
 settle_time: 5.0  # first seconds left out of the tracking metric [s]

@@ -250,5 +250,5 @@ pf:  # the localization chain for `localization` other than truth (`...
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.012  # m/sqrt(s)
+  position_noise_std: 0.02  # m/sqrt(s)
   accel_noise_std: 0.3  # m/s^2/sqrt(Hz)

@@ -129,7 +129,7 @@ pf:  # the estimator's rate, process noise, particles
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.012  # m/sqrt(s)
+  position_noise_std: 0.02  # m/sqrt(s)
   accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
 log_period: 0.01  # truth/reference logging period [s]
 settle_time: 5.0  # the first seconds excluded from the tracking metrics [s]

@@ -121,11 +121,13 @@ class ParticleFilterParams:
     gps_bias: bool = False
     # the honest PF's own process noise (None: FusionParams'; the literal
     # preset always uses FusionParams'), see process_std(). Tuned on
-    # gps-fusion seeds 1-3 (not the held-out ones): the position row of
-    # (3.13) is exact, its 0.012 m/sqrt(s) stands for what the GPS-bias
-    # model misses (bounded, second-order drift and multipath jumps);
-    # 0.3 m/s^2/sqrt(Hz) for the wind the model lacks
-    position_noise_std: float | None = 0.012  # m/sqrt(s)
+    # gps-fusion seeds 0-4 at 300 s (bench/consistency_tuning.py; not the
+    # held-out ones): the position row of (3.13) is exact, its 0.02
+    # m/sqrt(s) stands for what the GPS-bias model misses (bounded,
+    # second-order drift and multipath jumps): 0.012 (tuned at 120 s) left
+    # pf_bias over-confident at 300 s (NEES 5.7-8.5 on seeds 1-3; 0.02:
+    # mean 2.98 on seeds 0-4); 0.3 m/s^2/sqrt(Hz) for the wind it lacks
+    position_noise_std: float | None = 0.02  # m/sqrt(s)
     accel_noise_std: float | None = 0.3  # m/s^2/sqrt(Hz)
 
     def __post_init__(self):
