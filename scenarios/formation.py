@@ -44,8 +44,8 @@ m, no frame lost, min separation 1.59 m, 0.80x real time at load ~5
 (0.36x at load ~9; before the windowed 6 Hz render 0.10-0.16x under load,
 0.26x at load ~5); a 40 s lap (0.33 m/s):
 0.049/0.104/0.026 and 0.055/0.146/0.049 m (x was 0.149/0.145 without the
-feed-forward). ``shape=v`` (12 s, before the feed-forward):
-0.13-0.15/0.12/0.02 m, 1.57 m.
+feed-forward). ``shape=v`` (12 s): 0.049-0.050/0.073-0.078/0.026 m, min
+separation 1.52 m (before the feed-forward 0.13-0.15/0.12/0.02 m, 1.57 m).
 
 Log groups: ``truth/*`` (the leader), ``follower<i>_truth/*``,
 ``reference/*``, ``follower<i>_vision/{relative_position,

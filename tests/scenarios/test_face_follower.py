@@ -107,3 +107,12 @@ def test_no_scenario_import_and_no_cycle():
                 modules.update(a.name for a in node.names)
         scenarios = {m for m in modules if m.split(".")[0] == "scenarios"}
         assert not scenarios, (path, scenarios)
+
+
+def test_min_duration_is_the_walkers_programme_and_the_seed_matters():
+    from scenarios.face_follower import SCENARIO, FaceFollowerConfig
+
+    c = FaceFollowerConfig()
+    assert SCENARIO.phases_duration(c) == pytest.approx(c.walker.duration)
+    assert SCENARIO.phases_duration(c) <= c.duration
+    assert SCENARIO.has_randomness(c) is True

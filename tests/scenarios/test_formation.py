@@ -27,7 +27,8 @@ def test_short_run_keeps_the_chain(tmp_path):
                 "follower1_vision/relative_position",
                 "follower2_vision/relative_position_true",
                 "follower1_vision/face_valid", "follower2_command/theta_d",
-                "separations/estimated_01", "separations/estimated_12"):
+                "separations/estimated_01", "separations/estimated_12",
+                "follower1_feedforward/face_velocity"):
         assert key in log, key
     m = json.loads((tmp_path / "metrics.json").read_text())
     for name in ("follower1", "follower2"):
@@ -124,3 +125,34 @@ def test_bad_config_names_the_field():
         load_config(dut.FormationConfig, None, ["formation.lateral=3"])
     with pytest.raises(ConfigError, match="plate.face_diameter"):
         load_config(dut.FormationConfig, None, ["plate.face_diameter=0.2"])
+
+
+def test_feedforward_is_bounded_and_the_camera_renders_the_roi(tmp_path):
+    """The leader's velocity estimate is finite, within max_speed and
+    vertical-free (vertical_gain 0); each follower's camera renders a
+    window of the frame while tracking."""
+    config = load_config(dut.FormationConfig, None, ["duration=2"])
+    built = dut.build(config)
+    sim = Simulator(built.diagram)
+    sim.AdvanceTo(2.0)
+    ctx = sim.get_context()
+    for f in built.handles.followers:
+        v = _port(f.face_velocity, "face_velocity", ctx)
+        assert np.all(np.isfinite(v))
+        assert np.linalg.norm(v) <= config.feedforward.max_speed + 1e-9
+        assert v[2] == 0.0
+        x0, y0, x1, y1 = _port(f.camera.system("camera"), "image_window",
+                               ctx)
+        assert 0 < (x1 - x0) * (y1 - y0) < 0.25 * 640 * 360
+    none = dut.build(load_config(dut.FormationConfig, None, [
+        "feedforward.gain=0", "feedforward.forward_gain=0"]))
+    assert all(f.face_velocity is None for f in none.handles.followers)
+
+
+def test_min_duration_and_randomness():
+    c = dut.FormationConfig()
+    assert dut.SCENARIO.phases_duration(c) == c.formation.period
+    rect = load_config(dut.FormationConfig, None,
+                       ["formation.path=rectangle"])
+    assert dut.SCENARIO.phases_duration(rect) == pytest.approx(2 + 5 * 10)
+    assert dut.SCENARIO.has_randomness(c) is True
