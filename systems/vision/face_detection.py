@@ -46,8 +46,16 @@ cores; the blur makes no measurable difference on this renderer's noise.)
   While no face is tracked a full-frame pass runs every ``acquire_every``
   passes (acquisition).
 * rate: ``rate`` passes per second, 15 Hz by default (every other camera
-  frame; the thesis published at 6 Hz); ``bench/face.py`` prints the
-  scenario's real-time factor and accuracy at 6, 15 and 30 Hz.
+  frame; the thesis published at 6 Hz, which formation uses);
+  ``bench/face.py`` prints the scenario's real-time factor and accuracy at
+  6, 15 and 30 Hz.
+* windowed render: ``render_window`` tells a camera which pixels the next
+  pass reads (the ROI around the prediction, or the full frame), and
+  ``image_window`` where the image it got lies in the frame, so that a
+  `systems.sensors.cameras.WindowedColorCamera` renders only the ROI
+  (~13 ms instead of ~60 ms CPU for 640x360 under llvmpipe,
+  ``bench/formation.py``); the detections are the same as on the full
+  frame (the ROI's pixels are).
 
 Image noise (``noise_std`` grey levels, Gaussian, seeded per frame from
 ``seed`` and the frame time) is added to the pixels the detector reads: the
