@@ -1,16 +1,19 @@
 """The cluttered world's seeds: collision-free on SLAM localization.
 
-Runs ``collision-free --set world.layout=cluttered`` (3-D sparse-map
-distance + 3-D repulsion on the visual EKF's estimate) for every seed
-given and prints, per seed, the minimum body clearance (centre distance to
-the nearest obstacle box - hull_radius), the contacts, the time the
-reference was given up, the tracking RMSE away from the obstacles and the
-localization RMSE; exit code 1 if any seed collides. Long (the renders and
-the SLAM: ~0.2x real time on 2 busy cores, ~4 min per 45 s seed). From
-the repository root:
+Runs ``collision-free --set world.layout=cluttered`` (SLAM localization,
+the SLAM's own sparse map for the 3-D distance and repulsion, the camera
+turned toward the direction of travel, the governed pace) for every seed
+given and prints one row per seed: contacts, the minimum true body
+clearance (centre distance to the nearest obstacle box - hull_radius) and
+where, the time the reference was given up (true error > give_up_error)
+and the time it was slowed (governed pace < slowed_pace), the tracking
+RMSE away from the obstacles, the SLAM's position RMSE and how long the
+SLAM was lost; exit code 1 if any seed collides. Long (the renders and
+the SLAM: ~0.25x real time on 2 cores, ~3 min per 45 s seed; several
+times that on a shared machine). From the repository root:
 
-    python bench/cluttered.py [--seeds 0,1,2] [--duration 45] [--out DIR]
-        [--set key=value ...]
+    python bench/cluttered.py [--seeds 0,1,2,3,4] [--held-out 5,6,7]
+        [--duration 45] [--out DIR] [--set key=value ...]
 """
 
 from __future__ import annotations
@@ -20,15 +23,47 @@ import sys
 import tempfile
 from pathlib import Path
 
-KEYS = ("min_clearance", "min_clearance_at", "collisions",
-        "reference_given_up_time", "repulsion_saturated_time",
-        "tracking_rmse_away_from_obstacles", "tracking_rmse",
-        "localization_rmse")
+# (metric key, column title, format)
+COLUMNS = (
+    ("collisions", "contacts", "{:>8d}"),
+    ("min_clearance", "min_clear[m]", "{:>12.3f}"),
+    ("reference_given_up_time", "given_up[s]", "{:>11.2f}"),
+    ("reference_slowed_time", "slowed[s]", "{:>9.2f}"),
+    ("tracking_rmse_away_from_obstacles", "rmse_away[m]", "{:>12.3f}"),
+    ("localization_rmse", "slam_rmse[m]", "{:>12.3f}"),
+    ("tracking_lost_time", "slam_lost[s]", "{:>12.2f}"),
+)
+
+
+def _cell(value, fmt, width):
+    if value is None:
+        return f"{'-':>{width}}"
+    try:
+        return fmt.format(int(value) if "d}" in fmt else float(value))
+    except (TypeError, ValueError):
+        return f"{value!s:>{width}}"
+
+
+def table(rows) -> str:
+    """The per-seed table (rows: (seed, label, metrics dict, diverged))."""
+    head = "seed  set      " + " ".join(title for _, title, _ in COLUMNS) \
+        + "  nearest (at min clearance)"
+    lines = [head]
+    for seed, label, m, diverged in rows:
+        cells = " ".join(_cell(m.get(key, {}).get("value"), fmt, len(title))
+                         for key, title, fmt in COLUMNS)
+        at = m.get("min_clearance_at", {})
+        nearest = f"{at.get('note', '')} at {at.get('value', float('nan')):.1f} s"
+        lines.append(f"{seed:4d}  {label:<8} {cells}  {nearest}"
+                     + (f"  DIVERGED: {diverged}" if diverged else ""))
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--seeds", default="0,1,2,3,4")
+    ap.add_argument("--held-out", default="",
+                    help="seeds reported as held out (e.g. 5,6,7)")
     ap.add_argument("--duration", type=float, default=None)
     ap.add_argument("--out", default=None)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
@@ -36,25 +71,20 @@ def main(argv=None) -> int:
     from uavlab.runner import run_scenario
 
     out = Path(args.out or tempfile.mkdtemp(prefix="cluttered-"))
+    plan = [(int(s), "tuned") for s in args.seeds.split(",") if s] + [
+        (int(s), "held-out") for s in args.held_out.split(",") if s]
     rows = []
-    for seed in (int(s) for s in args.seeds.split(",")):
+    for seed, label in plan:
         r = run_scenario("collision-free", overrides=[
             "world.layout=cluttered", *args.overrides], seed=seed,
             duration=args.duration, out=out / f"seed{seed}", plots=True,
-            replay=False, quiet=True)
-        m = r.metrics
-        rows.append((seed, r.diverged, {k: m.get(k, {}).get("value")
-                                        for k in KEYS},
-                     m.get("min_clearance_at", {}).get("note", "")))
-    print("seed " + " ".join(f"{k:>14.14}" for k in KEYS) + "  nearest")
-    bad = False
-    for seed, diverged, values, nearest in rows:
-        cells = " ".join(f"{v:14.3f}" if isinstance(v, float) else
-                         f"{v!s:>14.14}" for v in values.values())
-        print(f"{seed:4d} {cells}  {nearest}"
-              + (f"  DIVERGED: {diverged}" if diverged else ""))
-        bad |= bool(diverged) or (values["collisions"] or 0) > 0
+            replay=True, quiet=True)
+        rows.append((seed, label, r.metrics, r.diverged))
+        print(table(rows[-1:]).splitlines()[-1], flush=True)
+    print(table(rows))
     print(f"runs in {out}")
+    bad = any(d or (m.get("collisions", {}).get("value") or 0) > 0
+              for _, _, m, d in rows)
     return 1 if bad else 0
 
 

@@ -22,6 +22,16 @@ distance from the logged true centre to the nearest obstacle box minus
 error > ``give_up_error``), tracking away from obstacles; plots
 ``clutter_top.png`` (footprints) and ``clearance.png``; the replay draws
 the obstacles. ``python bench/cluttered.py`` runs the seeds.
+In the cluttered layout two more parts are on by default (``auto``):
+``yaw.mode=travel`` turns the camera toward the direction of travel
+(`systems.references.heading.TravelHeading`, rate-limited, into the
+sliding mode's yaw channel) so that the map is built where the drone
+goes, and ``governor.mode=governed`` flies the lemniscate at a governed
+pace (`systems.references.governor.ReferenceGovernor`: slower while the
+camera looks away from the path and near obstacles of the sparse map;
+logged as ``governor/*``, metrics ``reference_slowed_time`` and
+``reference_delay``); ``yaw.mode=fixed`` / ``governor.mode=nominal`` give
+the thesis's constant yaw and pace back.
 
 ``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
 feedback: the fused visual-inertial estimate (the visual EKF), the true
@@ -164,11 +174,14 @@ class YawConfig:
         `systems.references.heading.TravelHeading`, so that the sparse map
         holds what lies ahead; with the fixed yaw the lemniscate's sideways
         and backward legs are flown blind).
-    travel: the travel heading's lead, lag and rate limits.
+    travel: the travel heading's lead, lag and rate limits; it starts
+        turning at 5 s, once the lemniscate's ramp is flown (the SLAM's
+        first map is built on the front wall, where it starts).
     """
 
     mode: Literal["auto", "fixed", "travel"] = "auto"
-    travel: TravelHeadingParams = field(default_factory=TravelHeadingParams)
+    travel: TravelHeadingParams = field(
+        default_factory=lambda: TravelHeadingParams(start_time=5.0))
 
     def resolved_mode(self, layout: str) -> str:
         """fixed | travel: ``mode``, or by the world's layout when auto."""
@@ -253,6 +266,8 @@ class CollisionFreeConfig:
         tracking error exceeds this [m] (cluttered metrics).
     away_clearance: "away from obstacles" = body clearance above this [m]
         (cluttered metrics).
+    slowed_pace: the governed reference counts as slowed while its pace is
+        below this fraction of the nominal (cluttered metrics).
     """
 
     duration: float = 45.0
@@ -279,6 +294,7 @@ class CollisionFreeConfig:
     hull_radius: float = 0.265
     give_up_error: float = 0.5
     away_clearance: float = 0.5
+    slowed_pace: float = 0.5
 
     def __post_init__(self):
         require(math.isfinite(self.log_period) and self.log_period > 0,
@@ -292,6 +308,9 @@ class CollisionFreeConfig:
                     "camera (slam.enabled=true, camera.render=true)")
         require(self.world.wall_distance > 0.3, "world.wall_distance",
                 "must be > 0.3 m (the drone starts at the centre)")
+        require(math.isfinite(self.slowed_pace)
+                and 0 <= self.slowed_pace <= 1, "slowed_pace",
+                "must be in [0, 1]")
         for name in ("hull_radius", "give_up_error", "away_clearance"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name,
@@ -493,6 +512,20 @@ def clutter_metrics(config: CollisionFreeConfig, log: dict) -> dict:
         "value": float(np.sum(dt[given_up])), "unit": "s",
         "note": f"true 3-D tracking error > give_up_error "
                 f"{c.give_up_error:g} m"}
+    if "governor/t" in log and len(log["governor/t"]):
+        tg = np.asarray(log["governor/t"])
+        pace = np.asarray(log["governor/pace"])
+        dtg = np.diff(tg, append=tg[-1])
+        slow = pace < c.slowed_pace
+        out["reference_slowed_time"] = {
+            "value": float(np.sum(dtg[slow])), "unit": "s",
+            "note": f"the governor's pace < slowed_pace {c.slowed_pace:g} "
+                    "of the nominal (no metric map, camera turned away, "
+                    "obstacle near)"}
+        out["reference_delay"] = {
+            "value": float(tg[-1] - log["governor/phase"][-1]), "unit": "s",
+            "note": "how far the governed reference is behind the nominal "
+                    "one at the end"}
     f = repulsion_magnitude(c, log, t)
     sat = c.avoidance.repulsion_3d if c.avoidance_mode == "3d" \
         else c.avoidance.repulsion
@@ -938,7 +971,9 @@ def clutter_plots(config: CollisionFreeConfig, log: dict, folder) -> list:
     paths.append(path)
 
     body = world.clearance(p) - config.hull_radius
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    governed = "governor/t" in log and len(log["governor/t"])
+    fig, axes = plt.subplots(3 if governed else 2, 1,
+                             figsize=(8, 7 if governed else 5), sharex=True)
     axes[0].plot(t, body, "b", lw=1, label="body clearance (obstacles)")
     axes[0].plot(t, world.clearance(p, include_walls=True)
                  - config.hull_radius, "c", lw=0.8, alpha=0.7,
@@ -955,6 +990,17 @@ def clutter_plots(config: CollisionFreeConfig, log: dict, folder) -> list:
     axes[1].set_ylabel("[deg]")
     axes[1].set_xlabel("t [s]")
     axes[1].legend(fontsize=8)
+    if governed:
+        tg = np.asarray(log["governor/t"])
+        axes[2].plot(tg, log["governor/pace"], "k", lw=1.2,
+                     label="pace (governed / nominal)")
+        for name, color in (("map_factor", "g"), ("view_factor", "b"),
+                            ("obstacle_factor", "r")):
+            axes[2].plot(tg, log[f"governor/{name}"], color, lw=0.7,
+                         alpha=0.7, label=name.replace("_", " "))
+        axes[2].set_ylim(-0.05, 1.05)
+        axes[2].set_xlabel("t [s]")
+        axes[2].legend(fontsize=7, ncol=4, loc="lower left")
     for ax in axes:
         ax.grid(True, alpha=0.3)
     path = f"{folder}/clearance.png"

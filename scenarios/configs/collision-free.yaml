@@ -124,12 +124,12 @@ yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
     time_constant: 0.4  # first-order lag toward the target [s]
     max_rate: 0.4  # yaw-rate limit of the reference (the AR.Drone's control_yaw i... [rad/s]
     max_acceleration: 2.0  # limit on the change of that rate [rad/s^2]
-    start_time: 0.0  # the initial yaw is held until then (the SLAM builds its first... [s]
+    start_time: 5.0  # the initial yaw is held until then (the SLAM builds its first... [s]
     rate: 100.0  # update rate (the sliding mode's 100 Hz) [Hz]
 governor:  # the reference's pace (`governor.mode`: nominal, or slowed whe...
   mode: auto  # auto (governed in the cluttered world, nominal by the wall) |...
   params:  # the governor's factors
-    no_map_factor: 0.6  # pace while the SLAM has no metric map
+    no_map_factor: 1.0  # pace while the SLAM has no metric map (1: off
     view_full_angle: 0.6108652381980153  # camera-to-path angles of full pace and of `view_min_factor`
     view_stop_angle: 1.5707963267948966  # camera-to-path angles of full pace and of `view_min_factor`
     view_min_factor: 0.4  # pace when the camera looks away from the path
@@ -303,3 +303,4 @@ away_repulsion: 0.02  # |F_rep| below this counts as away [rad]
 hull_radius: 0.265  # the drone's body radius for the clearance metrics: half the i... [m]
 give_up_error: 0.5  # the reference counts as given up while the true 3-D tracking... [m]
 away_clearance: 0.5  # "away from obstacles" = body clearance above this (cluttered... [m]
+slowed_pace: 0.5  # the governed reference counts as slowed while its pace is bel...

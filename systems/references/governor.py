@@ -47,7 +47,10 @@ from systems.validation import require
 class GovernorParams:
     """The pace factors (module doc).
 
-    no_map_factor: pace while the SLAM has no metric map.
+    no_map_factor: pace while the SLAM has no metric map (1: off; slower
+        flight starves the visual EKF's scale pairs and the SLAM's
+        initialisation of motion: measured on the collision-free seed 0,
+        0.6 gave a 40 % scale error).
     view_full_angle, view_stop_angle: camera-to-path angles of full pace
         and of ``view_min_factor`` [rad].
     view_min_factor: pace when the camera looks away from the path.
@@ -58,7 +61,7 @@ class GovernorParams:
     rate: update rate [Hz].
     """
 
-    no_map_factor: float = 0.6
+    no_map_factor: float = 1.0
     view_full_angle: float = math.radians(35.0)
     view_stop_angle: float = math.radians(90.0)
     view_min_factor: float = 0.4

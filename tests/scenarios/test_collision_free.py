@@ -130,6 +130,7 @@ def test_cluttered_short_run(tmp_path):
     log = r.log
     assert log["obstacle/direction"].shape == (len(log["obstacle/t"]), 3)
     assert log["avoidance/repulsive_vector"].shape[1] == 3
+    assert {"heading/psi_d", "governor/pace", "governor/phase"} <= set(log)
     plots = {p.name for p in (tmp_path / "plots").iterdir()}
     assert {"clutter_top.png", "clearance.png"} <= plots
     from uavlab.replay import Replay
@@ -141,3 +142,43 @@ def test_cluttered_short_run(tmp_path):
     assert len(names) == 10
     for name in names:
         assert rep.meshcat.HasPath(f"/drake/world/{name}"), name
+
+
+def test_cluttered_truth_map_passes_the_first_obstacles(tmp_path):
+    """Seed 0's cluttered room on a perfect map and true feedback (no
+    renders), 16 s, with the thesis's fixed yaw and pace: the 3-D distance
+    and repulsion take the drone past the first obstacles on the path (a
+    hanging box, a crate) without touching them. The SLAM-map runs of every
+    seed: ``python bench/cluttered.py``."""
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", "yaw.mode=fixed", "governor.mode=nominal",
+        *_truth_overrides("duration=16")])
+    r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
+                     replay=False, quiet=True)
+    assert r.diverged is None
+    m = r.metrics
+    assert m["collisions"]["value"] == 0
+    assert m["min_clearance"]["value"] > 0.0
+    assert m["repulsion_active_fraction"]["value"] > 0.05
+
+
+def test_cluttered_travel_heading_and_governor(tmp_path):
+    """The cluttered defaults (yaw.mode, governor.mode auto): the camera
+    turns toward the direction of travel, the yaw follows its reference,
+    and the governed reference is slowed while the camera lags the path
+    (perfect map, true feedback, 12 s)."""
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", *_truth_overrides("duration=12")])
+    assert config.yaw_mode == "travel" and config.governed
+    r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
+                     replay=False, quiet=True)
+    assert r.diverged is None
+    m, log = r.metrics, r.log
+    assert m["reference_slowed_time"]["value"] > 0.0
+    assert 0.0 < m["reference_delay"]["value"] < 12.0
+    yaw = np.interp(log["heading/t"], log["truth/t"], log["truth/rpy"][:, 2])
+    err = np.remainder(yaw - log["heading/psi_d"] + np.pi, 2 * np.pi) - np.pi
+    assert np.percentile(np.abs(err), 95) < 0.1
+    assert np.ptp(np.unwrap(log["heading/psi_d"])) > 1.0  # it turned
+    pace = np.asarray(log["governor/pace"])
+    assert np.all((pace >= 0.0) & (pace <= 1.0)) and pace.min() < 0.9

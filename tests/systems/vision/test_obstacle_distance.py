@@ -208,3 +208,51 @@ def test_3d_system_holds_and_outputs():
     np.testing.assert_allclose(system.GetOutputPort("direction").Eval(ctx),
                                [1.0, 0.0, 0.0], atol=1e-12)
     assert system.GetOutputPort("num_points").Eval(ctx)[0] == 3
+
+
+def test_3d_proximity_keeps_close_points_in_any_direction():
+    """A box just above the drone, out of the corridor ahead: only the
+    proximity sphere sees it, and its direction points up."""
+    above = np.array([[0.0, y, 1.45] for y in (-0.1, 0.0, 0.1)] * 2)
+    state = _state(v=(0.5, 0.0, 0.0))
+    p = dut.ObstacleDistance3dParams(radius=0.3, min_points=3,
+                                     use_field_of_view=False)
+    assert not dut.nearest_in_travel(above, state, p)[3]
+    p = dut.ObstacleDistance3dParams(radius=0.3, min_points=3,
+                                     use_field_of_view=False,
+                                     proximity_radius=0.6)
+    d, u, n, valid = dut.nearest_in_travel(above, state, p)
+    assert valid and n == 6 and d == pytest.approx(
+        np.mean(np.hypot(0.45, [0.0, 0.0, 0.1, 0.1, 0.1])), abs=0.02)
+    assert u[2] > 0.99
+    with pytest.raises(Exception, match="proximity_radius"):
+        dut.ObstacleDistance3dParams(proximity_radius=-1.0)
+
+
+def test_3d_hold_keeps_a_dropped_obstacle_for_hold_s():
+    """Seen once at 1 m, then out of the corridor (the velocity turned):
+    held for hold_s, its distance grown by the distance flown."""
+    system = dut.ObstacleDistance3d(dut.ObstacleDistance3dParams(
+        min_points=3, hold_s=0.5, use_field_of_view=False, rate=10.0))
+    ctx = system.CreateDefaultContext()
+    pts = np.array([[1.0, y, 1.0] for y in (-0.05, 0.0, 0.05)])
+    system.GetInputPort("sparse_map").FixValue(ctx, AbstractValue.Make(pts))
+    system.GetInputPort("estimated_state").FixValue(
+        ctx, _state(v=(0.5, 0.0, 0.0)))
+    ctx.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(ctx))
+    d0 = system.GetOutputPort("distance").Eval(ctx)[0]
+    assert d0 == pytest.approx(1.0, abs=0.01)
+    # now flying along -x, 0.1 m further back: nothing ahead
+    system.GetInputPort("estimated_state").FixValue(
+        ctx, _state(p=(-0.1, 0.0, 1.0), v=(-0.5, 0.0, 0.0)))
+    for t, held in ((0.3, True), (0.6, False)):
+        ctx.SetTime(t)
+        ctx.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(ctx))
+        valid = system.GetOutputPort("valid").Eval(ctx)[0]
+        assert valid == (1.0 if held else 0.0), t
+        if held:
+            assert system.GetOutputPort("distance").Eval(ctx)[0] == \
+                pytest.approx(d0 + 0.1)
+            np.testing.assert_allclose(
+                system.GetOutputPort("direction").Eval(ctx), [1, 0, 0],
+                atol=1e-3)
