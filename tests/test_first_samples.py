@@ -38,7 +38,11 @@ from uavlab.runner import run_scenario
 # `uavlab list` finds is run (DEFAULT_SECONDS for one not named here)
 SECONDS = {"tracking": 1.0, "takeoff-hover-land": 1.5, "gps-fusion": 1.5,
            "payload-transport": 1.0, "haptic-teleop": 1.0,
-           "collision-free": 0.4, "face-follower": 0.4}
+           "collision-free": 0.4, "face-follower": 0.4,
+           # its 6 Hz detector gives 3 vision samples in 0.4 s, too few for
+           # rule 2's "a jump the signal never makes again" (the t = 0
+           # set-point circle and the hovering command at rest were flagged)
+           "formation": 1.0}
 DEFAULT_SECONDS = 0.4
 SCENARIOS = [(name, SECONDS.get(name, DEFAULT_SECONDS))
              for name in sorted(discover())]
