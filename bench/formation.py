@@ -22,8 +22,9 @@ is shared, so quote medians and the load):
    and the log sinks, which cProfile cannot split), then the same run
    without the profiler: its real-time factor (simulated / wall seconds)
    and CPU-only factor;
-5. with ``--compare``, the real-time factor of the configuration before
-   the windowed render (full frames at 15 Hz, ``windowed_camera=false``).
+5. with ``--compare``, the real-time factor of the renders as they were
+   before (full frames at 15 Hz, ``windowed_camera=false``; the
+   feed-forward stays on).
 """
 
 from __future__ import annotations
@@ -260,7 +261,7 @@ def main(argv=None):
     print(f"5. real-time factor, {args.duration:g} s simulated, no profiler")
     realtime(args.duration, [], "default (6 Hz, windowed)")
     if args.compare:
-        realtime(args.duration, BEFORE, "before (15 Hz, full frames)")
+        realtime(args.duration, BEFORE, "15 Hz, full-frame renders")
     print(f"load average {os.getloadavg()[0]:.2f} (1 min) at the end")
 
 
