@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 from pydrake.systems.analysis import Simulator
 
 from systems.estimators import particle_filter as dut
@@ -323,3 +324,22 @@ def test_pf_bias_is_built_by_name_and_keeps_the_contract():
     assert f.core.columns == 24
     for port in ("nis", "gps_bias", "effective_sample_size"):
         assert f.HasOutputPort(port)
+
+
+def test_literal_pf_keeps_the_shared_process_noise():
+    """The literal thesis PF samples with FusionParams' position and
+    acceleration noise whatever the honest PF's own (0.02 m/sqrt(s),
+    0.3 m/s^2/sqrt(Hz)); the FusionParams Euler-rate noise never enters
+    the translational cloud."""
+    fusion = FusionParams(rate_hz=50.0)
+    literal = dut.ParticleFilterParams(preset="literal")
+    honest = dut.ParticleFilterParams()
+    assert np.array_equal(literal.process_std(fusion),
+                          fusion.process_noise_std())
+    s = math.sqrt(fusion.period)
+    assert honest.process_std(fusion)[0:6] == \
+        pytest.approx(np.repeat([0.02 * s, 0.3 * s], 3))
+    core = dut.make_core(model(), literal.process_std(fusion), literal)
+    assert type(core) is dut.ParticleFilterCore
+    assert np.array_equal(core.process_std,
+                          fusion.process_noise_std()[0:6])
