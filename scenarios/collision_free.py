@@ -22,16 +22,16 @@ distance from the logged true centre to the nearest obstacle box minus
 error > ``give_up_error``), tracking away from obstacles; plots
 ``clutter_top.png`` (footprints) and ``clearance.png``; the replay draws
 the obstacles. ``python bench/cluttered.py`` runs the seeds.
-In the cluttered layout two more parts are on by default (``auto``):
-``yaw.mode=travel`` turns the camera toward the direction of travel
+Two options for the cluttered world (off by default: measured, they did
+not help, see `YawConfig` and `GovernorConfig`): ``yaw.mode=travel`` turns
+the camera toward the direction of travel
 (`systems.references.heading.TravelHeading`, rate-limited, into the
 sliding mode's yaw channel) so that the map is built where the drone
 goes, and ``governor.mode=governed`` flies the lemniscate at a governed
 pace (`systems.references.governor.ReferenceGovernor`: slower while the
 camera looks away from the path and near obstacles of the sparse map;
-logged as ``governor/*``, metrics ``reference_slowed_time`` and
-``reference_delay``); ``yaw.mode=fixed`` / ``governor.mode=nominal`` give
-the thesis's constant yaw and pace back.
+logged as ``governor/*`` and ``heading/*``, metrics
+``reference_slowed_time`` and ``reference_delay``).
 
 ``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
 feedback: the fused visual-inertial estimate (the visual EKF), the true
@@ -137,6 +137,11 @@ class AvoidanceConfig:
         met obstacles it could not see, 4 contacts at seed 0), a 0.7 m
         corridor (hull 0.265 m + margin) and the nearest point's distance
         (min; the mean of 5 let a stalled drone graze a crate at seed 1).
+        Not adopted (measured on the perfect map, seed 0, true feedback,
+        45 s, 0 contacts with these defaults): proximity_radius 0.6 +
+        hold_s 0.5 + min_points 3 gave 3 contacts, with repulsion_3d's
+        max_command 2.0 as well 7 (the stiffer field throws the drone
+        about the room: tracking error away from obstacles 3.7 m).
     climb_unit: the 3-D field's climb rate per normalised unit [m/s].
     """
 
@@ -168,18 +173,23 @@ class AvoidanceConfig:
 class YawConfig:
     """Where the forward camera looks.
 
-    mode: auto (travel in the cluttered world, fixed by the wall) | fixed
-        (the thesis's constant psi_d (4.20): the camera on the front wall)
-        | travel (turned toward the direction of travel,
+    mode: fixed (the thesis's constant psi_d (4.20): the camera on the
+        front wall; the lemniscate's sideways and backward legs are flown
+        blind) | travel (turned toward the direction of travel,
         `systems.references.heading.TravelHeading`, so that the sparse map
-        holds what lies ahead; with the fixed yaw the lemniscate's sideways
-        and backward legs are flown blind).
+        holds what lies ahead) | auto (travel in the cluttered world, fixed
+        by the wall). Default fixed: measured in the cluttered world at
+        seeds 0/1 (SLAM localization, SLAM map), travel loses the SLAM's
+        tracking most of the time (23-28 s of 45 s: the camera sweeps
+        new views faster than the map grows) and gives 7/6 contacts
+        against fixed's 5/6; on a perfect map with true feedback, seed 0,
+        travel 1 contact, fixed none.
     travel: the travel heading's lead, lag and rate limits; it starts
         turning at 5 s, once the lemniscate's ramp is flown (the SLAM's
         first map is built on the front wall, where it starts).
     """
 
-    mode: Literal["auto", "fixed", "travel"] = "auto"
+    mode: Literal["auto", "fixed", "travel"] = "fixed"
     travel: TravelHeadingParams = field(
         default_factory=lambda: TravelHeadingParams(start_time=5.0))
 
@@ -194,14 +204,17 @@ class YawConfig:
 class GovernorConfig:
     """The lemniscate's pace (`systems.references.governor`).
 
-    mode: auto (governed in the cluttered world, nominal by the wall) |
-        nominal (the thesis's reference, its own pace) | governed (slower
-        without a metric map, while the camera looks away from the path
-        and near obstacles of the sparse map).
+    mode: nominal (the thesis's reference, its own pace) | governed
+        (slower without a metric map, while the camera looks away from the
+        path and near obstacles of the sparse map) | auto (governed in the
+        cluttered world, nominal by the wall). Default nominal: measured
+        with the fixed yaw at seed 0 on a perfect map and true feedback,
+        governed 1 contact (min clearance -0.20 m), nominal none (0.17 m);
+        on the SLAM map 5 contacts either way.
     params: the governor's factors.
     """
 
-    mode: Literal["auto", "nominal", "governed"] = "auto"
+    mode: Literal["auto", "nominal", "governed"] = "nominal"
     params: GovernorParams = field(default_factory=GovernorParams)
 
     def resolved(self, layout: str) -> bool:

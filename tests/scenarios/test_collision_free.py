@@ -130,7 +130,9 @@ def test_cluttered_short_run(tmp_path):
     log = r.log
     assert log["obstacle/direction"].shape == (len(log["obstacle/t"]), 3)
     assert log["avoidance/repulsive_vector"].shape[1] == 3
-    assert {"heading/psi_d", "governor/pace", "governor/phase"} <= set(log)
+    # defaults: the thesis's fixed yaw and nominal pace (options: the
+    # travel heading and the governor, test_cluttered_travel_heading...)
+    assert "heading/psi_d" not in log and "governor/pace" not in log
     plots = {p.name for p in (tmp_path / "plots").iterdir()}
     assert {"clutter_top.png", "clearance.png"} <= plots
     from uavlab.replay import Replay
@@ -146,7 +148,7 @@ def test_cluttered_short_run(tmp_path):
 
 def test_cluttered_truth_map_passes_the_first_obstacles(tmp_path):
     """Seed 0's cluttered room on a perfect map and true feedback (no
-    renders), 16 s, with the thesis's fixed yaw and pace: the 3-D distance
+    renders), 16 s, with the default fixed yaw and nominal pace: the 3-D distance
     and repulsion take the drone past the first obstacles on the path (a
     hanging box, a crate) without touching them. The SLAM-map runs of every
     seed: ``python bench/cluttered.py``."""
@@ -163,12 +165,13 @@ def test_cluttered_truth_map_passes_the_first_obstacles(tmp_path):
 
 
 def test_cluttered_travel_heading_and_governor(tmp_path):
-    """The cluttered defaults (yaw.mode, governor.mode auto): the camera
-    turns toward the direction of travel, the yaw follows its reference,
-    and the governed reference is slowed while the camera lags the path
-    (perfect map, true feedback, 12 s)."""
+    """yaw.mode=auto and governor.mode=auto in the cluttered world: the
+    camera turns toward the direction of travel, the yaw follows its
+    reference, and the governed reference is slowed while the camera lags
+    the path (perfect map, true feedback, 12 s)."""
     config = load_config(dut.CollisionFreeConfig, None, [
-        "world.layout=cluttered", *_truth_overrides("duration=12")])
+        "world.layout=cluttered", "yaw.mode=auto", "governor.mode=auto",
+        *_truth_overrides("duration=12")])
     assert config.yaw_mode == "travel" and config.governed
     r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
                      replay=False, quiet=True)

@@ -193,3 +193,26 @@ def test_super_twisting_tolerates_the_attitude_loop_lag():
         v += dt * acc
         xi += dt * v
     assert np.linalg.norm(xi) < 0.02
+
+
+def test_yaw_reference_input_replaces_the_constant_yaw():
+    """psidot_d = psi_d_dot - k (psi - psi_d); the angles are extracted at
+    the estimated yaw: a world +x error seen at psi = pi/2 (body x along
+    world +y) is a roll, not a pitch."""
+    p = dut.SlidingModeParams(yaw_d=0.0, yaw_rate_gain=2.0)
+    s = dut.SlidingModeController(p)
+    x = np.zeros(12)
+    x[2], x[5] = 3.0, math.pi / 2
+    x[0] = 0.3  # ahead of the reference along world +x
+    ref = np.zeros(9)
+    ref[2] = 3.0
+    ctx = make_context(s, x, ref)
+    s.GetInputPort("yaw_reference").FixValue(ctx, [math.pi / 2 + 0.1, 0.4])
+    ctx.SetDiscreteState(s.EvalUniquePeriodicDiscreteUpdate(ctx))
+    phi, theta, _, psidot = s.GetOutputPort("ardrone_command").Eval(ctx)
+    assert psidot == pytest.approx(0.4 - 2.0 * (-0.1))
+    assert s.GetOutputPort("attitude_command").Eval(ctx)[3] == \
+        pytest.approx(math.pi / 2 + 0.1)
+    # back toward -x in the world = toward body +y at psi = pi/2: a roll
+    # (R e3 ~ (s theta, -s phi, 1) in the body: phi < 0), no pitch
+    assert abs(theta) < 1e-9 and phi < -0.01
