@@ -1,9 +1,10 @@
 """The cluttered world's seeds: collision-free on SLAM localization.
 
 Runs ``collision-free --set world.layout=cluttered`` (SLAM localization,
-the SLAM's own sparse map for the 3-D distance and repulsion, the camera
-turned toward the direction of travel, the governed pace) for every seed
-given and prints one row per seed: contacts, the minimum true body
+the SLAM's own sparse map for the 3-D distance and repulsion; the fixed
+yaw and nominal pace by default, ``--set yaw.mode=travel --set
+governor.mode=governed`` for the travel heading and the governed pace) for
+every seed given and prints one row per seed: contacts, the minimum true body
 clearance (centre distance to the nearest obstacle box - hull_radius) and
 where, the time the reference was given up (true error > give_up_error)
 and the time it was slowed (governed pace < slowed_pace), the tracking
