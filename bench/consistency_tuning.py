@@ -21,7 +21,22 @@ Bar-Shalom's M-run band `uavlab.consistency.monte_carlo_band`) and the
 NIS per dof, also per measurement block (``--blocks``).
 
 Replaying the EKF with the defaults reproduces the in-loop EKF (``--check``
-compares it with the recorded EKF estimate). Parameters are set with
+compares it with the recorded EKF estimate: 0 difference).
+
+Measured (300 s, feedback=ekf, the defaults of this commit; band: the
+20-run Monte-Carlo band chi2(60)/20 = [2.02, 4.16] of the seed-averaged
+time-mean NEES):
+
+    seeds 100-119 (held out)  max RMSE  position NEES  velocity  NIS/dof
+    bias_ekf                  0.40 m    3.01 (in)      3.62 (in)  0.91
+    pf_bias                   0.59 m    2.68 (in)      1.78 (lo)  0.82
+
+On tuning seeds 0-9 the bias EKF gave 3.29 / 3.53 / 0.94 (max RMSE 0.54 m;
+before: position 0.9-1.1 on seeds 0-2, 3.6 on seed 3, velocity 1.58,
+NIS/dof 3.6 with the Euler-rate block at ~10), pf_bias on seeds 0-4 2.98
+(with 0.012 m/sqrt(s): 5.5 on seeds 0-3).
+
+Parameters are set with
 ``--set <part>.<field>=<value>``, part one of ``fusion`` (FusionParams,
 all filters), ``bias_ekf`` (BiasEkfParams), ``pf`` (ParticleFilterParams).
 """
@@ -418,8 +433,9 @@ def print_table(table, bstats=None):
 
         def tag(v):
             return "in" if lo <= v <= hi else ("lo" if v < lo else "HI")
-        print(f"{kind:12s} {mx:9.3f} {m['nees_pos']:7.2f}{tag(m['nees_pos']):>2s}"
-              f" {m['nees_vel']:7.2f}{tag(m['nees_vel']):>2s} {m['nis']:8.2f}"
+        print(f"{kind:12s} {mx:9.3f} {m['nees_pos']:7.2f}"
+              f"{tag(m['nees_pos']):>2s} {m['nees_vel']:7.2f}"
+              f"{tag(m['nees_vel']):>2s} {m['nis']:8.2f}"
               f" {m['nis_inside']:7.2f}"
               + (f"   ekf check {max(r['check'] for r in rs):.1e}"
                  if "check" in rs[0] else ""))
