@@ -40,6 +40,7 @@ from systems.controllers.sliding_mode import (
     SlidingModeController,
     SlidingModeParams,
 )
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.onboard_state import OnboardState
 from systems.estimators.particle_filter import ParticleFilterParams
@@ -75,7 +76,8 @@ def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
                      dropout: GpsDropoutParams, optic_flow: OpticFlowParams,
                      ultrasonic: UltrasonicParams, barometer: BarometerParams,
                      fusion: FusionParams, pf: ParticleFilterParams,
-                     seed: int, sensor_profile: str = "thesis"
+                     seed: int, sensor_profile: str = "thesis",
+                     bias_ekf: BiasEkfParams = BiasEkfParams()
                      ) -> GpsFusionHandles:
     """Adds and wires every system; every noise source seeded from ``seed``."""
     if feedback not in ESTIMATORS + ("truth",):
@@ -109,7 +111,7 @@ def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
     estimators = {
         kind: add_fusion_estimator(b, kind, sensors, body=body,
                                    initial_state=x0, run_seed=seed,
-                                   fusion=fusion, pf=pf)
+                                   fusion=fusion, pf=pf, bias_ekf=bias_ekf)
         for kind in ESTIMATORS}
 
     smc = b.AddNamedSystem("sliding_mode", SlidingModeController(controller))

@@ -26,6 +26,7 @@ from blocks.estimators import (
 )
 from blocks.sensors import add_inertial_sensors, add_motion_capture
 from systems.controllers.pd import PDGains, PDPositionController
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDrone, ArDroneParams
@@ -65,6 +66,7 @@ def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
                    mocap: MocapParams = MocapParams(),
                    fusion: FusionParams = FusionParams(),
                    pf: ParticleFilterParams = ParticleFilterParams(),
+                   bias_ekf: BiasEkfParams = BiasEkfParams(),
                    sensor_profile: str = "thesis") -> TrackingHandles:
     """Adds the systems to a new builder and wires them; the sensors and the
     estimator only when ``feedback`` names an estimator."""
@@ -89,7 +91,8 @@ def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
             "thrust_torque")
         h.estimator = add_fusion_estimator(
             builder, feedback, h.sensors, body=RigidBody.of(drone),
-            initial_state=x0, run_seed=seed, fusion=fusion, pf=pf)
+            initial_state=x0, run_seed=seed, fusion=fusion, pf=pf,
+            bias_ekf=bias_ekf)
         h.feedback = h.estimator["estimated_state"]
     builder.Connect(source.GetOutputPort("reference"),
                     pd.GetInputPort("reference"))

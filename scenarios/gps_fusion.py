@@ -28,6 +28,7 @@ from blocks.sensors import SensorsConfig
 from diagrams.gps_fusion import ESTIMATORS, build_gps_fusion
 from systems.controllers.attitude import AttitudeGains
 from systems.controllers.sliding_mode import SlidingModeParams, TwistingGains
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.quadrotor import QuadrotorParams
@@ -111,7 +112,8 @@ class GpsFusionConfig:
     sensors: ``sensors.profile=realistic`` turns on every realistic error
         model over these (bias random walks, flow/sonar dropouts, ...).
     fusion: filter rate and process noise shared by the estimators.
-    pf: particle count N_p, threshold N_th, likelihood.
+    pf: particle count N_p, threshold N_th, likelihood, process noise.
+    bias_ekf: the bias EKF's own process noise.
     log_period: logging period of truth and estimates [s].
     settle_time: first seconds left out of the tracking metric [s].
     map_origin: the geodetic point of the world origin for the GPS map
@@ -136,6 +138,7 @@ class GpsFusionConfig:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     fusion: FusionParams = field(default_factory=_fusion)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
     log_period: float = 0.05
     settle_time: float = 5.0
     map_origin: GeoOrigin = field(default_factory=GeoOrigin)
@@ -159,7 +162,8 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
         controller=c.controller, feedback=c.feedback, wind=c.wind,
         imu=c.imu, gps=c.gps, dropout=c.dropout, optic_flow=c.optic_flow,
         ultrasonic=c.ultrasonic, barometer=c.barometer, fusion=c.fusion,
-        pf=c.pf, seed=c.seed, sensor_profile=c.sensors.profile)
+        pf=c.pf, bias_ekf=c.bias_ekf, seed=c.seed,
+        sensor_profile=c.sensors.profile)
     reference_port = h.reference.GetOutputPort("reference")
     station = None
     if session is not None and session.live:  # the ground station flies it

@@ -27,6 +27,7 @@ from blocks.logs import (
 from blocks.sensors import SensorsConfig
 from diagrams.tracking import FEEDBACKS, build_tracking
 from systems.controllers.pd import PDGains
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDroneParams
@@ -73,6 +74,7 @@ class TrackingConfig:
     imu, optic_flow, ultrasonic, mocap: the sensors an estimator reads;
         ``sensors.profile=realistic`` turns on their realistic errors.
     fusion, pf: the estimator's rate, process noise, particles.
+    bias_ekf: the bias EKF's own process noise (``feedback=bias_ekf``).
     log_period: truth/reference logging period [s].
     settle_time: the first seconds excluded from the tracking metrics [s].
     """
@@ -90,6 +92,7 @@ class TrackingConfig:
     sensors: SensorsConfig = field(default_factory=SensorsConfig)
     fusion: FusionParams = field(default_factory=FusionParams)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
     log_period: float = 0.01
     settle_time: float = 5.0
 
@@ -112,7 +115,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
                        controller=c.controller, feedback=c.feedback,
                        seed=c.seed, imu=c.imu, optic_flow=c.optic_flow,
                        ultrasonic=c.ultrasonic, mocap=c.mocap,
-                       fusion=c.fusion, pf=c.pf,
+                       fusion=c.fusion, pf=c.pf, bias_ekf=c.bias_ekf,
                        sensor_profile=c.sensors.profile)
     reference_port = h.reference.GetOutputPort("reference")
     command_port = h.controller.GetOutputPort("command")

@@ -172,7 +172,7 @@ fusion:  # filter rate and process noise shared by the estimators
   initial_velocity_std: 0.2
   initial_angle_std: 0.05
   initial_rate_std: 0.1
-pf:  # particle count N_p, threshold N_th, likelihood
+pf:  # particle count N_p, threshold N_th, likelihood, process noise
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th
   gps_likelihood: gaussian
@@ -186,6 +186,11 @@ pf:  # particle count N_p, threshold N_th, likelihood
   gps_bias: false
   position_noise_std: 0.02  # m/sqrt(s)
   accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
+bias_ekf:  # the bias EKF's own process noise
+  position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
+  accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
+  vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
+  angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
 log_period: 0.05  # logging period of truth and estimates [s]
 settle_time: 5.0  # first seconds left out of the tracking metric [s]
 map_origin:  # the geodetic point of the world origin for the GPS map files...

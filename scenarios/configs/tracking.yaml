@@ -131,5 +131,10 @@ pf:  # the estimator's rate, process noise, particles
   gps_bias: false
   position_noise_std: 0.02  # m/sqrt(s)
   accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
+bias_ekf:  # the bias EKF's own process noise (`feedback=bias_ekf`)
+  position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
+  accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
+  vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
+  angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
 log_period: 0.01  # truth/reference logging period [s]
 settle_time: 5.0  # the first seconds excluded from the tracking metrics [s]
