@@ -35,6 +35,7 @@ from typing import Literal
 import numpy as np
 
 from blocks.block import Block
+from blocks.camera_rig import add_camera_on_frame
 from blocks.seeding import seeded, stream_seed
 from systems.estimators.contract import connect_inputs
 from systems.estimators.visual_ekf import VisualEkfParams, VisualEkfSystem
@@ -42,8 +43,6 @@ from systems.plants.world import World, WorldParams, default_obstacles
 from systems.sensors.cameras import (
     FORWARD_CAMERA,
     CameraParams,
-    add_color_camera,
-    add_renderer,
 )
 from systems.sensors.gps import GpsNoise
 from systems.validation import require
@@ -216,21 +215,18 @@ def add_forward_camera(builder, scene_graph, drone_frame_id,
                        camera: ForwardCameraParams = ForwardCameraParams(),
                        *, prefix: str = "") -> Block:
     """The forward camera on SceneGraph frame ``drone_frame_id`` (the
-    drone's body, `systems.plants.drone_geometry`), with the VTK renderer.
+    drone's body, `systems.plants.drone_geometry`), with the VTK renderer:
+    `blocks.camera_rig.add_camera_on_frame` with the room's camera.
 
-    System ``camera`` (``<prefix>forward_camera``); signal ``color_image``;
-    ``params['camera']`` the `CameraParams` (K, size, rate, mount).
+    System ``camera`` (``<prefix>forward_camera``); signals ``color_image``,
+    ``camera_pose``; ``params['camera']`` the `CameraParams` (K, size, rate,
+    mount).
     """
     require(camera.render, "camera.render",
             "must be true for a forward camera (the SLAM needs images)")
-    params = camera.camera_params()
-    add_renderer(scene_graph)
-    system = add_color_camera(builder, scene_graph, drone_frame_id, params,
-                              name=f"{prefix}{params.name}_camera",
-                              on_demand=camera.on_demand)
-    return Block(systems={"camera": system},
-                 outputs={"color_image": system.GetOutputPort("color_image")},
-                 params={"camera": params})
+    return add_camera_on_frame(builder, scene_graph, drone_frame_id,
+                               camera.camera_params(), prefix=prefix,
+                               on_demand=camera.on_demand)
 
 
 def add_visual_estimator(builder, color_image, camera: CameraParams, *,
