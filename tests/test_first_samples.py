@@ -19,7 +19,10 @@ shorter: they render):
    hover thrust one sample later is. Flags (``valid``, ``*_valid``, and
    any column whose samples are all 0 or 1, e.g. ``tracker/acquired``) are
    exempt: 0 is their honest "not yet"; so is a NIS's ``dof`` of 0 beside
-   a NaN NIS (`honest_zero`: nothing was measured at that sample).
+   a NaN NIS (`honest_zero`: nothing was measured at that sample), and an
+   estimate whose truth makes the same first step (`follows_truth`: the
+   known take-off state is 0 and the body really moves at once, e.g. the
+   outdoor quadrotor sinking while its altitude loop takes the weight).
 
 `KNOWN` lists what the rules find in systems outside this issue's files,
 with the reason; the test fails on anything else.
@@ -71,6 +74,22 @@ def honest_zero(log: dict, key: str) -> bool:
         nis = np.asarray(log.get(f"{group}/nis", [0.0]), float)
         return bool(nis.size and np.isnan(nis.reshape(len(nis), -1)[0, 0]))
     return False
+
+
+def follows_truth(log: dict, key: str, j: int) -> bool:
+    """``<group>/<signal>`` column ``j`` starts at 0 like ``truth/<signal>``
+    and the truth's second sample moves the same way (same sign, at least
+    a quarter as far): the estimate's first step is the body's own."""
+    group, _, signal = key.partition("/")
+    truth = log.get(f"truth/{signal}")
+    if group == "truth" or truth is None or len(truth) < 2:
+        return False
+    truth = np.asarray(truth, float).reshape(len(truth), -1)
+    x = np.asarray(log[key], float).reshape(len(log[key]), -1)
+    if truth.shape[1] != x.shape[1]:
+        return False
+    t0, t1, x1 = truth[0, j], truth[1, j], x[1, j]
+    return bool(t0 == 0.0 and t1 * x1 > 0 and abs(t1) >= 0.25 * abs(x1))
 
 
 def _is_flag(key: str) -> bool:
@@ -133,7 +152,8 @@ def placeholder_violations(log: dict) -> list[str]:
             later = later[np.isfinite(later)]
             step = float(np.median(later)) if later.size else 0.0
             if x0 == 0.0 and np.isfinite(x1) and abs(x1) > max(
-                    1e-6, 0.25 * scale) and abs(x1) > 10.0 * step:
+                    1e-6, 0.25 * scale) and abs(x1) > 10.0 * step \
+                    and not follows_truth(log, key, j):
                 found.append(f"{key}[{j}]: first sample 0, second {x1:.4g} "
                              f"(scale {scale:.4g})")
     return found
@@ -152,6 +172,16 @@ def test_rules_catch_the_known_placeholders():
         "gps/valid = 1 with NaN gps/position at t = 0.000 s"]
     assert placeholder_violations(log) == [
         "thrust_torque/thrust[0]: first sample 0, second 13.5 (scale 13.6)"]
+    # an estimate that follows its truth's first step is not a placeholder;
+    # the same estimate against a truth at rest is
+    moving = {"truth/t": np.array([0.0, 0.05, 0.1, 0.15]),
+              "truth/velocity": np.array([0.0, -0.10, -0.12, -0.15]),
+              "ekf/t": np.array([0.0, 0.05, 0.1, 0.15]),
+              "ekf/velocity": np.array([0.0, -0.16, -0.16, -0.16])}
+    assert placeholder_violations(moving) == []
+    moving["truth/velocity"] = np.zeros(4)
+    assert placeholder_violations(moving) == [
+        "ekf/velocity[0]: first sample 0, second -0.16 (scale 0.16)"]
 
 
 @pytest.mark.parametrize("name, duration", SCENARIOS,
