@@ -16,9 +16,9 @@ the true state; the rows are cached in ``--cache`` (``<seed>_<T>.npz``).
 (3.15) pseudo-fix) and one filter core on them, and returns the errors,
 covariances and innovations; the table gives, per filter, the position
 RMSE (max over the seeds), the time-averaged position and velocity NEES
-(each run after the 5 s settle, then averaged over the seeds, with
-Bar-Shalom's M-run band `uavlab.consistency.monte_carlo_band`) and the
-NIS per dof, also per measurement block (``--blocks``).
+(also per axis; each run after the 5 s settle, then averaged over the
+seeds, with Bar-Shalom's M-run band `uavlab.consistency.monte_carlo_band`)
+and the NIS per dof, also per measurement block (``--blocks``).
 
 Replaying the EKF with the defaults reproduces the in-loop EKF (``--check``
 compares it with the recorded EKF estimate: 0 difference).
@@ -29,12 +29,22 @@ time-mean NEES):
 
     seeds 100-119 (held out)  max RMSE  position NEES  velocity  NIS/dof
     bias_ekf                  0.40 m    3.01 (in)      3.62 (in)  0.91
-    pf_bias                   0.59 m    2.68 (in)      1.78 (lo)  0.82
+    pf_bias                   0.81 m    3.22 (in)      2.82 (in)  0.88
+
+pf_bias per axis: position 1.65/0.62/0.96, velocity 0.94/0.80/1.08
+(x/y/z). With its previous process noise (0.02 m/sqrt(s), 0.3
+m/s^2/sqrt(Hz) on every velocity axis) pf_bias gave 0.59 m, 2.68, 1.78
+(lo: 0.73/0.75/0.31 per axis), 0.82 on the same seeds; its own
+horizontal/vertical acceleration noise (0.2 / 0.08) and 0.025 m/sqrt(s)
+fix the velocity at the price of a larger worst-seed error.
 
 On tuning seeds 0-9 the bias EKF gave 3.29 / 3.53 / 0.94 (max RMSE 0.54 m;
 before: position 0.9-1.1 on seeds 0-2, 3.6 on seed 3, velocity 1.58,
-NIS/dof 3.6 with the Euler-rate block at ~10), pf_bias on seeds 0-4 2.98
-(with 0.012 m/sqrt(s): 5.5 on seeds 0-3).
+NIS/dof 3.6 with the Euler-rate block at ~10); pf_bias 3.07 / 2.75 / 0.98
+(max RMSE 0.73 m; velocity 0.92/0.80/1.04 per axis; with 0.02 m/sqrt(s)
+the position NEES was 4.58; a horizontal 0.17 put seed 4 at 1.06 m;
+0.15 / 0.04, the bias EKF's, made both over-confident, 17.7 / 13.2 with a
+vertical-velocity NEES of 10.7 and a worst seed at 1.96 m).
 
 Parameters are set with
 ``--set <part>.<field>=<value>``, part one of ``fusion`` (FusionParams,
@@ -345,6 +355,9 @@ def run_stats(out, rows) -> dict:
         var = np.diagonal(out["P"][:, i], axis1=1, axis2=2)
         eps = np.sum(e * e / var, axis=1)
         res[f"nees_{name}"] = float(np.nanmean(eps[keep]))
+        for j, ax in enumerate("xyz"):
+            res[f"nees_{name}_{ax}"] = float(np.nanmean(
+                (e[:, j] ** 2 / var[:, j])[keep]))
     v, d = out["nis"][keep], out["dof"][keep]
     ok = np.isfinite(v) & (d > 0)
     res["nis"] = float(v[ok].sum() / d[ok].sum())
@@ -437,6 +450,10 @@ def print_table(table, bstats=None):
               f"{tag(m['nees_pos']):>2s} {m['nees_vel']:7.2f}"
               f"{tag(m['nees_vel']):>2s} {m['nis']:8.2f}"
               f" {m['nis_inside']:7.2f}"
+              f"   pos x/y/z {m['nees_pos_x']:.2f}/{m['nees_pos_y']:.2f}/"
+              f"{m['nees_pos_z']:.2f}"
+              f"   vel x/y/z {m['nees_vel_x']:.2f}/{m['nees_vel_y']:.2f}/"
+              f"{m['nees_vel_z']:.2f}"
               + (f"   ekf check {max(r['check'] for r in rs):.1e}"
                  if "check" in rs[0] else ""))
         if bstats and bstats.get(kind):

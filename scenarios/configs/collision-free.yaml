@@ -294,8 +294,9 @@ pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.02  # m/sqrt(s)
-  accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
+  position_noise_std: 0.025  # m/sqrt(s)
+  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
+  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
 frames: [4.0, 8.0, 12.0, 20.0]  # saved images [s]
 log_period: 0.01  #  [s]
 collision_distance: 0.3  # target: true distance stays above [m]

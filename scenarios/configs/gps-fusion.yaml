@@ -184,8 +184,9 @@ pf:  # particle count N_p, threshold N_th, likelihood, process noise
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.02  # m/sqrt(s)
-  accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
+  position_noise_std: 0.025  # m/sqrt(s)
+  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
+  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
 bias_ekf:  # the bias EKF's own process noise
   position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
   accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...

@@ -250,5 +250,6 @@ pf:  # the localization chain for `localization` other than truth (`...
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.02  # m/sqrt(s)
-  accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
+  position_noise_std: 0.025  # m/sqrt(s)
+  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
+  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]

@@ -129,8 +129,9 @@ pf:  # the estimator's rate, process noise, particles
   preset: honest
   kernel_bandwidth: 0.3
   gps_bias: false
-  position_noise_std: 0.02  # m/sqrt(s)
-  accel_noise_std: 0.3  # m/s^2/sqrt(Hz)
+  position_noise_std: 0.025  # m/sqrt(s)
+  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
+  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
 bias_ekf:  # the bias EKF's own process noise (`feedback=bias_ekf`)
   position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
   accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...

@@ -328,9 +328,9 @@ def test_pf_bias_is_built_by_name_and_keeps_the_contract():
 
 def test_literal_pf_keeps_the_shared_process_noise():
     """The literal thesis PF samples with FusionParams' position and
-    acceleration noise whatever the honest PF's own (0.02 m/sqrt(s),
-    0.3 m/s^2/sqrt(Hz)); the FusionParams Euler-rate noise never enters
-    the translational cloud."""
+    acceleration noise whatever the honest PF's own (0.025 m/sqrt(s),
+    0.2 horizontal and 0.08 vertical m/s^2/sqrt(Hz)); the FusionParams
+    Euler-rate noise never enters the translational cloud."""
     fusion = FusionParams(rate_hz=50.0)
     literal = dut.ParticleFilterParams(preset="literal")
     honest = dut.ParticleFilterParams()
@@ -338,8 +338,35 @@ def test_literal_pf_keeps_the_shared_process_noise():
                           fusion.process_noise_std())
     s = math.sqrt(fusion.period)
     assert honest.process_std(fusion)[0:6] == \
-        pytest.approx(np.repeat([0.02 * s, 0.3 * s], 3))
+        pytest.approx(s * np.r_[0.025, 0.025, 0.025, 0.2, 0.2, 0.08])
     core = dut.make_core(model(), literal.process_std(fusion), literal)
     assert type(core) is dut.ParticleFilterCore
     assert np.array_equal(core.process_std,
                           fusion.process_noise_std()[0:6])
+
+
+def test_honest_pf_vertical_acceleration_noise_is_its_own():
+    """The honest PF's vertical-velocity noise is ``vertical_accel_noise_std``
+    (None: the horizontal ``accel_noise_std``); negative values are
+    rejected; the literal preset ignores both."""
+    from systems.validation import ConfigError
+
+    fusion = FusionParams(rate_hz=50.0)
+    s = math.sqrt(fusion.period)
+    own = dut.ParticleFilterParams(accel_noise_std=0.2,
+                                   vertical_accel_noise_std=0.05)
+    assert own.process_std(fusion)[3:6] == \
+        pytest.approx([0.2 * s, 0.2 * s, 0.05 * s])
+    same = dut.ParticleFilterParams(accel_noise_std=0.2,
+                                    vertical_accel_noise_std=None)
+    assert same.process_std(fusion)[3:6] == pytest.approx([0.2 * s] * 3)
+    shared = dut.ParticleFilterParams(accel_noise_std=None,
+                                      vertical_accel_noise_std=None)
+    assert shared.process_std(fusion)[3:6] == \
+        pytest.approx([fusion.accel_noise_std * s] * 3)
+    literal = dut.ParticleFilterParams(preset="literal",
+                                       vertical_accel_noise_std=0.05)
+    assert np.array_equal(literal.process_std(fusion),
+                          fusion.process_noise_std())
+    with pytest.raises(ConfigError, match="vertical_accel_noise_std"):
+        dut.ParticleFilterParams(vertical_accel_noise_std=-0.01)
