@@ -36,7 +36,10 @@ pf_bias per axis: position 1.65/0.62/0.96, velocity 0.94/0.80/1.08
 m/s^2/sqrt(Hz) on every velocity axis) pf_bias gave 0.59 m, 2.68, 1.78
 (lo: 0.73/0.75/0.31 per axis), 0.82 on the same seeds; its own
 horizontal/vertical acceleration noise (0.2 / 0.08) and 0.025 m/sqrt(s)
-fix the velocity at the price of a larger worst-seed error.
+fix the velocity at the price of a larger worst-seed error. The same
+change on the white-GPS ``pf`` (which wanders with the GPS by design:
+position NEES ~1200, max RMSE 5.8 m) moves its velocity NEES on these
+seeds from 1.78 (0.75/0.71/0.32) to 2.87 (0.94/0.81/1.12), NIS/dof 0.86.
 
 On tuning seeds 0-9 the bias EKF gave 3.29 / 3.53 / 0.94 (max RMSE 0.54 m;
 before: position 0.9-1.1 on seeds 0-2, 3.6 on seed 3, velocity 1.58,
