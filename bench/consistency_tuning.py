@@ -117,17 +117,13 @@ class InputTap(LeafSystem):
         self.rows.append(row)
 
 
-def record(seed: int, duration: float, cache: Path) -> np.ndarray:
-    """The tap's rows (ticks x WIDTH) of gps-fusion seed ``seed``
-    (feedback=ekf, the scenario's defaults), cached."""
-    path = cache / f"{seed}_{duration:g}.npz"
-    if path.exists():
-        return np.load(path)["rows"]
-    c = dataclasses.replace(GpsFusionConfig(), seed=seed, duration=duration)
+def _ekf_only(c):
+    """gps-fusion's diagram as `c` builds it with the feedback EKF alone
+    (the other filters do not change the flown path)."""
     saved = dg.ESTIMATORS
     dg.ESTIMATORS = ("ekf",)
     try:
-        h = dg.build_gps_fusion(
+        return dg.build_gps_fusion(
             reference=c.reference, quadrotor=c.quadrotor,
             plant_time_step=c.plant_time_step, attitude=c.attitude,
             controller=c.controller, feedback=c.feedback, wind=c.wind,
@@ -137,6 +133,16 @@ def record(seed: int, duration: float, cache: Path) -> np.ndarray:
             sensor_profile=c.sensors.profile)
     finally:
         dg.ESTIMATORS = saved
+
+
+def record(seed: int, duration: float, cache: Path) -> np.ndarray:
+    """The tap's rows (ticks x WIDTH) of gps-fusion seed ``seed``
+    (feedback=ekf, the scenario's defaults), cached."""
+    path = cache / f"{seed}_{duration:g}.npz"
+    if path.exists():
+        return np.load(path)["rows"]
+    c = dataclasses.replace(GpsFusionConfig(), seed=seed, duration=duration)
+    h = _ekf_only(c)
     b, s = h.builder, h.sensors
     tap = b.AddNamedSystem("tap", InputTap(c.fusion.period, c.fusion.phase_s))
     for name, _ in PORTS:
@@ -158,19 +164,7 @@ def sensor_params(seed: int = 0):
     """The sensors' declared parameters (the estimators' noise models read
     them) and the initial state, as gps-fusion builds them."""
     c = dataclasses.replace(GpsFusionConfig(), seed=seed)
-    saved = dg.ESTIMATORS
-    dg.ESTIMATORS = ("ekf",)
-    try:
-        h = dg.build_gps_fusion(
-            reference=c.reference, quadrotor=c.quadrotor,
-            plant_time_step=c.plant_time_step, attitude=c.attitude,
-            controller=c.controller, feedback=c.feedback, wind=c.wind,
-            imu=c.imu, gps=c.gps, dropout=c.dropout,
-            optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-            barometer=c.barometer, fusion=c.fusion, pf=c.pf, seed=c.seed,
-            sensor_profile=c.sensors.profile)
-    finally:
-        dg.ESTIMATORS = saved
+    h = _ekf_only(c)
     ekf = h.estimators["ekf"].system("estimator")
     x0 = ekf.chi0[PLANT_FROM_THESIS]
     return c, h.sensors.params, x0
