@@ -13,6 +13,7 @@ without a Drake diagram.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -31,11 +32,28 @@ class OrbParams:
     edge_threshold: int = 19  # border without features [px]
     min_contrast: float = 4.0  # std of gray levels below which a frame is
     #                            textureless and no extraction is attempted
+    detection: Literal["response", "grid"] = "response"  # which keypoints
+    #   are kept: the n_features strongest (OpenCV's ranking), or `grid`:
+    #   the `per_cell` strongest of every cell, then the strongest others
+    grid_cells: tuple[int, int] = (8, 5)  # grid columns x rows (grid only)
+    per_cell: int = 20  # keypoints kept first in every cell (grid only)
+    grid_fast_threshold: int = 7  # FAST threshold of the grid's candidates
+    grid_candidates: int = 12000  # FAST candidates ranked per frame (grid)
 
     def __post_init__(self):
         from systems.validation import require
 
         require(self.n_features >= 10, "orb.n_features", "must be >= 10")
+        require(self.detection in ("response", "grid"), "orb.detection",
+                f"must be response|grid, got {self.detection!r}")
+        require(len(self.grid_cells) == 2
+                and all(int(c) >= 1 for c in self.grid_cells),
+                "orb.grid_cells", "must be two integers >= 1 (columns, rows)")
+        require(self.per_cell >= 1, "orb.per_cell", "must be >= 1")
+        require(0 < self.grid_fast_threshold < 255, "orb.grid_fast_threshold",
+                "must be in 1..254")
+        require(self.grid_candidates >= self.n_features,
+                "orb.grid_candidates", "must be >= orb.n_features")
         require(1.0 < self.scale_factor < 2.0, "orb.scale_factor",
                 "must be in (1, 2)")
         require(self.n_levels >= 1, "orb.n_levels", "must be >= 1")
@@ -82,6 +100,32 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(gray)
 
 
+def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
+                cells: tuple[int, int], per_cell: int, total: int
+                ) -> np.ndarray:
+    """Indices of the keypoints kept by bucketing (ORB-SLAM's spread): every
+    cell of a ``cells`` = (columns, rows) grid over ``image_size`` = (width,
+    height) gives its strongest, then every cell its second strongest, ...
+    up to ``per_cell`` rounds; then the strongest of the rest, up to
+    ``total`` in all. A textured object in front of a sharper background
+    keeps its corners, which a global ranking gives away."""
+    n = len(response)
+    if n <= total:
+        return np.arange(n)
+    cols, rows = int(cells[0]), int(cells[1])
+    width, height = image_size
+    cx = np.clip((xy[:, 0] * cols / width).astype(int), 0, cols - 1)
+    cy = np.clip((xy[:, 1] * rows / height).astype(int), 0, rows - 1)
+    cell = cy * cols + cx
+    order = np.lexsort((-response, cell))  # by cell, strongest first
+    sorted_cell = cell[order]
+    rank = np.empty(n, dtype=np.int64)  # rank of each keypoint in its cell
+    rank[order] = np.arange(n) - np.searchsorted(sorted_cell, sorted_cell)
+    round_ = np.minimum(rank, per_cell)  # per_cell: "the rest"
+    keep = np.lexsort((-response, round_))[:total]
+    return np.sort(keep)
+
+
 class OrbExtractor:
     """Wraps a cv2.ORB detector (configuration only, no state per frame)."""
 
@@ -89,21 +133,37 @@ class OrbExtractor:
         import cv2
 
         self.params = params
+        grid = params.detection == "grid"
         self._orb = cv2.ORB_create(
-            nfeatures=params.n_features,
+            nfeatures=params.grid_candidates if grid else params.n_features,
             scaleFactor=params.scale_factor,
             nlevels=params.n_levels,
             edgeThreshold=params.edge_threshold,
             patchSize=max(params.edge_threshold, 11),
-            fastThreshold=params.fast_threshold,
+            fastThreshold=(params.grid_fast_threshold if grid
+                           else params.fast_threshold),
         )
         self.level_scale = params.scale_factor ** np.arange(params.n_levels)
+
+    def _keypoints(self, gray: np.ndarray):
+        """cv2 keypoints and descriptors, ranked or bucketed (OrbParams)."""
+        p = self.params
+        if p.detection == "response":
+            return self._orb.detectAndCompute(gray, None)
+        keypoints = self._orb.detect(gray, None)
+        if len(keypoints) == 0:
+            return keypoints, None
+        xy = np.array([k.pt for k in keypoints], dtype=np.float64)
+        response = np.array([k.response for k in keypoints])
+        keep = grid_select(xy, response, (gray.shape[1], gray.shape[0]),
+                           p.grid_cells, p.per_cell, p.n_features)
+        return self._orb.compute(gray, [keypoints[i] for i in keep])
 
     def extract(self, gray: np.ndarray) -> FeatureFrame:
         """ORB keypoints of a gray image; empty for a black/flat frame."""
         if gray.size == 0 or float(gray.std()) < self.params.min_contrast:
             return FeatureFrame.empty()
-        keypoints, descriptors = self._orb.detectAndCompute(gray, None)
+        keypoints, descriptors = self._keypoints(gray)
         if descriptors is None or len(keypoints) == 0:
             return FeatureFrame.empty()
         xy = np.array([k.pt for k in keypoints], dtype=np.float64)

@@ -1,0 +1,54 @@
+"""ORB front-end: the bucketed (grid) keypoint selection."""
+
+import numpy as np
+import pytest
+
+from systems.validation import ConfigError
+from systems.vision.features import OrbExtractor, OrbParams, grid_select
+
+
+def test_grid_select_keeps_per_cell_then_strongest():
+    # 2 x 1 grid over a 100 x 10 image: 6 strong points on the left,
+    # 3 weak ones on the right.
+    xy = np.array([[5.0 + i, 5.0] for i in range(6)]
+                  + [[60.0 + i, 5.0] for i in range(3)])
+    response = np.array([10, 9, 8, 7, 6, 5, 1, 0.5, 0.2])
+    keep = grid_select(xy, response, (100, 10), (2, 1), per_cell=2, total=5)
+    # two of each cell first (0, 1 and 6, 7), then the strongest left (2)
+    assert keep.tolist() == [0, 1, 2, 6, 7]
+    # fewer candidates than the total: all of them
+    assert grid_select(xy, response, (100, 10), (2, 1), 2, 20).size == 9
+
+
+def _two_contrast_image(seed=0):
+    """Left half sharp noise, right half the same texture at 1/6 contrast
+    (a textured obstacle in front of a sharper wall)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    tex = cv2.resize(rng.uniform(0, 255, (45, 80)).astype(np.float32),
+                     (640, 360), interpolation=cv2.INTER_NEAREST)
+    tex = cv2.GaussianBlur(tex, (0, 0), 1.0)
+    image = tex.copy()
+    image[:, 320:] = 128 + (tex[:, 320:] - 128) / 6
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def test_grid_detection_spreads_keypoints_to_the_weaker_half():
+    gray = _two_contrast_image()
+    ranked = OrbExtractor(OrbParams(n_features=400)).extract(gray)
+    grid = OrbExtractor(OrbParams(n_features=400,
+                                  detection="grid")).extract(gray)
+    right_ranked = float(np.mean(ranked.xy[:, 0] > 330))
+    right_grid = float(np.mean(grid.xy[:, 0] > 330))
+    assert len(grid) == 400 and grid.descriptors.shape == (400, 32)
+    assert right_ranked < 0.1  # the sharp half takes the global ranking
+    assert right_grid > 0.3  # bucketing keeps the weak half's corners
+
+
+@pytest.mark.parametrize("key, value", [
+    ("detection", "fast"), ("per_cell", 0), ("grid_cells", (0, 5)),
+    ("grid_candidates", 10)])
+def test_bad_grid_settings_name_the_field(key, value):
+    with pytest.raises(ConfigError, match=f"orb.{key}"):
+        OrbParams(**{key: value})
