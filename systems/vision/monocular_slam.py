@@ -42,6 +42,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Literal
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -103,6 +104,10 @@ class MonocularSlamParams:
     kf_min_interval_s: float = 0.5  # time between keyframes [s]
     kf_weak_min_points: int = 30  # keyframes also when WEAK with this many
     kf_neighbours: int = 2  # keyframes triangulated against
+    kf_pairing: Literal["nearest", "parallax"] = "nearest"  # which: the last and the nearest others,
+    #   or "parallax": the last and, of the keyframes looking within
+    #   kf_pairing_angle_deg of the new one, those farthest from it
+    kf_pairing_angle_deg: float = 30.0
     max_keyframes: int = 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: int = 50
     epipolar_threshold_px: float = 2.0
@@ -127,6 +132,10 @@ class MonocularSlamParams:
         )
         for name in positive:
             require(getattr(self, name) > 0, name, "must be > 0")
+        require(self.kf_pairing in ("nearest", "parallax"), "kf_pairing",
+                f"must be nearest|parallax, got {self.kf_pairing!r}")
+        require(0 < self.kf_pairing_angle_deg < 90, "kf_pairing_angle_deg",
+                "must be in (0, 90) deg")
         require(self.weak_min_points <= self.good_min_points,
                 "weak_min_points", "must be <= good_min_points")
 
@@ -719,11 +728,9 @@ class MonocularSlam:
         kf = Keyframe(state.R_CM.copy(), state.t_CM.copy(), frame,
                       -np.ones(len(frame), np.int64), t)
         kf.point_ids[kid] = pid
-        center = kf.center
         last = state.keyframes[-1]
-        others = sorted(state.keyframes[:-1],
-                        key=lambda k: np.linalg.norm(k.center - center))
-        for old in [last] + others[: p.kf_neighbours - 1]:
+        for old in [last] + self._pairs(state.keyframes[:-1], kf)[
+                : p.kf_neighbours - 1]:
             self._triangulate_new(state, kf, old)
         state.keyframes.append(kf)
         if len(state.keyframes) > p.max_keyframes:
@@ -731,6 +738,23 @@ class MonocularSlam:
         self._local_bundle_adjustment(state)
         state.frames_since_kf = 0
         state.last_kf_tracked = int((kf.point_ids >= 0).sum())
+
+    def _pairs(self, keyframes, new: Keyframe) -> list:
+        """Keyframes to triangulate ``new`` against, best first: the nearest
+        (PTAM), or ("parallax") those that look the same way (optical axes
+        within kf_pairing_angle_deg) farthest away: while the camera turns,
+        only recent keyframes see the part of the view that is new, and
+        the nearest of them has the least parallax."""
+        p = self.params
+        center = new.center
+        dist = [float(np.linalg.norm(k.center - center)) for k in keyframes]
+        if p.kf_pairing == "nearest":
+            return [keyframes[i] for i in np.argsort(dist, kind="stable")]
+        cos_max = np.cos(np.radians(p.kf_pairing_angle_deg))
+        axis = new.R_CM[2]
+        same_way = [i for i, k in enumerate(keyframes)
+                    if float(k.R_CM[2] @ axis) >= cos_max]
+        return [keyframes[i] for i in sorted(same_way, key=lambda i: -dist[i])]
 
     def _triangulate_new(self, state, new: Keyframe, old: Keyframe):
         """New map points from unmatched keypoints of two keyframes."""

@@ -325,3 +325,23 @@ def test_initialises_flying_straight_at_the_wall(scene):
     # the camera moved along its optical axis: t ~ +z in the map frame
     p_MC = -state.R_CM.T @ state.t_CM
     assert p_MC[2] / np.linalg.norm(p_MC) > 0.99
+
+
+def test_parallax_pairing_prefers_far_keyframes_that_look_the_same_way():
+    def kf(center, yaw_deg):
+        a = np.radians(yaw_deg)  # optical axis turned about the camera's y
+        R_MC = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0],
+                         [-np.sin(a), 0, np.cos(a)]])
+        R_CM = R_MC.T
+        return dut.Keyframe(R_CM, -R_CM @ np.asarray(center, float),
+                            FeatureFrame.empty(), np.zeros(0, np.int64), 0.0)
+
+    new = kf([0.0, 0.0, 0.0], 0.0)
+    near, far, away = kf([0.05, 0, 0], 5.0), kf([0.3, 0, 0], 10.0), \
+        kf([0.6, 0, 0], 60.0)
+    nearest = dut.MonocularSlam(K, SIZE, dut.MonocularSlamParams())
+    assert nearest._pairs([far, away, near], new) == [near, far, away]
+    parallax = dut.MonocularSlam(K, SIZE, dut.MonocularSlamParams(
+        kf_pairing="parallax", kf_pairing_angle_deg=30.0))
+    # the one looking 60 deg away is left out; the farther first
+    assert parallax._pairs([near, away, far], new) == [far, near]
