@@ -447,7 +447,8 @@ class World:
             z = bases[k] + size[2] / 2
             X = RigidTransform(R, [p_W[0], p_W[1], z])
             tex = self._box_texture(name, size, p.seed * 100 + k, tint,
-                                    p.texel)
+                                    p.texel,
+                                    upright=name.startswith("clutter"))
             self.surfaces.append(Surface(name, size, X, tex))
             axes = R.matrix()[:2, :2]
             # frontal_distance: the room's boxes at any height (as before);
@@ -470,10 +471,19 @@ class World:
         return self._centre + x * self._forward + y * self._left
 
     @staticmethod
-    def _box_texture(name, size, seed, tint, texel) -> str:
-        # Box faces are stretched over [0,1]^2 by VTK: size the image for the
-        # largest face so that texel is about right on it.
-        dims = sorted(size, reverse=True)
+    def _box_texture(name, size, seed, tint, texel, upright=False) -> str:
+        """The PNG of one box. VTK stretches the image over [0, 1]^2 of
+        every face, the image's width along a side face's horizontal edge
+        and its height up the face: ``upright`` sizes it as the side faces
+        (the wider horizontal extent x the height), so that a tall crate or
+        a pole shows its texture at its true aspect and keeps its corners
+        (the default, the largest face's two extents in decreasing order,
+        is right for the walls and keeps the room's measured textures; it
+        squeezes a tall box's texture into vertical streaks)."""
+        if upright:
+            dims = (max(size[0], size[1]), size[2])
+        else:
+            dims = sorted(size, reverse=True)
         w = int(min(4096, max(64, dims[0] / texel)))
         h = int(min(4096, max(64, dims[1] / texel)))
         return texture_file(name, seed, w, h, texel=dims[0] / w, tint=tint)
