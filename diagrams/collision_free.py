@@ -312,13 +312,10 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                       repulsion3d: Repulsion3dParams, *, rate: float,
                       map_source: str = "map"):
     """The 3-D pair on the sparse map and the feedback: its roll/pitch
-    offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25), its
-    climb rate added to the sliding mode's zdot_d (a gain + adder; the
-    pair's own ``command`` pass-through is left unconnected: Drake takes
-    every output of a Python system to depend on every input, so feeding
-    the sliding mode's command into the system whose ``angle_offset`` the
-    sliding mode reads would be an algebraic loop)."""
-    from pydrake.systems.primitives import Adder, MatrixGain
+    offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25); the
+    sliding mode's AR.Drone command passes through the pair's ``command``,
+    which adds the climb rate and yields within ``yield_distance`` (no
+    algebraic loop: the sliding mode's command is its discrete state)."""
 
     smc, plant = h.controller, h.plant
     h.obstacle = builder.AddNamedSystem(
@@ -343,17 +340,14 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
     builder.Connect(h.feedback, h.avoidance.GetInputPort("estimated_state"))
     builder.Connect(h.avoidance.GetOutputPort("angle_offset"),
                     smc.GetInputPort("angle_offset"))
-    to_zdot = builder.AddNamedSystem(
-        "climb_to_command", MatrixGain(np.array([[0.0], [0.0], [1.0],
-                                                 [0.0]])))
-    builder.Connect(h.avoidance.GetOutputPort("climb_rate_offset"),
-                    to_zdot.get_input_port())
-    add = builder.AddNamedSystem("command_with_climb", Adder(2, 4))
+    # the sliding mode's command (angles already offset) through the
+    # avoidance: it adds the climb rate and, within yield_distance, takes
+    # out the approach (CollisionAvoidance3d)
     builder.Connect(smc.GetOutputPort("ardrone_command"),
-                    add.get_input_port(0))
-    builder.Connect(to_zdot.get_output_port(), add.get_input_port(1))
-    builder.Connect(add.get_output_port(), plant.GetInputPort("command"))
-    h.climb_command = add.get_output_port()
+                    h.avoidance.GetInputPort("command"))
+    builder.Connect(h.avoidance.GetOutputPort("command"),
+                    plant.GetInputPort("command"))
+    h.climb_command = h.avoidance.GetOutputPort("command")
 
 
 def surface_points(world: World, obstacle_spacing: float = 0.05,

@@ -143,6 +143,10 @@ class AvoidanceConfig:
         max_command 2.0 as well 7 (the stiffer field throws the drone
         about the room: tracking error away from obstacles 3.7 m).
     climb_unit: the 3-D field's climb rate per normalised unit [m/s].
+    yield_distance: the 3-D pair: within it of the nearest obstacle the
+        tracking command loses its component toward it
+        (`systems.controllers.potential_field.yield_command`; 0: never,
+        the thesis's plain sum) [m].
     """
 
     source: Literal["map", "truth"] = "map"
@@ -157,10 +161,14 @@ class AvoidanceConfig:
         default_factory=lambda: ObstacleDistance3dParams(
             radius=0.7, statistic="min", use_field_of_view=False))
     climb_unit: float = 0.5
+    yield_distance: float = 0.0
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,
                 "climb_unit", "must be >= 0 m/s")
+        require(math.isfinite(self.yield_distance)
+                and self.yield_distance >= 0, "yield_distance",
+                "must be >= 0 m")
 
     def resolved_mode(self, layout: str) -> str:
         """frontal | 3d: ``mode``, or by the world's layout when auto."""
@@ -364,7 +372,9 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
         avoidance_mode=c.avoidance_mode, distance3d=c.avoidance.distance_3d,
         repulsion3d=Repulsion3dParams(repulsion=c.avoidance.repulsion_3d,
                                       climb_unit=c.avoidance.climb_unit,
-                                      command_offsets="climb"),
+                                      command_offsets="climb",
+                                      yield_distance=c.avoidance
+                                      .yield_distance),
         heading=c.yaw.travel if c.yaw_mode == "travel" else None,
         governor=c.governor.params if c.governed else None)
     b = h.builder

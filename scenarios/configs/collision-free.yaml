@@ -116,6 +116,7 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     hold_s: 0.0  # the nearest obstacle is held this long (0: none) [s]
     rate: 30.0  # update rate (the forward camera's) [Hz]
   climb_unit: 0.5  # the 3-D field's climb rate per normalised unit [m/s]
+  yield_distance: 0.0  # the 3-D pair: within it of the nearest obstacle the tracking... [m]
 yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
   mode: fixed  # fixed (the thesis's constant psi_d (4.20): the camera on the...
   travel:  # the travel heading's lead, lag and rate limits
@@ -148,6 +149,11 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
       fast_threshold: 12  # FAST intensity threshold (rendered textures)
       edge_threshold: 19  # border without features [px]
       min_contrast: 4.0  # std of gray levels below which a frame is
+      detection: response  # which keypoints
+      grid_cells: [8, 5]  # grid columns x rows (grid only)
+      per_cell: 20  # keypoints kept first in every cell (grid only)
+      grid_fast_threshold: 7  # FAST threshold of the grid's candidates
+      grid_candidates: 12000  # FAST candidates ranked per frame (grid)
     init_min_matches: 80  # ORB matches with the reference view
     init_min_disparity_deg: 3.0  # median disparity (angle, after [deg]
     init_min_points: 50  # triangulated points to accept a map
@@ -175,6 +181,8 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
     kf_min_interval_s: 0.5  # time between keyframes [s]
     kf_weak_min_points: 30  # keyframes also when WEAK with this many
     kf_neighbours: 2  # keyframes triangulated against
+    kf_pairing: nearest  # which: the last and the nearest others,
+    kf_pairing_angle_deg: 30.0  #  [deg]
     max_keyframes: 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: 50
     epipolar_threshold_px: 2.0

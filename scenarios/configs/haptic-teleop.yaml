@@ -70,6 +70,11 @@ obstacle:  # Where the frontal distance d comes from
         fast_threshold: 12  # FAST intensity threshold (rendered textures)
         edge_threshold: 19  # border without features [px]
         min_contrast: 4.0  # std of gray levels below which a frame is
+        detection: response  # which keypoints
+        grid_cells: [8, 5]  # grid columns x rows (grid only)
+        per_cell: 20  # keypoints kept first in every cell (grid only)
+        grid_fast_threshold: 7  # FAST threshold of the grid's candidates
+        grid_candidates: 12000  # FAST candidates ranked per frame (grid)
       init_min_matches: 80  # ORB matches with the reference view
       init_min_disparity_deg: 3.0  # median disparity (angle, after [deg]
       init_min_points: 50  # triangulated points to accept a map
@@ -97,6 +102,8 @@ obstacle:  # Where the frontal distance d comes from
       kf_min_interval_s: 0.5  # time between keyframes [s]
       kf_weak_min_points: 30  # keyframes also when WEAK with this many
       kf_neighbours: 2  # keyframes triangulated against
+      kf_pairing: nearest  # which: the last and the nearest others,
+      kf_pairing_angle_deg: 30.0  #  [deg]
       max_keyframes: 80  # oldest keyframe dropped beyond (points stay)
       triangulation_max_hamming: 50
       epipolar_threshold_px: 2.0

@@ -61,6 +61,22 @@ repulsion can stall the drone head-on in front of a wide obstacle (the
 classic local minimum): the sideways/vertical components come from where
 the nearest points are, off the travel axis. ``CollisionAvoidance3d`` is
 the system.
+
+Yielding (not in the thesis). Saturated at 1.5 units (0.315 rad), the
+field only just outweighs a saturated tracking command, 0.21 rad on each
+of roll and pitch (0.30 rad together): where the reference runs through
+an obstacle the two balance and the drone is pressed into it. Within
+``yield_distance`` of the nearest obstacle (d, valid) the tracking
+command's component toward it is removed before the field is added
+(:func:`yield_command`, in the same normalised units as F; a control
+barrier's "no approach" half-space):
+
+    w = (theta_d f + (-phi_d) l) / command_unit + zdot_d e3 / climb_unit
+    w <- w - max(0, w . u) u                     if d < yield_distance
+
+so that the field alone acts along u and the tracking command keeps only
+its sideways part, which slides the drone around the obstacle after its
+reference.
 """
 
 from __future__ import annotations
@@ -195,9 +211,13 @@ class Repulsion3dParams:
         default_factory=PotentialFieldParams)
     climb_unit: float = 0.5
     command_offsets: Literal["all", "climb"] = "all"
+    yield_distance: float = 0.0  # [m]; 0: the thesis's sum, never yields
 
     def __post_init__(self):
         require(self.climb_unit >= 0, "climb_unit", "must be >= 0 m/s")
+        require(math.isfinite(self.yield_distance)
+                and self.yield_distance >= 0, "yield_distance",
+                "must be >= 0 m")
         require(self.command_offsets in ("all", "climb"), "command_offsets",
                 "must be all|climb")
 
@@ -229,6 +249,34 @@ def repulsion_offsets(vector, yaw: float, command_unit: float,
                      climb_unit * fz])
 
 
+def yield_command(command, direction, yaw: float, command_unit: float,
+                  climb_unit: float) -> np.ndarray:
+    """The AR.Drone command (phi_d, theta_d, zdot_d, psidot_d) without its
+    component toward the obstacle in unit direction u (world), in the
+    field's normalised units (module doc, yielding); unchanged when it
+    points away or u is degenerate."""
+    out = np.array(command, float).reshape(4)
+    u = np.asarray(direction, float).reshape(3)
+    n = float(np.linalg.norm(u))
+    if n < 1e-12 or not np.all(np.isfinite(u)) or not math.isfinite(yaw):
+        return out
+    u = u / n
+    c, s = math.cos(yaw), math.sin(yaw)
+    forward, left = out[1] / command_unit, -out[0] / command_unit
+    w = np.array([c * forward - s * left, s * forward + c * left,
+                  out[2] / climb_unit if climb_unit > 0 else 0.0])
+    toward = float(w @ u)
+    if toward <= 0.0:
+        return out
+    w = w - toward * u
+    forward = c * w[0] + s * w[1]
+    left = -s * w[0] + c * w[1]
+    out[0], out[1] = -command_unit * left, command_unit * forward
+    if climb_unit > 0:
+        out[2] = climb_unit * w[2]
+    return out
+
+
 class CollisionAvoidance3d(LeafSystem):
     """The 3-D saturated repulsion on roll, pitch and climb rate.
 
@@ -253,7 +301,11 @@ class CollisionAvoidance3d(LeafSystem):
     sliding mode's ``angle_offset``; ``climb_rate_offset`` (1) [m/s];
     ``repulsive_vector`` (3) F in normalised units (world);
     ``command`` (4) ``[phi_d, theta_d, zdot_d, psidot_d]`` in plus the
-    offsets (``command_offsets``: all three, or the climb rate only).
+    offsets (``command_offsets``: all three, or the climb rate only, the
+    angles then already in the command in through the sliding mode's
+    ``angle_offset``); within ``yield_distance`` of a valid obstacle the
+    tracking part of the command in first loses its component toward it
+    (:func:`yield_command`; the angle offsets are taken out and put back).
     """
 
     def __init__(self, params: Repulsion3dParams = Repulsion3dParams()):
@@ -299,11 +351,28 @@ class CollisionAvoidance3d(LeafSystem):
     def _calc_vector(self, context, output):
         output.SetFromVector(self._vector(context))
 
+    def _yielding(self, context) -> bool:
+        p = self._params
+        if p.yield_distance <= 0.0 or not p.repulsion.enabled:
+            return False
+        if self._valid.HasValue(context) and self._valid.Eval(context)[0] < 0.5:
+            return False
+        d = float(self._distance.Eval(context)[0])
+        return math.isfinite(d) and d < p.yield_distance
+
     def _calc_command(self, context, output):
+        p = self._params
         u = np.array(self._command_in.Eval(context), float)
         off = self._offsets(context)
-        if self._params.command_offsets == "all":
-            u[:3] += off
+        if p.command_offsets == "all":
+            added = off
         else:
-            u[2] += off[2]
+            added = np.array([0.0, 0.0, off[2]])
+        if self._yielding(context):
+            u[:3] -= off - added  # the tracking command alone
+            u = yield_command(u, self._direction.Eval(context),
+                              float(self._state.Eval(context)[5]),
+                              p.repulsion.command_unit, p.climb_unit)
+            added = off
+        u[:3] += added
         output.SetFromVector(u)

@@ -162,3 +162,56 @@ def test_3d_system_ports_valid_and_command():
                                0.0)
     np.testing.assert_allclose(system.GetOutputPort("command").Eval(ctx),
                                [0.01, 0.02, 0.1, 0.0])
+
+
+def test_yield_command_removes_only_the_approach():
+    unit, climb = 0.21, 0.5
+    # heading +x; obstacle straight ahead (+x): full forward pitch and a
+    # left roll -> the pitch goes, the roll (sideways) stays
+    cmd = dut.yield_command([-0.1, 0.21, 0.0, 0.3], [1.0, 0.0, 0.0], 0.0,
+                            unit, climb)
+    np.testing.assert_allclose(cmd, [-0.1, 0.0, 0.0, 0.3], atol=1e-12)
+    # pointing away: unchanged
+    away = [0.05, -0.2, 0.1, 0.0]
+    np.testing.assert_allclose(
+        dut.yield_command(away, [1.0, 0.0, 0.0], 0.0, unit, climb), away)
+    # heading +y, obstacle above and ahead: what is left is orthogonal to u
+    u = np.array([0.0, 1.0, 1.0]) / math.sqrt(2)
+    out = dut.yield_command([0.0, 0.21, 0.5, 0.0], u, math.pi / 2, unit,
+                            climb)
+    w = np.array([0.0, out[1] / unit, out[2] / climb])  # world, normalised
+    assert abs(w @ u) < 1e-12
+    np.testing.assert_allclose(out[1] / unit, -out[2] / climb, atol=1e-12)
+    # degenerate direction: unchanged
+    np.testing.assert_allclose(
+        dut.yield_command([0.1, 0.2, 0.3, 0.0], [0, 0, 0], 0.0, unit, climb),
+        [0.1, 0.2, 0.3, 0.0])
+
+
+def test_3d_system_yields_within_its_distance_only():
+    params = dut.Repulsion3dParams(command_offsets="climb",
+                                   yield_distance=0.6)
+    system = dut.CollisionAvoidance3d(params)
+    ctx = system.CreateDefaultContext()
+    x = np.zeros(12)  # heading +x
+    system.GetInputPort("direction").FixValue(ctx, [1.0, 0.0, 0.0])
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    ang = None
+    for d, yielding in ((1.0, False), (0.5, True)):
+        system.GetInputPort("distance").FixValue(ctx, [d])
+        ang = system.GetOutputPort("angle_offset").Eval(ctx)
+        assert ang[1] == pytest.approx(-0.21 * 1.5)  # saturated away
+        # the sliding mode's command, the angle offsets already in it:
+        # tracking pitch +0.21 (toward the obstacle) and roll 0.05
+        system.GetInputPort("command").FixValue(
+            ctx, [0.05 + ang[0], 0.21 + ang[1], 0.0, 0.0])
+        cmd = system.GetOutputPort("command").Eval(ctx)
+        pitch = (0.0 if yielding else 0.21) + ang[1]
+        np.testing.assert_allclose(cmd, [0.05, pitch, 0.0, 0.0], atol=1e-12)
+    # an invalid estimate never yields
+    system.GetInputPort("valid").FixValue(ctx, [0.0])
+    system.GetInputPort("command").FixValue(ctx, [0.05, 0.21, 0.0, 0.0])
+    np.testing.assert_allclose(system.GetOutputPort("command").Eval(ctx),
+                               [0.05, 0.21, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="yield_distance"):
+        dut.Repulsion3dParams(yield_distance=-1.0)
