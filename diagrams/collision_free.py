@@ -258,6 +258,9 @@ def build_collision_free(
     elif localization != "truth":
         h.feedback = h.estimators[localization]["estimated_state"]
     builder.Connect(h.feedback, smc.GetInputPort("estimated_state"))
+    if heading_system is not None and heading.turn_per_metre > 0:
+        builder.Connect(h.feedback,
+                        heading_system.GetInputPort("estimated_state"))
 
     if avoidance_mode == "3d":  # the 3-D distance's truth twin, for the log
         h.clearance = builder.AddNamedSystem(

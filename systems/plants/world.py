@@ -52,6 +52,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from systems.plants.visuals import visual_instance, write_png
 from systems.validation import require
 
+# The clutter's shapes: 2-12 cm, six times as many per m^2 (about the
+# walls' coverage): a 30-45 cm box seen from 0.5 m keeps corners, where the
+# walls' 2-40 cm shapes would give it a few blobs.
+CLUTTER_DETAIL = {"largest": 0.12, "density": 6.0}
 TEXTURE_VERSION = 3  # bump when make_texture changes (invalidates caches)
 
 
@@ -90,12 +94,14 @@ def _value_noise(rng, height, width, octaves=5) -> np.ndarray:
 def make_texture(seed: int, width: int, height: int, *,
                  texel: float = 0.005,
                  tint: tuple[float, float, float] = (1.0, 1.0, 1.0),
-                 density: float = 1.0) -> np.ndarray:
+                 density: float = 1.0,
+                 largest: float = 0.40) -> np.ndarray:
     """A unique feature-rich RGB texture (height, width, 3) uint8.
 
     ``texel`` is the size of one texel on the surface [m]; shapes are drawn
-    with sizes from 2 cm to 40 cm (log-uniform) so that features exist at
-    every viewing distance; ``density`` scales their number per m^2.
+    with sizes from 2 cm to ``largest`` (40 cm, log-uniform) so that
+    features exist at every viewing distance; ``density`` scales their
+    number per m^2.
     """
     import cv2
 
@@ -106,7 +112,7 @@ def make_texture(seed: int, width: int, height: int, *,
         img[:, :, c] = np.clip(255 * (0.25 + 0.5 * base) * tint[c], 0, 255)
     area = width * height * texel * texel
     n = int(density * 160.0 * area) + 20
-    sizes = np.exp(rng.uniform(math.log(0.02), math.log(0.40), n)) / texel
+    sizes = np.exp(rng.uniform(math.log(0.02), math.log(largest), n)) / texel
     for k in range(n):
         s = max(2.0, float(sizes[k]))
         cx, cy = rng.uniform(0, width), rng.uniform(0, height)
@@ -479,14 +485,18 @@ class World:
         a pole shows its texture at its true aspect and keeps its corners
         (the default, the largest face's two extents in decreasing order,
         is right for the walls and keeps the room's measured textures; it
-        squeezes a tall box's texture into vertical streaks)."""
+        squeezes a tall box's texture into vertical streaks), with
+        ``CLUTTER_DETAIL``'s smaller, denser shapes."""
+        detail = {}
         if upright:
             dims = (max(size[0], size[1]), size[2])
+            detail = CLUTTER_DETAIL
         else:
             dims = sorted(size, reverse=True)
         w = int(min(4096, max(64, dims[0] / texel)))
         h = int(min(4096, max(64, dims[1] / texel)))
-        return texture_file(name, seed, w, h, texel=dims[0] / w, tint=tint)
+        return texture_file(name, seed, w, h, texel=dims[0] / w, tint=tint,
+                            **detail)
 
     # -- geometry queries ---------------------------------------------------
 

@@ -21,6 +21,16 @@ limited to ``max_rate`` and whose rate changes are limited to
     psi_d_dot += clip(r_t - psi_d_dot, +-max_acceleration dt),
     psi_d += psi_d_dot dt.
 
+A monocular SLAM maps a new view only by triangulating it from keyframes
+a baseline apart: turned in place, the camera sees new ground it cannot
+map, and loses its track (measured in the cluttered world, where a drone
+held back by an obstacle turned after its reference). With
+``turn_per_metre`` > 0 and the drone's estimated state connected, the rate
+limit is also ``turn_per_metre`` times the drone's horizontal speed, so
+the camera turns only as fast as it travels:
+
+    max_rate_eff = min(max_rate, turn_per_metre |v_xy|).
+
 The output ``yaw_reference`` (2) = (psi_d, psi_d_dot) feeds the sliding
 mode's yaw channel (`systems.controllers.sliding_mode`: psidot_d = psi_d_dot
 - k (psi - psi_d)).
@@ -50,6 +60,8 @@ class TravelHeadingParams:
     max_acceleration: limit on the change of that rate [rad/s^2].
     start_time: the initial yaw is held until then [s] (the SLAM builds
         its first map on the view it started with).
+    turn_per_metre: the rate limit is also this times the drone's
+        horizontal speed [rad/m] (module doc; 0: off).
     rate: update rate [Hz] (the sliding mode's 100 Hz).
     """
 
@@ -59,10 +71,12 @@ class TravelHeadingParams:
     max_rate: float = 0.4
     max_acceleration: float = 2.0
     start_time: float = 0.0
+    turn_per_metre: float = 0.0
     rate: float = 100.0
 
     def __post_init__(self):
-        for name in ("lookahead", "min_speed", "start_time"):
+        for name in ("lookahead", "min_speed", "start_time",
+                     "turn_per_metre"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, "must be >= 0")
         for name in ("time_constant", "max_rate", "max_acceleration",
@@ -87,16 +101,27 @@ def travel_heading(reference, lookahead: float, min_speed: float
     return math.atan2(hy, hx)
 
 
+def rate_limit(params: TravelHeadingParams, speed: float | None) -> float:
+    """The yaw-rate limit [rad/s]: max_rate, and turn_per_metre x the
+    horizontal ``speed`` when both are given (module doc)."""
+    if params.turn_per_metre <= 0.0 or speed is None \
+            or not math.isfinite(speed):
+        return params.max_rate
+    return min(params.max_rate, params.turn_per_metre * abs(speed))
+
+
 def heading_step(psi: float, rate: float, target: float | None, dt: float,
-                 params: TravelHeadingParams) -> tuple[float, float]:
+                 params: TravelHeadingParams,
+                 max_rate: float | None = None) -> tuple[float, float]:
     """One update of (psi_d, psi_d_dot) toward ``target`` (None: come to
-    rest, rate to 0 within the acceleration limit)."""
+    rest, rate to 0 within the acceleration limit); ``max_rate`` replaces
+    params.max_rate (`rate_limit`)."""
+    limit = params.max_rate if max_rate is None else max_rate
     if target is None:
         wanted = 0.0
     else:
         err = math.remainder(target - psi, 2.0 * math.pi)
-        wanted = max(-params.max_rate,
-                     min(params.max_rate, err / params.time_constant))
+        wanted = max(-limit, min(limit, err / params.time_constant))
     dv = params.max_acceleration * dt
     rate = rate + max(-dv, min(dv, wanted - rate))
     psi = math.remainder(psi + rate * dt, 2.0 * math.pi)
@@ -110,11 +135,13 @@ class TravelHeading(LeafSystem):
         name: TravelHeading
         input_ports:
         - reference
+        - estimated_state (optional)
         output_ports:
         - yaw_reference
 
     ``reference`` (9): position, velocity, acceleration (a
-    `ReferenceSource`); ``yaw_reference`` (2): (psi_d [rad], psi_d_dot
+    `ReferenceSource`); ``estimated_state`` (12, optional): its horizontal
+    velocity sets the ``turn_per_metre`` limit; ``yaw_reference`` (2): (psi_d [rad], psi_d_dot
     [rad/s]), held in discrete state, updated every ``1/rate`` s, starting
     at ``initial_yaw`` at rest (held until ``start_time``).
     """
@@ -125,6 +152,7 @@ class TravelHeading(LeafSystem):
         self._params = params
         self._dt = 1.0 / params.rate
         self._ref = self.DeclareVectorInputPort("reference", 9)
+        self._state = self.DeclareVectorInputPort("estimated_state", 12)
         self._held = self.DeclareDiscreteState(
             BasicVector([float(initial_yaw), 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
@@ -141,6 +169,11 @@ class TravelHeading(LeafSystem):
         if context.get_time() >= p.start_time - 1e-9:
             target = travel_heading(self._ref.Eval(context), p.lookahead,
                                     p.min_speed)
-        psi, rate = heading_step(float(psi), float(rate), target, self._dt, p)
+        speed = None
+        if self._state.HasValue(context):
+            x = self._state.Eval(context)
+            speed = math.hypot(float(x[6]), float(x[7]))
+        psi, rate = heading_step(float(psi), float(rate), target, self._dt, p,
+                                 rate_limit(p, speed))
         discrete_state.get_mutable_vector(self._held).SetFromVector(
             [psi, rate])

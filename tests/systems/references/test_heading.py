@@ -79,3 +79,31 @@ def test_system_follows_the_lemniscate_heading():
     err = np.abs(np.remainder(psi - target + np.pi, 2 * np.pi) - np.pi)
     moving = t > 5.0
     assert np.percentile(np.degrees(err[moving]), 90) < 30.0
+
+
+def test_turn_per_metre_turns_only_as_fast_as_the_drone_travels():
+    p = dut.TravelHeadingParams(turn_per_metre=1.5)
+    assert dut.rate_limit(p, None) == p.max_rate  # not connected
+    assert dut.rate_limit(p, 0.1) == pytest.approx(0.15)
+    assert dut.rate_limit(p, 2.0) == p.max_rate
+    assert dut.rate_limit(dut.TravelHeadingParams(), 0.0) == p.max_rate
+
+    # a drone at rest (estimated state connected, zero velocity) does not
+    # turn toward a reference heading 90 deg away; moving at 0.2 m/s it
+    # turns at no more than 0.3 rad/s
+    heading = dut.TravelHeading(p, initial_yaw=0.0)
+    ctx = heading.CreateDefaultContext()
+    ref = np.zeros(9)
+    ref[4] = 0.5  # reference velocity along +y: target +90 deg
+    heading.GetInputPort("reference").FixValue(ctx, ref)
+    x = np.zeros(12)
+    for speed, most in ((0.0, 0.0), (0.2, 0.3)):
+        x[6] = speed
+        heading.GetInputPort("estimated_state").FixValue(ctx, x)
+        ctx.SetDiscreteState(np.zeros(2))
+        for _ in range(100):  # 1 s
+            next_ = heading.EvalUniquePeriodicDiscreteUpdate(ctx)
+            ctx.SetDiscreteState(next_.get_vector().CopyToVector())
+        psi, rate = ctx.get_discrete_state_vector().CopyToVector()
+        assert abs(rate) <= most + 1e-12
+        assert (psi > 0.1) == (speed > 0)
