@@ -147,13 +147,15 @@ class OrbExtractor:
 
     def _keypoints(self, gray: np.ndarray):
         """cv2 keypoints and descriptors, ranked or bucketed (OrbParams)."""
+        import cv2
+
         p = self.params
         if p.detection == "response":
             return self._orb.detectAndCompute(gray, None)
         keypoints = self._orb.detect(gray, None)
         if len(keypoints) == 0:
             return keypoints, None
-        xy = np.array([k.pt for k in keypoints], dtype=np.float64)
+        xy = cv2.KeyPoint_convert(keypoints).astype(np.float64)
         response = np.array([k.response for k in keypoints])
         keep = grid_select(xy, response, (gray.shape[1], gray.shape[0]),
                            p.grid_cells, p.per_cell, p.n_features)
