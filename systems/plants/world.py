@@ -494,7 +494,11 @@ class World:
         else:
             dims = sorted(size, reverse=True)
         w = int(min(4096, max(64, dims[0] / texel)))
-        h = int(min(4096, max(64, dims[1] / texel)))
+        if upright:  # the same texel both ways (a thin pole's width is
+            #          clamped to 64 px: its height follows, not stretched)
+            h = int(min(4096, max(64, round(dims[1] * w / dims[0]))))
+        else:
+            h = int(min(4096, max(64, dims[1] / texel)))
         return texture_file(name, seed, w, h, texel=dims[0] / w, tint=tint,
                             **detail)
 
