@@ -10,7 +10,7 @@ where, the time the reference was given up (true error > give_up_error)
 and the time it was slowed (governed pace < slowed_pace), the tracking
 RMSE away from the obstacles, the SLAM's position RMSE and how long the
 SLAM was lost; exit code 1 if any seed collides. Long (the renders and
-the SLAM: ~0.25x real time on 2 cores, ~3 min per 45 s seed; several
+the SLAM: ~0.35x real time on 2 cores, ~2.5 min per 45 s seed; several
 times that on a shared machine). From the repository root:
 
     python bench/cluttered.py [--seeds 0,1,2,3,4] [--held-out 5,6,7]

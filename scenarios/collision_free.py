@@ -22,16 +22,20 @@ distance from the logged true centre to the nearest obstacle box minus
 error > ``give_up_error``), tracking away from obstacles; plots
 ``clutter_top.png`` (footprints) and ``clearance.png``; the replay draws
 the obstacles. ``python bench/cluttered.py`` runs the seeds.
-Two options for the cluttered world (off by default: measured, they did
-not help, see `YawConfig` and `GovernorConfig`): ``yaw.mode=travel`` turns
-the camera toward the direction of travel
-(`systems.references.heading.TravelHeading`, rate-limited, into the
-sliding mode's yaw channel) so that the map is built where the drone
-goes, and ``governor.mode=governed`` flies the lemniscate at a governed
-pace (`systems.references.governor.ReferenceGovernor`: slower while the
+Within ``avoidance.yield_distance`` (0.6 m) of a mapped obstacle the
+tracking command loses its component toward it
+(`systems.controllers.potential_field.yield_command`), and the SLAM runs
+with bucketed keypoints and parallax-paired keyframes (`_turning_slam`).
+``yaw.mode=travel`` (auto: in the cluttered world) turns the camera
+toward the direction of travel (`systems.references.heading.TravelHeading`,
+rate-limited to 0.4 rad/s and to 1.5 rad per metre flown, into the
+sliding mode's yaw channel) so that the map is built where the drone goes;
+off by default, see `YawConfig`. ``governor.mode=governed`` flies the lemniscate at a governed pace
+(`systems.references.governor.ReferenceGovernor`: slower while the
 camera looks away from the path and near obstacles of the sparse map;
-logged as ``governor/*`` and ``heading/*``, metrics
-``reference_slowed_time`` and ``reference_delay``).
+logged as ``governor/*``, metrics ``reference_slowed_time`` and
+``reference_delay``); off by default, see `GovernorConfig`. The heading
+is logged as ``heading/*``.
 
 ``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
 feedback: the fused visual-inertial estimate (the visual EKF), the true
@@ -102,6 +106,8 @@ from systems.references.heading import TravelHeadingParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.vision.features import OrbParams
+from systems.vision.monocular_slam import MonocularSlamParams
 from systems.vision.obstacle_distance import (
     ObstacleDistance3dParams,
     ObstacleDistanceParams,
@@ -146,7 +152,12 @@ class AvoidanceConfig:
     yield_distance: the 3-D pair: within it of the nearest obstacle the
         tracking command loses its component toward it
         (`systems.controllers.potential_field.yield_command`; 0: never,
-        the thesis's plain sum) [m].
+        the thesis's plain sum) [m]. 0.6 m: the hull's 0.265 m and a
+        margin. Where the reference runs through an obstacle the saturated
+        field (0.315 rad) and the saturated tracking command (0.30 rad)
+        balance and the drone was pressed into it (seed 0: 1.7 s in
+        contact with the field saturated and the map seeing the crate at
+        0.12 m); yielding, no contact there.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -161,7 +172,7 @@ class AvoidanceConfig:
         default_factory=lambda: ObstacleDistance3dParams(
             radius=0.7, statistic="min", use_field_of_view=False))
     climb_unit: float = 0.5
-    yield_distance: float = 0.0
+    yield_distance: float = 0.6
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,
@@ -186,20 +197,25 @@ class YawConfig:
         blind) | travel (turned toward the direction of travel,
         `systems.references.heading.TravelHeading`, so that the sparse map
         holds what lies ahead) | auto (travel in the cluttered world, fixed
-        by the wall). Default fixed: measured in the cluttered world at
-        seeds 0/1 (SLAM localization, SLAM map), travel loses the SLAM's
-        tracking most of the time (23-28 s of 45 s: the camera sweeps
-        new views faster than the map grows) and gives 7/6 contacts
-        against fixed's 5/6; on a perfect map with true feedback, seed 0,
-        travel 1 contact, fixed none.
+        by the wall). Default fixed: with it the lemniscate's backward
+        legs fly into obstacles the camera never sees (seed 0: every
+        contact 103-173 deg off the camera's axis), but the travel
+        heading's SLAM loses its track near obstacles (2.6-16 s of 45 s
+        against fixed's 0.2-4.1 s) and measured no better: contacts on
+        seeds 0-7 (SLAM localization and map, 45 s, `bench/cluttered.py`)
+        3/5/4/2/4/4/2/3 fixed (27), 6/2/5/0/5/6/0/5 travel (29).
     travel: the travel heading's lead, lag and rate limits; it starts
         turning at 5 s, once the lemniscate's ramp is flown (the SLAM's
-        first map is built on the front wall, where it starts).
+        first map is built on the front wall, where it starts), and turns
+        at most 1.5 rad per metre flown (``turn_per_metre``: turned in
+        place, the camera sees views the SLAM cannot triangulate; seed 2,
+        tracking lost 12.3 s without it, 1.4 s with it).
     """
 
     mode: Literal["auto", "fixed", "travel"] = "fixed"
     travel: TravelHeadingParams = field(
-        default_factory=lambda: TravelHeadingParams(start_time=5.0))
+        default_factory=lambda: TravelHeadingParams(start_time=5.0,
+                                                    turn_per_metre=1.5))
 
     def resolved_mode(self, layout: str) -> str:
         """fixed | travel: ``mode``, or by the world's layout when auto."""
@@ -232,12 +248,34 @@ class GovernorConfig:
         return layout == "cluttered"
 
 
+def _turning_slam() -> MonocularSlamParams:
+    """The SLAM for a camera that turns and meets obstacles close ahead:
+    bucketed ORB keypoints (``orb.detection=grid``: a textured obstacle in
+    front of the sharper wall keeps its corners), keyframes every 0.2 s or
+    when the tracked points fall below 80 % of the last keyframe's, each
+    triangulated against the last and the two farthest keyframes looking
+    the same way (``kf_pairing=parallax``). Measured in the cluttered
+    world with the travel heading, seed 0 (45 s): tracking lost 16.1 s and
+    SLAM position RMSE 0.29 m with the faster keyframes alone, 12.3 s /
+    0.073 m with the grid too, 2.8 s / 0.029 m with the parallax pairing
+    as well; with the fixed yaw, seeds 0-7: RMSE 0.025-0.048 m, lost
+    0.2-4.1 s. By the wall (seeds 0/1) the same flight as with the
+    PTAM-like defaults: min true wall distance 1.237/1.268 m
+    (1.242/1.276 m), localization RMSE 0.033/0.023 m (0.037/0.025 m); the
+    extraction costs 27 ms a frame instead of 12."""
+    return MonocularSlamParams(
+        orb=OrbParams(detection="grid"), kf_min_interval_s=0.2,
+        kf_overlap_ratio=0.8, kf_pairing="parallax", kf_neighbours=3)
+
+
 @dataclass(frozen=True)
 class SlamConfig(VisualLocalizationParams):
     """The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and visual
     EKF settings) and whether it runs (``enabled``; with
-    localization=truth and avoidance.source=truth it only feeds the log)."""
+    localization=truth and avoidance.source=truth it only feeds the log);
+    ``slam``: `_turning_slam`'s settings."""
 
+    slam: MonocularSlamParams = field(default_factory=_turning_slam)
     enabled: bool = True
 
 

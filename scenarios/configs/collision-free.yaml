@@ -116,7 +116,7 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     hold_s: 0.0  # the nearest obstacle is held this long (0: none) [s]
     rate: 30.0  # update rate (the forward camera's) [Hz]
   climb_unit: 0.5  # the 3-D field's climb rate per normalised unit [m/s]
-  yield_distance: 0.0  # the 3-D pair: within it of the nearest obstacle the tracking... [m]
+  yield_distance: 0.6  # the 3-D pair: within it of the nearest obstacle the tracking... [m]
 yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
   mode: fixed  # fixed (the thesis's constant psi_d (4.20): the camera on the...
   travel:  # the travel heading's lead, lag and rate limits
@@ -126,7 +126,7 @@ yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
     max_rate: 0.4  # yaw-rate limit of the reference (the AR.Drone's control_yaw i... [rad/s]
     max_acceleration: 2.0  # limit on the change of that rate [rad/s^2]
     start_time: 5.0  # the initial yaw is held until then (the SLAM builds its first... [s]
-    turn_per_metre: 0.0  # the rate limit is also this times the drone's horizontal spee... [rad/m]
+    turn_per_metre: 1.5  # the rate limit is also this times the drone's horizontal spee... [rad/m]
     rate: 100.0  # update rate (the sliding mode's 100 Hz) [Hz]
 governor:  # the reference's pace (`governor.mode`: nominal, or slowed whe...
   mode: nominal  # nominal (the thesis's reference, its own pace) | governed (sl...
@@ -150,7 +150,7 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
       fast_threshold: 12  # FAST intensity threshold (rendered textures)
       edge_threshold: 19  # border without features [px]
       min_contrast: 4.0  # std of gray levels below which a frame is
-      detection: response  # which keypoints
+      detection: grid  # which keypoints
       grid_cells: [8, 5]  # grid columns x rows (grid only)
       per_cell: 20  # keypoints kept first in every cell (grid only)
       grid_fast_threshold: 7  # FAST threshold of the grid's candidates
@@ -178,11 +178,11 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
     good_min_ratio: 0.3  # ... and this fraction of those visible
     weak_min_points: 15  # fewer found points -> LOST
     kf_distance_ratio: 0.1  # PTAM: distance / median depth
-    kf_overlap_ratio: 0.6  # tracked / tracked at last keyframe
-    kf_min_interval_s: 0.5  # time between keyframes [s]
+    kf_overlap_ratio: 0.8  # tracked / tracked at last keyframe
+    kf_min_interval_s: 0.2  # time between keyframes [s]
     kf_weak_min_points: 30  # keyframes also when WEAK with this many
-    kf_neighbours: 2  # keyframes triangulated against
-    kf_pairing: nearest  # which: the last and the nearest others,
+    kf_neighbours: 3  # keyframes triangulated against
+    kf_pairing: parallax  # which: the last and the nearest others,
     kf_pairing_angle_deg: 30.0  #  [deg]
     max_keyframes: 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: 50

@@ -92,12 +92,15 @@ def test_slam_loop_short_run(tmp_path):
 
 def test_cluttered_layout_config():
     """layout=cluttered picks the 3-D pair and seeds its obstacles from the
-    run seed (stream 11)."""
+    run seed (stream 11); by the wall the thesis's frontal pair; the fixed
+    yaw in both unless yaw.mode=auto|travel."""
     wall = load_config(dut.CollisionFreeConfig, None, [])
-    assert wall.avoidance_mode == "frontal"
+    assert wall.avoidance_mode == "frontal" and wall.yaw_mode == "fixed"
+    assert not wall.governed
     assert dut.world_of(wall).clutter == ()
     c0 = load_config(dut.CollisionFreeConfig, None, ["world.layout=cluttered"])
-    assert c0.avoidance_mode == "3d"
+    assert c0.avoidance_mode == "3d" and c0.yaw_mode == "fixed"
+    assert not c0.governed
     c1 = load_config(dut.CollisionFreeConfig, None,
                      ["world.layout=cluttered", "seed=1"])
     w0, w1 = dut.world_of(c0), dut.world_of(c1)
