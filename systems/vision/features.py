@@ -43,20 +43,20 @@ class OrbParams:
     def __post_init__(self):
         from systems.validation import require
 
-        require(self.n_features >= 10, "orb.n_features", "must be >= 10")
-        require(self.detection in ("response", "grid"), "orb.detection",
+        require(self.n_features >= 10, "n_features", "must be >= 10")
+        require(self.detection in ("response", "grid"), "detection",
                 f"must be response|grid, got {self.detection!r}")
         require(len(self.grid_cells) == 2
                 and all(int(c) >= 1 for c in self.grid_cells),
-                "orb.grid_cells", "must be two integers >= 1 (columns, rows)")
-        require(self.per_cell >= 1, "orb.per_cell", "must be >= 1")
-        require(0 < self.grid_fast_threshold < 255, "orb.grid_fast_threshold",
+                "grid_cells", "must be two integers >= 1 (columns, rows)")
+        require(self.per_cell >= 1, "per_cell", "must be >= 1")
+        require(0 < self.grid_fast_threshold < 255, "grid_fast_threshold",
                 "must be in 1..254")
         require(self.grid_candidates >= self.n_features,
-                "orb.grid_candidates", "must be >= orb.n_features")
-        require(1.0 < self.scale_factor < 2.0, "orb.scale_factor",
+                "grid_candidates", "must be >= n_features")
+        require(1.0 < self.scale_factor < 2.0, "scale_factor",
                 "must be in (1, 2)")
-        require(self.n_levels >= 1, "orb.n_levels", "must be >= 1")
+        require(self.n_levels >= 1, "n_levels", "must be >= 1")
 
 
 @dataclass

@@ -50,5 +50,5 @@ def test_grid_detection_spreads_keypoints_to_the_weaker_half():
     ("detection", "fast"), ("per_cell", 0), ("grid_cells", (0, 5)),
     ("grid_candidates", 10)])
 def test_bad_grid_settings_name_the_field(key, value):
-    with pytest.raises(ConfigError, match=f"orb.{key}"):
+    with pytest.raises(ConfigError, match=f"'{key}'"):
         OrbParams(**{key: value})
