@@ -97,6 +97,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import ImageSnapshots
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.vision.map_memory import MapMemoryParams, SparseMapMemory
 from systems.vision.obstacle_distance import (
     ObstacleDistance,
     ObstacleDistance3d,
@@ -149,6 +150,7 @@ def build_collision_free(
         repulsion3d: Repulsion3dParams | None = None,
         heading: TravelHeadingParams | None = None,
         governor: GovernorParams | None = None,
+        map_memory: MapMemoryParams | None = None,
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
@@ -167,6 +169,8 @@ def build_collision_free(
     (`ReferenceGovernor`: slower without a metric map, while the camera
     looks away from the path, near obstacles of the sparse map); the
     travel heading then follows the path at the governed phase.
+    ``map_memory``: the 3-D distance also reads the earlier SLAM maps
+    (`SparseMapMemory`, kept across map resets).
     """
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
@@ -270,7 +274,8 @@ def build_collision_free(
         _add_avoidance_3d(builder, h, distance3d, repulsion3d or
                           Repulsion3dParams(repulsion=repulsion,
                                             command_offsets="climb"),
-                          rate=camera.rate, map_source=avoidance_source)
+                          rate=camera.rate, map_source=avoidance_source,
+                          memory=map_memory)
     elif avoidance_source == "map":
         h.obstacle = builder.AddNamedSystem(
             "obstacle_distance", ObstacleDistance(replace(
@@ -313,7 +318,8 @@ def build_collision_free(
 def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                       distance3d: ObstacleDistance3dParams,
                       repulsion3d: Repulsion3dParams, *, rate: float,
-                      map_source: str = "map"):
+                      map_source: str = "map",
+                      memory: MapMemoryParams | None = None):
     """The 3-D pair on the sparse map and the feedback: its roll/pitch
     offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25); the
     sliding mode's AR.Drone command passes through the pair's ``command``,
@@ -326,6 +332,16 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
             distance3d, rate=rate)))
     if map_source == "map":
         sparse_map = h.visual["map_points_world"]
+        if memory is not None:  # earlier maps kept across resets
+            keeper = builder.AddNamedSystem("map_memory",
+                                            SparseMapMemory(memory))
+            builder.Connect(sparse_map, keeper.GetInputPort("sparse_map"))
+            builder.Connect(h.visual["visual_valid"],
+                            keeper.GetInputPort("map_valid"))
+            builder.Connect(
+                h.visual.systems["slam"].GetOutputPort("map_info"),
+                keeper.GetInputPort("map_info"))
+            sparse_map = keeper.GetOutputPort("sparse_map")
     else:  # a perfect map of the room's boxes
         from pydrake.common.value import AbstractValue
         from pydrake.systems.primitives import ConstantValueSource

@@ -107,6 +107,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.features import OrbParams
+from systems.vision.map_memory import MapMemoryParams
 from systems.vision.monocular_slam import MonocularSlamParams
 from systems.vision.obstacle_distance import (
     ObstacleDistance3dParams,
@@ -158,6 +159,9 @@ class AvoidanceConfig:
         balance and the drone was pressed into it (seed 0: 1.7 s in
         contact with the field saturated and the map seeing the crate at
         0.12 m); yielding, no contact there.
+    memory: the 3-D pair also reads the SLAM's earlier maps, kept in the
+        world frame across map resets
+        (`systems.vision.map_memory.SparseMapMemory`).
     """
 
     source: Literal["map", "truth"] = "map"
@@ -173,6 +177,7 @@ class AvoidanceConfig:
             radius=0.7, statistic="min", use_field_of_view=False))
     climb_unit: float = 0.5
     yield_distance: float = 0.6
+    memory: bool = False
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,
@@ -414,7 +419,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
                                       yield_distance=c.avoidance
                                       .yield_distance),
         heading=c.yaw.travel if c.yaw_mode == "travel" else None,
-        governor=c.governor.params if c.governed else None)
+        governor=c.governor.params if c.governed else None,
+        map_memory=MapMemoryParams() if c.avoidance.memory else None)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)

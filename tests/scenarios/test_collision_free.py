@@ -188,3 +188,18 @@ def test_cluttered_travel_heading_and_governor(tmp_path):
     assert np.ptp(np.unwrap(log["heading/psi_d"])) > 1.0  # it turned
     pace = np.asarray(log["governor/pace"])
     assert np.all((pace >= 0.0) & (pace <= 1.0)) and pace.min() < 0.9
+
+
+def test_cluttered_map_memory_is_wired(tmp_path):
+    """avoidance.memory=true puts `SparseMapMemory` between the visual
+    EKF's world-frame map and the 3-D distance; a 2 s run completes (the
+    memory's behaviour across resets: tests/systems/vision)."""
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", "localization=truth", "duration=2",
+        "frames=[]", "avoidance.memory=true"])
+    built = dut.build(config, None)
+    names = {s.get_name() for s in built.diagram.GetSystems()}
+    assert "map_memory" in names
+    r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
+                     replay=False, quiet=True)
+    assert r.diverged is None and r.metrics["collisions"]["value"] == 0
