@@ -161,7 +161,9 @@ class AvoidanceConfig:
         0.12 m); yielding, no contact there.
     memory: the 3-D pair also reads the SLAM's earlier maps, kept in the
         world frame across map resets
-        (`systems.vision.map_memory.SparseMapMemory`).
+        (`systems.vision.map_memory.SparseMapMemory`). Off: measured with
+        the travel heading, seeds 0/2, 6/5 contacts with it and without
+        (min clearance -0.19/-0.41 m against -0.40/-0.43 m).
     """
 
     source: Literal["map", "truth"] = "map"
