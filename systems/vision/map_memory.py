@@ -14,14 +14,13 @@ the time they were frozen.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from systems.validation import require
+from systems.validation import require, require_positive
 
 
 @dataclass(frozen=True)
@@ -34,11 +33,8 @@ class MapMemoryParams:
     rate: float = 5.0
 
     def __post_init__(self):
-        require(math.isfinite(self.voxel) and self.voxel > 0, "voxel",
-                "must be > 0 m")
+        require_positive(self, ("voxel", "rate"), finite=True)
         require(self.max_points >= 1, "max_points", "must be >= 1")
-        require(math.isfinite(self.rate) and self.rate > 0, "rate",
-                "must be > 0 Hz")
 
 
 def voxel_thin(points: np.ndarray, voxel: float) -> np.ndarray:
