@@ -262,7 +262,7 @@ def build_collision_free(
     elif localization != "truth":
         h.feedback = h.estimators[localization]["estimated_state"]
     builder.Connect(h.feedback, smc.GetInputPort("estimated_state"))
-    if heading_system is not None and heading.turn_per_metre > 0:
+    if heading_system is not None:  # its speed (turn_per_metre)
         builder.Connect(h.feedback,
                         heading_system.GetInputPort("estimated_state"))
 

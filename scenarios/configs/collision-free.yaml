@@ -183,7 +183,7 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
     kf_min_interval_s: 0.2  # time between keyframes [s]
     kf_weak_min_points: 30  # keyframes also when WEAK with this many
     kf_neighbours: 3  # keyframes triangulated against
-    kf_pairing: parallax  # which: the last and the nearest others,
+    kf_pairing: parallax  # nearest|parallax
     kf_pairing_angle_deg: 30.0  #  [deg]
     max_keyframes: 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: 50

@@ -125,7 +125,7 @@ slam:  # the localization chain for `localization` other than truth (`...
     kf_min_interval_s: 0.5  # time between keyframes [s]
     kf_weak_min_points: 30  # keyframes also when WEAK with this many
     kf_neighbours: 2  # keyframes triangulated against
-    kf_pairing: nearest  # which: the last and the nearest others,
+    kf_pairing: nearest  # nearest|parallax
     kf_pairing_angle_deg: 30.0  #  [deg]
     max_keyframes: 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: 50

@@ -268,12 +268,11 @@ def yield_command(command, direction, yaw: float, command_unit: float,
     toward = float(w @ u)
     if toward <= 0.0:
         return out
-    w = w - toward * u
-    forward = c * w[0] + s * w[1]
-    left = -s * w[0] + c * w[1]
-    out[0], out[1] = -command_unit * left, command_unit * forward
+    angles_and_climb = repulsion_offsets(w - toward * u, yaw, command_unit,
+                                         climb_unit)
+    out[:2] = angles_and_climb[:2]
     if climb_unit > 0:
-        out[2] = climb_unit * w[2]
+        out[2] = angles_and_climb[2]
     return out
 
 
@@ -364,15 +363,15 @@ class CollisionAvoidance3d(LeafSystem):
         p = self._params
         u = np.array(self._command_in.Eval(context), float)
         off = self._offsets(context)
-        if p.command_offsets == "all":
-            added = off
-        else:
-            added = np.array([0.0, 0.0, off[2]])
         if self._yielding(context):
-            u[:3] -= off - added  # the tracking command alone
+            if p.command_offsets == "climb":
+                u[:2] -= off[:2]  # the tracking command alone
             u = yield_command(u, self._direction.Eval(context),
                               float(self._state.Eval(context)[5]),
                               p.repulsion.command_unit, p.climb_unit)
-            added = off
-        u[:3] += added
+            u[:3] += off
+        elif p.command_offsets == "all":
+            u[:3] += off
+        else:
+            u[2] += off[2]
         output.SetFromVector(u)

@@ -141,7 +141,8 @@ class TravelHeading(LeafSystem):
 
     ``reference`` (9): position, velocity, acceleration (a
     `ReferenceSource`); ``estimated_state`` (12, optional): its horizontal
-    velocity sets the ``turn_per_metre`` limit; ``yaw_reference`` (2): (psi_d [rad], psi_d_dot
+    velocity sets the ``turn_per_metre`` limit; ``yaw_reference`` (2):
+    (psi_d [rad], psi_d_dot
     [rad/s]), held in discrete state, updated every ``1/rate`` s, starting
     at ``initial_yaw`` at rest (held until ``start_time``).
     """

@@ -163,12 +163,14 @@ class OrbExtractor:
 
     def extract(self, gray: np.ndarray) -> FeatureFrame:
         """ORB keypoints of a gray image; empty for a black/flat frame."""
+        import cv2
+
         if gray.size == 0 or float(gray.std()) < self.params.min_contrast:
             return FeatureFrame.empty()
         keypoints, descriptors = self._keypoints(gray)
         if descriptors is None or len(keypoints) == 0:
             return FeatureFrame.empty()
-        xy = np.array([k.pt for k in keypoints], dtype=np.float64)
+        xy = cv2.KeyPoint_convert(keypoints).astype(np.float64)
         octave = np.array([k.octave for k in keypoints], dtype=np.int32)
         return FeatureFrame(xy, octave, descriptors)
 

@@ -104,9 +104,10 @@ class MonocularSlamParams:
     kf_min_interval_s: float = 0.5  # time between keyframes [s]
     kf_weak_min_points: int = 30  # keyframes also when WEAK with this many
     kf_neighbours: int = 2  # keyframes triangulated against
-    kf_pairing: Literal["nearest", "parallax"] = "nearest"  # which: the last and the nearest others,
-    #   or "parallax": the last and, of the keyframes looking within
-    #   kf_pairing_angle_deg of the new one, those farthest from it
+    # partners of a new keyframe: the last and the nearest others, or
+    # "parallax": the last and, of the keyframes looking within
+    # kf_pairing_angle_deg of the new one, those farthest from it
+    kf_pairing: Literal["nearest", "parallax"] = "nearest"  # nearest|parallax
     kf_pairing_angle_deg: float = 30.0
     max_keyframes: int = 80  # oldest keyframe dropped beyond (points stay)
     triangulation_max_hamming: int = 50
