@@ -35,7 +35,11 @@ from dataclasses import replace
 import numpy as np
 
 
-def record(path: str, seed: int, overrides) -> None:
+def record(path: str, seed: int, overrides, keep_run: str | None = None
+           ) -> None:
+    """Run collision-free (seed, overrides) and save the frames the SLAM
+    processed to ``path``; ``keep_run``: also keep the run's folder there
+    (config, log), else it is a temporary one."""
     from systems.vision import monocular_slam
     from systems.vision.features import to_gray
     from uavlab.runner import run_scenario
@@ -54,13 +58,21 @@ def record(path: str, seed: int, overrides) -> None:
     try:
         with tempfile.TemporaryDirectory() as out:
             run_scenario("collision-free", overrides=overrides, seed=seed,
-                         out=f"{out}/run", plots=False, replay=False,
-                         quiet=True)
+                         out=keep_run or f"{out}/run", plots=False,
+                         replay=False, quiet=True, overwrite=True)
     finally:
         monocular_slam.MonocularSlam.process = process
     np.savez(path, frames=np.array(frames), times=np.array(times),
              priors=np.array(priors))
     print(f"{len(frames)} frames to {path}")
+
+
+def _value(text: str):
+    """A ``key=value`` override's value: a Python literal, else the text."""
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
 
 
 def _params(overrides):
@@ -70,10 +82,7 @@ def _params(overrides):
     orb, top = {}, {}
     for item in overrides:
         key, _, text = item.partition("=")
-        try:
-            value = ast.literal_eval(text)
-        except (ValueError, SyntaxError):
-            value = text
+        value = _value(text)
         if key.startswith("orb."):
             orb[key[4:]] = value
         else:

@@ -93,6 +93,7 @@ from systems.references import (
 )
 from systems.references.governor import GovernorParams, ReferenceGovernor
 from systems.references.heading import TravelHeading, TravelHeadingParams
+from systems.references.weave import Weave, WeaveParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import ImageSnapshots
 from systems.sensors.imu import ImuParams
@@ -151,6 +152,7 @@ def build_collision_free(
         heading: TravelHeadingParams | None = None,
         governor: GovernorParams | None = None,
         map_memory: MapMemoryParams | None = None,
+        weave: WeaveParams | None = None,
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
@@ -170,7 +172,9 @@ def build_collision_free(
     looks away from the path, near obstacles of the sparse map); the
     travel heading then follows the path at the governed phase.
     ``map_memory``: the 3-D distance also reads the earlier SLAM maps
-    (`SparseMapMemory`, kept across map resets).
+    (`SparseMapMemory`, kept across map resets). ``weave``: the controller
+    flies the lemniscate weaving across it (`Weave`, with the nominal pace
+    only); the travel heading follows the lemniscate itself.
     """
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
@@ -201,10 +205,18 @@ def build_collision_free(
     plant = builder.AddNamedSystem("ardrone", ArDrone(ardrone,
                                                       initial_state=x0))
     state = plant.GetOutputPort("state")
+    weaving = weave is not None and weave.amplitude > 0
+    if weaving and governor is not None:
+        raise ValueError("weave needs the nominal pace (governor.mode="
+                         "nominal)")
     if governor is None:
         source = builder.AddNamedSystem(
             "reference", ReferenceSource(make_reference(reference)))
         reference_port = path_port = source.get_output_port()
+        if weaving:
+            source = builder.AddNamedSystem("weave", ReferenceSource(
+                Weave(make_reference(reference), weave)))
+            reference_port = source.get_output_port()
     else:
         source = builder.AddNamedSystem(
             "reference", ReferenceGovernor(make_reference(reference),

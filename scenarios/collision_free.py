@@ -34,8 +34,12 @@ off by default, see `YawConfig`. ``governor.mode=governed`` flies the lemniscate
 (`systems.references.governor.ReferenceGovernor`: slower while the
 camera looks away from the path and near obstacles of the sparse map;
 logged as ``governor/*``, metrics ``reference_slowed_time`` and
-``reference_delay``); off by default, see `GovernorConfig`. The heading
-is logged as ``heading/*``.
+``reference_delay``); off by default, see `GovernorConfig`.
+``weave.amplitude`` > 0 flies the lemniscate weaving across itself
+(`systems.references.weave.Weave`: the obstacle ahead, at the focus of
+expansion, is seen from both sides and triangulated; the heading follows
+the lemniscate itself); off by default. The heading is logged as
+``heading/*``.
 
 ``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
 feedback: the fused visual-inertial estimate (the visual EKF), the true
@@ -103,6 +107,7 @@ from systems.plants.ardrone import ArDroneParams
 from systems.references import ReferenceConfig, long_axis_yaw
 from systems.references.governor import GovernorParams
 from systems.references.heading import TravelHeadingParams
+from systems.references.weave import WeaveParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
@@ -325,6 +330,9 @@ class CollisionFreeConfig:
     governor: the reference's pace (``governor.mode``: nominal, or slowed
         where the sparse map cannot vouch for the path; auto: governed
         when cluttered).
+    weave: the lemniscate flown weaving across itself
+        (`systems.references.weave`: ``weave.amplitude`` > 0; the nominal
+        pace only).
     hull_radius: the drone's body radius for the clearance metrics: half
         the indoor hull's 53 cm length [m] (body clearance = distance from
         the centre to the nearest obstacle box - hull_radius).
@@ -347,6 +355,7 @@ class CollisionFreeConfig:
     avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
     yaw: YawConfig = field(default_factory=YawConfig)
     governor: GovernorConfig = field(default_factory=GovernorConfig)
+    weave: WeaveParams = field(default_factory=WeaveParams)
     slam: SlamConfig = field(default_factory=SlamConfig)
     imu: ImuParams = field(default_factory=ImuParams)
     optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
@@ -422,7 +431,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
                                       .yield_distance),
         heading=c.yaw.travel if c.yaw_mode == "travel" else None,
         governor=c.governor.params if c.governed else None,
-        map_memory=MapMemoryParams() if c.avoidance.memory else None)
+        map_memory=MapMemoryParams() if c.avoidance.memory else None,
+        weave=c.weave)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)

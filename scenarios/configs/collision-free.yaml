@@ -141,6 +141,11 @@ governor:  # the reference's pace (`governor.mode`: nominal, or slowed whe...
     obstacle_min_factor: 0.4  # pace at `stop_distance` and closer
     max_pace_change: 0.8  # limit on d(sigma)/dt [1/s]
     rate: 100.0  # update rate [Hz]
+weave:  # the lemniscate flown weaving across itself (`systems.referenc...
+  amplitude: 0.0  # A, the largest displacement across the path (0: none) [m]
+  period: 2.0  # T, one weave left and right [s]
+  full_speed: 0.2  # path speed of the full amplitude [m/s]
+  step: 0.001  # the central differences' step [s]
 slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
   rate: 15.0
   slam:  # PTAM-like SLAM settings. Pixel values are for a 640x360 image
@@ -195,6 +200,7 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
     ba_outlier_px: 4.0  # observations dropped after the adjustment
     cull_min_tries: 20  # cull a point tried this often
     cull_min_ratio: 0.15  # ... and found in fewer than this fraction
+    map_min_found: 1  # map_points output: points found this often
     reloc_min_inliers: 15
     reinit_after_lost_s: 2.0  # lost this long: a new map [s]
     seed: 0  # OpenCV's RANSAC generator is reseeded every frame

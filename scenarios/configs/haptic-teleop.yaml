@@ -114,6 +114,7 @@ obstacle:  # Where the frontal distance d comes from
       ba_outlier_px: 4.0  # observations dropped after the adjustment
       cull_min_tries: 20  # cull a point tried this often
       cull_min_ratio: 0.15  # ... and found in fewer than this fraction
+      map_min_found: 1  # map_points output: points found this often
       reloc_min_inliers: 15
       reinit_after_lost_s: 2.0  # lost this long: a new map [s]
       seed: 0  # OpenCV's RANSAC generator is reseeded every frame

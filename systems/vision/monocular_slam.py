@@ -119,6 +119,9 @@ class MonocularSlamParams:
     ba_outlier_px: float = 4.0  # observations dropped after the adjustment
     cull_min_tries: int = 20  # cull a point tried this often ...
     cull_min_ratio: float = 0.15  # ... and found in fewer than this fraction
+    map_min_found: int = 1  # map_points output: points found this often
+    #                (1: from triangulation on; a wrong match is rarely found
+    #                again)
     # --- relocalisation / reinitialisation
     reloc_min_inliers: int = 15
     reinit_after_lost_s: float = 2.0  # lost this long: a new map
@@ -130,6 +133,7 @@ class MonocularSlamParams:
             "coarse_radius_px", "fine_radius_px", "pnp_reprojection_px",
             "good_min_points", "weak_min_points", "kf_min_interval_s",
             "max_keyframes", "reloc_min_inliers", "reinit_after_lost_s",
+            "map_min_found",
         )
         for name in positive:
             require(getattr(self, name) > 0, name, "must be > 0")
@@ -203,9 +207,14 @@ class SlamState:
     timings_ms: dict = field(default_factory=dict)  # last frame's stages
     last_frame_time: float = float("nan")  # time of the last image
 
-    def map_points(self) -> np.ndarray:
-        """The valid sparse map points, (N, 3) in the map frame M."""
-        return self.points[self.point_valid]
+    def map_points(self, min_found: int = 1) -> np.ndarray:
+        """The valid sparse map points found in at least ``min_found``
+        frames (the keyframe that triangulated a point counts once), (N, 3)
+        in the map frame M."""
+        if min_found <= 1:
+            return self.points[self.point_valid]
+        return self.points[self.point_valid
+                           & (self.point_found >= min_found)]
 
     def __deepcopy__(self, memo):
         """Fast copy (a Drake Context copies its abstract state twice per
@@ -1012,7 +1021,8 @@ class MonocularSlamSystem(LeafSystem):
                               float(s.point_valid.sum())])
 
     def _calc_map_points(self, context, output):
-        output.set_value(self.slam_state(context).map_points())
+        output.set_value(self.slam_state(context).map_points(
+            self.slam.params.map_min_found))
 
     def _calc_keypoints(self, context, output):
         output.set_value(np.asarray(self.slam_state(context).keypoints))

@@ -203,3 +203,37 @@ def test_cluttered_map_memory_is_wired(tmp_path):
     r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
                      replay=False, quiet=True)
     assert r.diverged is None and r.metrics["collisions"]["value"] == 0
+
+
+def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
+    """weave.amplitude=0.12: the flown reference weaves across the
+    lemniscate by up to 0.12 m and the drone follows it, while the travel
+    heading follows the lemniscate itself (not the weave's swings); the
+    governed pace refuses it with a clear error (true feedback, the
+    repulsion off so that only the weave moves the drone off the path,
+    10 s)."""
+    from systems.references import make_reference
+
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", "yaw.mode=travel", "weave.amplitude=0.12",
+        "avoidance.repulsion_3d.enabled=false",
+        *_truth_overrides("duration=10")])
+    r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
+                     replay=False, quiet=True)
+    assert r.diverged is None
+    log = r.log
+    t = np.asarray(log["reference/t"])
+    lem = make_reference(config.reference)
+    nominal = np.array([lem.evaluate(tk)[0] for tk in t])
+    off = np.linalg.norm(log["reference/position"] - nominal, axis=1)
+    assert 0.1 < off.max() <= 0.12 + 1e-9
+    err = np.linalg.norm(log["truth/position"] - log["reference/position"],
+                         axis=1)[t > 4.0]
+    assert np.sqrt(np.mean(err ** 2)) < 0.15
+    # the heading turns smoothly after the lemniscate: its rate stays
+    # under the 0.4 rad/s limit although the weave swings the velocity
+    assert np.max(np.abs(log["heading/psidot_d"])) <= 0.4 + 1e-9
+    with pytest.raises(ValueError, match="weave"):
+        dut.build(load_config(dut.CollisionFreeConfig, None, [
+            "world.layout=cluttered", "weave.amplitude=0.1",
+            "governor.mode=governed", *_truth_overrides()]), None)

@@ -156,6 +156,29 @@ def test_params_are_validated():
         dut.MonocularSlamParams(init_baseline=0.0)
     with pytest.raises(ValueError, match="weak_min_points"):
         dut.MonocularSlamParams(weak_min_points=100, good_min_points=40)
+    with pytest.raises(ValueError, match="map_min_found"):
+        dut.MonocularSlamParams(map_min_found=0)
+
+
+def test_published_map_holds_points_found_often_enough(tracked_run):
+    """map_points(k): the valid points found in at least k frames; the
+    default (1) is every valid point."""
+    _, state, _ = tracked_run
+    every = state.map_points()
+    assert len(every) == int(state.point_valid.sum())
+    found3 = state.map_points(3)
+    expected = state.points[state.point_valid & (state.point_found >= 3)]
+    assert np.array_equal(found3, expected)
+    assert 0 < len(found3) < len(every)
+    assert len(state.map_points(10 ** 6)) == 0
+    # the system publishes map_points(map_min_found)
+    system = dut.MonocularSlamSystem(
+        K, SIZE, params=dut.MonocularSlamParams(map_min_found=3),
+        rate_hz=15.0, camera_rate_hz=RATE)
+    context = system.CreateDefaultContext()
+    context.SetAbstractState(0, state)
+    assert np.array_equal(system.GetOutputPort("map_points").Eval(context),
+                          found3)
 
 
 def test_same_frames_same_map_whatever_ran_before(scene):
