@@ -390,6 +390,9 @@ class CollisionFreeConfig:
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name,
                     "must be >= 0 m")
+        require(self.weave.amplitude == 0 or not self.governed,
+                "weave.amplitude", "must be 0 with the governed pace "
+                "(governor.mode=governed, or auto in the cluttered world)")
 
     @property
     def avoidance_mode(self) -> str:

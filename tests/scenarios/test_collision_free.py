@@ -208,8 +208,9 @@ def test_cluttered_map_memory_is_wired(tmp_path):
 def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
     """weave.amplitude=0.12: the flown reference weaves across the
     lemniscate by up to 0.12 m and the drone follows it, while the travel
-    heading follows the lemniscate itself (not the weave's swings); the
-    governed pace refuses it with a clear error (true feedback, the
+    heading follows the lemniscate itself (not the weave's swings); with
+    the governed pace the config is refused, naming the field (true
+    feedback, the
     repulsion off so that only the weave moves the drone off the path,
     10 s)."""
     from systems.references import make_reference
@@ -233,7 +234,7 @@ def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
     # the heading turns smoothly after the lemniscate: its rate stays
     # under the 0.4 rad/s limit although the weave swings the velocity
     assert np.max(np.abs(log["heading/psidot_d"])) <= 0.4 + 1e-9
-    with pytest.raises(ValueError, match="weave"):
-        dut.build(load_config(dut.CollisionFreeConfig, None, [
+    with pytest.raises(ConfigError, match="'weave.amplitude'"):
+        load_config(dut.CollisionFreeConfig, None, [
             "world.layout=cluttered", "weave.amplitude=0.1",
-            "governor.mode=governed", *_truth_overrides()]), None)
+            "governor.mode=governed", *_truth_overrides()])
