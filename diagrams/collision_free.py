@@ -200,7 +200,8 @@ def build_collision_free(
                     path_altitude=reference.altitude)
 
     x0 = np.zeros(12)
-    x0[:3] = make_reference(reference).evaluate(0.0)[0]
+    path = make_reference(reference)  # evaluate(t) -> (p, v, a), stateless
+    x0[:3] = path.evaluate(0.0)[0]
     x0[5] = yaw
     plant = builder.AddNamedSystem("ardrone", ArDrone(ardrone,
                                                       initial_state=x0))
@@ -210,17 +211,15 @@ def build_collision_free(
         raise ValueError("weave needs the nominal pace (governor.mode="
                          "nominal)")
     if governor is None:
-        source = builder.AddNamedSystem(
-            "reference", ReferenceSource(make_reference(reference)))
+        source = builder.AddNamedSystem("reference", ReferenceSource(path))
         reference_port = path_port = source.get_output_port()
         if weaving:
-            source = builder.AddNamedSystem("weave", ReferenceSource(
-                Weave(make_reference(reference), weave)))
+            source = builder.AddNamedSystem(
+                "weave", ReferenceSource(Weave(path, weave)))
             reference_port = source.get_output_port()
     else:
         source = builder.AddNamedSystem(
-            "reference", ReferenceGovernor(make_reference(reference),
-                                           governor))
+            "reference", ReferenceGovernor(path, governor))
         reference_port = source.GetOutputPort("reference")
         path_port = source.GetOutputPort("path")
     smc = builder.AddNamedSystem("sliding_mode", SlidingModeController(
