@@ -66,24 +66,9 @@ def _similarity(A, B):
     return s, R, mb - s * R @ ma
 
 
-def _world(run_dir: Path):
-    from blocks.visual import room_clutter_seed
-    from scenarios.collision_free import CollisionFreeConfig
-    from systems.plants.world import World
-    from systems.references import long_axis_yaw
-    from uavlab.config import load_config
-
-    c = load_config(CollisionFreeConfig, run_dir / "config.yaml")
-    r = c.reference
-    world = World(c.world.world_params(
-        centre=r.center, wall_yaw=long_axis_yaw(r),
-        clutter_seed=room_clutter_seed(c.seed), path_size=r.size,
-        path_altitude=r.altitude))
-    return c, world
-
-
 def measure(folder: str, overrides, min_found: int, distance) -> None:
     from diagrams.collision_free import surface_points
+    from scenarios.collision_free import CollisionFreeConfig, world_of
     from systems.plants.world import box_signed_distance
     from systems.sensors.cameras import FORWARD_CAMERA as cam
     from systems.vision.monocular_slam import MonocularSlam, Tracking
@@ -91,9 +76,11 @@ def measure(folder: str, overrides, min_found: int, distance) -> None:
         body_rotation,
         nearest_in_travel,
     )
+    from uavlab.config import load_config
 
     folder = Path(folder)
-    config, world = _world(folder / "run")
+    config = load_config(CollisionFreeConfig, folder / "run" / "config.yaml")
+    world = world_of(config)
     clutter = [b for b in world.obstacle_boxes()
                if b[0].startswith("clutter")]
     truth_points = surface_points(world)
@@ -121,11 +108,12 @@ def measure(folder: str, overrides, min_found: int, distance) -> None:
                 log["truth/rpy"][k]) @ p_BC
             pairs.setdefault(r.map_id, []).append((np.asarray(r.p_MC),
                                                    centre))
+        points = state.map_points(min_found)  # a fresh array (a mask)
         if r.map_id > 0:
-            ends[r.map_id] = state.map_points(min_found).copy()
+            ends[r.map_id] = points  # the map's points when it ends
         if t >= next_sample:
             next_sample += EVERY_S
-            samples.append((r.map_id, k, state.map_points(min_found).copy()))
+            samples.append((r.map_id, k, points))
     fits = {}
     for map_id, pp in pairs.items():
         if len(pp) >= 20:
