@@ -65,7 +65,14 @@ with SLAM: ``slam/*`` (30 Hz: ``position`` metric and fused, ``rpy``,
 ``visual_valid``), ``vision/*`` (the SLAM's rate: ``tracking``,
 ``quality``, ``map_id``, ``frame_time``, ``map_points`` count,
 ``timings_ms``, ``p_MC``), ``map/points`` (the final sparse map, world
-frame, N x 3) and ``map/points_M`` (the same in the map frame).
+frame, N x 3) and ``map/points_M`` (the same in the map frame). The 3-D
+pair (``avoidance.mode=3d``) logs ``avoidance/*`` as ``repulsive_vector``
+(3, normalised), ``angle_offset`` (2) and ``climb_rate_offset`` instead,
+and ``obstacle/*`` also has ``direction`` (3), ``num_points`` and
+``clearance`` (the true distance from the centre to the nearest obstacle
+box, negative inside: minus ``hull_radius`` it is the body clearance);
+``heading/*`` (psi_d, psidot_d)
+with the travel heading, ``governor/*`` with the governed pace.
 Camera frames with the tracked features drawn go to ``frames/*.png``.
 """
 
