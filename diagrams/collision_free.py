@@ -70,6 +70,10 @@ from blocks.visual import (
     add_visual_estimator,
     room_clutter_seed,
 )
+from systems.controllers.approach_limit import (
+    ApproachLimit,
+    ApproachLimitParams,
+)
 from systems.controllers.potential_field import (
     CollisionAvoidance,
     CollisionAvoidance3d,
@@ -131,9 +135,10 @@ class CollisionFreeHandles:
     estimators: dict = field(default_factory=dict)  # name -> Block
     snapshots: Any = None
     clearance: WorldClearance | None = None  # avoidance_mode=3d only
-    climb_command: Any = None  # the 3-D mode's AR.Drone command (with climb)
+    drone_command: Any = None  # the 3-D mode's AR.Drone command as flown
     heading: Any = None  # TravelHeading (yaw reference), when given
     reference_port: Any = None  # the flown (p, v, a): source or governor
+    approach_limit: Any = None  # ApproachLimit, when given (3-D mode)
 
 
 def build_collision_free(
@@ -153,6 +158,7 @@ def build_collision_free(
         governor: GovernorParams | None = None,
         map_memory: MapMemoryParams | None = None,
         weave: WeaveParams | None = None,
+        approach_limit: ApproachLimitParams | None = None,
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
@@ -175,6 +181,9 @@ def build_collision_free(
     (`SparseMapMemory`, kept across map resets). ``weave``: the controller
     flies the lemniscate weaving across it (`Weave`, with the nominal pace
     only); the travel heading follows the lemniscate itself.
+    ``approach_limit``: the 3-D pair's command passes through the
+    braking-distance filter (`ApproachLimit`, on the same map) before the
+    AR.Drone.
     """
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
@@ -286,7 +295,7 @@ def build_collision_free(
                           Repulsion3dParams(repulsion=repulsion,
                                             command_offsets="climb"),
                           rate=camera.rate, map_source=avoidance_source,
-                          memory=map_memory)
+                          memory=map_memory, approach_limit=approach_limit)
     elif avoidance_source == "map":
         h.obstacle = builder.AddNamedSystem(
             "obstacle_distance", ObstacleDistance(replace(
@@ -330,12 +339,14 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                       distance3d: ObstacleDistance3dParams,
                       repulsion3d: Repulsion3dParams, *, rate: float,
                       map_source: str = "map",
-                      memory: MapMemoryParams | None = None):
+                      memory: MapMemoryParams | None = None,
+                      approach_limit: ApproachLimitParams | None = None):
     """The 3-D pair on the sparse map and the feedback: its roll/pitch
     offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25); the
     sliding mode's AR.Drone command passes through the pair's ``command``,
     which adds the climb rate and yields within ``yield_distance`` (no
-    algebraic loop: the sliding mode's command is its discrete state)."""
+    algebraic loop: the sliding mode's command is its discrete state),
+    then, with ``approach_limit``, through the braking-distance filter."""
 
     smc, plant = h.controller, h.plant
     h.obstacle = builder.AddNamedSystem(
@@ -375,9 +386,18 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
     # out the approach (CollisionAvoidance3d)
     builder.Connect(smc.GetOutputPort("ardrone_command"),
                     h.avoidance.GetInputPort("command"))
-    builder.Connect(h.avoidance.GetOutputPort("command"),
-                    plant.GetInputPort("command"))
-    h.climb_command = h.avoidance.GetOutputPort("command")
+    h.drone_command = h.avoidance.GetOutputPort("command")
+    if approach_limit is not None:
+        h.approach_limit = builder.AddNamedSystem(
+            "approach_limit", ApproachLimit(approach_limit))
+        builder.Connect(h.drone_command,
+                        h.approach_limit.GetInputPort("command"))
+        builder.Connect(sparse_map,
+                        h.approach_limit.GetInputPort("sparse_map"))
+        builder.Connect(h.feedback,
+                        h.approach_limit.GetInputPort("estimated_state"))
+        h.drone_command = h.approach_limit.GetOutputPort("command")
+    builder.Connect(h.drone_command, plant.GetInputPort("command"))
 
 
 def surface_points(world: World, obstacle_spacing: float = 0.05,

@@ -79,7 +79,7 @@ Camera frames with the tracked features drawn go to ``frames/*.png``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -119,6 +119,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.features import OrbParams
+from systems.controllers.approach_limit import ApproachLimitParams
 from systems.vision.map_memory import MapMemoryParams
 from systems.vision.monocular_slam import MonocularSlamParams
 from systems.vision.obstacle_distance import (
@@ -176,6 +177,10 @@ class AvoidanceConfig:
         (`systems.vision.map_memory.SparseMapMemory`). Off: measured with
         the travel heading, seeds 0/2, 6/5 contacts with it and without
         (min clearance -0.19/-0.41 m against -0.40/-0.43 m).
+    approach_limit: the 3-D pair's braking-distance filter on the flown
+        command (`systems.controllers.approach_limit.ApproachLimit`: the
+        speed toward any map point within ``range`` kept low enough to
+        stop at ``stop_distance``); logged as ``approach/*``.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -192,6 +197,8 @@ class AvoidanceConfig:
     climb_unit: float = 0.5
     yield_distance: float = 0.6
     memory: bool = False
+    approach_limit: ApproachLimitParams = field(
+        default_factory=lambda: ApproachLimitParams(enabled=False))
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,
@@ -442,7 +449,13 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
         heading=c.yaw.travel if c.yaw_mode == "travel" else None,
         governor=c.governor.params if c.governed else None,
         map_memory=MapMemoryParams() if c.avoidance.memory else None,
-        weave=c.weave)
+        weave=c.weave,
+        approach_limit=replace(c.avoidance.approach_limit,
+                               max_tilt=min(c.avoidance.approach_limit
+                                            .max_tilt,
+                                            c.ardrone.euler_angle_max),
+                               gravity=c.ardrone.gravity)
+        if c.avoidance.approach_limit.enabled else None)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)
@@ -467,6 +480,9 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     else:
         rec.add("avoidance", h.avoidance.GetOutputPort("repulsive_force"),
                 {"repulsive_force": 0}, period=period)
+    if h.approach_limit is not None:
+        rec.add("approach", h.approach_limit.GetOutputPort("limit"),
+                {"excess": 0, "distance": 1, "binding": 2}, period=period)
     if h.heading is not None:
         rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
                 {"psi_d": 0, "psidot_d": 1}, period=period)

@@ -118,6 +118,16 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
   climb_unit: 0.5  # the 3-D field's climb rate per normalised unit [m/s]
   yield_distance: 0.6  # the 3-D pair: within it of the nearest obstacle the tracking... [m]
   memory: false  # the 3-D pair also reads the SLAM's earlier maps, kept in the...
+  approach_limit:  # the 3-D pair's braking-distance filter on the flown command (...
+    stop_distance: 0.5  # centre distance to a map point at which the approach speed mu... [m]
+    deceleration: 1.0  # the braking deceleration a assumed (the tilt limit allows g t... [m/s^2]
+    reaction_time: 0.3  # tau, the loop's latency: attitude response and the estimate's... [s]
+    range: 2.0  # map points farther than this are not checked [m]
+    min_points: 3  # how many points must violate the limit before it binds (one o...
+    gain: 3.0  # braking acceleration per m/s of excess approach speed [1/s]
+    gravity: 9.81  # , tilt to acceleration [m/s^2]
+    max_tilt: 0.21  # clamp on the filtered roll and pitch [rad]
+    enabled: false  # False passes the command through unchanged
 yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
   mode: fixed  # fixed (the thesis's constant psi_d (4.20): the camera on the...
   travel:  # the travel heading's lead, lag and rate limits
@@ -221,6 +231,8 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
     visual_yaw_std: 0.02  #  [rad]
     visual_gate: 25.0  # chi-square (3 dof) gate of visual updates
     visual_gate_patience: 30  # frames refused before a jump is taken
+    visual_max_jump: 1.5  # a lasting jump larger than this is not
+    scale_range: [0.2, 40.0]  # plausible metres per
     anchor_frames: 30  # R_WM averaged over the first frames of a map
     anchor_position_frames: 10  # p_WM from the offset between the
     initial_position_std: 0.02  # the take-off pose is known [m]

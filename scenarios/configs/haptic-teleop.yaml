@@ -135,6 +135,8 @@ obstacle:  # Where the frontal distance d comes from
       visual_yaw_std: 0.02  #  [rad]
       visual_gate: 25.0  # chi-square (3 dof) gate of visual updates
       visual_gate_patience: 30  # frames refused before a jump is taken
+      visual_max_jump: 1.5  # a lasting jump larger than this is not
+      scale_range: [0.2, 40.0]  # plausible metres per
       anchor_frames: 30  # R_WM averaged over the first frames of a map
       anchor_position_frames: 10  # p_WM from the offset between the
       initial_position_std: 0.02  # the take-off pose is known [m]

@@ -93,6 +93,13 @@ class VisualEkfParams:
     visual_yaw_std: float = 0.02  # [rad]
     visual_gate: float = 25.0  # chi-square (3 dof) gate of visual updates
     visual_gate_patience: int = 30  # frames refused before a jump is taken
+    visual_max_jump: float = 1.5  # a lasting jump larger than this is not
+    #   taken: the map is re-anchored where the filter is (origin and scale
+    #   estimated again) [m]
+    scale_range: tuple[float, float] = (0.2, 40.0)  # plausible metres per
+    #   map unit (the SLAM's first baseline, 0.1 map units, spans 2 cm to
+    #   4 m); a scale outside it is not used: no visual update, no world
+    #   map (a degenerate map's pairs gave 202, then 1.6e53)
     anchor_frames: int = 30  # R_WM averaged over the first frames of a map
     anchor_position_frames: int = 10  # p_WM from the offset between the
     #   filter's camera and the map's over the first frames (the two-view
@@ -124,6 +131,18 @@ class VisualEkfParams:
                      "visual_yaw_std", "visual_gate", "initial_position_std",
                      "pair_max_interval_s", "history_s"):
             require(getattr(self, name) > 0, name, "must be > 0")
+        require(math.isfinite(self.visual_max_jump)
+                and self.visual_max_jump > 0, "visual_max_jump",
+                "must be > 0 m")
+        lo, hi = self.scale_range
+        require(0 < lo < hi, "scale_range",
+                "must be (low, high) with 0 < low < high m per map unit")
+
+    def plausible_scale(self, lam: float) -> bool:
+        """Whether ``lam`` [m per map unit] is finite and in
+        ``scale_range``."""
+        return math.isfinite(lam) and \
+            self.scale_range[0] <= lam <= self.scale_range[1]
 
     @property
     def period(self) -> float:
@@ -399,7 +418,7 @@ class VisualEkf:
                 self.scale_estimator.add_pair(s.scale, dx * w, dy * w)
             s.pair_t, s.pair_visual, s.pair_dr = m.time, v_W, dr_C
         lam = s.scale.scale
-        if not math.isfinite(lam):
+        if not p.plausible_scale(lam):
             return
         if s.anchor_n > 0:
             s.p_WM = (s.anchor_sum_c - lam * s.R_WM @ s.anchor_sum_m) \
@@ -424,18 +443,30 @@ class VisualEkf:
             s.rejected += 1
             if s.rejected < p.visual_gate_patience:  # lasting jump: accept
                 return
+            if float(np.linalg.norm(y[:3])) > p.visual_max_jump:
+                # too far to be drift: the map's origin or scale is wrong
+                self._anchor(s, m, p_WC_est, R_WC_est, at_origin=False)
+                return
         s.rejected = 0
         self._update(s, y, H, R)
         s.last_visual_time = m.time
 
     def _anchor(self, s: VisualEkfState, m: VisualMeasurement, p_WC_est,
-                R_WC_est):
+                R_WC_est, at_origin: bool = True):
         """A new map: its origin is the camera at map_origin_time (with
-        ``anchor_position_averaging`` a first sample of the average)."""
-        p0, rpy0, dr0 = self._lookup(s, m.map_origin_time)
+        ``anchor_position_averaging`` a first sample of the average).
+        ``at_origin=False`` re-anchors a map where the filter's camera is
+        now (a lasting jump beyond ``visual_max_jump``): p_WM follows from
+        this frame once the scale is estimated again."""
         s.R_WM = R_WC_est @ m.R_MC.T
-        s.p_WM = self._camera(p0, rpy0)[0]
-        if self.params.anchor_position_frames > 0:
+        if at_origin:
+            p0, rpy0, _ = self._lookup(s, m.map_origin_time)
+            s.p_WM = self._camera(p0, rpy0)[0]
+        if not at_origin:
+            s.anchor_sum_c = np.array(p_WC_est, float)
+            s.anchor_sum_m = np.array(m.p_MC, float)
+            s.anchor_n = 1
+        elif self.params.anchor_position_frames > 0:
             s.anchor_sum_c = s.p_WM + p_WC_est
             s.anchor_sum_m = np.array(m.p_MC, float)
             s.anchor_n = 2
@@ -476,7 +507,7 @@ class VisualEkf:
         scale is not known yet)."""
         pts = np.asarray(points_M, float).reshape(-1, 3)
         lam = s.scale.scale
-        if not s.anchored or not math.isfinite(lam):
+        if not s.anchored or not self.params.plausible_scale(lam):
             return np.zeros((0, 3))
         return s.p_WM + lam * pts @ s.R_WM.T
 

@@ -40,9 +40,13 @@ def camera_in_map(t, t0, ekf, scale=LAMBDA):
 
 
 def simulate(duration=30.0, lost=(14.0, 18.0), seed=0, visual_rate=15.0,
-             yaw_bias=0.03, params=None, maps=((1.2, 0.5, LAMBDA),)):
+             yaw_bias=0.03, params=None, maps=((1.2, 0.5, LAMBDA),),
+             jump=None, slam_noise=None):
     """maps: (first output time, origin time, scale) of each map in turn
-    (a SLAM reinitialisation starts a new one)."""
+    (a SLAM reinitialisation starts a new one); jump: (time, offset in map
+    units) added to every later SLAM position (a map that slipped);
+    slam_noise: the SLAM position's std in metres (None: 0.004 map
+    units)."""
     rng = np.random.default_rng(seed)
     ekf = dut.VisualEkf(params or dut.VisualEkfParams())
     p_init, rpy_init = truth(0.0)
@@ -67,7 +71,10 @@ def simulate(duration=30.0, lost=(14.0, 18.0), seed=0, visual_rate=15.0,
             t_img = t - 1.0 / 30.0  # one camera frame of latency
             good = not (lost[0] <= t < lost[1])
             p_MC, R_MC = camera_in_map(t_img, t0_map, ekf, scale)
-            p_MC = p_MC + rng.normal(0, 0.004, 3)
+            p_MC = p_MC + rng.normal(0, 0.004 if slam_noise is None
+                                     else slam_noise / scale, 3)
+            if jump is not None and t_img >= jump[0]:
+                p_MC = p_MC + np.asarray(jump[1], float)
             vis = dut.VisualMeasurement(t_img, p_MC, R_MC, i + 1, t0_map,
                                         good)
         ekf.step(s, t, rpy_imu, flow, alt, vis)
@@ -118,6 +125,43 @@ def test_a_new_map_is_anchored_and_rescaled():
     assert np.sqrt(np.mean(err[t > 20] ** 2)) < 0.05
 
 
+def test_an_implausible_scale_is_not_used():
+    # a degenerate new map: 300 m per map unit (its pairs said so); the
+    # filter dead-reckons instead of multiplying its positions by it
+    ekf, s, log = simulate(duration=22.0, lost=(12.0, 15.5),
+                           maps=((1.2, 0.5, LAMBDA), (15.5, 15.2, 300.0)),
+                           slam_noise=0.01)
+    t = np.array([r[0] for r in log])
+    err = np.linalg.norm(np.array([r[1] - r[2] for r in log]), axis=1)
+    valid = np.array([r[4] for r in log])
+    assert s.map_id == 2 and s.scale_value > ekf.params.scale_range[1]
+    assert not valid[t > 16.5].any()  # says it is blind
+    assert err[t > 12].max() < 0.4  # dead reckoning, no jump
+    assert ekf.map_to_world(s, np.ones((4, 3))).shape == (0, 3)
+
+
+def test_a_lasting_jump_beyond_the_limit_re_anchors_the_map():
+    # at 16 s the map slips by 1.2 map units (3.2 m): refused by the gate,
+    # never taken; after the patience the map is re-anchored where the
+    # filter is and its scale estimated again
+    ekf, s, log = simulate(duration=26.0, lost=(40.0, 41.0),
+                           jump=(16.0, (1.2, 0.0, 0.0)))
+    t = np.array([r[0] for r in log])
+    err = np.linalg.norm(np.array([r[1] - r[2] for r in log]), axis=1)
+    assert err[t > 16].max() < 0.3  # never jumps 3 m
+    # the map is tracked again, with the drift of its 2 s refused (the
+    # filter's position when it was re-anchored) and the scale re-estimated
+    assert np.sqrt(np.mean(err[t > 21] ** 2)) < 0.2
+    assert s.last_visual_time > 25.5
+    assert s.scale_value == pytest.approx(LAMBDA, rel=0.05)
+    # a small lasting offset (0.05 units, 14 cm) is still taken as before
+    _, _, small = simulate(duration=22.0, lost=(40.0, 41.0),
+                           jump=(16.0, (0.05, 0.0, 0.0)))
+    err = np.array([r[1] - r[2] for r in small])[np.array(
+        [r[0] for r in small]) > 20.0]
+    assert np.linalg.norm(err, axis=1).mean() > 0.08  # followed the map
+
+
 def test_yaw_bias_is_estimated(run):
     _, s, log = run
     yaw_err = np.array([wrap_angle(r[5] - r[6]) for r in log])
@@ -154,6 +198,13 @@ def test_map_points_to_world(run):
     p_WC0 = p0 + rotation_matrix(*rpy0) @ ekf.p_BC
     p_M = (p_W - p_WC0) @ R_WC0 / LAMBDA
     np.testing.assert_allclose(ekf.map_to_world(s, p_M), p_W, atol=0.1)
+
+
+def test_params_validated_jump_and_scale_range():
+    with pytest.raises(ValueError, match="visual_max_jump"):
+        dut.VisualEkfParams(visual_max_jump=0.0)
+    with pytest.raises(ValueError, match="scale_range"):
+        dut.VisualEkfParams(scale_range=(2.0, 1.0))
 
 
 def test_params_validated():

@@ -1,0 +1,210 @@
+"""Braking-distance limit on the speed toward the sparse map's points.
+
+The saturated field (4.23)-(4.25) pushes away from the nearest obstacle of
+the corridor along the direction of travel, but it does not bound the speed
+at which the drone arrives: a drone that was held back and then released
+(the tracking error large, the command saturated) swings around an obstacle
+at over 1 m/s, and when the corridor turns with the velocity the obstacle
+drops out of it for a frame. This safety filter sits between the
+controller and the AR.Drone and checks every map point within ``range`` of
+the drone, in every direction. A point at distance d_i in unit direction
+u_i (drone -> point) is approached at s_i = v . u_i. The drone can still
+stop short of it, at ``stop_distance`` (centre to point), only while
+
+    s_i <= v_max(d_i) = -a tau + sqrt((a tau)^2 + 2 a max(d_i - d_stop, 0)),
+
+the speed from which a constant deceleration a, applied after the loop's
+reaction time tau, stops within the gap (v tau + v^2 / (2 a) = gap). The
+excess e_i = s_i - v_max(d_i) > 0 marks a violation. One point alone does
+not count: the sparse map has outliers. The filter binds on the
+``min_points``-th largest excess e and on the mean direction u of the
+points with the largest excesses. Then the command's own acceleration
+toward u is removed (tilt: a_f = g theta_d, a_l = -g phi_d in the heading
+frame; climb: zdot_d), and a braking term -gain e u is added (horizontal
+as tilt, vertical as climb rate). Motion across u stays free, so the drone
+slides along the obstacle toward its reference. This is a discrete
+control-barrier condition on the braking distance.
+
+`allowed_speed`, `binding_violation` and `brake_command` are the kernels;
+`ApproachLimit` is the Drake system.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from systems.validation import require
+
+
+@dataclass(frozen=True)
+class ApproachLimitParams:
+    """The braking-distance limit (module doc).
+
+    stop_distance: centre distance to a map point at which the approach
+        speed must be zero [m] (the AR.Drone's 0.265 m hull and a margin).
+    deceleration: the braking deceleration a assumed [m/s^2] (the tilt
+        limit allows g tan(0.21) = 2.1).
+    reaction_time: tau, the loop's latency [s]: attitude response and the
+        estimate's delay.
+    range: map points farther than this are not checked [m].
+    min_points: how many points must violate the limit before it binds
+        (one outlier alone does not).
+    gain: braking acceleration per m/s of excess approach speed [1/s].
+    gravity: [m/s^2], tilt to acceleration.
+    max_tilt: clamp on the filtered roll and pitch [rad].
+    enabled: False passes the command through unchanged.
+    """
+
+    stop_distance: float = 0.5
+    deceleration: float = 1.0
+    reaction_time: float = 0.3
+    range: float = 2.0
+    min_points: int = 3
+    gain: float = 3.0
+    gravity: float = 9.81
+    max_tilt: float = 0.21
+    enabled: bool = True
+
+    def __post_init__(self):
+        for name in ("stop_distance", "deceleration", "range", "gain",
+                     "gravity", "max_tilt"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, "must be > 0")
+        require(math.isfinite(self.reaction_time) and self.reaction_time >= 0,
+                "reaction_time", "must be >= 0 s")
+        require(self.range > self.stop_distance, "range",
+                "must be > stop_distance")
+        require(self.min_points >= 1, "min_points", "must be >= 1")
+
+
+def allowed_speed(distance, params: ApproachLimitParams) -> np.ndarray:
+    """v_max(d) of the module doc: the highest approach speed [m/s] from
+    which the drone stops at ``stop_distance`` (0 at and inside it)."""
+    a, tau = params.deceleration, params.reaction_time
+    gap = np.maximum(np.asarray(distance, float) - params.stop_distance, 0.0)
+    return -a * tau + np.sqrt((a * tau) ** 2 + 2.0 * a * gap)
+
+
+def binding_violation(points, position, velocity,
+                      params: ApproachLimitParams
+                      ) -> tuple[float, np.ndarray, float]:
+    """(e, u, d) of the module doc for world points (N, 3), the drone's
+    position and velocity (3): the ``min_points``-th largest excess e
+    [m/s], the mean direction u (unit, drone -> points) of the points with
+    the largest excesses and their nearest distance d [m]; (0, zeros, nan)
+    when fewer than ``min_points`` points violate the limit."""
+    none = (0.0, np.zeros(3), math.nan)
+    pts = np.asarray(points, float).reshape(-1, 3)
+    p = np.asarray(position, float).reshape(3)
+    v = np.asarray(velocity, float).reshape(3)
+    if pts.shape[0] < params.min_points or not (
+            np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+        return none
+    r = pts - p
+    d = np.linalg.norm(r, axis=1)
+    near = np.isfinite(d) & (d < params.range) & (d > 1e-9)
+    if int(near.sum()) < params.min_points:
+        return none
+    r, d = r[near], d[near]
+    u = r / d[:, None]
+    excess = u @ v - allowed_speed(d, params)
+    k = params.min_points
+    top = np.argpartition(-excess, k - 1)[:k]
+    e = float(excess[top].min())
+    if e <= 0.0:
+        return none
+    direction = u[top].sum(axis=0)
+    n = float(np.linalg.norm(direction))
+    if n < 1e-9:
+        return none
+    return e, direction / n, float(d[top].min())
+
+
+def brake_command(command, excess: float, direction, yaw: float,
+                  params: ApproachLimitParams) -> np.ndarray:
+    """The AR.Drone command (phi_d, theta_d, zdot_d, psidot_d) without its
+    part toward ``direction`` (unit, world) and with the braking term
+    -gain * excess along it (module doc); unchanged for excess <= 0."""
+    out = np.array(command, float).reshape(4)
+    u = np.asarray(direction, float).reshape(3)
+    if excess <= 0.0 or not np.all(np.isfinite(u)) or not math.isfinite(yaw):
+        return out
+    g, c, s = params.gravity, math.cos(yaw), math.sin(yaw)
+    # tilt -> world horizontal acceleration (a_f = g theta, a_l = -g phi)
+    a_f, a_l = g * math.tan(out[1]), -g * math.tan(out[0])
+    a = np.array([c * a_f - s * a_l, s * a_f + c * a_l])
+    u_h = u[:2]
+    n_h = float(np.linalg.norm(u_h))
+    if n_h > 1e-9:
+        w = u_h / n_h
+        toward = float(a @ w)
+        if toward > 0.0:
+            a = a - toward * w
+        a = a - params.gain * excess * n_h * w
+        a_f, a_l = c * a[0] + s * a[1], -s * a[0] + c * a[1]
+        out[1] = float(np.clip(math.atan(a_f / g), -params.max_tilt,
+                               params.max_tilt))
+        out[0] = float(np.clip(math.atan(-a_l / g), -params.max_tilt,
+                               params.max_tilt))
+    if out[2] * u[2] > 0.0:  # climbing toward it
+        out[2] = out[2] * (1.0 - u[2] * u[2])
+    out[2] -= excess * u[2]
+    return out
+
+
+class ApproachLimit(LeafSystem):
+    """The braking-distance safety filter on the AR.Drone command.
+
+    .. pydrake_system::
+        name: ApproachLimit
+        input_ports:
+        - command
+        - sparse_map
+        - estimated_state
+        output_ports:
+        - command
+        - limit
+
+    ``command`` (4) ``[phi_d, theta_d, zdot_d, psidot_d]`` in and out;
+    ``sparse_map``: abstract (N, 3) world points (the 3-D distance's map);
+    ``estimated_state`` (12): position, yaw and velocity. ``limit`` (3):
+    the binding excess e [m/s] (0: free), the nearest distance of its
+    points [m] (NaN: free) and 1 while the filter binds, else 0.
+    """
+
+    def __init__(self, params: ApproachLimitParams = ApproachLimitParams()):
+        super().__init__()
+        self._params = params
+        self._command = self.DeclareVectorInputPort("command", 4)
+        self._map = self.DeclareAbstractInputPort(
+            "sparse_map", AbstractValue.Make(np.zeros((0, 3))))
+        self._state = self.DeclareVectorInputPort("estimated_state", 12)
+        self.DeclareVectorOutputPort("command", 4, self._calc_command)
+        self.DeclareVectorOutputPort("limit", 3, self._calc_limit)
+
+    @property
+    def params(self) -> ApproachLimitParams:
+        return self._params
+
+    def _violation(self, context):
+        if not self._params.enabled:
+            return 0.0, np.zeros(3), math.nan
+        x = self._state.Eval(context)
+        return binding_violation(self._map.Eval(context), x[0:3], x[6:9],
+                                 self._params)
+
+    def _calc_command(self, context, output):
+        u = self._command.Eval(context)
+        e, direction, _ = self._violation(context)
+        yaw = float(self._state.Eval(context)[5])
+        output.SetFromVector(brake_command(u, e, direction, yaw,
+                                           self._params))
+
+    def _calc_limit(self, context, output):
+        e, _, d = self._violation(context)
+        output.SetFromVector([e, d, 1.0 if e > 0.0 else 0.0])

@@ -1,0 +1,141 @@
+"""The braking-distance limit: its speed, its binding points, the filtered
+command and a drone stopped short of a wall it was pushed at."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+
+import systems.controllers.approach_limit as dut
+
+P = dut.ApproachLimitParams()
+
+
+def wall(x=1.0, spacing=0.1, half=0.6):
+    """Points of a wall facing -x at ``x``."""
+    g = np.arange(-half, half + 1e-9, spacing)
+    yy, zz = np.meshgrid(g, g + 1.0)
+    return np.column_stack((np.full(yy.size, x), yy.ravel(), zz.ravel()))
+
+
+def test_allowed_speed_stops_within_the_gap():
+    assert dut.allowed_speed(P.stop_distance, P) == 0.0
+    assert dut.allowed_speed(0.1, P) == 0.0
+    d = np.linspace(P.stop_distance, 2.0, 30)
+    v = dut.allowed_speed(d, P)
+    assert np.all(np.diff(v) > 0)
+    # reaction distance + braking distance = the gap
+    gap = v * P.reaction_time + v ** 2 / (2 * P.deceleration)
+    np.testing.assert_allclose(gap, d - P.stop_distance, atol=1e-12)
+
+
+def test_binding_violation_toward_a_wall_ahead_only():
+    pts = wall(1.0)
+    e, u, d = dut.binding_violation(pts, [0, 0, 1.0], [1.0, 0, 0], P)
+    assert e == pytest.approx(1.0 - dut.allowed_speed(1.0, P), abs=0.02)
+    assert u[0] > 0.99 and d == pytest.approx(1.0)
+    # slow enough, moving along it or away: free
+    for v in ([0.2, 0, 0], [0, 1.0, 0], [-1.0, 0, 0]):
+        e, u, d = dut.binding_violation(pts, [0, 0, 1.0], v, P)
+        assert e == 0.0 and not np.any(u) and math.isnan(d)
+    # beyond range: free
+    assert dut.binding_violation(wall(2.5), [0, 0, 1.0], [2.0, 0, 0], P)[0] \
+        == 0.0
+
+
+def test_an_outlier_alone_does_not_bind():
+    one = np.array([[0.7, 0.0, 1.0]])
+    assert dut.binding_violation(one, [0, 0, 1.0], [1.0, 0, 0], P)[0] == 0.0
+    three = np.repeat(one, 3, axis=0)
+    assert dut.binding_violation(three, [0, 0, 1.0], [1.0, 0, 0], P)[0] > 0
+    # NaN state or empty map: free
+    assert dut.binding_violation(three, [np.nan, 0, 1], [1, 0, 0], P)[0] == 0
+    assert dut.binding_violation(np.zeros((0, 3)), [0, 0, 1], [1, 0, 0],
+                                 P)[0] == 0
+
+
+@pytest.mark.parametrize("yaw", [0.0, 1.1, -2.5])
+def test_brake_command_takes_out_the_approach_and_keeps_the_rest(yaw):
+    # obstacle along world +x; the command accelerates toward it and to +y
+    c, s = math.cos(yaw), math.sin(yaw)
+    a_world = np.array([1.5, 0.8])  # m/s^2
+    a_f, a_l = c * a_world[0] + s * a_world[1], -s * a_world[0] + c * a_world[1]
+    cmd = [math.atan(-a_l / 9.81), math.atan(a_f / 9.81), 0.3, 0.1]
+    out = dut.brake_command(cmd, 0.5, [1.0, 0.0, 0.0], yaw, P)
+    f, l_ = 9.81 * math.tan(out[1]), -9.81 * math.tan(out[0])
+    a_out = np.array([c * f - s * l_, s * f + c * l_])
+    assert a_out[0] == pytest.approx(-P.gain * 0.5, abs=1e-9)  # braking
+    assert a_out[1] == pytest.approx(0.8, abs=1e-9)  # across: kept
+    assert out[2] == pytest.approx(0.3) and out[3] == 0.1
+    # no excess: unchanged
+    np.testing.assert_array_equal(dut.brake_command(cmd, 0.0, [1, 0, 0], yaw,
+                                                    P), cmd)
+
+
+def test_brake_command_on_an_obstacle_above():
+    out = dut.brake_command([0.0, 0.0, 0.5, 0.0], 0.4, [0.0, 0.0, 1.0],
+                            0.0, P)
+    assert out[2] == pytest.approx(-0.4)  # climb toward it gone, then down
+    assert out[0] == 0.0 and out[1] == 0.0
+
+
+def test_brake_command_clamps_the_tilt():
+    out = dut.brake_command([0.0, 0.0, 0.0, 0.0], 5.0, [1.0, 0.0, 0.0],
+                            0.0, P)
+    assert out[1] == pytest.approx(-P.max_tilt)
+
+
+def test_a_drone_pushed_at_a_wall_stops_short_of_it():
+    """Point mass, tilt lag 0.1 s, the controller pushing at the full tilt
+    toward a wall 2 m ahead from 1.2 m/s: the filtered command stops it
+    outside the hull's 0.265 m; unfiltered it hits."""
+    pts = wall(2.0, spacing=0.05)
+
+    def fly(filtered):
+        p, v, tilt = np.array([0.0, 0.0, 1.0]), np.array([1.2, 0, 0]), 0.0
+        dt, closest = 0.01, 9.0
+        for _ in range(600):
+            cmd = np.array([0.0, 0.21, 0.0, 0.0])
+            if filtered:
+                e, u, _ = dut.binding_violation(pts, p, v, P)
+                cmd = dut.brake_command(cmd, e, u, 0.0, P)
+            tilt += (cmd[1] - tilt) * dt / 0.1
+            v = v + np.array([9.81 * math.tan(tilt), 0, 0]) * dt
+            p = p + v * dt
+            closest = min(closest, 2.0 - p[0])
+        return closest
+
+    assert fly(True) > 0.265 + 0.1
+    assert fly(False) < 0.0
+
+
+def test_system_ports_and_pass_through_when_disabled():
+    def evaluate(params, v):
+        system = dut.ApproachLimit(params)
+        ctx = system.CreateDefaultContext()
+        x = np.zeros(12)
+        x[2], x[6] = 1.0, v
+        system.GetInputPort("command").FixValue(ctx, [0.0, 0.1, 0.0, 0.0])
+        system.GetInputPort("sparse_map").FixValue(
+            ctx, AbstractValue.Make(wall(1.0)))
+        system.GetInputPort("estimated_state").FixValue(ctx, x)
+        return (system.GetOutputPort("command").Eval(ctx),
+                system.GetOutputPort("limit").Eval(ctx))
+
+    cmd, limit = evaluate(P, 1.0)
+    assert cmd[1] < 0 and limit[0] > 0 and limit[1] == pytest.approx(1.0)
+    assert limit[2] == 1.0
+    cmd, limit = evaluate(P, 0.1)
+    np.testing.assert_allclose(cmd, [0.0, 0.1, 0.0, 0.0])
+    assert limit[2] == 0.0 and math.isnan(limit[1])
+    cmd, limit = evaluate(dut.ApproachLimitParams(enabled=False), 1.0)
+    np.testing.assert_allclose(cmd, [0.0, 0.1, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("field, value", [
+    ("stop_distance", 0.0), ("deceleration", -1.0), ("reaction_time", -0.1),
+    ("range", 0.3), ("min_points", 0), ("max_tilt", math.nan)])
+def test_params_validated(field, value):
+    with pytest.raises(ValueError, match=field):
+        dut.ApproachLimitParams(**{field: value})
