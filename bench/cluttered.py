@@ -9,7 +9,8 @@ clearance (centre distance to the nearest obstacle box - hull_radius) and
 where, the time the reference was given up (true error > give_up_error)
 and the time it was slowed (governed pace < slowed_pace), the tracking
 RMSE away from the obstacles, the SLAM's position RMSE and how long the
-SLAM was lost; exit code 1 if any seed collides. Long (the renders and
+SLAM was lost, and why a run stopped early (diverged, failed); exit code 1
+if any seed collides or stops early. Long (the renders and
 the SLAM: ~0.35x real time on 2 cores, ~2.5 min per 45 s seed; several
 times that on a shared machine). From the repository root:
 
@@ -46,17 +47,18 @@ def _cell(value, fmt, width):
 
 
 def table(rows) -> str:
-    """The per-seed table (rows: (seed, label, metrics dict, diverged))."""
+    """The per-seed table (rows: (seed, label, metrics dict, why the run
+    stopped early or None))."""
     head = "seed  set      " + " ".join(title for _, title, _ in COLUMNS) \
         + "  nearest (at min clearance)"
     lines = [head]
-    for seed, label, m, diverged in rows:
+    for seed, label, m, stopped in rows:
         cells = " ".join(_cell(m.get(key, {}).get("value"), fmt, len(title))
                          for key, title, fmt in COLUMNS)
         at = m.get("min_clearance_at", {})
         nearest = f"{at.get('note', '')} at {at.get('value', float('nan')):.1f} s"
         lines.append(f"{seed:4d}  {label:<8} {cells}  {nearest}"
-                     + (f"  DIVERGED: {diverged}" if diverged else ""))
+                     + (f"  {stopped}" if stopped else ""))
     return "\n".join(lines)
 
 
@@ -80,12 +82,14 @@ def main(argv=None) -> int:
             "world.layout=cluttered", *args.overrides], seed=seed,
             duration=args.duration, out=out / f"seed{seed}", plots=True,
             replay=True, quiet=True)
-        rows.append((seed, label, r.metrics, r.diverged))
+        stopped = None if r.status == "complete" else \
+            f"{r.status.upper()}: {r.reason or r.diverged}"
+        rows.append((seed, label, r.metrics, stopped))
         print(table(rows[-1:]).splitlines()[-1], flush=True)
     print(table(rows))
     print(f"runs in {out}")
-    bad = any(d or (m.get("collisions", {}).get("value") or 0) > 0
-              for _, _, m, d in rows)
+    bad = any(stopped or (m.get("collisions", {}).get("value") or 0) > 0
+              for _, _, m, stopped in rows)
     return 1 if bad else 0
 
 

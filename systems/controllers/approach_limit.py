@@ -25,7 +25,16 @@ as tilt, vertical as climb rate). Motion across u stays free, so the drone
 slides along the obstacle toward its reference. This is a discrete
 control-barrier condition on the braking distance.
 
-`allowed_speed`, `binding_violation` and `brake_command` are the kernels;
+A map holds only what the camera has seen. With ``unseen_speed`` finite,
+the drone also may not fly faster than that in a direction the forward
+camera does not look: while its horizontal velocity is more than
+``view_half_angle`` off the heading, the excess |v_h| - unseen_speed along
+v_h binds like a map point's (the travel heading turns more slowly than
+the lemniscate at its tips, and an obstacle past the turn is not in the
+map yet).
+
+`allowed_speed`, `binding_violation`, `unseen_violation` and
+`brake_command` are the kernels;
 `ApproachLimit` is the Drake system.
 """
 
@@ -57,6 +66,10 @@ class ApproachLimitParams:
     gain: braking acceleration per m/s of excess approach speed [1/s].
     gravity: [m/s^2], tilt to acceleration.
     max_tilt: clamp on the filtered roll and pitch [rad].
+    unseen_speed: the horizontal speed allowed in a direction the camera
+        does not look [m/s] (inf: no such limit).
+    view_half_angle: a direction more than this off the heading counts as
+        not looked at [rad] (the forward camera's half width is 0.73).
     enabled: False passes the command through unchanged.
     """
 
@@ -68,6 +81,8 @@ class ApproachLimitParams:
     gain: float = 3.0
     gravity: float = 9.81
     max_tilt: float = 0.21
+    unseen_speed: float = math.inf
+    view_half_angle: float = 0.6
     enabled: bool = True
 
     def __post_init__(self):
@@ -80,6 +95,10 @@ class ApproachLimitParams:
         require(self.range > self.stop_distance, "range",
                 "must be > stop_distance")
         require(self.min_points >= 1, "min_points", "must be >= 1")
+        require(self.unseen_speed >= 0, "unseen_speed",
+                "must be >= 0 m/s (inf: off)")
+        require(0 < self.view_half_angle < math.pi, "view_half_angle",
+                "must be in (0, pi) rad")
 
 
 def allowed_speed(distance, params: ApproachLimitParams) -> np.ndarray:
@@ -123,6 +142,24 @@ def binding_violation(points, position, velocity,
     if n < 1e-9:
         return none
     return e, direction / n, float(d[top].min())
+
+
+def unseen_violation(velocity, yaw: float, params: ApproachLimitParams
+                     ) -> tuple[float, np.ndarray]:
+    """(e, u): the excess |v_h| - unseen_speed [m/s] and the horizontal
+    direction of travel u when v_h is more than ``view_half_angle`` off
+    the heading ``yaw`` (module doc); (0, zeros) otherwise."""
+    v = np.asarray(velocity, float).reshape(3)
+    speed = float(np.hypot(v[0], v[1]))
+    if not (math.isfinite(params.unseen_speed) and math.isfinite(yaw)
+            and math.isfinite(speed)) or speed <= params.unseen_speed:
+        return 0.0, np.zeros(3)
+    off = math.atan2(v[1], v[0]) - yaw
+    off = math.atan2(math.sin(off), math.cos(off))
+    if abs(off) <= params.view_half_angle:
+        return 0.0, np.zeros(3)
+    return speed - params.unseen_speed, np.array([v[0] / speed,
+                                                  v[1] / speed, 0.0])
 
 
 def brake_command(command, excess: float, direction, yaw: float,
@@ -192,19 +229,25 @@ class ApproachLimit(LeafSystem):
         return self._params
 
     def _violation(self, context):
+        """(e, u, d, which): the larger of the map's and the view's
+        violations; which 1 (map), 2 (view) or 0 (free)."""
         if not self._params.enabled:
-            return 0.0, np.zeros(3), math.nan
+            return 0.0, np.zeros(3), math.nan, 0
         x = self._state.Eval(context)
-        return binding_violation(self._map.Eval(context), x[0:3], x[6:9],
-                                 self._params)
+        e, u, d = binding_violation(self._map.Eval(context), x[0:3], x[6:9],
+                                    self._params)
+        e_view, u_view = unseen_violation(x[6:9], float(x[5]), self._params)
+        if e_view > e:
+            return e_view, u_view, math.nan, 2
+        return e, u, d, 1 if e > 0.0 else 0
 
     def _calc_command(self, context, output):
         u = self._command.Eval(context)
-        e, direction, _ = self._violation(context)
+        e, direction, _, _ = self._violation(context)
         yaw = float(self._state.Eval(context)[5])
         output.SetFromVector(brake_command(u, e, direction, yaw,
                                            self._params))
 
     def _calc_limit(self, context, output):
-        e, _, d = self._violation(context)
-        output.SetFromVector([e, d, 1.0 if e > 0.0 else 0.0])
+        e, _, d, which = self._violation(context)
+        output.SetFromVector([e, d, which])

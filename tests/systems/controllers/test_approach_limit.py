@@ -139,3 +139,31 @@ def test_system_ports_and_pass_through_when_disabled():
 def test_params_validated(field, value):
     with pytest.raises(ValueError, match=field):
         dut.ApproachLimitParams(**{field: value})
+
+
+def test_unseen_direction_speed_limit():
+    p = dut.ApproachLimitParams(unseen_speed=0.15)
+    # flying sideways (90 deg off the heading) at 0.5 m/s: 0.35 too fast
+    e, u = dut.unseen_violation([0.0, 0.5, 0.0], 0.0, p)
+    assert e == pytest.approx(0.35) and u == pytest.approx([0, 1, 0])
+    # within the view, slow enough, or the limit off: free
+    assert dut.unseen_violation([0.5, 0.2, 0.0], 0.0, p)[0] == 0.0
+    assert dut.unseen_violation([0.0, 0.1, 0.0], 0.0, p)[0] == 0.0
+    assert dut.unseen_violation([0.0, 0.5, 0.0], 0.0, P)[0] == 0.0
+    # the heading wraps: yaw 3.1, flying along -x is in view
+    assert dut.unseen_violation([-0.5, 0.01, 0.0], 3.1, p)[0] == 0.0
+
+
+def test_system_reports_what_binds():
+    system = dut.ApproachLimit(dut.ApproachLimitParams(unseen_speed=0.15))
+    ctx = system.CreateDefaultContext()
+    x = np.zeros(12)
+    x[2], x[7] = 1.0, 0.6  # sideways, nothing mapped
+    system.GetInputPort("command").FixValue(ctx, [-0.1, 0.0, 0.0, 0.0])
+    system.GetInputPort("sparse_map").FixValue(
+        ctx, AbstractValue.Make(np.zeros((0, 3))))
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    limit = system.GetOutputPort("limit").Eval(ctx)
+    assert limit[0] == pytest.approx(0.45) and limit[2] == 2.0
+    cmd = system.GetOutputPort("command").Eval(ctx)
+    assert cmd[0] > 0  # phi_d > 0: accelerates to the right, braking +y
