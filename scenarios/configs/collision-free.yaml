@@ -127,6 +127,8 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     gain: 3.0  # braking acceleration per m/s of excess approach speed [1/s]
     gravity: 9.81  # , tilt to acceleration [m/s^2]
     max_tilt: 0.21  # clamp on the filtered roll and pitch [rad]
+    unseen_speed: .inf  # the horizontal speed allowed in a direction the camera does n... [m/s]
+    view_half_angle: 0.6  # a direction more than this off the heading counts as not look... [rad]
     enabled: false  # False passes the command through unchanged
 yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
   mode: fixed  # fixed (the thesis's constant psi_d (4.20): the camera on the...
