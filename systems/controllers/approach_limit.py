@@ -73,6 +73,8 @@ class ApproachLimitParams:
     enabled: False passes the command through unchanged.
     """
 
+    _ALLOW_INF = ("unseen_speed",)
+
     stop_distance: float = 0.5
     deceleration: float = 1.0
     reaction_time: float = 0.3
