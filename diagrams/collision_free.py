@@ -396,6 +396,9 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                         h.approach_limit.GetInputPort("sparse_map"))
         builder.Connect(h.feedback,
                         h.approach_limit.GetInputPort("estimated_state"))
+        if map_source == "map":  # the SLAM's map: current while it tracks
+            builder.Connect(h.visual["visual_valid"],
+                            h.approach_limit.GetInputPort("map_valid"))
         h.drone_command = h.approach_limit.GetOutputPort("command")
     builder.Connect(h.drone_command, plant.GetInputPort("command"))
 

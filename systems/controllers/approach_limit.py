@@ -31,7 +31,8 @@ camera does not look: while its horizontal velocity is more than
 ``view_half_angle`` off the heading, the excess |v_h| - unseen_speed along
 v_h binds like a map point's (the travel heading turns more slowly than
 the lemniscate at its tips, and an obstacle past the turn is not in the
-map yet).
+map yet). While the map is not current (``map_valid`` 0: the SLAM lost,
+a new map without its scale yet) every direction counts as not looked at.
 
 `allowed_speed`, `binding_violation`, `unseen_violation` and
 `brake_command` are the kernels;
@@ -146,11 +147,12 @@ def binding_violation(points, position, velocity,
     return e, direction / n, float(d[top].min())
 
 
-def unseen_violation(velocity, yaw: float, params: ApproachLimitParams
-                     ) -> tuple[float, np.ndarray]:
+def unseen_violation(velocity, yaw: float, params: ApproachLimitParams,
+                     blind: bool = False) -> tuple[float, np.ndarray]:
     """(e, u): the excess |v_h| - unseen_speed [m/s] and the horizontal
     direction of travel u when v_h is more than ``view_half_angle`` off
-    the heading ``yaw`` (module doc); (0, zeros) otherwise."""
+    the heading ``yaw``, or in any direction when ``blind`` (module doc);
+    (0, zeros) otherwise."""
     v = np.asarray(velocity, float).reshape(3)
     speed = float(np.hypot(v[0], v[1]))
     if not (math.isfinite(params.unseen_speed) and math.isfinite(yaw)
@@ -158,7 +160,7 @@ def unseen_violation(velocity, yaw: float, params: ApproachLimitParams
         return 0.0, np.zeros(3)
     off = math.atan2(v[1], v[0]) - yaw
     off = math.atan2(math.sin(off), math.cos(off))
-    if abs(off) <= params.view_half_angle:
+    if abs(off) <= params.view_half_angle and not blind:
         return 0.0, np.zeros(3)
     return speed - params.unseen_speed, np.array([v[0] / speed,
                                                   v[1] / speed, 0.0])
@@ -205,13 +207,15 @@ class ApproachLimit(LeafSystem):
         - command
         - sparse_map
         - estimated_state
+        - map_valid (optional)
         output_ports:
         - command
         - limit
 
     ``command`` (4) ``[phi_d, theta_d, zdot_d, psidot_d]`` in and out;
     ``sparse_map``: abstract (N, 3) world points (the 3-D distance's map);
-    ``estimated_state`` (12): position, yaw and velocity. ``limit`` (3):
+    ``estimated_state`` (12): position, yaw and velocity; ``map_valid`` (1,
+    0/1; unconnected: valid): 0 while the map is not current. ``limit`` (3):
     the binding excess e [m/s] (0: free), the nearest distance of its
     points [m] (NaN: free) and 1 while the filter binds, else 0.
     """
@@ -223,6 +227,7 @@ class ApproachLimit(LeafSystem):
         self._map = self.DeclareAbstractInputPort(
             "sparse_map", AbstractValue.Make(np.zeros((0, 3))))
         self._state = self.DeclareVectorInputPort("estimated_state", 12)
+        self._map_valid = self.DeclareVectorInputPort("map_valid", 1)
         self.DeclareVectorOutputPort("command", 4, self._calc_command)
         self.DeclareVectorOutputPort("limit", 3, self._calc_limit)
 
@@ -238,7 +243,10 @@ class ApproachLimit(LeafSystem):
         x = self._state.Eval(context)
         e, u, d = binding_violation(self._map.Eval(context), x[0:3], x[6:9],
                                     self._params)
-        e_view, u_view = unseen_violation(x[6:9], float(x[5]), self._params)
+        blind = (self._map_valid.HasValue(context)
+                 and self._map_valid.Eval(context)[0] < 0.5)
+        e_view, u_view = unseen_violation(x[6:9], float(x[5]), self._params,
+                                          blind)
         if e_view > e:
             return e_view, u_view, math.nan, 2
         return e, u, d, 1 if e > 0.0 else 0

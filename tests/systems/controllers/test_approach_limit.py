@@ -167,3 +167,22 @@ def test_system_reports_what_binds():
     assert limit[0] == pytest.approx(0.45) and limit[2] == 2.0
     cmd = system.GetOutputPort("command").Eval(ctx)
     assert cmd[0] > 0  # phi_d > 0: accelerates to the right, braking +y
+
+
+def test_a_map_not_current_limits_every_direction():
+    p = dut.ApproachLimitParams(unseen_speed=0.15)
+    assert dut.unseen_violation([0.5, 0.0, 0.0], 0.0, p)[0] == 0.0
+    e, u = dut.unseen_violation([0.5, 0.0, 0.0], 0.0, p, blind=True)
+    assert e == pytest.approx(0.35) and u == pytest.approx([1, 0, 0])
+    system = dut.ApproachLimit(p)
+    ctx = system.CreateDefaultContext()
+    x = np.zeros(12)
+    x[6] = 0.5  # straight ahead, in view
+    system.GetInputPort("command").FixValue(ctx, [0.0, 0.1, 0.0, 0.0])
+    system.GetInputPort("sparse_map").FixValue(
+        ctx, AbstractValue.Make(np.zeros((0, 3))))
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    assert system.GetOutputPort("limit").Eval(ctx)[2] == 0.0
+    system.GetInputPort("map_valid").FixValue(ctx, [0.0])
+    assert system.GetOutputPort("limit").Eval(ctx)[2] == 2.0
+    assert system.GetOutputPort("command").Eval(ctx)[1] < 0  # braking
