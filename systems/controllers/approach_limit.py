@@ -33,6 +33,9 @@ v_h binds like a map point's (the travel heading turns more slowly than
 the lemniscate at its tips, and an obstacle past the turn is not in the
 map yet). While the map is not current (``map_valid`` 0: the SLAM lost,
 a new map without its scale yet) every direction counts as not looked at.
+``max_speed`` caps the horizontal speed in every direction the same way
+(a drone that fell behind its reference otherwise sprints after it at the
+tilt limit: 2.2 m/s measured, where the SLAM loses its track).
 
 `allowed_speed`, `binding_violation`, `unseen_violation` and
 `brake_command` are the kernels;
@@ -71,10 +74,12 @@ class ApproachLimitParams:
         does not look [m/s] (inf: no such limit).
     view_half_angle: a direction more than this off the heading counts as
         not looked at [rad] (the forward camera's half width is 0.73).
+    max_speed: the horizontal speed allowed in any direction [m/s] (inf:
+        none).
     enabled: False passes the command through unchanged.
     """
 
-    _ALLOW_INF = ("unseen_speed",)
+    _ALLOW_INF = ("unseen_speed", "max_speed")
 
     stop_distance: float = 0.5
     deceleration: float = 1.0
@@ -86,6 +91,7 @@ class ApproachLimitParams:
     max_tilt: float = 0.21
     unseen_speed: float = math.inf
     view_half_angle: float = 0.6
+    max_speed: float = math.inf
     enabled: bool = True
 
     def __post_init__(self):
@@ -100,6 +106,7 @@ class ApproachLimitParams:
         require(self.min_points >= 1, "min_points", "must be >= 1")
         require(self.unseen_speed >= 0, "unseen_speed",
                 "must be >= 0 m/s (inf: off)")
+        require(self.max_speed > 0, "max_speed", "must be > 0 m/s (inf: off)")
         require(0 < self.view_half_angle < math.pi, "view_half_angle",
                 "must be in (0, pi) rad")
 
@@ -149,21 +156,24 @@ def binding_violation(points, position, velocity,
 
 def unseen_violation(velocity, yaw: float, params: ApproachLimitParams,
                      blind: bool = False) -> tuple[float, np.ndarray]:
-    """(e, u): the excess |v_h| - unseen_speed [m/s] and the horizontal
-    direction of travel u when v_h is more than ``view_half_angle`` off
-    the heading ``yaw``, or in any direction when ``blind`` (module doc);
-    (0, zeros) otherwise."""
+    """(e, u): the excess of the horizontal speed |v_h| over its limit
+    [m/s] and the horizontal direction of travel u; the limit is
+    ``unseen_speed`` when v_h is more than ``view_half_angle`` off the
+    heading ``yaw`` or when ``blind``, else ``max_speed`` (module doc);
+    (0, zeros) within it."""
     v = np.asarray(velocity, float).reshape(3)
     speed = float(np.hypot(v[0], v[1]))
-    if not (math.isfinite(params.unseen_speed) and math.isfinite(yaw)
-            and math.isfinite(speed)) or speed <= params.unseen_speed:
+    if not (math.isfinite(yaw) and math.isfinite(speed)) or speed <= min(
+            params.unseen_speed, params.max_speed):
         return 0.0, np.zeros(3)
     off = math.atan2(v[1], v[0]) - yaw
     off = math.atan2(math.sin(off), math.cos(off))
-    if abs(off) <= params.view_half_angle and not blind:
+    unseen = blind or abs(off) > params.view_half_angle
+    limit = min(params.unseen_speed, params.max_speed) if unseen \
+        else params.max_speed
+    if speed <= limit:
         return 0.0, np.zeros(3)
-    return speed - params.unseen_speed, np.array([v[0] / speed,
-                                                  v[1] / speed, 0.0])
+    return speed - limit, np.array([v[0] / speed, v[1] / speed, 0.0])
 
 
 def brake_command(command, excess: float, direction, yaw: float,

@@ -186,3 +186,14 @@ def test_a_map_not_current_limits_every_direction():
     system.GetInputPort("map_valid").FixValue(ctx, [0.0])
     assert system.GetOutputPort("limit").Eval(ctx)[2] == 2.0
     assert system.GetOutputPort("command").Eval(ctx)[1] < 0  # braking
+
+
+def test_max_speed_in_every_direction():
+    p = dut.ApproachLimitParams(max_speed=1.0)
+    e, u = dut.unseen_violation([1.2, 0.0, 0.5], 0.0, p)  # ahead, in view
+    assert e == pytest.approx(0.2) and u == pytest.approx([1, 0, 0])
+    assert dut.unseen_violation([0.9, 0.0, 0.0], 0.0, p)[0] == 0.0
+    both = dut.ApproachLimitParams(max_speed=1.0, unseen_speed=0.15)
+    assert dut.unseen_violation([0.0, 0.5, 0.0], 0.0, both)[0] == \
+        pytest.approx(0.35)
+    assert dut.unseen_violation([0.5, 0.0, 0.0], 0.0, both)[0] == 0.0
