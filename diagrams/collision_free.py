@@ -19,6 +19,9 @@
         --distance, direction, valid--> 3-D repulsion (CollisionAvoidance3d)
         --angle_offset--> sliding mode; --climb_rate_offset--> added to the
         sliding mode's zdot_d before the AR.Drone
+        [approach limit given: that command --> ApproachLimit (the speed
+            toward the same map's points kept within its braking
+            distance) --> AR.Drone]
         [heading given: lemniscate --> travel heading --yaw_reference-->
         sliding mode: the camera turned toward the direction of travel]
 

@@ -179,8 +179,20 @@ class AvoidanceConfig:
         (min clearance -0.19/-0.41 m against -0.40/-0.43 m).
     approach_limit: the 3-D pair's braking-distance filter on the flown
         command (`systems.controllers.approach_limit.ApproachLimit`: the
-        speed toward any map point within ``range`` kept low enough to
-        stop at ``stop_distance``); logged as ``approach/*``.
+        speed toward any point of the same map within ``range`` kept low
+        enough to stop at ``stop_distance``, centre to point; the frontal
+        pair flies without it); logged as ``approach/*``. On: measured
+        with the travel heading (45 s, `bench/cluttered.py`), on the
+        perfect map and SLAM localization no contact on seeds 0-3 (min
+        body clearance 0.24/0.22/0.05/0.22 m; without it 1/0/-/0, the
+        seed-2 run died of a degenerate map's scale, since refused by the
+        visual EKF's ``scale_range``), held-out seeds 4-7 PLACEHOLDER_HO;
+        on the SLAM's own map 0/2/6/0 on seeds 0-3 (8; 13 without); with
+        the fixed yaw 3/5/4/PLACEHOLDER_F3 (14 without). Its
+        ``unseen_speed`` and ``max_speed`` (off) were measured only with
+        other options: governed pace + max_speed 1 m/s gave 1/3/2 on
+        seeds 2/1/3, max_speed 1 + unseen_speed 0.3 beyond 1 rad + the
+        map memory 3/8/0.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -198,7 +210,7 @@ class AvoidanceConfig:
     yield_distance: float = 0.6
     memory: bool = False
     approach_limit: ApproachLimitParams = field(
-        default_factory=lambda: ApproachLimitParams(enabled=False))
+        default_factory=ApproachLimitParams)
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,

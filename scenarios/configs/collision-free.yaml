@@ -130,7 +130,7 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     unseen_speed: .inf  # the horizontal speed allowed in a direction the camera does n... [m/s]
     view_half_angle: 0.6  # a direction more than this off the heading counts as not look... [rad]
     max_speed: .inf  # the horizontal speed allowed in any direction (inf: none) [m/s]
-    enabled: false  # False passes the command through unchanged
+    enabled: true  # False passes the command through unchanged
 yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
   mode: fixed  # fixed (the thesis's constant psi_d (4.20): the camera on the...
   travel:  # the travel heading's lead, lag and rate limits

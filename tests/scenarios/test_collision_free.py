@@ -165,6 +165,24 @@ def test_cluttered_truth_map_passes_the_first_obstacles(tmp_path):
     assert m["collisions"]["value"] == 0
     assert m["min_clearance"]["value"] > 0.0
     assert m["repulsion_active_fraction"]["value"] > 0.05
+    # the braking-distance filter (on by default) held the approach
+    binding = np.asarray(r.log["approach/binding"])
+    assert (binding == 1).mean() > 0.01 and set(binding) <= {0.0, 1.0}
+    assert np.nanmin(r.log["approach/distance"]) > 0.265  # outside the hull
+
+
+def test_cluttered_approach_limit_can_be_left_out():
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", "localization=truth", "frames=[]",
+        "avoidance.approach_limit.enabled=false"])
+    names = {s.get_name() for s in dut.build(config, None)
+             .diagram.GetSystems()}
+    assert "approach_limit" not in names and "collision_avoidance_3d" in names
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", "localization=truth", "frames=[]"])
+    names = {s.get_name() for s in dut.build(config, None)
+             .diagram.GetSystems()}
+    assert "approach_limit" in names
 
 
 def test_cluttered_travel_heading_and_governor(tmp_path):
@@ -210,14 +228,14 @@ def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
     lemniscate by up to 0.12 m and the drone follows it, while the travel
     heading follows the lemniscate itself (not the weave's swings); with
     the governed pace the config is refused, naming the field (true
-    feedback, the
-    repulsion off so that only the weave moves the drone off the path,
-    10 s)."""
+    feedback, the repulsion and the approach limit off so that only the
+    weave moves the drone off the path, 10 s)."""
     from systems.references import make_reference
 
     config = load_config(dut.CollisionFreeConfig, None, [
         "world.layout=cluttered", "yaw.mode=travel", "weave.amplitude=0.12",
         "avoidance.repulsion_3d.enabled=false",
+        "avoidance.approach_limit.enabled=false",
         *_truth_overrides("duration=10")])
     r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
                      replay=False, quiet=True)
