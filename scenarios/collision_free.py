@@ -24,7 +24,11 @@ error > ``give_up_error``), tracking away from obstacles; plots
 the obstacles. ``python bench/cluttered.py`` runs the seeds.
 Within ``avoidance.yield_distance`` (0.6 m) of a mapped obstacle the
 tracking command loses its component toward it
-(`systems.controllers.potential_field.yield_command`), and the SLAM runs
+(`systems.controllers.potential_field.yield_command`); the flown command
+then passes the braking-distance filter
+(`systems.controllers.approach_limit.ApproachLimit`, ``avoidance.approach_limit``:
+the speed toward any map point within 2 m kept low enough to stop 0.5 m
+from it; logged as ``approach/*``), and the SLAM runs
 with bucketed keypoints and parallax-paired keyframes (`_turning_slam`).
 ``yaw.mode=travel`` (auto: in the cluttered world) turns the camera
 toward the direction of travel (`systems.references.heading.TravelHeading`,
@@ -71,8 +75,9 @@ pair (``avoidance.mode=3d``) logs ``avoidance/*`` as ``repulsive_vector``
 and ``obstacle/*`` also has ``direction`` (3), ``num_points`` and
 ``clearance`` (the true distance from the centre to the nearest obstacle
 box, negative inside: minus ``hull_radius`` it is the body clearance);
-``heading/*`` (psi_d, psidot_d)
-with the travel heading, ``governor/*`` with the governed pace.
+``approach/*`` (excess [m/s], distance [m], binding: 1 map, 2 speed
+limit, 0 free) with the braking-distance filter, ``heading/*`` (psi_d,
+psidot_d) with the travel heading, ``governor/*`` with the governed pace.
 Camera frames with the tracked features drawn go to ``frames/*.png``.
 """
 
@@ -188,7 +193,7 @@ class AvoidanceConfig:
         seed-2 run died of a degenerate map's scale, since refused by the
         visual EKF's ``scale_range``), held-out seeds 4-7 PLACEHOLDER_HO;
         on the SLAM's own map 0/2/6/0 on seeds 0-3 (8; 13 without); with
-        the fixed yaw 3/5/4/PLACEHOLDER_F3 (14 without). Its
+        the fixed yaw 3/5/4/2, as without. Its
         ``unseen_speed`` and ``max_speed`` (off) were measured only with
         other options: governed pace + max_speed 1 m/s gave 1/3/2 on
         seeds 2/1/3, max_speed 1 + unseen_speed 0.3 beyond 1 rad + the
