@@ -191,8 +191,10 @@ class AvoidanceConfig:
         perfect map and SLAM localization no contact on seeds 0-3 (min
         body clearance 0.24/0.22/0.05/0.22 m; without it 1/0/-/0, the
         seed-2 run died of a degenerate map's scale, since refused by the
-        visual EKF's ``scale_range``), held-out seeds 4-7 PLACEHOLDER_HO;
-        on the SLAM's own map 0/2/6/0 on seeds 0-3 (8; 13 without); with
+        visual EKF's ``scale_range``), on held-out seeds 4-7 3/0/0/0 (seed
+        4: the visual EKF 0.33 m off while it reported 0.03 m); on the
+        SLAM's own map 0/2/6/0 on seeds 0-3 and 4/6/2/2 on 4-7 (22; 29
+        without: the obstacles struck hold no map point); with
         the fixed yaw 3/5/4/2, as without. Its
         ``unseen_speed`` and ``max_speed`` (off) were measured only with
         other options: governed pace + max_speed 1 m/s gave 1/3/2 on
