@@ -158,6 +158,8 @@ slam:  # the localization chain for `localization` other than truth (`...
     visual_yaw_std: 0.02  #  [rad]
     visual_gate: 25.0  # chi-square (3 dof) gate of visual updates
     visual_gate_patience: 30  # frames refused before a jump is taken
+    map_drift_walk: 0.005  # random walk of the map's offset m
+    anchor_std: 0.01  # a new map's own offset noise beside the
     visual_max_jump: 1.5  # a lasting jump larger than this is not
     scale_range: [0.2, 40.0]  # plausible metres per
     anchor_frames: 30  # R_WM averaged over the first frames of a map

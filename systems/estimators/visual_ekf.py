@@ -4,9 +4,10 @@ The thesis localises the AR.Drone with PTAM fused with the inertial and
 altitude measurements by "an EKF and a scale estimator" [28, 29]. This is
 that fusion for the project's sensors:
 
-- EKF state x = [p_W (3), v_W (3), b_psi, b_f (3)] (position and velocity
-  of the body in the world, the IMU's yaw bias, the specific force's body
-  bias); roll, pitch and yaw come from the IMU (yaw corrected by b_psi).
+- EKF state x = [p_W (3), v_W (3), b_psi, b_f (3), m_W (3)] (position and
+  velocity of the body in the world, the IMU's yaw bias, the specific
+  force's body bias, the current map's offset); roll, pitch and yaw come
+  from the IMU (yaw corrected by b_psi).
   Prediction: strapdown on the accelerometer, a_W = R(phi, theta, psi)
   (f_B - b_f) - g e_3 (the IMU's specific force senses every force on the
   body: thrust, drag and a suspended load's pull), with the accelerometer's
@@ -26,7 +27,14 @@ that fusion for the project's sensors:
   world is then p_WC = p_WM + lambda R_WM p_MC with the metric scale lambda of
   `systems.estimators.scale_estimator` (pairs of visual vs dead-reckoned
   displacements), and the body position p_WB = p_WC - R_WB p_BC updates the
-  filter; its yaw corrects b_psi. A visual pose refers to its image's time:
+  filter as h = p + m: the map is only as right as its anchor, so m is the
+  world error of the map's position fix. A map anchored on the filter's
+  estimate inherits that estimate's error: at anchoring m = 0 with
+  Cov(m) = Cov(p) and Cov(m, x) = -Cov(p, x) (the fix agrees with the
+  estimate, and says nothing new of where the drone is); m then walks
+  (``map_drift_walk``: a monocular map's scale and pose drift), so the
+  position's covariance grows with it instead of collapsing onto the map's
+  noise. Its yaw corrects b_psi. A visual pose refers to its image's time:
   the innovation is taken against the filter's estimate at that time (kept in
   a short history) and applied now (delayed-measurement update).
 - tracking lost: no visual update; the filter continues on optic flow and
@@ -51,7 +59,7 @@ from systems.estimators.scale_estimator import (
 from systems.sensors.kinematics import rotation_matrix, wrap_angle
 from systems.validation import require
 
-_N = 10  # filter state size: p, v, b_psi, b_f
+_N = 13  # filter state size: p, v, b_psi, b_f, m
 
 # forward camera orientation in the body frame (systems/sensors/cameras.py
 # FORWARD_CAMERA.rpy_BC: optical axis along body +x, image-up along +z)
@@ -93,6 +101,10 @@ class VisualEkfParams:
     visual_yaw_std: float = 0.02  # [rad]
     visual_gate: float = 25.0  # chi-square (3 dof) gate of visual updates
     visual_gate_patience: int = 30  # frames refused before a jump is taken
+    map_drift_walk: float = 0.005  # random walk of the map's offset m
+    #   [m/sqrt(s)]
+    anchor_std: float = 0.01  # a new map's own offset noise beside the
+    #   filter's error it inherits [m]
     visual_max_jump: float = 1.5  # a lasting jump larger than this is not
     #   taken: the map is re-anchored where the filter is (origin and scale
     #   estimated again) [m]
@@ -131,6 +143,9 @@ class VisualEkfParams:
                      "visual_yaw_std", "visual_gate", "initial_position_std",
                      "pair_max_interval_s", "history_s"):
             require(getattr(self, name) > 0, name, "must be > 0")
+        for name in ("map_drift_walk", "anchor_std"):
+            require(math.isfinite(getattr(self, name))
+                    and getattr(self, name) >= 0, name, "must be >= 0 m")
         require(math.isfinite(self.visual_max_jump)
                 and self.visual_max_jump > 0, "visual_max_jump",
                 "must be > 0 m")
@@ -242,7 +257,8 @@ class VisualEkf:
         P = np.diag([p.initial_position_std ** 2] * 3
                     + [p.initial_velocity_std ** 2] * 3
                     + [p.initial_yaw_bias_std ** 2]
-                    + [p.initial_force_bias_std ** 2] * 3)
+                    + [p.initial_force_bias_std ** 2] * 3
+                    + [p.initial_position_std ** 2] * 3)
         n = self._n_hist
         s = VisualEkfState(x=x, P=P, t=float(t))
         s.p_dr = np.array(position, float)
@@ -332,6 +348,7 @@ class VisualEkf:
             Q[i + 3, i + 3] = q * dt ** 2
             Q[7 + i, 7 + i] = p.force_bias_walk ** 2 * dt
         Q[6, 6] = p.yaw_bias_walk ** 2 * dt
+        Q[10:13, 10:13] = np.eye(3) * (p.map_drift_walk ** 2 * dt)
         s.P = F @ s.P @ F.T + Q
         # dead reckoning: the world velocity from the flow, z from altimeter
         s.p_dr[:2] += dt * s.dr_velocity[:2]
@@ -426,14 +443,17 @@ class VisualEkf:
             if positioning:
                 return
             s.anchor_n = 0  # fixed from now on
+            self._inherit_offset(s)
         p_WC = s.p_WM + lam * v_W
         R_WC = s.R_WM @ m.R_MC
         R_WB = R_WC @ self.R_BC.T
         z_p = p_WC - R_WB @ self.p_BC
         yaw_vis = math.atan2(R_WB[1, 0], R_WB[0, 0])
-        y = np.concatenate((z_p - p_est, [wrap_angle(yaw_vis - rpy[2])]))
+        y = np.concatenate((z_p - p_est - s.x[10:13],
+                            [wrap_angle(yaw_vis - rpy[2])]))
         H = np.zeros((4, _N))
         H[:3, :3] = np.eye(3)
+        H[:3, 10:13] = np.eye(3)  # h = p + m
         H[3, 6] = -1.0  # yaw = psi_imu - b
         R = self._R_vis
         if averaging:  # R_WM's yaw comes from the IMU yaw: no yaw update yet
@@ -447,6 +467,8 @@ class VisualEkf:
                 # too far to be drift: the map's origin or scale is wrong
                 self._anchor(s, m, p_WC_est, R_WC_est, at_origin=False)
                 return
+            # taken: the map may have slipped by it as well
+            s.P[10:13, 10:13] += np.outer(y[:3], y[:3])
         s.rejected = 0
         self._update(s, y, H, R)
         s.last_visual_time = m.time
@@ -472,6 +494,8 @@ class VisualEkf:
             s.anchor_n = 2
         else:
             s.anchor_n = 0
+        if s.anchor_n == 0:  # p_WM fixed now (else once it is averaged)
+            self._inherit_offset(s)
         s.map_id = m.map_id
         s.anchored = True
         s.anchor_count = 1
@@ -481,6 +505,17 @@ class VisualEkf:
         # the scale comes from the pairs that follow (the initial baseline
         # spans seconds of dead reckoning: too noisy a pair)
         s.pair_t = math.nan
+
+    def _inherit_offset(self, s: VisualEkfState):
+        """A map anchored on the estimate (its p_WM now fixed): m = 0,
+        Cov(m, x) = -Cov(p, x), Cov(m) = Cov(p) + anchor_std^2 (module
+        doc)."""
+        s.x[10:13] = 0.0
+        P = s.P
+        P[10:13, :] = -P[0:3, :]
+        P[:, 10:13] = -P[:, 0:3]
+        P[10:13, 10:13] += np.eye(3) * self.params.anchor_std ** 2
+        s.P = 0.5 * (P + P.T)
 
     def _refine_anchor(self, s: VisualEkfState, m: VisualMeasurement,
                        p_WC_est, R_WC_est):

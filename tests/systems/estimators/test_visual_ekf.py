@@ -122,7 +122,11 @@ def test_a_new_map_is_anchored_and_rescaled():
     assert s.map_id == 2
     assert s.scale_value == pytest.approx(1.9, rel=0.02)
     assert err[(t > 12) & (t < 15.5)].max() < 0.3  # dead reckoning
-    assert np.sqrt(np.mean(err[t > 20] ** 2)) < 0.05
+    # the new map inherits the dead reckoning's error at its anchoring
+    # (no sensor removes it), and the covariance says so
+    assert np.sqrt(np.mean(err[t > 20] ** 2)) < 0.08
+    assert err[-1] < 3.0 * math.sqrt(np.trace(s.P[:3, :3]))
+    assert math.sqrt(np.trace(s.P[:3, :3])) > 0.03
 
 
 def test_an_implausible_scale_is_not_used():
@@ -409,8 +413,7 @@ def test_tilt_bias_is_estimated_from_the_accelerometer_and_flow():
 
 def test_map_position_is_anchored_on_many_frames(monkeypatch):
     """A two-view initialisation whose first view is 6 cm off (the map's
-    origin is not exactly the camera at map_origin_time): anchoring p_WM on
-    the offset over the first frames removes most of it."""
+    origin is not exactly the camera at map_origin_time)."""
     offset_W = np.array([0.0, 0.06, 0.0])
     exact = camera_in_map
 
@@ -428,5 +431,18 @@ def test_map_position_is_anchored_on_many_frames(monkeypatch):
         t = np.array([r[0] for r in log])
         e = np.array([r[1] - r[2] for r in log])
         errs[n] = np.sqrt(np.mean(e[t > 6] ** 2, axis=0))
-    assert errs[0][1] > 0.04  # the first view's offset stays in the estimate
+    # the map's offset m takes the first view's 6 cm (dynamics and the
+    # known take-off pose hold p), averaged anchor or not
+    assert errs[0][1] < 0.04 and errs[10][1] < 0.04
+    # with the offset pinned (no walk, inherited variance only) the first
+    # view's error stays in the estimate; the averaged anchor removes most
+    for n in (0, 10):
+        _, _, log = simulate(duration=14.0, lost=(20.0, 20.0),
+                             params=dut.VisualEkfParams(
+                                 anchor_position_frames=n,
+                                 anchor_std=1e-6, map_drift_walk=0.0))
+        t = np.array([r[0] for r in log])
+        e = np.array([r[1] - r[2] for r in log])
+        errs[n] = np.sqrt(np.mean(e[t > 6] ** 2, axis=0))
+    assert errs[0][1] > 0.04
     assert errs[10][1] < 0.6 * errs[0][1]
