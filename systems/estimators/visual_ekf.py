@@ -538,13 +538,14 @@ class VisualEkf:
         return s.t - s.last_visual_time <= self.params.visual_timeout_s
 
     def map_to_world(self, s: VisualEkfState, points_M) -> np.ndarray:
-        """Map points (N, 3) in M to metric world points (empty if the
-        scale is not known yet)."""
+        """Map points (N, 3) in M to metric world points, less the map's
+        estimated offset m (the frame of the position estimate); empty if
+        the scale is not known yet."""
         pts = np.asarray(points_M, float).reshape(-1, 3)
         lam = s.scale.scale
         if not s.anchored or not self.params.plausible_scale(lam):
             return np.zeros((0, 3))
-        return s.p_WM + lam * pts @ s.R_WM.T
+        return s.p_WM - s.x[10:13] + lam * pts @ s.R_WM.T
 
 
 # --------------------------------------------------------------- Drake adapter

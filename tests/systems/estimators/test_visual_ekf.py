@@ -202,6 +202,13 @@ def test_map_points_to_world(run):
     p_WC0 = p0 + rotation_matrix(*rpy0) @ ekf.p_BC
     p_M = (p_W - p_WC0) @ R_WC0 / LAMBDA
     np.testing.assert_allclose(ekf.map_to_world(s, p_M), p_W, atol=0.1)
+    # the map's estimated offset m moves its points with the estimate
+    import copy
+
+    shifted = copy.deepcopy(s)
+    shifted.x[10:13] += (0.2, 0.0, -0.1)
+    np.testing.assert_allclose(ekf.map_to_world(shifted, p_M),
+                               ekf.map_to_world(s, p_M) - (0.2, 0.0, -0.1))
 
 
 def test_params_validated_jump_and_scale_range():
