@@ -298,7 +298,9 @@ def build_collision_free(
                           Repulsion3dParams(repulsion=repulsion,
                                             command_offsets="climb"),
                           rate=camera.rate, map_source=avoidance_source,
-                          memory=map_memory, approach_limit=approach_limit)
+                          memory=map_memory, approach_limit=approach_limit,
+                          feedback_std=(h.visual["position_std"]
+                                        if localization == "slam" else None))
     elif avoidance_source == "map":
         h.obstacle = builder.AddNamedSystem(
             "obstacle_distance", ObstacleDistance(replace(
@@ -343,13 +345,15 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                       repulsion3d: Repulsion3dParams, *, rate: float,
                       map_source: str = "map",
                       memory: MapMemoryParams | None = None,
-                      approach_limit: ApproachLimitParams | None = None):
+                      approach_limit: ApproachLimitParams | None = None,
+                      feedback_std=None):
     """The 3-D pair on the sparse map and the feedback: its roll/pitch
     offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25); the
     sliding mode's AR.Drone command passes through the pair's ``command``,
     which adds the climb rate and yields within ``yield_distance`` (no
     algebraic loop: the sliding mode's command is its discrete state),
-    then, with ``approach_limit``, through the braking-distance filter."""
+    then, with ``approach_limit``, through the braking-distance filter
+    (``feedback_std``: the feedback's position std, for its margin)."""
 
     smc, plant = h.controller, h.plant
     h.obstacle = builder.AddNamedSystem(
@@ -402,6 +406,9 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
         if map_source == "map":  # the SLAM's map: current while it tracks
             builder.Connect(h.visual["visual_valid"],
                             h.approach_limit.GetInputPort("map_valid"))
+        if feedback_std is not None:  # the feedback's own uncertainty
+            builder.Connect(feedback_std,
+                            h.approach_limit.GetInputPort("position_std"))
         h.drone_command = h.approach_limit.GetOutputPort("command")
     builder.Connect(h.drone_command, plant.GetInputPort("command"))
 

@@ -37,6 +37,11 @@ a new map without its scale yet) every direction counts as not looked at.
 (a drone that fell behind its reference otherwise sprints after it at the
 tilt limit: 2.2 m/s measured, where the SLAM loses its track).
 
+With ``std_margin`` k > 0 and the estimate's ``position_std`` connected,
+the stop distance grows with the estimate's uncertainty,
+d_stop = stop_distance + k max(sigma_x, sigma_y, sigma_z): a map in the
+world frame is only as near as the estimate knows where the drone is.
+
 `allowed_speed`, `binding_violation`, `unseen_violation` and
 `brake_command` are the kernels;
 `ApproachLimit` is the Drake system.
@@ -76,6 +81,8 @@ class ApproachLimitParams:
         not looked at [rad] (the forward camera's half width is 0.73).
     max_speed: the horizontal speed allowed in any direction [m/s] (inf:
         none).
+    std_margin: k, the stop distance's growth per metre of the position
+        estimate's largest standard deviation (0: none).
     enabled: False passes the command through unchanged.
     """
 
@@ -92,6 +99,7 @@ class ApproachLimitParams:
     unseen_speed: float = math.inf
     view_half_angle: float = 0.6
     max_speed: float = math.inf
+    std_margin: float = 0.0
     enabled: bool = True
 
     def __post_init__(self):
@@ -106,27 +114,33 @@ class ApproachLimitParams:
         require(self.min_points >= 1, "min_points", "must be >= 1")
         require(self.unseen_speed >= 0, "unseen_speed",
                 "must be >= 0 m/s (inf: off)")
+        require(math.isfinite(self.std_margin) and self.std_margin >= 0,
+                "std_margin", "must be >= 0")
         require(self.max_speed > 0, "max_speed", "must be > 0 m/s (inf: off)")
         require(0 < self.view_half_angle < math.pi, "view_half_angle",
                 "must be in (0, pi) rad")
 
 
-def allowed_speed(distance, params: ApproachLimitParams) -> np.ndarray:
+def allowed_speed(distance, params: ApproachLimitParams,
+                  margin: float = 0.0) -> np.ndarray:
     """v_max(d) of the module doc: the highest approach speed [m/s] from
-    which the drone stops at ``stop_distance`` (0 at and inside it)."""
+    which the drone stops at ``stop_distance`` + ``margin`` (0 at and
+    inside it)."""
     a, tau = params.deceleration, params.reaction_time
-    gap = np.maximum(np.asarray(distance, float) - params.stop_distance, 0.0)
+    gap = np.maximum(np.asarray(distance, float) - params.stop_distance
+                     - margin, 0.0)
     return -a * tau + np.sqrt((a * tau) ** 2 + 2.0 * a * gap)
 
 
 def binding_violation(points, position, velocity,
-                      params: ApproachLimitParams
+                      params: ApproachLimitParams, margin: float = 0.0
                       ) -> tuple[float, np.ndarray, float]:
     """(e, u, d) of the module doc for world points (N, 3), the drone's
     position and velocity (3): the ``min_points``-th largest excess e
     [m/s], the mean direction u (unit, drone -> points) of the points with
     the largest excesses and their nearest distance d [m]; (0, zeros, nan)
-    when fewer than ``min_points`` points violate the limit."""
+    when fewer than ``min_points`` points violate the limit. ``margin``
+    [m] is added to the stop distance."""
     none = (0.0, np.zeros(3), math.nan)
     pts = np.asarray(points, float).reshape(-1, 3)
     p = np.asarray(position, float).reshape(3)
@@ -136,12 +150,12 @@ def binding_violation(points, position, velocity,
         return none
     r = pts - p
     d = np.linalg.norm(r, axis=1)
-    near = np.isfinite(d) & (d < params.range) & (d > 1e-9)
+    near = np.isfinite(d) & (d < params.range + margin) & (d > 1e-9)
     if int(near.sum()) < params.min_points:
         return none
     r, d = r[near], d[near]
     u = r / d[:, None]
-    excess = u @ v - allowed_speed(d, params)
+    excess = u @ v - allowed_speed(d, params, margin)
     k = params.min_points
     top = np.argpartition(-excess, k - 1)[:k]
     e = float(excess[top].min())
@@ -218,6 +232,7 @@ class ApproachLimit(LeafSystem):
         - sparse_map
         - estimated_state
         - map_valid (optional)
+        - position_std (optional)
         output_ports:
         - command
         - limit
@@ -225,7 +240,9 @@ class ApproachLimit(LeafSystem):
     ``command`` (4) ``[phi_d, theta_d, zdot_d, psidot_d]`` in and out;
     ``sparse_map``: abstract (N, 3) world points (the 3-D distance's map);
     ``estimated_state`` (12): position, yaw and velocity; ``map_valid`` (1,
-    0/1; unconnected: valid): 0 while the map is not current. ``limit`` (3):
+    0/1; unconnected: valid): 0 while the map is not current;
+    ``position_std`` (3, the estimate's; unconnected: no margin) for
+    ``std_margin``. ``limit`` (3):
     the binding excess e [m/s] (0: free), the nearest distance of its
     points [m] (NaN: free) and 1 while the filter binds, else 0.
     """
@@ -238,6 +255,7 @@ class ApproachLimit(LeafSystem):
             "sparse_map", AbstractValue.Make(np.zeros((0, 3))))
         self._state = self.DeclareVectorInputPort("estimated_state", 12)
         self._map_valid = self.DeclareVectorInputPort("map_valid", 1)
+        self._position_std = self.DeclareVectorInputPort("position_std", 3)
         self.DeclareVectorOutputPort("command", 4, self._calc_command)
         self.DeclareVectorOutputPort("limit", 3, self._calc_limit)
 
@@ -251,8 +269,14 @@ class ApproachLimit(LeafSystem):
         if not self._params.enabled:
             return 0.0, np.zeros(3), math.nan, 0
         x = self._state.Eval(context)
+        margin = 0.0
+        if self._params.std_margin > 0 and self._position_std.HasValue(
+                context):
+            sigma = float(np.max(self._position_std.Eval(context)))
+            if math.isfinite(sigma):
+                margin = self._params.std_margin * sigma
         e, u, d = binding_violation(self._map.Eval(context), x[0:3], x[6:9],
-                                    self._params)
+                                    self._params, margin)
         blind = (self._map_valid.HasValue(context)
                  and self._map_valid.Eval(context)[0] < 0.5)
         e_view, u_view = unseen_violation(x[6:9], float(x[5]), self._params,

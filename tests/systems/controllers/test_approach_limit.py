@@ -197,3 +197,23 @@ def test_max_speed_in_every_direction():
     assert dut.unseen_violation([0.0, 0.5, 0.0], 0.0, both)[0] == \
         pytest.approx(0.35)
     assert dut.unseen_violation([0.5, 0.0, 0.0], 0.0, both)[0] == 0.0
+
+
+def test_std_margin_grows_the_stop_distance():
+    p = dut.ApproachLimitParams(std_margin=2.0)
+    pts = wall(1.0)
+    slow = [0.3, 0.0, 0.0]  # within the limit at 1 m without a margin
+    assert dut.binding_violation(pts, [0, 0, 1.0], slow, p)[0] == 0.0
+    e, _, _ = dut.binding_violation(pts, [0, 0, 1.0], slow, p, margin=0.4)
+    assert e == pytest.approx(0.3 - dut.allowed_speed(1.0, p, 0.4), abs=0.02)
+    assert dut.allowed_speed(0.9, p, 0.4) == 0.0
+    system = dut.ApproachLimit(p)
+    ctx = system.CreateDefaultContext()
+    x = np.zeros(12)
+    x[2], x[6] = 1.0, 0.3
+    system.GetInputPort("command").FixValue(ctx, [0.0, 0.0, 0.0, 0.0])
+    system.GetInputPort("sparse_map").FixValue(ctx, AbstractValue.Make(pts))
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    assert system.GetOutputPort("limit").Eval(ctx)[2] == 0.0
+    system.GetInputPort("position_std").FixValue(ctx, [0.05, 0.2, 0.01])
+    assert system.GetOutputPort("limit").Eval(ctx)[2] == 1.0  # 2 x 0.2 m
