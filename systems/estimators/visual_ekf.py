@@ -101,17 +101,17 @@ class VisualEkfParams:
     visual_yaw_std: float = 0.02  # [rad]
     visual_gate: float = 25.0  # chi-square (3 dof) gate of visual updates
     visual_gate_patience: int = 30  # frames refused before a jump is taken
-    map_drift_walk: float = 0.005  # random walk of the map's offset m
-    #   [m/sqrt(s)]
-    anchor_std: float = 0.01  # a new map's own offset noise beside the
-    #   filter's error it inherits [m]
-    visual_max_jump: float = 1.5  # a lasting jump larger than this is not
-    #   taken: the map is re-anchored where the filter is (origin and scale
-    #   estimated again) [m]
-    scale_range: tuple[float, float] = (0.2, 40.0)  # plausible metres per
-    #   map unit (the SLAM's first baseline, 0.1 map units, spans 2 cm to
-    #   4 m); a scale outside it is not used: no visual update, no world
-    #   map (a degenerate map's pairs gave 202, then 1.6e53)
+    map_drift_walk: float = 0.005  # map offset m's random walk [m/sqrt(s)]
+    #   (position NEES, 45 s: wall 1.4, cluttered travel heading 3.4)
+    anchor_std: float = 0.01  # a new map's own offset noise [m]
+    #   (beside the filter's error it inherits)
+    visual_max_jump: float = 1.5  # a longer lasting jump re-anchors [m]
+    #   (not taken: the map is re-anchored where the filter is, origin and
+    #   scale estimated again)
+    scale_range: tuple[float, float] = (0.2, 40.0)  # plausible map scales
+    #   [m per map unit]: the SLAM's first baseline, 0.1 map units, spans
+    #   2 cm to 4 m; a scale outside it is not used: no visual update, no
+    #   world map (a degenerate map's pairs gave 202, then 1.6e53)
     anchor_frames: int = 30  # R_WM averaged over the first frames of a map
     anchor_position_frames: int = 10  # p_WM from the offset between the
     #   filter's camera and the map's over the first frames (the two-view
