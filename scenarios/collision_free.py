@@ -187,19 +187,20 @@ class AvoidanceConfig:
         speed toward any point of the same map within ``range`` kept low
         enough to stop at ``stop_distance``, centre to point; the frontal
         pair flies without it); logged as ``approach/*``. On: measured
-        with the travel heading (45 s, `bench/cluttered.py`), on the
-        perfect map and SLAM localization no contact on seeds 0-3 (min
-        body clearance 0.24/0.22/0.05/0.22 m; without it 1/0/-/0, the
-        seed-2 run died of a degenerate map's scale, since refused by the
-        visual EKF's ``scale_range``), on held-out seeds 4-7 3/0/0/0 (seed
-        4: the visual EKF 0.33 m off while it reported 0.03 m); on the
-        SLAM's own map 0/2/6/0 on seeds 0-3 and 4/6/2/2 on 4-7 (22; 29
-        without: the obstacles struck hold no map point); with
-        the fixed yaw 3/5/4/2, as without. Its
-        ``unseen_speed`` and ``max_speed`` (off) were measured only with
-        other options: governed pace + max_speed 1 m/s gave 1/3/2 on
-        seeds 2/1/3, max_speed 1 + unseen_speed 0.3 beyond 1 rad + the
-        map memory 3/8/0.
+        with the travel heading (45 s, `bench/cluttered.py`). On the
+        perfect map with SLAM localization: 0/4/0/0 contacts on seeds 0-3
+        and 0/0/0/0 on held-out 4-7 (min body clearance 0.23/-0.05/0.20/
+        0.15/0.23/0.15/0.23/0.25 m; the seed-1 contacts came with the
+        visual EKF 0.4 m off, the SLAM's map distorted). Before it 1/0/-/0
+        on seeds 0-3 (the seed-2 run died of a degenerate map's scale, now
+        refused by the visual EKF's ``scale_range``). On the SLAM's own map:
+        2/7/5/1/5/5/2/2 on seeds 0-7 (29), 0/2/6/0/4/6/2/2 (22) before the
+        visual EKF's map-offset state, 6/2/5/0/5/6/0/5 (29) without the
+        filter: the obstacles struck hold no map point. With the fixed yaw
+        3/5 on seeds 0/1, as without. ``unseen_speed`` and ``max_speed``
+        (off) were measured only with other options: the governed pace +
+        max_speed 1 m/s gave 1/3/2 on seeds 2/1/3, max_speed 1 +
+        unseen_speed 0.3 beyond 1 rad + the map memory 3/8/0.
     """
 
     source: Literal["map", "truth"] = "map"
