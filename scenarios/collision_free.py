@@ -197,7 +197,7 @@ class AvoidanceConfig:
         2/7/5/1/5/5/2/2 on seeds 0-7 (29), 0/2/6/0/4/6/2/2 (22) before the
         visual EKF's map-offset state, 6/2/5/0/5/6/0/5 (29) without the
         filter: the obstacles struck hold no map point. With the fixed yaw
-        3/5 on seeds 0/1, as without. ``unseen_speed`` and ``max_speed``
+        3/5/5/3 on seeds 0-3 (3/5/4/2 without). ``unseen_speed`` and ``max_speed``
         (off) were measured only with other options: the governed pace +
         max_speed 1 m/s gave 1/3/2 on seeds 2/1/3, max_speed 1 +
         unseen_speed 0.3 beyond 1 rad + the map memory 3/8/0.
