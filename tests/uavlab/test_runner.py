@@ -220,6 +220,7 @@ def test_sigint_stops_at_the_next_chunk_and_keeps_the_log(tmp_path):
 
     scenario = Scenario("toy", "a climbing point", ToyConfig,
                         build_and_interrupt, metrics)
+    before = signal.getsignal(signal.SIGINT)  # SIG_IGN under nohup
     result = dut.run_scenario(scenario, duration=10.0, out=tmp_path / "i",
                               quiet=True, replay=False)
     assert result.status == "interrupted" and result.exit_code == 130
@@ -232,8 +233,8 @@ def test_sigint_stops_at_the_next_chunk_and_keeps_the_log(tmp_path):
     assert m["run_status"]["value"] == "interrupted"
     assert m["final_z"]["value"] == pytest.approx(1.0)
     assert "interrupted" in (folder / dut.INCOMPLETE_FILE).read_text()
-    # the handler is gone again: SIGINT is Python's default once more
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # the handler is gone again: SIGINT is what it was before the run
+    assert signal.getsignal(signal.SIGINT) is before
 
 
 @pytest.mark.parametrize("value, words", [
