@@ -26,9 +26,10 @@ Within ``avoidance.yield_distance`` (0.6 m) of a mapped obstacle the
 tracking command loses its component toward it
 (`systems.controllers.potential_field.yield_command`); the flown command
 then passes the braking-distance filter
-(`systems.controllers.approach_limit.ApproachLimit`, ``avoidance.approach_limit``:
-the speed toward any map point within 2 m kept low enough to stop 0.5 m
-from it; logged as ``approach/*``), and the SLAM runs
+(`systems.controllers.approach_limit.ApproachLimit`,
+``avoidance.approach_limit``: the speed toward any map point within 2 m
+kept low enough to stop 0.5 m from it; logged as ``approach/*``), and the
+SLAM runs
 with bucketed keypoints and parallax-paired keyframes (`_turning_slam`).
 ``yaw.mode=travel`` (auto: in the cluttered world) turns the camera
 toward the direction of travel (`systems.references.heading.TravelHeading`,
@@ -105,6 +106,7 @@ from blocks.visual import (
     log_visual_localization,
 )
 from diagrams.collision_free import build_collision_free
+from systems.controllers.approach_limit import ApproachLimitParams
 from systems.controllers.potential_field import (
     PotentialFieldParams,
     Repulsion3dParams,
@@ -124,7 +126,6 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.features import OrbParams
-from systems.controllers.approach_limit import ApproachLimitParams
 from systems.vision.map_memory import MapMemoryParams
 from systems.vision.monocular_slam import MonocularSlamParams
 from systems.vision.obstacle_distance import (
@@ -197,10 +198,11 @@ class AvoidanceConfig:
         2/7/5/1/5/5/2/2 on seeds 0-7 (29), 0/2/6/0/4/6/2/2 (22) before the
         visual EKF's map-offset state, 6/2/5/0/5/6/0/5 (29) without the
         filter: the obstacles struck hold no map point. With the fixed yaw
-        3/5/5/3 on seeds 0-3 (3/5/4/2 without). ``unseen_speed`` and ``max_speed``
-        (off) were measured only with other options: the governed pace +
-        max_speed 1 m/s gave 1/3/2 on seeds 2/1/3, max_speed 1 +
-        unseen_speed 0.3 beyond 1 rad + the map memory 3/8/0.
+        3/5/5/3 on seeds 0-3 (3/5/4/2 without). ``unseen_speed`` and
+        ``max_speed`` (off) were measured only with other options: the
+        governed pace + max_speed 1 m/s gave 1/3/2 on seeds 2/1/3,
+        max_speed 1 + unseen_speed 0.3 beyond 1 rad + the map memory
+        3/8/0.
     """
 
     source: Literal["map", "truth"] = "map"

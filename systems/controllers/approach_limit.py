@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from systems.validation import require
 
@@ -256,6 +256,14 @@ class ApproachLimit(LeafSystem):
         self._state = self.DeclareVectorInputPort("estimated_state", 12)
         self._map_valid = self.DeclareVectorInputPort("map_valid", 1)
         self._position_std = self.DeclareVectorInputPort("position_std", 3)
+        # both outputs read one evaluation of the map (not the command)
+        self._violation_cache = self.DeclareCacheEntry(
+            "violation", ValueProducer(
+                allocate=AbstractValue.Make((0.0, np.zeros(3), math.nan,
+                                             0)).Clone,
+                calc=lambda c, v: v.set_value(self._violation(c))),
+            {port.ticket() for port in (self._map, self._state,
+                                        self._map_valid, self._position_std)})
         self.DeclareVectorOutputPort("command", 4, self._calc_command)
         self.DeclareVectorOutputPort("limit", 3, self._calc_limit)
 
@@ -264,8 +272,8 @@ class ApproachLimit(LeafSystem):
         return self._params
 
     def _violation(self, context):
-        """(e, u, d, which): the larger of the map's and the view's
-        violations; which 1 (map), 2 (view) or 0 (free)."""
+        """(e, u, d, which): the larger of the map's and the speed
+        limits' violations; which 1 (map), 2 (a speed limit) or 0 (free)."""
         if not self._params.enabled:
             return 0.0, np.zeros(3), math.nan, 0
         x = self._state.Eval(context)
@@ -287,11 +295,11 @@ class ApproachLimit(LeafSystem):
 
     def _calc_command(self, context, output):
         u = self._command.Eval(context)
-        e, direction, _, _ = self._violation(context)
+        e, direction, _, _ = self._violation_cache.Eval(context)
         yaw = float(self._state.Eval(context)[5])
         output.SetFromVector(brake_command(u, e, direction, yaw,
                                            self._params))
 
     def _calc_limit(self, context, output):
-        e, _, d, which = self._violation(context)
+        e, _, d, which = self._violation_cache.Eval(context)
         output.SetFromVector([e, d, which])

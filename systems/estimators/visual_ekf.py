@@ -60,6 +60,7 @@ from systems.sensors.kinematics import rotation_matrix, wrap_angle
 from systems.validation import require
 
 _N = 13  # filter state size: p, v, b_psi, b_f, m
+_M = slice(10, 13)  # the map's offset m in x and P
 
 # forward camera orientation in the body frame (systems/sensors/cameras.py
 # FORWARD_CAMERA.rpy_BC: optical axis along body +x, image-up along +z)
@@ -348,7 +349,7 @@ class VisualEkf:
             Q[i + 3, i + 3] = q * dt ** 2
             Q[7 + i, 7 + i] = p.force_bias_walk ** 2 * dt
         Q[6, 6] = p.yaw_bias_walk ** 2 * dt
-        Q[10:13, 10:13] = np.eye(3) * (p.map_drift_walk ** 2 * dt)
+        Q[_M, _M] = np.eye(3) * (p.map_drift_walk ** 2 * dt)
         s.P = F @ s.P @ F.T + Q
         # dead reckoning: the world velocity from the flow, z from altimeter
         s.p_dr[:2] += dt * s.dr_velocity[:2]
@@ -449,11 +450,11 @@ class VisualEkf:
         R_WB = R_WC @ self.R_BC.T
         z_p = p_WC - R_WB @ self.p_BC
         yaw_vis = math.atan2(R_WB[1, 0], R_WB[0, 0])
-        y = np.concatenate((z_p - p_est - s.x[10:13],
+        y = np.concatenate((z_p - p_est - s.x[_M],
                             [wrap_angle(yaw_vis - rpy[2])]))
         H = np.zeros((4, _N))
         H[:3, :3] = np.eye(3)
-        H[:3, 10:13] = np.eye(3)  # h = p + m
+        H[:3, _M] = np.eye(3)  # h = p + m
         H[3, 6] = -1.0  # yaw = psi_imu - b
         R = self._R_vis
         if averaging:  # R_WM's yaw comes from the IMU yaw: no yaw update yet
@@ -468,7 +469,7 @@ class VisualEkf:
                 self._anchor(s, m, p_WC_est, R_WC_est, at_origin=False)
                 return
             # taken: the map may have slipped by it as well
-            s.P[10:13, 10:13] += np.outer(y[:3], y[:3])
+            s.P[_M, _M] += np.outer(y[:3], y[:3])
         s.rejected = 0
         self._update(s, y, H, R)
         s.last_visual_time = m.time
@@ -481,19 +482,15 @@ class VisualEkf:
         now (a lasting jump beyond ``visual_max_jump``): p_WM follows from
         this frame once the scale is estimated again."""
         s.R_WM = R_WC_est @ m.R_MC.T
-        if at_origin:
+        s.anchor_sum_m = np.array(m.p_MC, float)
+        if not at_origin:  # p_WM from this frame alone
+            s.anchor_sum_c = np.array(p_WC_est, float)
+            s.anchor_n = 1
+        else:
             p0, rpy0, _ = self._lookup(s, m.map_origin_time)
             s.p_WM = self._camera(p0, rpy0)[0]
-        if not at_origin:
-            s.anchor_sum_c = np.array(p_WC_est, float)
-            s.anchor_sum_m = np.array(m.p_MC, float)
-            s.anchor_n = 1
-        elif self.params.anchor_position_frames > 0:
             s.anchor_sum_c = s.p_WM + p_WC_est
-            s.anchor_sum_m = np.array(m.p_MC, float)
-            s.anchor_n = 2
-        else:
-            s.anchor_n = 0
+            s.anchor_n = 2 if self.params.anchor_position_frames > 0 else 0
         if s.anchor_n == 0:  # p_WM fixed now (else once it is averaged)
             self._inherit_offset(s)
         s.map_id = m.map_id
@@ -510,11 +507,11 @@ class VisualEkf:
         """A map anchored on the estimate (its p_WM now fixed): m = 0,
         Cov(m, x) = -Cov(p, x), Cov(m) = Cov(p) + anchor_std^2 (module
         doc)."""
-        s.x[10:13] = 0.0
+        s.x[_M] = 0.0
         P = s.P
-        P[10:13, :] = -P[0:3, :]
-        P[:, 10:13] = -P[:, 0:3]
-        P[10:13, 10:13] += np.eye(3) * self.params.anchor_std ** 2
+        P[_M, :] = -P[0:3, :]
+        P[:, _M] = -P[:, 0:3]
+        P[_M, _M] += np.eye(3) * self.params.anchor_std ** 2
         s.P = 0.5 * (P + P.T)
 
     def _refine_anchor(self, s: VisualEkfState, m: VisualMeasurement,
@@ -545,7 +542,7 @@ class VisualEkf:
         lam = s.scale.scale
         if not s.anchored or not self.params.plausible_scale(lam):
             return np.zeros((0, 3))
-        return s.p_WM - s.x[10:13] + lam * pts @ s.R_WM.T
+        return s.p_WM - s.x[_M] + lam * pts @ s.R_WM.T
 
 
 # --------------------------------------------------------------- Drake adapter
