@@ -52,7 +52,8 @@ from systems.vision.monocular_slam import (
 )
 
 # The SLAM's outputs the visual EKF reads, by the EKF's input names.
-_SLAM_TO_EKF = ("pose_visual", "tracking", "map_info", "map_points")
+_SLAM_TO_EKF = ("pose_visual", "tracking", "map_info", "map_points",
+                "view_points")
 
 
 @dataclass(frozen=True)
@@ -247,7 +248,8 @@ def add_visual_estimator(builder, color_image, camera: CameraParams, *,
     (``<prefix>visual_ekf``). Signals: ``estimated_state``, ``state_std``,
     ``valid`` (the contract), ``position``, ``position_std``, ``scale`` (m
     per map unit), ``visual_valid``, ``map_points_world`` (abstract (N, 3),
-    world, metric), ``tracking``, ``keypoints``, ``keypoint_tracked`` and
+    world, metric), ``view_points_world`` (the last frame's camera centre
+    and the points it saw, world), ``tracking``, ``keypoints``, ``keypoint_tracked`` and
     the position source ``position_fix`` / ``position_fix_valid``.
     ``params``: ``visual`` (seeded), ``camera``, ``position_noise``,
     ``position_period``.
@@ -269,7 +271,7 @@ def add_visual_estimator(builder, color_image, camera: CameraParams, *,
         **{n: slam.GetOutputPort(n) for n in _SLAM_TO_EKF}})
     outputs = {n: ekf.GetOutputPort(n) for n in (
         "estimated_state", "state_std", "valid", "position", "position_std",
-        "scale", "visual_valid", "map_points_world")}
+        "scale", "visual_valid", "map_points_world", "view_points_world")}
     outputs.update({n: slam.GetOutputPort(n) for n in (
         "tracking", "keypoints", "keypoint_tracked")})
     outputs.update(position_fix=outputs["position"],

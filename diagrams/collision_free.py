@@ -22,6 +22,8 @@
         [approach limit given: that command --> ApproachLimit (the speed
             toward the same map's points kept within its braking
             distance) --> AR.Drone]
+        [free space given: SLAM lines of sight --> FreeSpaceMap --unknown
+            voxels--> ApproachLimit (brakes before unseen space too)]
         [heading given: lemniscate --> travel heading --yaw_reference-->
         sliding mode: the camera turned toward the direction of travel]
 
@@ -105,6 +107,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import ImageSnapshots
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.vision.free_space import FreeSpaceMap, FreeSpaceParams
 from systems.vision.map_memory import MapMemoryParams, SparseMapMemory
 from systems.vision.obstacle_distance import (
     ObstacleDistance,
@@ -142,6 +145,7 @@ class CollisionFreeHandles:
     heading: Any = None  # TravelHeading (yaw reference), when given
     reference_port: Any = None  # the flown (p, v, a): source or governor
     approach_limit: Any = None  # ApproachLimit, when given (3-D mode)
+    free_space: Any = None  # FreeSpaceMap, when given (3-D mode, SLAM map)
 
 
 def build_collision_free(
@@ -162,6 +166,7 @@ def build_collision_free(
         map_memory: MapMemoryParams | None = None,
         weave: WeaveParams | None = None,
         approach_limit: ApproachLimitParams | None = None,
+        free_space: FreeSpaceParams | None = None,
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
@@ -186,7 +191,9 @@ def build_collision_free(
     only); the travel heading follows the lemniscate itself.
     ``approach_limit``: the 3-D pair's command passes through the
     braking-distance filter (`ApproachLimit`, on the same map) before the
-    AR.Drone.
+    AR.Drone. ``free_space`` (with ``approach_limit`` on the SLAM's map):
+    the filter also brakes before the space no line of sight of the SLAM
+    has crossed (`FreeSpaceMap` in the room's bounding box).
     """
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
@@ -299,6 +306,7 @@ def build_collision_free(
                                             command_offsets="climb"),
                           rate=camera.rate, map_source=avoidance_source,
                           memory=map_memory, approach_limit=approach_limit,
+                          free_space=free_space, room=room,
                           feedback_std=(h.visual["position_std"]
                                         if localization == "slam" else None))
     elif avoidance_source == "map":
@@ -346,14 +354,17 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                       map_source: str = "map",
                       memory: MapMemoryParams | None = None,
                       approach_limit: ApproachLimitParams | None = None,
-                      feedback_std=None):
+                      free_space: FreeSpaceParams | None = None,
+                      room: World | None = None, feedback_std=None):
     """The 3-D pair on the sparse map and the feedback: its roll/pitch
     offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25); the
     sliding mode's AR.Drone command passes through the pair's ``command``,
     which adds the climb rate and yields within ``yield_distance`` (no
     algebraic loop: the sliding mode's command is its discrete state),
     then, with ``approach_limit``, through the braking-distance filter
-    (``feedback_std``: the feedback's position std, for its margin)."""
+    (``feedback_std``: the feedback's position std, for its margin), which
+    with ``free_space`` on the SLAM's map also brakes before the unknown
+    space of a `FreeSpaceMap` over ``room``'s interior."""
 
     smc, plant = h.controller, h.plant
     h.obstacle = builder.AddNamedSystem(
@@ -409,6 +420,18 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
         if feedback_std is not None:  # the feedback's own uncertainty
             builder.Connect(feedback_std,
                             h.approach_limit.GetInputPort("position_std"))
+        if free_space is not None and map_source == "map":
+            h.free_space = builder.AddNamedSystem(
+                "free_space", FreeSpaceMap(free_space,
+                                           *room.interior_bounds()))
+            builder.Connect(h.visual["view_points_world"],
+                            h.free_space.GetInputPort("view_points"))
+            builder.Connect(h.feedback,
+                            h.free_space.GetInputPort("estimated_state"))
+            builder.Connect(h.visual["visual_valid"],
+                            h.free_space.GetInputPort("map_valid"))
+            builder.Connect(h.free_space.GetOutputPort("unknown_points"),
+                            h.approach_limit.GetInputPort("unknown_points"))
         h.drone_command = h.approach_limit.GetOutputPort("command")
     builder.Connect(h.drone_command, plant.GetInputPort("command"))
 

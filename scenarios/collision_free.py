@@ -77,7 +77,11 @@ and ``obstacle/*`` also has ``direction`` (3), ``num_points`` and
 ``clearance`` (the true distance from the centre to the nearest obstacle
 box, negative inside: minus ``hull_radius`` it is the body clearance);
 ``approach/*`` (excess [m/s], distance [m], binding: 1 map, 2 speed
-limit, 0 free) with the braking-distance filter, ``heading/*`` (psi_d,
+limit, 3 unknown space, 0 free) and ``flown_command/*`` (the command after
+it, the names of ``command/*``) with the braking-distance filter,
+``free_space/*`` (free_fraction of the room, unknown_near: the unknown
+voxels within range) and ``free_space/voxels`` (the carved voxels' centres
+at the end) with the free-space map, ``heading/*`` (psi_d,
 psidot_d) with the travel heading, ``governor/*`` with the governed pace.
 Camera frames with the tracked features drawn go to ``frames/*.png``.
 """
@@ -126,6 +130,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.features import OrbParams
+from systems.vision.free_space import FreeSpaceParams
 from systems.vision.map_memory import MapMemoryParams
 from systems.vision.monocular_slam import MonocularSlamParams
 from systems.vision.obstacle_distance import (
@@ -221,6 +226,8 @@ class AvoidanceConfig:
     memory: bool = False
     approach_limit: ApproachLimitParams = field(
         default_factory=ApproachLimitParams)
+    free_space: FreeSpaceParams = field(
+        default_factory=lambda: FreeSpaceParams(enabled=False))
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,
@@ -477,7 +484,9 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
                                             .max_tilt,
                                             c.ardrone.euler_angle_max),
                                gravity=c.ardrone.gravity)
-        if c.avoidance.approach_limit.enabled else None)
+        if c.avoidance.approach_limit.enabled else None,
+        free_space=c.avoidance.free_space
+        if c.avoidance.free_space.enabled else None)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)
@@ -505,6 +514,11 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.approach_limit is not None:
         rec.add("approach", h.approach_limit.GetOutputPort("limit"),
                 {"excess": 0, "distance": 1, "binding": 2}, period=period)
+        log_command(rec, h.drone_command, ARDRONE_COMMAND, period,
+                    group="flown_command")
+    if h.free_space is not None:
+        rec.add("free_space", h.free_space.GetOutputPort("free_space"),
+                {"free_fraction": 0, "unknown_near": 1}, period=period)
     if h.heading is not None:
         rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
                 {"psi_d": 0, "psidot_d": 1}, period=period)
@@ -545,12 +559,29 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.visual is not None:
         collect = log_visual_localization(b, rec, h.visual,
                                           estimate_period=1.0 / c.camera.rate)
+    if h.free_space is not None:
+        collect = _with_free_voxels(collect, h.free_space)
     diagram = b.Build()
     return BuiltRun(diagram=diagram, recorder=rec,
                     check=truth_check(h.plant), collect=collect, handles=h)
 
 
 # -- metrics ---------------------------------------------------------------
+
+def _with_free_voxels(collect, free_space):
+    """``collect`` plus ``free_space/voxels``: the centres (K, 3) of the
+    voxels carved free by the run's end."""
+
+    def both(root_context):
+        out = collect(root_context) if collect is not None else {}
+        ctx = free_space.GetMyContextFromRoot(root_context)
+        space = free_space.space(ctx)
+        out["free_space/voxels"] = free_space.grid.centres(
+            np.argwhere(space.free))
+        return out
+
+    return both
+
 
 def world_of(config: CollisionFreeConfig):
     """The run's `World` (the room and, cluttered, the seeded obstacles)."""
@@ -689,6 +720,15 @@ def clutter_metrics(config: CollisionFreeConfig, log: dict) -> dict:
                 "or the heading (frontal), within d_s"}
     out["distance_valid_fraction"] = {
         "value": float(np.mean(valid)) if valid.size else 0.0, "unit": ""}
+    voxels = np.asarray(log.get("free_space/voxels", np.zeros((0, 3))))
+    if voxels.size:
+        out["free_space_false_free"] = {
+            "value": float(np.mean(world.clearance(
+                voxels, include_walls=True) < 0.0)), "unit": "",
+            "note": "share of the voxels carved free whose centre lies "
+                    "inside an obstacle or a wall"}
+        out["free_space_voxels"] = {"value": int(len(voxels)), "unit": "",
+                                    "note": "voxels carved free by the end"}
     return out
 
 
@@ -1070,6 +1110,13 @@ def clutter_plots(config: CollisionFreeConfig, log: dict, folder) -> list:
                              ls="--" if kind == "hanging" else "-"))
         ax.text(*xy.mean(axis=0), f"{lo:.1f}-{hi:.1f}", fontsize=6,
                 ha="center", va="center", clip_on=True)
+    voxels = np.asarray(log.get("free_space/voxels", np.zeros((0, 3))))
+    level = np.abs(voxels[:, 2] - config.reference.altitude) < 0.3 \
+        if voxels.size else np.zeros(0, bool)
+    if level.any():
+        ax.scatter(voxels[level, 0], voxels[level, 1], s=2, marker="s",
+                   color="0.75", alpha=0.5, lw=0,
+                   label="carved free (flight level +-0.3 m)")
     ax.plot(r[:, 0], r[:, 1], "k--", lw=1, label="reference")
     sc = ax.scatter(p[::5, 0], p[::5, 1], c=p[::5, 2], s=3, cmap="viridis",
                     label="UAV (colour: z)")

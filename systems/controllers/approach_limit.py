@@ -14,7 +14,10 @@ stop short of it, at ``stop_distance`` (centre to point), only while
     s_i <= v_max(d_i) = -a tau + sqrt((a tau)^2 + 2 a max(d_i - d_stop, 0)),
 
 the speed from which a constant deceleration a, applied after the loop's
-reaction time tau, stops within the gap (v tau + v^2 / (2 a) = gap). The
+reaction time tau, stops within the gap (v tau + v^2 / (2 a) = gap).
+Inside the stop distance the limit turns negative, v_max = -k_in (d_stop
+- d) with ``intrusion_gain`` k_in: a drone that got closer must move back
+out (0: it need only not come closer). The
 excess e_i = s_i - v_max(d_i) > 0 marks a violation. One point alone does
 not count: the sparse map has outliers. The filter binds on the
 ``min_points``-th largest excess e and on the mean direction u of the
@@ -37,6 +40,18 @@ a new map without its scale yet) every direction counts as not looked at.
 (a drone that fell behind its reference otherwise sprints after it at the
 tilt limit: 2.2 m/s measured, where the SLAM loses its track).
 
+The map's unknown space (`systems.vision.free_space.FreeSpaceMap`'s
+``unknown_points``: voxels no line of sight has crossed), when connected,
+binds the same way with its own stop distance ``unknown_stop_distance``
+(a voxel's centre, so the hull and half the voxel's diagonal), in each of
+``unknown_sectors`` azimuth sectors around the drone: every sector's
+binding points are braked for, the largest excess first (each
+application takes out the command's part toward that sector's direction
+and adds its braking term). Unknown space often surrounds the drone, and a
+brake along one direction alone let the tracking command carry it
+sideways into the unknown (measured: 1.1 m/s while bound). The drone
+enters space it has not seen only as fast as it can stop short of it.
+
 With ``std_margin`` k > 0 and the estimate's ``position_std`` connected,
 the stop distance grows with the estimate's uncertainty,
 d_stop = stop_distance + k max(sigma_x, sigma_y, sigma_z): a map in the
@@ -50,7 +65,7 @@ world frame is only as near as the estimate knows where the drone is.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -73,6 +88,8 @@ class ApproachLimitParams:
     min_points: how many points must violate the limit before it binds
         (one outlier alone does not).
     gain: braking acceleration per m/s of excess approach speed [1/s].
+    intrusion_gain: k_in, the speed away required per metre inside the
+        stop distance [1/s] (0: none).
     gravity: [m/s^2], tilt to acceleration.
     max_tilt: clamp on the filtered roll and pitch [rad].
     unseen_speed: the horizontal speed allowed in a direction the camera
@@ -81,6 +98,10 @@ class ApproachLimitParams:
         not looked at [rad] (the forward camera's half width is 0.73).
     max_speed: the horizontal speed allowed in any direction [m/s] (inf:
         none).
+    unknown_stop_distance: the stop distance to an unknown voxel's centre
+        [m] (``unknown_points`` input).
+    unknown_sectors: azimuth sectors braked for separately in the unknown
+        space.
     std_margin: k, the stop distance's growth per metre of the position
         estimate's largest standard deviation (0: none).
     enabled: False passes the command through unchanged.
@@ -94,24 +115,33 @@ class ApproachLimitParams:
     range: float = 2.0
     min_points: int = 3
     gain: float = 3.0
+    intrusion_gain: float = 0.0
     gravity: float = 9.81
     max_tilt: float = 0.21
     unseen_speed: float = math.inf
     view_half_angle: float = 0.6
     max_speed: float = math.inf
+    unknown_stop_distance: float = 0.45
+    unknown_sectors: int = 8
     std_margin: float = 0.0
     enabled: bool = True
 
     def __post_init__(self):
-        for name in ("stop_distance", "deceleration", "range", "gain",
+        for name in ("stop_distance", "unknown_stop_distance",
+                     "deceleration", "range", "gain",
                      "gravity", "max_tilt"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, "must be > 0")
         require(math.isfinite(self.reaction_time) and self.reaction_time >= 0,
                 "reaction_time", "must be >= 0 s")
-        require(self.range > self.stop_distance, "range",
-                "must be > stop_distance")
+        require(self.range > max(self.stop_distance,
+                                 self.unknown_stop_distance), "range",
+                "must be > stop_distance and unknown_stop_distance")
         require(self.min_points >= 1, "min_points", "must be >= 1")
+        require(math.isfinite(self.intrusion_gain)
+                and self.intrusion_gain >= 0, "intrusion_gain",
+                "must be >= 0 1/s")
+        require(self.unknown_sectors >= 1, "unknown_sectors", "must be >= 1")
         require(self.unseen_speed >= 0, "unseen_speed",
                 "must be >= 0 m/s (inf: off)")
         require(math.isfinite(self.std_margin) and self.std_margin >= 0,
@@ -124,48 +154,67 @@ class ApproachLimitParams:
 def allowed_speed(distance, params: ApproachLimitParams,
                   margin: float = 0.0) -> np.ndarray:
     """v_max(d) of the module doc: the highest approach speed [m/s] from
-    which the drone stops at ``stop_distance`` + ``margin`` (0 at and
-    inside it)."""
+    which the drone stops at ``stop_distance`` + ``margin`` (0 at it;
+    inside it -intrusion_gain times the intrusion)."""
     a, tau = params.deceleration, params.reaction_time
-    gap = np.maximum(np.asarray(distance, float) - params.stop_distance
-                     - margin, 0.0)
-    return -a * tau + np.sqrt((a * tau) ** 2 + 2.0 * a * gap)
+    gap = np.asarray(distance, float) - params.stop_distance - margin
+    return np.where(gap >= 0.0, -a * tau + np.sqrt(
+        (a * tau) ** 2 + 2.0 * a * np.maximum(gap, 0.0)),
+        params.intrusion_gain * gap)
+
+
+def sector_violations(points, position, velocity,
+                      params: ApproachLimitParams, margin: float = 0.0,
+                      sectors: int = 1) -> list[tuple[float, np.ndarray,
+                                                     float]]:
+    """[(e, u, d), ...] of the module doc, one per azimuth sector of the
+    directions drone -> point (``sectors`` equal sectors around the
+    vertical; 1: all points together) in which at least ``min_points``
+    points violate the limit: the ``min_points``-th largest excess e
+    [m/s], the mean direction u (unit) of the points with the largest
+    excesses and their nearest distance d [m]; largest e first. ``margin``
+    [m] is added to the stop distance."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    p = np.asarray(position, float).reshape(3)
+    v = np.asarray(velocity, float).reshape(3)
+    if pts.shape[0] < params.min_points or not (
+            np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+        return []
+    r = pts - p
+    d = np.linalg.norm(r, axis=1)
+    near = np.isfinite(d) & (d < params.range + margin) & (d > 1e-9)
+    if int(near.sum()) < params.min_points:
+        return []
+    r, d = r[near], d[near]
+    u = r / d[:, None]
+    excess = u @ v - allowed_speed(d, params, margin)
+    sector = (np.floor((np.arctan2(u[:, 1], u[:, 0]) + math.pi)
+                       * sectors / (2 * math.pi)).astype(int) % sectors
+              if sectors > 1 else np.zeros(len(u), int))
+    k = params.min_points
+    out = []
+    for j in np.unique(sector[excess > 0.0]):
+        inside = np.flatnonzero(sector == j)
+        if len(inside) < k:
+            continue
+        top = inside[np.argpartition(-excess[inside], k - 1)[:k]]
+        e = float(excess[top].min())
+        direction = u[top].sum(axis=0)
+        n = float(np.linalg.norm(direction))
+        if e > 0.0 and n > 1e-9:
+            out.append((e, direction / n, float(d[top].min())))
+    return sorted(out, key=lambda c: -c[0])
 
 
 def binding_violation(points, position, velocity,
                       params: ApproachLimitParams, margin: float = 0.0
                       ) -> tuple[float, np.ndarray, float]:
     """(e, u, d) of the module doc for world points (N, 3), the drone's
-    position and velocity (3): the ``min_points``-th largest excess e
-    [m/s], the mean direction u (unit, drone -> points) of the points with
-    the largest excesses and their nearest distance d [m]; (0, zeros, nan)
-    when fewer than ``min_points`` points violate the limit. ``margin``
-    [m] is added to the stop distance."""
-    none = (0.0, np.zeros(3), math.nan)
-    pts = np.asarray(points, float).reshape(-1, 3)
-    p = np.asarray(position, float).reshape(3)
-    v = np.asarray(velocity, float).reshape(3)
-    if pts.shape[0] < params.min_points or not (
-            np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
-        return none
-    r = pts - p
-    d = np.linalg.norm(r, axis=1)
-    near = np.isfinite(d) & (d < params.range + margin) & (d > 1e-9)
-    if int(near.sum()) < params.min_points:
-        return none
-    r, d = r[near], d[near]
-    u = r / d[:, None]
-    excess = u @ v - allowed_speed(d, params, margin)
-    k = params.min_points
-    top = np.argpartition(-excess, k - 1)[:k]
-    e = float(excess[top].min())
-    if e <= 0.0:
-        return none
-    direction = u[top].sum(axis=0)
-    n = float(np.linalg.norm(direction))
-    if n < 1e-9:
-        return none
-    return e, direction / n, float(d[top].min())
+    position and velocity (3): `sector_violations` over one sector, or
+    (0, zeros, nan) when fewer than ``min_points`` points violate the
+    limit."""
+    found = sector_violations(points, position, velocity, params, margin)
+    return found[0] if found else (0.0, np.zeros(3), math.nan)
 
 
 def unseen_violation(velocity, yaw: float, params: ApproachLimitParams,
@@ -233,6 +282,7 @@ class ApproachLimit(LeafSystem):
         - estimated_state
         - map_valid (optional)
         - position_std (optional)
+        - unknown_points (optional)
         output_ports:
         - command
         - limit
@@ -242,9 +292,11 @@ class ApproachLimit(LeafSystem):
     ``estimated_state`` (12): position, yaw and velocity; ``map_valid`` (1,
     0/1; unconnected: valid): 0 while the map is not current;
     ``position_std`` (3, the estimate's; unconnected: no margin) for
-    ``std_margin``. ``limit`` (3):
-    the binding excess e [m/s] (0: free), the nearest distance of its
-    points [m] (NaN: free) and 1 while the filter binds, else 0.
+    ``std_margin``; ``unknown_points``: abstract (M, 3) world, the unknown
+    voxels' centres (unconnected: none). ``limit`` (3): the binding excess
+    e [m/s] (0: free), the nearest distance of its points [m] (NaN: free or
+    a speed limit) and what binds: 1 the map, 2 a speed limit, 3 unknown
+    space, 0 nothing.
     """
 
     def __init__(self, params: ApproachLimitParams = ApproachLimitParams()):
@@ -256,14 +308,19 @@ class ApproachLimit(LeafSystem):
         self._state = self.DeclareVectorInputPort("estimated_state", 12)
         self._map_valid = self.DeclareVectorInputPort("map_valid", 1)
         self._position_std = self.DeclareVectorInputPort("position_std", 3)
+        self._unknown = self.DeclareAbstractInputPort(
+            "unknown_points", AbstractValue.Make(np.zeros((0, 3))))
+        self._unknown_params = replace(
+            params, stop_distance=params.unknown_stop_distance)
         # both outputs read one evaluation of the map (not the command)
         self._violation_cache = self.DeclareCacheEntry(
             "violation", ValueProducer(
-                allocate=AbstractValue.Make((0.0, np.zeros(3), math.nan,
-                                             0)).Clone,
+                allocate=AbstractValue.Make([(0.0, np.zeros(3), math.nan,
+                                              0)]).Clone,
                 calc=lambda c, v: v.set_value(self._violation(c))),
             {port.ticket() for port in (self._map, self._state,
-                                        self._map_valid, self._position_std)})
+                                        self._map_valid, self._position_std,
+                                        self._unknown)})
         self.DeclareVectorOutputPort("command", 4, self._calc_command)
         self.DeclareVectorOutputPort("limit", 3, self._calc_limit)
 
@@ -271,11 +328,12 @@ class ApproachLimit(LeafSystem):
     def params(self) -> ApproachLimitParams:
         return self._params
 
-    def _violation(self, context):
-        """(e, u, d, which): the larger of the map's and the speed
-        limits' violations; which 1 (map), 2 (a speed limit) or 0 (free)."""
+    def _violation(self, context) -> list:
+        """[(e, u, d, which), ...]: the map's, the speed limits' and the
+        unknown space's (one per sector) violations, largest e first;
+        which 1 (map), 2 (a speed limit) or 3 (unknown space); [] free."""
         if not self._params.enabled:
-            return 0.0, np.zeros(3), math.nan, 0
+            return []
         x = self._state.Eval(context)
         margin = 0.0
         if self._params.std_margin > 0 and self._position_std.HasValue(
@@ -283,23 +341,29 @@ class ApproachLimit(LeafSystem):
             sigma = float(np.max(self._position_std.Eval(context)))
             if math.isfinite(sigma):
                 margin = self._params.std_margin * sigma
-        e, u, d = binding_violation(self._map.Eval(context), x[0:3], x[6:9],
-                                    self._params, margin)
+        found = [(*c, 1) for c in sector_violations(
+            self._map.Eval(context), x[0:3], x[6:9], self._params, margin)]
         blind = (self._map_valid.HasValue(context)
                  and self._map_valid.Eval(context)[0] < 0.5)
         e_view, u_view = unseen_violation(x[6:9], float(x[5]), self._params,
                                           blind)
-        if e_view > e:
-            return e_view, u_view, math.nan, 2
-        return e, u, d, 1 if e > 0.0 else 0
+        if e_view > 0.0:
+            found.append((e_view, u_view, math.nan, 2))
+        if self._unknown.HasValue(context):
+            found += [(*c, 3) for c in sector_violations(
+                self._unknown.Eval(context), x[0:3], x[6:9],
+                self._unknown_params, margin,
+                sectors=self._params.unknown_sectors)]
+        return sorted(found, key=lambda c: -c[0])
 
     def _calc_command(self, context, output):
         u = self._command.Eval(context)
-        e, direction, _, _ = self._violation_cache.Eval(context)
         yaw = float(self._state.Eval(context)[5])
-        output.SetFromVector(brake_command(u, e, direction, yaw,
-                                           self._params))
+        for e, direction, _, _ in self._violation_cache.Eval(context):
+            u = brake_command(u, e, direction, yaw, self._params)
+        output.SetFromVector(u)
 
     def _calc_limit(self, context, output):
-        e, _, d, which = self._violation_cache.Eval(context)
+        found = self._violation_cache.Eval(context)
+        e, _, d, which = found[0] if found else (0.0, None, math.nan, 0)
         output.SetFromVector([e, d, which])

@@ -563,6 +563,7 @@ class VisualEkfSystem(LeafSystem):
         - tracking
         - map_info
         - map_points (optional)
+        - view_points (optional)
         - imu_euler_rates (optional)
         - imu_acceleration (optional)
         output_ports:
@@ -574,12 +575,15 @@ class VisualEkfSystem(LeafSystem):
         - scale
         - visual_valid
         - map_points_world
+        - view_points_world
 
     Inputs (names of :mod:`systems.estimators.contract` for the sensors):
     ``imu_rpy`` (3, Imu), ``optic_flow`` (2, OpticFlow), ``altitude``
     (1, UltrasonicAltimeter slant range, NaN when invalid), and from
     `MonocularSlamSystem`: ``pose_visual`` (6), ``tracking`` (1), ``map_info``
-    (4), ``map_points`` (abstract (N, 3) in M); ``imu_euler_rates`` (3, Imu)
+    (4), ``map_points`` (abstract (N, 3) in M), ``view_points`` (abstract,
+    the last frame's camera centre and the points it saw, in M);
+    ``imu_euler_rates`` (3, Imu)
     only fills the rates of ``estimated_state``; ``imu_acceleration`` (3, Imu
     specific force, body) drives the prediction when connected (constant
     velocity otherwise).
@@ -591,7 +595,8 @@ class VisualEkfSystem(LeafSystem):
     metres per map unit, NaN until known), ``visual_valid`` (1: 1 when a
     visual pose was fused within ``visual_timeout_s``; 0 = dead reckoning),
     ``map_points_world`` (abstract (N, 3), the sparse map in the world frame,
-    metric: the input of ObstacleDistance's ``sparse_map``).
+    metric: the input of ObstacleDistance's ``sparse_map``),
+    ``view_points_world`` (the same transform of ``view_points``).
 
     A periodic unrestricted update at ``params.rate_hz``; the filter state
     (`VisualEkfState`) is abstract state.
@@ -610,6 +615,8 @@ class VisualEkfSystem(LeafSystem):
         self._map_info = self.DeclareVectorInputPort("map_info", 4)
         self._points = self.DeclareAbstractInputPort(
             "map_points", AbstractValue.Make(np.zeros((0, 3))))
+        self._view = self.DeclareAbstractInputPort(
+            "view_points", AbstractValue.Make(np.zeros((0, 3))))
         self._rates = self.DeclareVectorInputPort("imu_euler_rates", 3)
         self._accel = self.DeclareVectorInputPort("imu_acceleration", 3)
         self._state = self.DeclareAbstractState(AbstractValue.Make(
@@ -642,8 +649,12 @@ class VisualEkfSystem(LeafSystem):
             prerequisites_of_calc=deps)
         self.DeclareAbstractOutputPort(
             "map_points_world", lambda: AbstractValue.Make(np.zeros((0, 3))),
-            self._calc_points,
+            lambda c, o: self._calc_world(c, o, self._points),
             prerequisites_of_calc=deps | {self._points.ticket()})
+        self.DeclareAbstractOutputPort(
+            "view_points_world", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            lambda c, o: self._calc_world(c, o, self._view),
+            prerequisites_of_calc=deps | {self._view.ticket()})
 
     REQUIRED_INPUTS = ("imu_rpy", "optic_flow", "altitude", "pose_visual",
                        "tracking", "map_info")
@@ -683,9 +694,9 @@ class VisualEkfSystem(LeafSystem):
         output.SetFromVector(np.sqrt(np.maximum(np.concatenate((
             var[0:3], [nan, nan, var[6]], var[3:6], [nan, nan, nan])), 0.0)))
 
-    def _calc_points(self, context, output):
+    def _calc_world(self, context, output, port):
         s = self.filter_state(context)
-        pts = (self._points.Eval(context) if self._points.HasValue(context)
+        pts = (port.Eval(context) if port.HasValue(context)
                else np.zeros((0, 3)))
         output.set_value(self.ekf.map_to_world(s, pts))
 

@@ -504,6 +504,17 @@ class World:
 
     # -- geometry queries ---------------------------------------------------
 
+    def interior_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) world corners of the axis-aligned box around the
+        room's interior (walls' faces, floor to the walls' top): the flight
+        volume's geofence."""
+        p = self.params
+        corners = np.array([self._to_world(x, y) for x in (
+            -p.back_distance, p.wall_distance) for y in (
+            -p.room_half_width, p.room_half_width)])
+        return (np.array([*corners.min(axis=0), 0.0]),
+                np.array([*corners.max(axis=0), p.wall_height]))
+
     @property
     def wall_normal(self) -> np.ndarray:
         """Unit horizontal vector from the centre toward the front wall."""

@@ -203,9 +203,21 @@ class SlamState:
     keypoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     keypoint_tracked: np.ndarray = field(
         default_factory=lambda: np.zeros(0, bool))
+    observed_ids: np.ndarray = field(  # map points found in the last frame
+        default_factory=lambda: np.zeros(0, int))
 
     timings_ms: dict = field(default_factory=dict)  # last frame's stages
     last_frame_time: float = float("nan")  # time of the last image
+
+    def view_points(self, min_found: int = 1) -> np.ndarray:
+        """The last frame's view in M, (1 + N, 3): the camera centre, then
+        the valid map points found in that frame (and in at least
+        ``min_found`` frames); (0, 3) while lost."""
+        if self.tracking == Tracking.LOST or len(self.observed_ids) == 0:
+            return np.zeros((0, 3))
+        ids = self.observed_ids
+        ids = ids[self.point_valid[ids] & (self.point_found[ids] >= min_found)]
+        return np.vstack((-self.R_CM.T @ self.t_CM, self.points[ids]))
 
     def map_points(self, min_found: int = 1) -> np.ndarray:
         """The valid sparse map points found in at least ``min_found``
@@ -345,6 +357,7 @@ class MonocularSlam:
         p = self.params
         state.keypoints = frame.xy
         state.keypoint_tracked = np.zeros(len(frame), bool)
+        state.observed_ids = np.zeros(0, int)
         if not state.initialized:
             found = self._initialise(state, frame, t, R_WC_prior)
             if state.initialized:
@@ -382,6 +395,7 @@ class MonocularSlam:
                             else np.asarray(R_WC_prior, float))
         state.point_found[pid] += 1
         state.keypoint_tracked[kid] = True
+        state.observed_ids = np.asarray(pid, int)
         return pid, kid
 
     def update_map(self, state: SlamState, frame: FeatureFrame, tracked,
@@ -906,6 +920,7 @@ class MonocularSlamSystem(LeafSystem):
         - map_points
         - keypoints
         - keypoint_tracked
+        - view_points
         - timings_ms
 
     ``color_image``: ImageRgba8U (RgbdSensor / ColorCamera ``color_image``).
@@ -929,6 +944,10 @@ class MonocularSlamSystem(LeafSystem):
     - ``map_points``: abstract ``np.ndarray`` (N, 3), the sparse map in M;
     - ``keypoints``: abstract (K, 2) pixels of the last frame's ORB corners,
       ``keypoint_tracked``: abstract bool (K,) (a map point was found there);
+    - ``view_points``: abstract (1 + N, 3) in M, the last frame's camera
+      centre and the map points found in it (found in at least
+      ``map_min_found`` frames), (0, 3) while lost: its lines of sight,
+      what `systems.vision.free_space.FreeSpaceMap` carves;
     - ``timings_ms`` (3): extraction, tracking, mapping of the last frame.
     """
 
@@ -971,6 +990,11 @@ class MonocularSlamSystem(LeafSystem):
         self.DeclareAbstractOutputPort(
             "keypoint_tracked", lambda: AbstractValue.Make(np.zeros(0, bool)),
             self._calc_keypoint_tracked, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "view_points", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            lambda c, o: o.set_value(self.slam_state(c).view_points(
+                self.slam.params.map_min_found)),
+            prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("timings_ms", 3, self._calc_timings,
                                      prerequisites_of_calc=deps)
 

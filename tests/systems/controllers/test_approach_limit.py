@@ -217,3 +217,82 @@ def test_std_margin_grows_the_stop_distance():
     assert system.GetOutputPort("limit").Eval(ctx)[2] == 0.0
     system.GetInputPort("position_std").FixValue(ctx, [0.05, 0.2, 0.01])
     assert system.GetOutputPort("limit").Eval(ctx)[2] == 1.0  # 2 x 0.2 m
+
+
+def test_sector_violations_one_per_side():
+    """Walls ahead (+x) and to the left (+y), flying diagonally into both:
+    one sector's violation each, the larger first; one sector: their mean."""
+    left = wall(1.0)[:, [1, 0, 2]]  # a wall facing -y at y = 1
+    pts = np.vstack((wall(1.0), left))
+    v = [0.8, 0.6, 0.0]
+    found = dut.sector_violations(pts, [0, 0, 1.0], v, P, sectors=8)
+    assert len(found) == 2
+    assert found[0][0] >= found[1][0] > 0
+    dirs = sorted((c[1] for c in found), key=lambda u: -u[0])
+    assert dirs[0][0] > 0.9 and dirs[1][1] > 0.9
+    e, u, d = dut.binding_violation(pts, [0, 0, 1.0], v, P)
+    assert e == pytest.approx(found[0][0]) and 1.0 <= d < 1.1
+    assert dut.sector_violations(pts, [0, 0, 1.0], [0, 0, 0], P,
+                                 sectors=8) == []
+
+
+def unknown_all_around(radius=0.4, spacing=0.15):
+    """Unknown voxel centres all around the drone beyond ``radius`` (a
+    pocket of free space)."""
+    g = np.arange(-1.05, 1.05 + 1e-9, spacing)
+    xx, yy, zz = np.meshgrid(g, g, g + 1.0, indexing="ij")
+    pts = np.column_stack((xx.ravel(), yy.ravel(), zz.ravel()))
+    return pts[np.linalg.norm(pts - [0, 0, 1.0], axis=1) > radius]
+
+
+def test_a_drone_in_a_pocket_of_unknown_space_stops():
+    """A pocket of known space 0.4 m around the drone, the command pulling
+    at full tilt to the front left from 0.5 m/s: braking every sector, the
+    system stops it within the pocket."""
+    unknown = unknown_all_around()
+
+    def fly(params):
+        system = dut.ApproachLimit(params)
+        ctx = system.CreateDefaultContext()
+        system.GetInputPort("sparse_map").FixValue(
+            ctx, AbstractValue.Make(np.zeros((0, 3))))
+        system.GetInputPort("unknown_points").FixValue(
+            ctx, AbstractValue.Make(unknown))
+        system.GetInputPort("command").FixValue(ctx, [-0.21, 0.21, 0, 0])
+        p, v, tilt = np.array([0.0, 0.0, 1.0]), np.array([0.5, 0.0, 0]), \
+            np.zeros(2)
+        dt, farthest, bound = 0.01, 0.0, 0
+        for _ in range(300):
+            x = np.zeros(12)
+            x[0:3], x[6:9] = p, v
+            system.GetInputPort("estimated_state").FixValue(ctx, x)
+            cmd = system.GetOutputPort("command").Eval(ctx)
+            tilt += (cmd[:2] - tilt) * dt / 0.1
+            a = 9.81 * np.array([math.tan(tilt[1]), -math.tan(tilt[0]), 0])
+            v = v + a * dt
+            p = p + v * dt
+            farthest = max(farthest, float(np.linalg.norm(p - [0, 0, 1.0])))
+            bound += system.GetOutputPort("limit").Eval(ctx)[2] == 3.0
+        return farthest, bound
+
+    farthest, bound = fly(P)
+    assert farthest < 0.4 and bound > 0
+    # without the unknown space it leaves the pocket
+    farthest, _ = fly(dut.ApproachLimitParams(enabled=False))
+    assert farthest > 1.0
+
+
+def test_intrusion_gain_pushes_a_drone_back_out():
+    """At rest 0.2 m inside the stop distance: free without the intrusion
+    gain; with it, the limit binds and the command accelerates away."""
+    p = dut.ApproachLimitParams(intrusion_gain=1.0)
+    assert dut.allowed_speed(0.3, p) == pytest.approx(-0.2)
+    assert dut.allowed_speed(0.3, P) == 0.0
+    pts = wall(0.3)
+    assert dut.binding_violation(pts, [0, 0, 1.0], [0, 0, 0], P)[0] == 0.0
+    e, u, _ = dut.binding_violation(pts, [0, 0, 1.0], [0, 0, 0], p)
+    assert 0.15 < e <= 0.2 and u[0] > 0.95
+    cmd = dut.brake_command([0.0, 0.0, 0.0, 0.0], e, u, 0.0, p)
+    assert cmd[1] < 0  # pitch back: away from the wall ahead
+    with pytest.raises(ValueError, match="intrusion_gain"):
+        dut.ApproachLimitParams(intrusion_gain=-1.0)

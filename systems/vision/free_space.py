@@ -1,0 +1,282 @@
+"""Free space carved from the monocular SLAM's lines of sight.
+
+A sparse map holds only the points the SLAM could triangulate: an obstacle
+seen head-on, at the focus of expansion, or with too little texture, has
+none, and a filter that brakes only for map points flies into it (future
+work 7.3, measured in the cluttered world: the obstacles struck held no map
+point). What the map does tell is where the camera has seen through: every
+map point found in a frame was seen along the segment from the camera
+centre c to the point X, so that segment is free space (a static room).
+An obstacle without points still hides the points behind it, so no line of
+sight crosses it.
+
+The flight volume (a geofence: the room's bounding box) is cut into
+voxels of edge ``voxel``, all unknown at first. At ``rate`` the last
+frame's lines of sight carve the voxels their samples fall in, from c to
+``end_margin`` short of X (the point's own surface stays unknown) and no
+farther than ``max_length``:
+
+    free(v) = 1 if some sample c + s (X - c) / |X - c|, 0 <= s <=
+              min(|X - c| - end_margin, max_length), lies in v,
+
+and the ball of ``start_radius`` around the drone's estimated position at
+the first update is free (it takes off there). The drone's later
+positions are not marked free: a drone held at the edge of the known space
+would otherwise carve its own way into the unknown as it creeps. The output is the centres of the unknown voxels within
+``range`` of the estimate: the braking-distance filter
+(`systems.controllers.approach_limit.ApproachLimit`, ``unknown_points``)
+then lets the drone into unknown space only as fast as it could still stop
+short of it, so it flies where it has seen. Nothing is reported before the
+first carve (nothing seen yet: flying blind, as without this map).
+
+Lines of sight come in the estimate's frame (the visual EKF's
+``view_points_world``), so the free space moves with the map's registration
+as the map points do; a view with fewer than ``min_rays`` points (a weak
+track) is not carved, nor one while ``map_valid`` is 0.
+
+`VoxelGrid`, `carve_lines_of_sight`, `mark_ball` and `unknown_within` are
+the kernels; `FreeSpaceMap` is the Drake system.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from systems.validation import require
+
+
+@dataclass(frozen=True)
+class FreeSpaceParams:
+    """The carved free-space map (module doc).
+
+    voxel: edge of a voxel [m].
+    end_margin: a line of sight is carved to this short of its point [m].
+    max_length: nor farther than this from the camera [m] (a far point's
+        depth is the least certain).
+    start_radius: the ball around the estimated position at the first
+        update (the take-off place) marked free [m].
+    range: unknown voxels within this of the estimate are output [m].
+    min_rays: a view with fewer points is not carved.
+    rate: carving rate [Hz].
+    enabled: False: nothing carved, nothing output.
+    """
+
+    voxel: float = 0.15
+    end_margin: float = 0.3
+    max_length: float = 5.0
+    start_radius: float = 0.6
+    range: float = 2.0
+    min_rays: int = 20
+    rate: float = 10.0
+    enabled: bool = True
+
+    def __post_init__(self):
+        for name in ("voxel", "max_length", "range", "rate"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, "must be > 0")
+        for name in ("end_margin", "start_radius"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value >= 0, name,
+                    "must be >= 0 m")
+        require(self.min_rays >= 1, "min_rays", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class VoxelGrid:
+    """An axis-aligned grid: voxel (i, j, k) spans lower + voxel [i, i+1)
+    x [j, j+1) x [k, k+1)."""
+
+    lower: tuple[float, float, float]
+    voxel: float
+    shape: tuple[int, int, int]
+
+    @classmethod
+    def from_bounds(cls, lower, upper, voxel: float) -> "VoxelGrid":
+        lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+        require(lo.shape == (3,) and hi.shape == (3,) and np.all(hi > lo),
+                "bounds", "must be lower (3) < upper (3) [m]")
+        shape = np.maximum(np.ceil((hi - lo) / voxel).astype(int), 1)
+        return cls(tuple(lo), float(voxel), tuple(int(n) for n in shape))
+
+    def index(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """(idx (N, 3) int, inside (N,) bool) of world points (N, 3)."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        idx = np.floor((p - np.asarray(self.lower)) / self.voxel)
+        inside = np.all(np.isfinite(idx), axis=1) & np.all(
+            (idx >= 0) & (idx < np.asarray(self.shape)), axis=1)
+        return np.where(inside[:, None], idx, 0).astype(int), inside
+
+    def centres(self, idx) -> np.ndarray:
+        """World centres (N, 3) of voxels idx (N, 3)."""
+        return np.asarray(self.lower) + (np.asarray(idx) + 0.5) * self.voxel
+
+    def ball_offsets(self, radius: float) -> np.ndarray:
+        """Index offsets (M, 3) of the voxels whose centres lie within
+        ``radius`` of a voxel's centre."""
+        n = int(math.ceil(radius / self.voxel))
+        r = np.arange(-n, n + 1)
+        off = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+        return off[np.linalg.norm(off * self.voxel, axis=1) <= radius]
+
+
+def carve_lines_of_sight(free: np.ndarray, grid: VoxelGrid, centre,
+                         points, end_margin: float, max_length: float
+                         ) -> int:
+    """Marks free (in place) the voxels of every segment centre -> point,
+    stopped ``end_margin`` short of the point and at ``max_length``,
+    sampled every half voxel (module doc). Returns how many were newly
+    freed."""
+    c = np.asarray(centre, float).reshape(3)
+    X = np.asarray(points, float).reshape(-1, 3)
+    X = X[np.all(np.isfinite(X), axis=1)]
+    if not np.all(np.isfinite(c)) or len(X) == 0:
+        return 0
+    r = X - c
+    dist = np.linalg.norm(r, axis=1)
+    length = np.minimum(dist - end_margin, max_length)
+    keep = length > 0
+    if not keep.any():
+        return 0
+    u = r[keep] / dist[keep, None]
+    length = length[keep]
+    step = 0.5 * grid.voxel
+    counts = np.floor(length / step).astype(int) + 1
+    ray = np.repeat(np.arange(len(u)), counts)
+    # the sample number along its own ray: 0 .. counts-1
+    s = (np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts,
+                                             counts)) * step
+    samples = c + u[ray] * s[:, None]
+    idx, inside = grid.index(samples)
+    idx = idx[inside]
+    before = int(free.sum())
+    free[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    return int(free.sum()) - before
+
+
+def mark_ball(free: np.ndarray, grid: VoxelGrid, centre,
+              offsets: np.ndarray) -> None:
+    """Marks free (in place) the voxels at ``offsets`` (`ball_offsets`)
+    around the voxel of ``centre``."""
+    idx, inside = grid.index(np.asarray(centre, float).reshape(1, 3))
+    if not inside[0]:
+        return
+    around = idx[0] + offsets
+    ok = np.all((around >= 0) & (around < np.asarray(grid.shape)), axis=1)
+    around = around[ok]
+    free[around[:, 0], around[:, 1], around[:, 2]] = True
+
+
+def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
+                   offsets: np.ndarray) -> np.ndarray:
+    """Centres (M, 3) of the unknown voxels of the flight volume at
+    ``offsets`` (`ball_offsets` of the range) around ``position``; (0, 3)
+    when the position is outside the volume or not finite."""
+    idx, inside = grid.index(np.asarray(position, float).reshape(1, 3))
+    if not inside[0]:
+        return np.zeros((0, 3))
+    around = idx[0] + offsets
+    ok = np.all((around >= 0) & (around < np.asarray(grid.shape)), axis=1)
+    around = around[ok]
+    unknown = ~free[around[:, 0], around[:, 1], around[:, 2]]
+    return grid.centres(around[unknown])
+
+
+@dataclass
+class FreeSpaceState:
+    """The carved grid (True: free), whether anything was carved and
+    whether the take-off ball was marked."""
+
+    free: np.ndarray
+    carved: bool = False
+    started: bool = False
+
+    def __deepcopy__(self, memo):
+        return FreeSpaceState(self.free.copy(), self.carved, self.started)
+
+
+class FreeSpaceMap(LeafSystem):
+    """Free space carved from the SLAM's lines of sight (module doc).
+
+    .. pydrake_system::
+        name: FreeSpaceMap
+        input_ports:
+        - view_points
+        - estimated_state
+        - map_valid (optional)
+        output_ports:
+        - unknown_points
+        - free_space
+
+    ``view_points``: abstract (1 + N, 3) world, the camera centre then the
+    points seen in the last frame (the visual EKF's ``view_points_world``);
+    ``estimated_state`` (12): the position; ``map_valid`` (1; unconnected:
+    valid). ``unknown_points``: abstract (M, 3), the centres of the unknown
+    voxels within ``range`` (empty before the first carve);
+    ``free_space`` (2): the free share of the flight volume and the number
+    of unknown voxels output.
+    """
+
+    def __init__(self, params: FreeSpaceParams, lower, upper):
+        super().__init__()
+        self._params = params
+        self.grid = VoxelGrid.from_bounds(lower, upper, params.voxel)
+        self._start = self.grid.ball_offsets(params.start_radius)
+        self._near = self.grid.ball_offsets(params.range)
+        self._view = self.DeclareAbstractInputPort(
+            "view_points", AbstractValue.Make(np.zeros((0, 3))))
+        self._state_in = self.DeclareVectorInputPort("estimated_state", 12)
+        self._map_valid = self.DeclareVectorInputPort("map_valid", 1)
+        self._grid_state = self.DeclareAbstractState(AbstractValue.Make(
+            FreeSpaceState(np.zeros(self.grid.shape, bool))))
+        if params.enabled:
+            self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / params.rate,
+                                                        0.0, self._update)
+            self.DeclareForcedUnrestrictedUpdateEvent(self._update)
+        deps = {self.abstract_state_ticket(self._grid_state),
+                self._state_in.ticket()}
+        self.DeclareAbstractOutputPort(
+            "unknown_points", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            lambda c, o: o.set_value(self.unknown_points(c)),
+            prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("free_space", 2, self._calc_summary,
+                                     prerequisites_of_calc=deps)
+
+    @property
+    def params(self) -> FreeSpaceParams:
+        return self._params
+
+    def space(self, context) -> FreeSpaceState:
+        return context.get_abstract_state(self._grid_state).get_value()
+
+    def unknown_points(self, context) -> np.ndarray:
+        s = self.space(context)
+        if not s.carved:
+            return np.zeros((0, 3))
+        return unknown_within(s.free, self.grid,
+                              self._state_in.Eval(context)[0:3], self._near)
+
+    def _update(self, context, state):
+        s = state.get_mutable_abstract_state(self._grid_state).get_value()
+        p = self._params
+        valid = (not self._map_valid.HasValue(context)
+                 or self._map_valid.Eval(context)[0] > 0.5)
+        view = np.asarray(self._view.Eval(context), float).reshape(-1, 3)
+        if valid and len(view) - 1 >= p.min_rays:
+            carve_lines_of_sight(s.free, self.grid, view[0], view[1:],
+                                 p.end_margin, p.max_length)
+            s.carved = True
+        position = self._state_in.Eval(context)[0:3]
+        if not s.started and np.all(np.isfinite(position)):
+            mark_ball(s.free, self.grid, position, self._start)
+            s.started = True
+        state.get_mutable_abstract_state(self._grid_state).set_value(s)
+
+    def _calc_summary(self, context, output):
+        s = self.space(context)
+        output.SetFromVector([float(s.free.mean()),
+                              float(len(self.unknown_points(context)))])

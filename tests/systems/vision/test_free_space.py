@@ -1,0 +1,192 @@
+"""Free space carved from lines of sight: a wall seen past a box without
+texture leaves the box unknown; the system's ports; the braking filter
+stops a drone before unknown space."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+
+import systems.controllers.approach_limit as approach
+import systems.vision.free_space as dut
+
+GRID = dut.VoxelGrid.from_bounds([-1.0, -2.0, 0.0], [4.0, 2.0, 2.0], 0.1)
+CAMERA = np.array([0.0, 0.0, 1.0])
+BOX = (np.array([1.4, -0.3, 0.7]), np.array([1.8, 0.3, 1.3]))  # no texture
+
+
+def seen_wall(x=3.0, spacing=0.05):
+    """Points of a wall at ``x`` that the camera sees past BOX (its lines
+    of sight through the box are hidden), and the hidden ones."""
+    g = np.arange(-1.5, 1.5 + 1e-9, spacing)
+    yy, zz = np.meshgrid(g, g + 1.0)
+    pts = np.column_stack((np.full(yy.size, x), yy.ravel(), zz.ravel()))
+    # the line of sight's point at the box's near face x
+    s = (BOX[0][0] - CAMERA[0]) / (pts[:, 0] - CAMERA[0])
+    at = CAMERA + s[:, None] * (pts - CAMERA)
+    hidden = np.all((at[:, 1:] >= BOX[0][1:]) & (at[:, 1:] <= BOX[1][1:]),
+                    axis=1)
+    return pts[~hidden], pts[hidden]
+
+
+def inside(points, lo, hi):
+    return np.all((points >= lo) & (points <= hi), axis=1)
+
+
+def test_grid_index_and_centres_round_trip():
+    idx, ok = GRID.index([[0.05, -1.95, 0.05], [4.5, 0, 0], [np.nan, 0, 0]])
+    assert ok.tolist() == [True, False, False]
+    assert idx[0].tolist() == [10, 0, 0]
+    np.testing.assert_allclose(GRID.centres(idx[:1]), [[0.05, -1.95, 0.05]])
+    offsets = GRID.ball_offsets(0.25)
+    assert len(offsets) == len({tuple(o) for o in offsets})
+    assert np.all(np.linalg.norm(offsets * 0.1, axis=1) <= 0.25)
+    assert [0, 0, 2] in offsets.tolist() and [0, 0, 3] not in \
+        offsets.tolist()
+
+
+def test_a_box_without_points_stays_unknown():
+    visible, _ = seen_wall()
+    free = np.zeros(GRID.shape, bool)
+    n = dut.carve_lines_of_sight(free, GRID, CAMERA, visible,
+                                 end_margin=0.3, max_length=5.0)
+    assert n == free.sum() > 0
+    centres = GRID.centres(np.argwhere(free))
+    # nothing inside the box (shrunk by a voxel: a line of sight may
+    # graze its edge voxels) nor within end_margin of the wall is free
+    assert not inside(centres, BOX[0] + 0.1, BOX[1] - 0.1).any()
+    assert centres[:, 0].max() < 3.0 - 0.3 + 0.1
+    # the space beside the box, in front of the wall, is
+    beside = GRID.index([[2.0, 0.8, 1.0], [0.5, 0.3, 1.0]])[0]
+    assert free[tuple(beside.T)].all()
+    # and behind it, in its shadow, or before it, is not (no line of
+    # sight ends there: a box without points hides what is in front of it)
+    shadow = GRID.index([[2.3, 0.0, 1.0], [0.8, 0.0, 1.0]])[0]
+    assert not free[tuple(shadow.T)].any()
+
+
+def test_lines_of_sight_stop_at_max_length_and_ignore_nan():
+    free = np.zeros(GRID.shape, bool)
+    dut.carve_lines_of_sight(free, GRID, CAMERA,
+                             [[3.9, 0.0, 1.0], [np.nan, 0.0, 1.0]],
+                             end_margin=0.0, max_length=1.0)
+    centres = GRID.centres(np.argwhere(free))
+    assert len(centres) > 0 and centres[:, 0].max() < 1.1
+    assert dut.carve_lines_of_sight(free, GRID, [np.nan] * 3, [[1, 0, 1]],
+                                    0.0, 1.0) == 0
+
+
+def test_unknown_within_and_mark_ball():
+    free = np.zeros(GRID.shape, bool)
+    offsets = GRID.ball_offsets(0.5)
+    unknown = dut.unknown_within(free, GRID, CAMERA, offsets)
+    assert len(unknown) == len(offsets)
+    assert np.all(np.linalg.norm(unknown - CAMERA, axis=1) <= 0.5 + 0.09)
+    dut.mark_ball(free, GRID, CAMERA, GRID.ball_offsets(0.2))
+    left = dut.unknown_within(free, GRID, CAMERA, offsets)
+    assert len(left) == len(offsets) - len(GRID.ball_offsets(0.2))
+    assert np.all(np.linalg.norm(left - CAMERA, axis=1) > 0.15)
+    assert dut.unknown_within(free, GRID, [9.0, 0, 1], offsets).shape == \
+        (0, 3)
+
+
+def update(system, ctx):
+    """One carving update of ``ctx`` (its result written back)."""
+    after = system.CreateDefaultContext()
+    system.CalcForcedUnrestrictedUpdate(ctx, after.get_mutable_state())
+    ctx.SetAbstractState(0, after.get_abstract_state(0).get_value())
+
+
+def make_system(params=dut.FreeSpaceParams(voxel=0.1)):
+    system = dut.FreeSpaceMap(params, [-1.0, -2.0, 0.0], [4.0, 2.0, 2.0])
+    ctx = system.CreateDefaultContext()
+    x = np.zeros(12)
+    x[:3] = CAMERA
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    return system, ctx
+
+
+def view(points):
+    return AbstractValue.Make(np.vstack((CAMERA, points)))
+
+
+def test_system_reports_nothing_before_its_first_view_then_unknown_space():
+    system, ctx = make_system()
+    visible, _ = seen_wall()
+    system.GetInputPort("view_points").FixValue(ctx, view(visible))
+    assert system.GetOutputPort("unknown_points").Eval(ctx).shape == (0, 3)
+    system.GetInputPort("map_valid").FixValue(ctx, [0.0])
+    update(system, ctx)
+    assert not system.space(ctx).carved  # the map not current: not carved
+    system.GetInputPort("map_valid").FixValue(ctx, [1.0])
+    update(system, ctx)
+    unknown = system.GetOutputPort("unknown_points").Eval(ctx)
+    assert system.space(ctx).carved and len(unknown) > 0
+    assert np.all(np.linalg.norm(unknown - CAMERA, axis=1) <= 2.0 + 0.09)
+    # the box's voxels within range are reported, the take-off ball is free
+    assert inside(unknown, BOX[0] + 0.1, BOX[1] - 0.1).any()
+    assert np.all(np.linalg.norm(unknown - CAMERA, axis=1) > 0.5)
+    # and only the take-off place: moved on, the drone's ball is not marked
+    x = np.zeros(12)
+    x[:3] = [0.0, -1.0, 1.0]
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    update(system, ctx)
+    unknown = system.GetOutputPort("unknown_points").Eval(ctx)
+    assert np.min(np.linalg.norm(unknown - x[:3], axis=1)) < 0.1
+    summary = system.GetOutputPort("free_space").Eval(ctx)
+    assert 0 < summary[0] < 1 and summary[1] == len(unknown)
+
+
+def test_a_weak_view_is_not_carved():
+    system, ctx = make_system()
+    visible, _ = seen_wall()
+    system.GetInputPort("view_points").FixValue(ctx, view(visible[:5]))
+    update(system, ctx)
+    assert not system.space(ctx).carved
+
+
+def test_a_drone_flown_at_an_unmapped_box_stops_short_of_it():
+    """The box has no map point; a point mass pushed at it at full tilt
+    from 1 m/s: braking for the unknown space, it stops outside the hull;
+    braking for map points only (there are none on the box), it hits."""
+    visible, _ = seen_wall()
+    free = np.zeros(GRID.shape, bool)
+    dut.carve_lines_of_sight(free, GRID, CAMERA, visible, 0.3, 5.0)
+    offsets = GRID.ball_offsets(2.0)
+    p_lim = approach.ApproachLimitParams()
+
+    def fly(unknown_space):
+        p, v, tilt = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0, 0]), 0.0
+        dt, closest = 0.01, 9.0
+        for _ in range(500):
+            cmd = np.array([0.0, 0.21, 0.0, 0.0])
+            e, u, _ = approach.binding_violation(visible, p, v, p_lim)
+            if unknown_space:
+                e2, u2, _ = approach.binding_violation(
+                    dut.unknown_within(free, GRID, p, offsets), p, v,
+                    approach.ApproachLimitParams(stop_distance=0.45))
+                if e2 > e:
+                    e, u = e2, u2
+            cmd = approach.brake_command(cmd, e, u, 0.0, p_lim)
+            tilt += (cmd[1] - tilt) * dt / 0.1
+            v = v + np.array([9.81 * math.tan(tilt), 0, 0]) * dt
+            p = p + v * dt
+            closest = min(closest, BOX[0][0] - p[0])
+        return closest
+
+    assert fly(True) > 0.265
+    assert fly(False) < 0.0
+
+
+@pytest.mark.parametrize("field, value", [
+    ("voxel", 0.0), ("end_margin", -0.1), ("range", math.nan),
+    ("min_rays", 0), ("rate", -1.0)])
+def test_params_validated(field, value):
+    with pytest.raises(ValueError, match=field):
+        dut.FreeSpaceParams(**{field: value})
+
+
+def test_bounds_validated():
+    with pytest.raises(ValueError, match="bounds"):
+        dut.VoxelGrid.from_bounds([0, 0, 0], [1, 1, 0], 0.1)
