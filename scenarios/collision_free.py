@@ -496,7 +496,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if c.governed:
         rec.add("governor", h.reference.GetOutputPort("pace"),
                 {"phase": 0, "pace": 1, "pace_rate": 2, "map_factor": 3,
-                 "view_factor": 4, "obstacle_factor": 5}, period=period)
+                 "view_factor": 4, "obstacle_factor": 5, "lag_factor": 6},
+                period=period)
     log_command(rec, h.controller.GetOutputPort("ardrone_command"),
                 ARDRONE_COMMAND, period)
     if three_d:
@@ -1169,7 +1170,7 @@ def clutter_plots(config: CollisionFreeConfig, log: dict, folder) -> list:
         axes[2].plot(tg, log["governor/pace"], "k", lw=1.2,
                      label="pace (governed / nominal)")
         for name, color in (("map_factor", "g"), ("view_factor", "b"),
-                            ("obstacle_factor", "r")):
+                            ("obstacle_factor", "r"), ("lag_factor", "m")):
             axes[2].plot(tg, log[f"governor/{name}"], color, lw=0.7,
                          alpha=0.7, label=name.replace("_", " "))
         axes[2].set_ylim(-0.05, 1.05)

@@ -25,7 +25,12 @@ pace is the smallest of three factors:
   `systems.vision.obstacle_distance.ObstacleDistance3d`) is beyond
   ``go_distance`` or invalid, falling linearly to ``obstacle_min_factor``
   at ``stop_distance``: the repulsion (4.23) gets time to bend the path and
-  the SLAM time to triangulate the obstacle.
+  the SLAM time to triangulate the obstacle;
+* lag: 1 while the drone's estimated position is within ``lag_full_error``
+  of the governed reference, falling linearly to ``lag_min_factor`` at
+  ``lag_stop_error``: a drone held back (by an obstacle, or by the braking
+  filter before space it has not seen) is waited for instead of being
+  left behind, to cut across to a reference far ahead (1: off).
 
 While the nominal reference rests (before its start time) the phase runs at
 the nominal pace. ``sigma`` follows the wanted pace with its change limited
@@ -57,6 +62,9 @@ class GovernorParams:
     go_distance, stop_distance: sparse-map distances ahead of full pace and
         of ``obstacle_min_factor`` [m].
     obstacle_min_factor: pace at ``stop_distance`` and closer.
+    lag_full_error, lag_stop_error: the drone's distance from the governed
+        reference of full pace and of ``lag_min_factor`` [m].
+    lag_min_factor: pace at ``lag_stop_error`` and farther (1: off).
     max_pace_change: limit on d(sigma)/dt [1/s].
     rate: update rate [Hz].
     """
@@ -68,12 +76,15 @@ class GovernorParams:
     go_distance: float = 2.0
     stop_distance: float = 0.8
     obstacle_min_factor: float = 0.4
+    lag_full_error: float = 0.5
+    lag_stop_error: float = 1.5
+    lag_min_factor: float = 1.0
     max_pace_change: float = 0.8
     rate: float = 100.0
 
     def __post_init__(self):
         for name in ("no_map_factor", "view_min_factor",
-                     "obstacle_min_factor"):
+                     "obstacle_min_factor", "lag_min_factor"):
             value = getattr(self, name)
             require(math.isfinite(value) and 0 <= value <= 1, name,
                     "must be in [0, 1]")
@@ -81,6 +92,9 @@ class GovernorParams:
                 "view_full_angle", "must be >= 0 and < view_stop_angle <= pi")
         require(0 < self.stop_distance < self.go_distance, "stop_distance",
                 "must be > 0 and < go_distance")
+        require(0 <= self.lag_full_error < self.lag_stop_error
+                < math.inf, "lag_full_error",
+                "must be >= 0 and < lag_stop_error (finite) [m]")
         require(math.isfinite(self.max_pace_change)
                 and self.max_pace_change > 0, "max_pace_change", "must be > 0")
         require(math.isfinite(self.rate) and self.rate > 0, "rate",
@@ -97,12 +111,14 @@ def ramp(x: float, x0: float, x1: float, y0: float, y1: float) -> float:
 
 
 def pace_factors(params: GovernorParams, *, map_ready: bool,
-                 view_angle: float | None, distance: float | None
-                 ) -> tuple[float, float, float]:
-    """(map, view, obstacle) factors of the wanted pace; ``view_angle``
-    [rad] between the camera and the path (None: no direction, 1),
-    ``distance`` [m] the valid sparse-map distance ahead (None: nothing
-    seen, 1)."""
+                 view_angle: float | None, distance: float | None,
+                 lag: float | None = None
+                 ) -> tuple[float, float, float, float]:
+    """(map, view, obstacle, lag) factors of the wanted pace;
+    ``view_angle`` [rad] between the camera and the path (None: no
+    direction, 1), ``distance`` [m] the valid sparse-map distance ahead
+    (None: nothing seen, 1), ``lag`` [m] the drone's distance from the
+    governed reference (None: unknown, 1)."""
     p = params
     f_map = 1.0 if map_ready else p.no_map_factor
     f_view = 1.0 if view_angle is None else ramp(
@@ -110,7 +126,9 @@ def pace_factors(params: GovernorParams, *, map_ready: bool,
         p.view_min_factor)
     f_obs = 1.0 if distance is None or not math.isfinite(distance) else ramp(
         distance, p.stop_distance, p.go_distance, p.obstacle_min_factor, 1.0)
-    return f_map, f_view, f_obs
+    f_lag = 1.0 if lag is None or not math.isfinite(lag) else ramp(
+        lag, p.lag_full_error, p.lag_stop_error, 1.0, p.lag_min_factor)
+    return f_map, f_view, f_obs, f_lag
 
 
 def governed(reference, s: float, sigma: float, sigma_dot: float):
@@ -146,8 +164,8 @@ class ReferenceGovernor(LeafSystem):
     tracks and the scale is known (unconnected: ready). ``reference`` (9):
     the governed (p, v, a); ``path`` (9): the nominal (p, v, a) at the
     phase s (the direction of the path, also when stopped: feed it to
-    `TravelHeading`); ``pace`` (6): s, sigma, sigma_dot and the map, view,
-    obstacle factors. State: s, sigma, sigma_dot and the factors.
+    `TravelHeading`); ``pace`` (7): s, sigma, sigma_dot and the map, view,
+    obstacle, lag factors. State: s, sigma, sigma_dot and the factors.
     """
 
     def __init__(self, reference, params: GovernorParams = GovernorParams()):
@@ -161,7 +179,7 @@ class ReferenceGovernor(LeafSystem):
         self._tracking = self.DeclareVectorInputPort("map_tracking", 1)
         self._scale = self.DeclareVectorInputPort("map_scale", 1)
         self._held = self.DeclareDiscreteState(
-            BasicVector([0.0, 1.0, 0.0, 1.0, 1.0, 1.0]))
+            BasicVector([0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         deps = {self.xd_ticket()}
         self.DeclareVectorOutputPort("reference", 9, self._calc_reference,
@@ -204,7 +222,7 @@ class ReferenceGovernor(LeafSystem):
         _, v, a = self._reference.evaluate(float(s))
         moving = math.hypot(v[0], v[1]) > 1e-6 or math.hypot(a[0], a[1]) \
             > 1e-6
-        factors = (1.0, 1.0, 1.0)
+        factors = (1.0, 1.0, 1.0, 1.0)
         if moving:
             x = np.asarray(self._state.Eval(context), float)
             view = None
@@ -216,8 +234,11 @@ class ReferenceGovernor(LeafSystem):
                     not self._valid.HasValue(context)
                     or self._valid.Eval(context)[0] > 0.5):
                 distance = float(self._distance.Eval(context)[0])
+            p_ref = self._reference.evaluate(float(s))[0]
+            lag = float(np.linalg.norm(np.asarray(p_ref, float) - x[0:3]))
             factors = pace_factors(p, map_ready=self._map_ready(context),
-                                   view_angle=view, distance=distance)
+                                   view_angle=view, distance=distance,
+                                   lag=lag)
         wanted = min(factors) if moving else 1.0
         dv = p.max_pace_change * self._dt
         change = max(-dv, min(dv, wanted - float(sigma)))

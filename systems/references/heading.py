@@ -29,7 +29,18 @@ held back by an obstacle turned after its reference). With
 limit is also ``turn_per_metre`` times the drone's horizontal speed, so
 the camera turns only as fast as it travels:
 
-    max_rate_eff = min(max_rate, turn_per_metre |v_xy|).
+    max_rate_eff = min(max_rate, max(min_rate, turn_per_metre |v_xy|)),
+
+with ``min_rate`` the turn a drone held in place still makes (a drone
+stopped before space it has not seen must turn to see it).
+
+A drone held back (by an obstacle, or by the braking filter before space
+it has not seen) falls behind its reference, and then flies toward the
+reference's position, not along its velocity. With ``chase_distance`` > 0
+and the estimated state connected, the target is then the heading from the
+drone to the reference while the drone is farther than that from it:
+
+    psi_t = atan2(r_y - p_y, r_x - p_x)   if |r_xy - p_xy| > chase_distance.
 
 The output ``yaw_reference`` (2) = (psi_d, psi_d_dot) feeds the sliding
 mode's yaw channel (`systems.controllers.sliding_mode`: psidot_d = psi_d_dot
@@ -62,6 +73,9 @@ class TravelHeadingParams:
         its first map on the view it started with).
     turn_per_metre: the rate limit is also this times the drone's
         horizontal speed [rad/m] (module doc; 0: off).
+    min_rate: the floor of that speed-scaled limit [rad/s].
+    chase_distance: farther than this from the reference, the target is
+        the heading toward it [m] (module doc; 0: off).
     rate: update rate [Hz] (the sliding mode's 100 Hz).
     """
 
@@ -72,11 +86,13 @@ class TravelHeadingParams:
     max_acceleration: float = 2.0
     start_time: float = 0.0
     turn_per_metre: float = 0.0
+    min_rate: float = 0.0
+    chase_distance: float = 0.0
     rate: float = 100.0
 
     def __post_init__(self):
         for name in ("lookahead", "min_speed", "start_time",
-                     "turn_per_metre"):
+                     "turn_per_metre", "min_rate", "chase_distance"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, "must be >= 0")
         for name in ("time_constant", "max_rate", "max_acceleration",
@@ -103,11 +119,27 @@ def travel_heading(reference, lookahead: float, min_speed: float
 
 def rate_limit(params: TravelHeadingParams, speed: float | None) -> float:
     """The yaw-rate limit [rad/s]: max_rate, and turn_per_metre x the
-    horizontal ``speed`` when both are given (module doc)."""
+    horizontal ``speed`` (no less than min_rate) when both are given
+    (module doc)."""
     if params.turn_per_metre <= 0.0 or speed is None \
             or not math.isfinite(speed):
         return params.max_rate
-    return min(params.max_rate, params.turn_per_metre * abs(speed))
+    return min(params.max_rate, max(params.min_rate,
+                                    params.turn_per_metre * abs(speed)))
+
+
+def chase_heading(reference, position, chase_distance: float
+                  ) -> float | None:
+    """Heading [rad] from ``position`` to the reference's position when
+    farther than ``chase_distance`` (> 0) horizontally, else None."""
+    r = np.asarray(reference, float)
+    p = np.asarray(position, float)
+    dx, dy = float(r[0] - p[0]), float(r[1] - p[1])
+    if chase_distance <= 0.0 or not (math.isfinite(dx)
+                                     and math.isfinite(dy)) \
+            or math.hypot(dx, dy) <= chase_distance:
+        return None
+    return math.atan2(dy, dx)
 
 
 def heading_step(psi: float, rate: float, target: float | None, dt: float,
@@ -141,7 +173,8 @@ class TravelHeading(LeafSystem):
 
     ``reference`` (9): position, velocity, acceleration (a
     `ReferenceSource`); ``estimated_state`` (12, optional): its horizontal
-    velocity sets the ``turn_per_metre`` limit; ``yaw_reference`` (2):
+    velocity sets the ``turn_per_metre`` limit, its position the
+    ``chase_distance`` target; ``yaw_reference`` (2):
     (psi_d [rad], psi_d_dot
     [rad/s]), held in discrete state, updated every ``1/rate`` s, starting
     at ``initial_yaw`` at rest (held until ``start_time``).
@@ -166,14 +199,17 @@ class TravelHeading(LeafSystem):
     def _update(self, context, discrete_state):
         psi, rate = context.get_discrete_state(self._held).get_value()
         p = self._params
-        target = None
-        if context.get_time() >= p.start_time - 1e-9:
-            target = travel_heading(self._ref.Eval(context), p.lookahead,
-                                    p.min_speed)
-        speed = None
-        if self._state.HasValue(context):
-            x = self._state.Eval(context)
+        target = speed = None
+        x = self._state.Eval(context) if self._state.HasValue(context) \
+            else None
+        if x is not None:
             speed = math.hypot(float(x[6]), float(x[7]))
+        if context.get_time() >= p.start_time - 1e-9:
+            ref = self._ref.Eval(context)
+            target = travel_heading(ref, p.lookahead, p.min_speed)
+            if x is not None:
+                chase = chase_heading(ref, x[0:3], p.chase_distance)
+                target = target if chase is None else chase
         psi, rate = heading_step(float(psi), float(rate), target, self._dt, p,
                                  rate_limit(p, speed))
         discrete_state.get_mutable_vector(self._held).SetFromVector(

@@ -22,8 +22,11 @@ farther than ``max_length``:
 and the ball of ``start_radius`` around the drone's estimated position at
 the first update is free (it takes off there). The drone's later
 positions are not marked free: a drone held at the edge of the known space
-would otherwise carve its own way into the unknown as it creeps. The output is the centres of the unknown voxels within
-``range`` of the estimate: the braking-distance filter
+would otherwise carve its own way into the unknown as it creeps. The output, computed at each update, is the centres of the unknown
+voxels within ``range`` of the estimate (all of them within
+``dense_radius``, farther only the frontier: those with a free face
+neighbour; the ones behind are farther in the same direction and never
+bind first): the braking-distance filter
 (`systems.controllers.approach_limit.ApproachLimit`, ``unknown_points``)
 then lets the drone into unknown space only as fast as it could still stop
 short of it, so it flies where it has seen. Nothing is reported before the
@@ -41,7 +44,7 @@ the kernels; `FreeSpaceMap` is the Drake system.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -60,7 +63,10 @@ class FreeSpaceParams:
         depth is the least certain).
     start_radius: the ball around the estimated position at the first
         update (the take-off place) marked free [m].
-    range: unknown voxels within this of the estimate are output [m].
+    range: unknown voxels within this of the estimate are output [m]
+        (the braking filter's 2 m and the way flown between updates).
+    dense_radius: within this every unknown voxel is output, farther only
+        the frontier [m].
     min_rays: a view with fewer points is not carved.
     rate: carving rate [Hz].
     enabled: False: nothing carved, nothing output.
@@ -70,7 +76,8 @@ class FreeSpaceParams:
     end_margin: float = 0.3
     max_length: float = 5.0
     start_radius: float = 0.6
-    range: float = 2.0
+    range: float = 2.3
+    dense_radius: float = 0.8
     min_rays: int = 20
     rate: float = 10.0
     enabled: bool = True
@@ -79,7 +86,7 @@ class FreeSpaceParams:
         for name in ("voxel", "max_length", "range", "rate"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, "must be > 0")
-        for name in ("end_margin", "start_radius"):
+        for name in ("end_margin", "start_radius", "dense_radius"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name,
                     "must be >= 0 m")
@@ -172,31 +179,50 @@ def mark_ball(free: np.ndarray, grid: VoxelGrid, centre,
 
 
 def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
-                   offsets: np.ndarray) -> np.ndarray:
+                   offsets: np.ndarray, all_within: float = math.inf
+                   ) -> np.ndarray:
     """Centres (M, 3) of the unknown voxels of the flight volume at
-    ``offsets`` (`ball_offsets` of the range) around ``position``; (0, 3)
-    when the position is outside the volume or not finite."""
+    ``offsets`` (`ball_offsets` of the range) around ``position``: those
+    within ``all_within`` [m] of it, and farther only the frontier (an
+    unknown voxel with a free face neighbour: one behind it, seen from a
+    drone in free space, is farther in the same direction and never binds
+    first); (0, 3) when the position is outside the volume or not
+    finite."""
     idx, inside = grid.index(np.asarray(position, float).reshape(1, 3))
     if not inside[0]:
         return np.zeros((0, 3))
     around = idx[0] + offsets
-    ok = np.all((around >= 0) & (around < np.asarray(grid.shape)), axis=1)
-    around = around[ok]
+    shape = np.asarray(grid.shape)
+    ok = np.all((around >= 0) & (around < shape), axis=1)
+    around, near = around[ok], (np.linalg.norm(offsets[ok], axis=1)
+                                * grid.voxel <= all_within)
     unknown = ~free[around[:, 0], around[:, 1], around[:, 2]]
+    if not math.isinf(all_within):
+        frontier = np.zeros(len(around), bool)
+        for axis in range(3):
+            for step in (-1, 1):
+                n = around.copy()
+                n[:, axis] += step
+                inb = (n[:, axis] >= 0) & (n[:, axis] < shape[axis])
+                frontier[inb] |= free[n[inb, 0], n[inb, 1], n[inb, 2]]
+        unknown &= near | frontier
     return grid.centres(around[unknown])
 
 
 @dataclass
 class FreeSpaceState:
-    """The carved grid (True: free), whether anything was carved and
-    whether the take-off ball was marked."""
+    """The carved grid (True: free), whether anything was carved, whether
+    the take-off ball was marked, and the unknown voxels' centres near the
+    estimate at the last update."""
 
     free: np.ndarray
     carved: bool = False
     started: bool = False
+    unknown: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     def __deepcopy__(self, memo):
-        return FreeSpaceState(self.free.copy(), self.carved, self.started)
+        return FreeSpaceState(self.free.copy(), self.carved, self.started,
+                              self.unknown)
 
 
 class FreeSpaceMap(LeafSystem):
@@ -216,9 +242,10 @@ class FreeSpaceMap(LeafSystem):
     points seen in the last frame (the visual EKF's ``view_points_world``);
     ``estimated_state`` (12): the position; ``map_valid`` (1; unconnected:
     valid). ``unknown_points``: abstract (M, 3), the centres of the unknown
-    voxels within ``range`` (empty before the first carve);
-    ``free_space`` (2): the free share of the flight volume and the number
-    of unknown voxels output.
+    voxels within ``range`` of the estimate at the last update (empty
+    before the first carve); ``free_space`` (2): the free share of the
+    flight volume and the number of unknown voxels output. Both are held
+    between updates (the state's).
     """
 
     def __init__(self, params: FreeSpaceParams, lower, upper):
@@ -237,11 +264,10 @@ class FreeSpaceMap(LeafSystem):
             self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / params.rate,
                                                         0.0, self._update)
             self.DeclareForcedUnrestrictedUpdateEvent(self._update)
-        deps = {self.abstract_state_ticket(self._grid_state),
-                self._state_in.ticket()}
+        deps = {self.abstract_state_ticket(self._grid_state)}
         self.DeclareAbstractOutputPort(
             "unknown_points", lambda: AbstractValue.Make(np.zeros((0, 3))),
-            lambda c, o: o.set_value(self.unknown_points(c)),
+            lambda c, o: o.set_value(self.space(c).unknown),
             prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("free_space", 2, self._calc_summary,
                                      prerequisites_of_calc=deps)
@@ -252,13 +278,6 @@ class FreeSpaceMap(LeafSystem):
 
     def space(self, context) -> FreeSpaceState:
         return context.get_abstract_state(self._grid_state).get_value()
-
-    def unknown_points(self, context) -> np.ndarray:
-        s = self.space(context)
-        if not s.carved:
-            return np.zeros((0, 3))
-        return unknown_within(s.free, self.grid,
-                              self._state_in.Eval(context)[0:3], self._near)
 
     def _update(self, context, state):
         s = state.get_mutable_abstract_state(self._grid_state).get_value()
@@ -274,9 +293,11 @@ class FreeSpaceMap(LeafSystem):
         if not s.started and np.all(np.isfinite(position)):
             mark_ball(s.free, self.grid, position, self._start)
             s.started = True
+        if s.carved:
+            s.unknown = unknown_within(s.free, self.grid, position,
+                                       self._near, p.dense_radius)
         state.get_mutable_abstract_state(self._grid_state).set_value(s)
 
     def _calc_summary(self, context, output):
         s = self.space(context)
-        output.SetFromVector([float(s.free.mean()),
-                              float(len(self.unknown_points(context)))])
+        output.SetFromVector([float(s.free.mean()), float(len(s.unknown))])

@@ -13,8 +13,8 @@ from systems.validation import ConfigError
 def test_factors():
     p = dut.GovernorParams()
     assert dut.pace_factors(p, map_ready=True, view_angle=0.0,
-                            distance=None) == (1.0, 1.0, 1.0)
-    f_map, f_view, f_obs = dut.pace_factors(
+                            distance=None) == (1.0, 1.0, 1.0, 1.0)
+    f_map, f_view, f_obs, f_lag = dut.pace_factors(
         p, map_ready=False, view_angle=math.radians(90), distance=0.1)
     assert f_map == p.no_map_factor
     assert f_view == p.view_min_factor
@@ -23,6 +23,15 @@ def test_factors():
     assert dut.pace_factors(p, map_ready=True, view_angle=None,
                             distance=mid)[2] == pytest.approx(
         0.5 * (1 + p.obstacle_min_factor))
+    lagging = dut.GovernorParams(lag_min_factor=0.2)
+    assert dut.pace_factors(lagging, map_ready=True, view_angle=None,
+                            distance=None, lag=1.0)[3] == pytest.approx(0.6)
+    assert dut.pace_factors(lagging, map_ready=True, view_angle=None,
+                            distance=None, lag=9.0)[3] == pytest.approx(0.2)
+    assert dut.pace_factors(p, map_ready=True, view_angle=None,
+                            distance=None, lag=9.0)[3] == 1.0  # off
+    with pytest.raises(ConfigError, match="lag_full_error"):
+        dut.GovernorParams(lag_full_error=2.0)
     with pytest.raises(ConfigError, match="stop_distance"):
         dut.GovernorParams(stop_distance=3.0)
     with pytest.raises(ConfigError, match="no_map_factor"):
@@ -94,3 +103,30 @@ def test_stops_while_the_camera_looks_away_and_the_reference_is_consistent():
     assert np.allclose(ref[:3], path[:3])
     assert np.allclose(ref[3:6], 0.0)  # stopped
     assert np.linalg.norm(path[3:6]) > 0.01  # the path's direction is kept
+
+
+def test_waits_for_a_drone_held_back():
+    """The drone held at the path's start: with the lag factor the
+    reference stops within lag_stop_error of it; without, it flies on."""
+    from pydrake.systems.analysis import Simulator
+
+    lem = TimeShifted(Lemniscate(size=3.0, period=20.0, ramp_time=3.0), 2.0)
+
+    def run(params):
+        gov = dut.ReferenceGovernor(lem, params)
+        ctx = gov.CreateDefaultContext()
+        x = np.zeros(12)
+        x[0:3] = lem.evaluate(0.0)[0]
+        x[5] = math.radians(60)
+        gov.GetInputPort("estimated_state").FixValue(ctx, x)
+        Simulator(gov, ctx).AdvanceTo(12.0)
+        ref = gov.GetOutputPort("reference").Eval(ctx)
+        return float(np.linalg.norm(ref[:3] - x[0:3])), \
+            gov.GetOutputPort("pace").Eval(ctx)
+
+    far, pace = run(dut.GovernorParams(lag_min_factor=0.0,
+                                       view_min_factor=1.0))
+    assert far <= 1.5 + 0.05 and pace[1] < 0.2 and pace[6] < 0.2
+    assert pace[0] < 8.0  # 12 s flown at the nominal pace: s = 12
+    _, pace = run(dut.GovernorParams(view_min_factor=1.0))
+    assert pace[0] == pytest.approx(12.0, abs=0.02) and pace[6] == 1.0

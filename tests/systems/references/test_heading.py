@@ -107,3 +107,21 @@ def test_turn_per_metre_turns_only_as_fast_as_the_drone_travels():
         psi, rate = ctx.get_discrete_state_vector().CopyToVector()
         assert abs(rate) <= most + 1e-12
         assert (psi > 0.1) == (speed > 0)
+
+
+def test_min_rate_floors_the_speed_scaled_limit():
+    p = dut.TravelHeadingParams(turn_per_metre=1.5, min_rate=0.15)
+    assert dut.rate_limit(p, 0.0) == pytest.approx(0.15)
+    assert dut.rate_limit(p, 0.2) == pytest.approx(0.3)
+    assert dut.rate_limit(p, 1.0) == pytest.approx(p.max_rate)
+    assert dut.rate_limit(dut.TravelHeadingParams(turn_per_metre=1.5),
+                          0.0) == 0.0
+
+
+def test_chase_heading_toward_a_reference_left_behind():
+    ref = np.array([2.0, 2.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert dut.chase_heading(ref, [0.0, 0.0, 1.0], 0.5) == \
+        pytest.approx(math.pi / 4)
+    assert dut.chase_heading(ref, [1.8, 2.0, 1.0], 0.5) is None  # near
+    assert dut.chase_heading(ref, [0.0, 0.0, 1.0], 0.0) is None  # off
+    assert dut.chase_heading(ref, [np.nan, 0.0, 1.0], 0.5) is None

@@ -91,6 +91,25 @@ def test_unknown_within_and_mark_ball():
         (0, 3)
 
 
+def test_unknown_within_keeps_the_frontier_beyond_the_dense_radius():
+    """A free slab x < 1 m: beyond 0.3 m only its unknown face (x in
+    [1, 1.1)) is reported; within 0.3 m every unknown voxel."""
+    free = np.zeros(GRID.shape, bool)
+    free[:20] = True  # x < 1.0
+    offsets = GRID.ball_offsets(1.5)
+    everything = dut.unknown_within(free, GRID, [0.85, 0.05, 1.05], offsets)
+    some = dut.unknown_within(free, GRID, [0.85, 0.05, 1.05], offsets,
+                              all_within=0.3)
+    assert 0 < len(some) < len(everything)
+    far = np.linalg.norm(some - [0.85, 0.05, 1.05], axis=1) > 0.31
+    assert np.all(some[far, 0] < 1.1)  # the face only
+    def within(points, r=0.29):
+        return int((np.linalg.norm(points - [0.85, 0.05, 1.05], axis=1)
+                    <= r).sum())
+
+    assert within(some) == within(everything) > 0
+
+
 def update(system, ctx):
     """One carving update of ``ctx`` (its result written back)."""
     after = system.CreateDefaultContext()
@@ -123,9 +142,10 @@ def test_system_reports_nothing_before_its_first_view_then_unknown_space():
     update(system, ctx)
     unknown = system.GetOutputPort("unknown_points").Eval(ctx)
     assert system.space(ctx).carved and len(unknown) > 0
-    assert np.all(np.linalg.norm(unknown - CAMERA, axis=1) <= 2.0 + 0.09)
-    # the box's voxels within range are reported, the take-off ball is free
-    assert inside(unknown, BOX[0] + 0.1, BOX[1] - 0.1).any()
+    assert np.all(np.linalg.norm(unknown - CAMERA, axis=1)
+                  <= system.params.range + 0.09)
+    # the box's faces are reported, the take-off ball is free
+    assert inside(unknown, BOX[0], BOX[1]).any()
     assert np.all(np.linalg.norm(unknown - CAMERA, axis=1) > 0.5)
     # and only the take-off place: moved on, the drone's ball is not marked
     x = np.zeros(12)
