@@ -1,16 +1,17 @@
 """The cluttered world's seeds: collision-free on SLAM localization.
 
 Runs ``collision-free --set world.layout=cluttered`` (SLAM localization,
-the SLAM's own sparse map for the 3-D distance and repulsion; the fixed
-yaw and nominal pace by default, ``--set yaw.mode=travel --set
-governor.mode=governed`` for the travel heading and the governed pace) for
-every seed given and prints one row per seed: contacts, the minimum true body
+the SLAM's own sparse map and its carved free space for the 3-D distance,
+repulsion and braking filter; the travel heading and nominal pace by
+default, ``--set governor.mode=governed`` for the governed pace) for every
+seed given and prints one row per seed: contacts, the minimum true body
 clearance (centre distance to the nearest obstacle box - hull_radius) and
 where, the time the reference was given up (true error > give_up_error)
 and the time it was slowed (governed pace < slowed_pace), the tracking
-RMSE away from the obstacles, the SLAM's position RMSE and how long the
-SLAM was lost, and why a run stopped early (diverged, failed); exit code 1
-if any seed collides or stops early. Long (the renders and
+RMSE away from the obstacles, the path flown over the reference's, the
+SLAM's position RMSE and how long the SLAM was lost, and why a run
+stopped early (diverged, failed); exit code 1 if any seed collides or
+stops early. Long (the renders and
 the SLAM: ~0.35x real time on 2 cores, ~2.5 min per 45 s seed; several
 times that on a shared machine). From the repository root:
 
@@ -32,6 +33,7 @@ COLUMNS = (
     ("reference_given_up_time", "given_up[s]", "{:>11.2f}"),
     ("reference_slowed_time", "slowed[s]", "{:>9.2f}"),
     ("tracking_rmse_away_from_obstacles", "rmse_away[m]", "{:>12.3f}"),
+    ("flown_path_ratio", "flown/ref", "{:>9.2f}"),
     ("localization_rmse", "slam_rmse[m]", "{:>12.3f}"),
     ("tracking_lost_time", "slam_lost[s]", "{:>12.2f}"),
 )

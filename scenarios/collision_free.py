@@ -11,8 +11,8 @@ Figs. 4-3 to 4-8.
 ``--set world.layout=cluttered`` (the thesis's future work 7.3): the room
 also holds 10 boxes and poles placed from the run's seed around and across
 the lemniscate at different heights
-(`systems.plants.world.cluttered_obstacles`; three stand on the path); ``avoidance.mode`` (auto:
-3d there) swaps the frontal pair for the 3-D distance on the sparse map
+(`systems.plants.world.cluttered_obstacles`; three stand on the path);
+``avoidance.mode`` (auto: 3d there) swaps the frontal pair for the 3-D distance on the sparse map
 (`ObstacleDistance3d`: the nearest map points in a corridor along the
 direction of travel, above and below) and the 3-D repulsion
 (`CollisionAvoidance3d`: (4.23)'s magnitude away from them, on roll, pitch
@@ -28,14 +28,20 @@ tracking command loses its component toward it
 then passes the braking-distance filter
 (`systems.controllers.approach_limit.ApproachLimit`,
 ``avoidance.approach_limit``: the speed toward any map point within 2 m
-kept low enough to stop 0.5 m from it; logged as ``approach/*``), and the
-SLAM runs
-with bucketed keypoints and parallax-paired keyframes (`_turning_slam`).
-``yaw.mode=travel`` (auto: in the cluttered world) turns the camera
-toward the direction of travel (`systems.references.heading.TravelHeading`,
-rate-limited to 0.4 rad/s and to 1.5 rad per metre flown, into the
-sliding mode's yaw channel) so that the map is built where the drone goes;
-off by default, see `YawConfig`. ``governor.mode=governed`` flies the lemniscate at a governed pace
+kept low enough to stop 0.5 m from it, plus twice the estimate's std;
+logged as ``approach/*``). The same filter brakes before the space the
+SLAM has not seen (``avoidance.free_space``,
+`systems.vision.free_space.FreeSpaceMap`: voxels carved free along the
+lines of sight from the camera to the map points it tracks; an obstacle
+without map points hides what is behind it, so its voxels stay unknown),
+and the SLAM runs with bucketed keypoints and parallax-paired keyframes
+(`_turning_slam`). ``yaw.mode=travel`` (auto: in the cluttered world)
+turns the camera toward the direction of travel
+(`systems.references.heading.TravelHeading`, rate-limited to 0.4 rad/s
+and to 1.5 rad per metre flown, into the sliding mode's yaw channel) so
+that the map is built where the drone goes; see `YawConfig`. Metric
+``flown_path_ratio``: the path flown over the reference's (a drone held
+before unknown space flies less). ``governor.mode=governed`` flies the lemniscate at a governed pace
 (`systems.references.governor.ReferenceGovernor`: slower while the
 camera looks away from the path and near obstacles of the sparse map;
 logged as ``governor/*``, metrics ``reference_slowed_time`` and
@@ -191,23 +197,41 @@ class AvoidanceConfig:
     approach_limit: the 3-D pair's braking-distance filter on the flown
         command (`systems.controllers.approach_limit.ApproachLimit`: the
         speed toward any point of the same map within ``range`` kept low
-        enough to stop at ``stop_distance``, centre to point; the frontal
-        pair flies without it); logged as ``approach/*``. On: measured
-        with the travel heading (45 s, `bench/cluttered.py`). On the
-        perfect map with SLAM localization: 0/4/0/0 contacts on seeds 0-3
-        and 0/0/0/0 on held-out 4-7 (min body clearance 0.23/-0.05/0.20/
-        0.15/0.23/0.15/0.23/0.25 m; the seed-1 contacts came with the
-        visual EKF 0.4 m off, the SLAM's map distorted). Before it 1/0/-/0
-        on seeds 0-3 (the seed-2 run died of a degenerate map's scale, now
-        refused by the visual EKF's ``scale_range``). On the SLAM's own map:
-        2/7/5/1/5/5/2/2 on seeds 0-7 (29), 0/2/6/0/4/6/2/2 (22) before the
-        visual EKF's map-offset state, 6/2/5/0/5/6/0/5 (29) without the
-        filter: the obstacles struck hold no map point. With the fixed yaw
-        3/5/5/3 on seeds 0-3 (3/5/4/2 without). ``unseen_speed`` and
-        ``max_speed`` (off) were measured only with other options: the
-        governed pace + max_speed 1 m/s gave 1/3/2 on seeds 2/1/3,
-        max_speed 1 + unseen_speed 0.3 beyond 1 rad + the map memory
-        3/8/0.
+        enough to stop at ``stop_distance``, centre to point, plus
+        ``std_margin`` 2 times the visual EKF's position std; inside it
+        the drone must move back out at ``intrusion_gain`` 1 m/s per m;
+        the frontal pair flies without it); logged as ``approach/*``.
+        Measured with the travel heading (45 s, `bench/cluttered.py`):
+        with ``free_space`` (the defaults) see there. Without the free
+        space, on the SLAM's own map and without the margin and intrusion
+        terms: 2/7/5/1/5/5/2/2 contacts on seeds 0-7 (29), 0/2/6/0/4/6/2/2
+        (22) before the visual EKF's map-offset state, 6/2/5/0/5/6/0/5
+        (29) without the filter: the obstacles struck hold no map point.
+        On the perfect map with SLAM localization (no margin, no
+        intrusion term): 0/4/0/0/0/0/0/0 (min body clearance 0.23/-0.05/
+        0.20/0.15/0.23/0.15/0.23/0.25 m; the seed-1 contacts came with the
+        visual EKF 0.4 m off). ``unseen_speed`` and ``max_speed`` (off)
+        were measured only with other options: the governed pace +
+        max_speed 1 m/s gave 1/3/2 on seeds 2/1/3, max_speed 1 +
+        unseen_speed 0.3 beyond 1 rad + the map memory 3/8/0.
+    free_space: the 3-D pair on the SLAM's map also brakes before the
+        space no line of sight of the SLAM has crossed
+        (`systems.vision.free_space.FreeSpaceMap` in the room's bounding
+        box, 0.15 m voxels; the filter's ``unknown_stop_distance`` 0.45 m
+        to a voxel's centre, each of 8 azimuth sectors braked for); logged
+        as ``free_space/*``, the carved voxels as ``free_space/voxels``
+        (grey in the top view), metric ``free_space_false_free``. On by
+        default: measured on seeds 0-7 and held-out 8-11 (travel heading,
+        SLAM localization and map, 45 s) 0 contacts on every seed, min
+        body clearance 0.30-0.67 m; the price is progress: the drone flies
+        29-42 % of the reference's path (``flown_path_ratio``) and gives
+        the reference up 30-32 s of 45 (a forward camera sees a cone: the
+        space beside, above and below the drone that it has not flown
+        toward stays unknown, and it is kept 0.45 m away from it). Without
+        the margin (``std_margin`` 0): 0/0/0/3/0/0/2/0/0/0 on seeds 0-9;
+        without the intrusion term as well 1/2 contacts on seeds 1/2;
+        with the drone's own ball marked free at every step (it carved
+        its way into the unknown as it crept) 1 on seed 1.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -225,9 +249,9 @@ class AvoidanceConfig:
     yield_distance: float = 0.6
     memory: bool = False
     approach_limit: ApproachLimitParams = field(
-        default_factory=ApproachLimitParams)
-    free_space: FreeSpaceParams = field(
-        default_factory=lambda: FreeSpaceParams(enabled=False))
+        default_factory=lambda: ApproachLimitParams(intrusion_gain=1.0,
+                                                    std_margin=2.0))
+    free_space: FreeSpaceParams = field(default_factory=FreeSpaceParams)
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,
@@ -251,13 +275,13 @@ class YawConfig:
         front wall; the lemniscate's sideways and backward legs are flown
         blind) | travel (turned toward the direction of travel,
         `systems.references.heading.TravelHeading`, so that the sparse map
-        holds what lies ahead) | auto (travel in the cluttered world, fixed
-        by the wall). Default fixed: with it the lemniscate's backward
-        legs fly into obstacles the camera never sees (seed 0: every
-        contact 103-173 deg off the camera's axis), but the travel
-        heading's SLAM loses its track near obstacles (2.6-16 s of 45 s
-        against fixed's 0.2-4.1 s) and measured no better: contacts on
-        seeds 0-7 (SLAM localization and map, 45 s, `bench/cluttered.py`)
+        holds what lies ahead) | auto (the default: travel in the
+        cluttered world, fixed by the wall). The free space
+        (``avoidance.free_space``) needs the camera to look where the
+        drone goes: with the fixed yaw the lemniscate's backward legs are
+        never seen (seed 0: every contact without it 103-173 deg off the
+        camera's axis). Before the free space, contacts on seeds 0-7
+        (SLAM localization and map, 45 s, `bench/cluttered.py`) were
         3/5/4/2/4/4/2/3 fixed (27), 6/2/5/0/5/6/0/5 travel (29).
     travel: the travel heading's lead, lag and rate limits; it starts
         turning at 5 s, once the lemniscate's ramp is flown (the SLAM's
@@ -267,7 +291,7 @@ class YawConfig:
         tracking lost 12.3 s without it, 1.4 s with it).
     """
 
-    mode: Literal["auto", "fixed", "travel"] = "fixed"
+    mode: Literal["auto", "fixed", "travel"] = "auto"
     travel: TravelHeadingParams = field(
         default_factory=lambda: TravelHeadingParams(start_time=5.0,
                                                     turn_per_metre=1.5))
@@ -708,6 +732,13 @@ def clutter_metrics(config: CollisionFreeConfig, log: dict) -> dict:
     out["max_tracking_error"] = {
         "value": float(np.max(e3[flying])) if flying.any() else math.nan,
         "unit": "m"}
+    flown = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
+    asked = float(np.sum(np.linalg.norm(np.diff(ref[:, :2], axis=0),
+                                        axis=1)))
+    out["flown_path_ratio"] = {
+        "value": flown / asked if asked > 0 else math.nan, "unit": "",
+        "note": f"horizontal path flown {flown:.1f} m / the reference's "
+                f"{asked:.1f} m (a drone held back flies less)"}
     est = np.asarray(log["obstacle/distance_estimate"])
     d_true = np.asarray(log["obstacle/distance_true"])
     valid = np.asarray(log["obstacle/valid"]) > 0.5

@@ -47,10 +47,12 @@ binds the same way with its own stop distance ``unknown_stop_distance``
 ``unknown_sectors`` azimuth sectors around the drone: every sector's
 binding points are braked for, the largest excess first (each
 application takes out the command's part toward that sector's direction
-and adds its braking term). Unknown space often surrounds the drone, and a
-brake along one direction alone let the tracking command carry it
-sideways into the unknown (measured: 1.1 m/s while bound). The drone
-enters space it has not seen only as fast as it can stop short of it.
+and adds its braking term): unknown space often surrounds the drone, and
+a brake along one direction leaves the others to the tracking command
+(measured with one sector: a drone bound by unknown space reached 1.1 m/s
+sideways; in the cluttered world, without the intrusion term, 1/2
+contacts on seeds 1/2 with one sector, 2/0 with eight). The drone enters
+space it has not seen only as fast as it can stop short of it.
 
 With ``std_margin`` k > 0 and the estimate's ``position_std`` connected,
 the stop distance grows with the estimate's uncertainty,

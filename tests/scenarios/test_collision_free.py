@@ -92,14 +92,14 @@ def test_slam_loop_short_run(tmp_path):
 
 def test_cluttered_layout_config():
     """layout=cluttered picks the 3-D pair and seeds its obstacles from the
-    run seed (stream 11); by the wall the thesis's frontal pair; the fixed
-    yaw in both unless yaw.mode=auto|travel."""
+    run seed (stream 11); by the wall the thesis's frontal pair and fixed
+    yaw, in the cluttered world the travel heading (yaw.mode=auto)."""
     wall = load_config(dut.CollisionFreeConfig, None, [])
     assert wall.avoidance_mode == "frontal" and wall.yaw_mode == "fixed"
     assert not wall.governed
     assert dut.world_of(wall).clutter == ()
     c0 = load_config(dut.CollisionFreeConfig, None, ["world.layout=cluttered"])
-    assert c0.avoidance_mode == "3d" and c0.yaw_mode == "fixed"
+    assert c0.avoidance_mode == "3d" and c0.yaw_mode == "travel"
     assert not c0.governed
     c1 = load_config(dut.CollisionFreeConfig, None,
                      ["world.layout=cluttered", "seed=1"])
@@ -133,9 +133,10 @@ def test_cluttered_short_run(tmp_path):
     log = r.log
     assert log["obstacle/direction"].shape == (len(log["obstacle/t"]), 3)
     assert log["avoidance/repulsive_vector"].shape[1] == 3
-    # defaults: the thesis's fixed yaw and nominal pace (options: the
-    # travel heading and the governor, test_cluttered_travel_heading...)
-    assert "heading/psi_d" not in log and "governor/pace" not in log
+    # defaults: the travel heading, the free space and the nominal pace
+    # (the governor: test_cluttered_travel_heading_and_governor)
+    assert "heading/psi_d" in log and "governor/pace" not in log
+    assert "free_space/free_fraction" in log
     plots = {p.name for p in (tmp_path / "plots").iterdir()}
     assert {"clutter_top.png", "clearance.png"} <= plots
     from uavlab.replay import Replay
@@ -221,6 +222,27 @@ def test_cluttered_map_memory_is_wired(tmp_path):
     r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=False,
                      replay=False, quiet=True)
     assert r.diverged is None and r.metrics["collisions"]["value"] == 0
+
+
+def test_cluttered_free_space_is_wired(tmp_path):
+    """avoidance.free_space.enabled: `FreeSpaceMap` carves the SLAM's
+    lines of sight and the braking filter brakes before the unknown space;
+    a 7 s run (the SLAM's map from ~3.5 s): carved voxels, almost none of
+    them inside an obstacle, and the unknown space binding (the seeds'
+    runs: ``python bench/cluttered.py``)."""
+    config = load_config(dut.CollisionFreeConfig, None, [
+        "world.layout=cluttered", "localization=truth", "duration=7",
+        "frames=[]", "yaw.mode=travel", "avoidance.free_space.enabled=true"])
+    r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=True,
+                     replay=False, quiet=True)
+    assert r.diverged is None
+    log, m = r.log, r.metrics
+    assert len(log["free_space/voxels"]) > 100
+    assert m["free_space_false_free"]["value"] < 0.02
+    assert np.any(np.asarray(log["approach/binding"]) == 3)
+    assert np.asarray(log["free_space/unknown_near"]).max() > 0
+    assert {"flown_command/theta_d", "free_space/free_fraction"} <= set(log)
+    assert (tmp_path / "plots" / "clutter_top.png").exists()
 
 
 def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):

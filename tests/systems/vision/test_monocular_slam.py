@@ -1,5 +1,6 @@
 """PTAM-like monocular SLAM on synthetic views of a textured room."""
 
+import copy
 import numpy as np
 import pytest
 
@@ -368,3 +369,21 @@ def test_parallax_pairing_prefers_far_keyframes_that_look_the_same_way():
         kf_pairing="parallax", kf_pairing_angle_deg=30.0))
     # the one looking 60 deg away is left out; the farther first
     assert parallax._pairs([near, away, far], new) == [far, near]
+
+
+def test_view_points_are_the_camera_and_the_points_it_saw(tracked_run):
+    """The last frame's lines of sight: row 0 the camera centre (p_MC),
+    then map points found in that frame, every one in front of the camera
+    and projecting into the image."""
+    slam, state, results = tracked_run
+    view = state.view_points()
+    assert view.shape[1] == 3 and len(view) > 30
+    np.testing.assert_allclose(view[0], results[-1][1].p_MC, atol=1e-12)
+    x_C = view[1:] @ state.R_CM.T + state.t_CM
+    assert np.all(x_C[:, 2] > 0)
+    uv = x_C[:, :2] / x_C[:, 2:] * K[0, 0] + K[:2, 2]
+    assert np.all((uv >= -1) & (uv <= np.asarray(SIZE) + 1))
+    assert len(state.view_points(min_found=10**6)) == 1  # the camera only
+    lost = copy.deepcopy(state)
+    lost.tracking = int(dut.Tracking.LOST)
+    assert lost.view_points().shape == (0, 3)
