@@ -422,16 +422,18 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                             h.approach_limit.GetInputPort("position_std"))
         if free_space is not None and map_source == "map":
             h.free_space = builder.AddNamedSystem(
-                "free_space", FreeSpaceMap(free_space,
-                                           *room.interior_bounds()))
+                "free_space", FreeSpaceMap(
+                    free_space, *room.interior_bounds(),
+                    camera=h.visual.params["camera"]))
             builder.Connect(h.visual["view_points_world"],
                             h.free_space.GetInputPort("view_points"))
             builder.Connect(h.feedback,
                             h.free_space.GetInputPort("estimated_state"))
             builder.Connect(h.visual["visual_valid"],
                             h.free_space.GetInputPort("map_valid"))
-            builder.Connect(h.free_space.GetOutputPort("unknown_points"),
-                            h.approach_limit.GetInputPort("unknown_points"))
+            for name in ("unknown_points", "unobserved_points"):
+                builder.Connect(h.free_space.GetOutputPort(name),
+                                h.approach_limit.GetInputPort(name))
         h.drone_command = h.approach_limit.GetOutputPort("command")
     builder.Connect(h.drone_command, plant.GetInputPort("command"))
 

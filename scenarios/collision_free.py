@@ -837,15 +837,23 @@ def localization_metrics(config: CollisionFreeConfig, log: dict) -> dict:
         lam = np.asarray(log["slam/scale"])
         map_id = np.round(interp_rows(log["vision/t"], log["vision/map_id"],
                                       ts)) if "vision/t" in log else None
-        rel = []
+        rel, refused = [], 0
+        plausible = np.array([config.slam.ekf.plausible_scale(float(x))
+                              for x in lam], bool)
         if map_id is not None:
             for k, lt in lam_true.items():
                 sel = (map_id == k) & np.isfinite(lam)
-                rel.extend(np.abs(lam[sel] / lt - 1.0))
+                refused += int(np.count_nonzero(sel & ~plausible))
+                rel.extend(np.abs(lam[sel & plausible] / lt - 1.0))
         out["scale_error"] = {
             "value": float(np.sqrt(np.mean(np.square(rel)))) if rel
             else math.nan, "unit": "",
-            "note": "RMS of |lambda_est / lambda_true - 1| once known"}
+            "note": "RMS of |lambda_est / lambda_true - 1| once known, "
+                    "over the scales the visual EKF accepts (scale_range)"}
+        out["scale_refused_samples"] = {
+            "value": refused, "unit": "",
+            "note": "samples whose estimated scale the visual EKF refused "
+                    "(outside scale_range: the map not used)"}
         out["maps"] = {"value": len(lam_true), "unit": ""}
     for name in ("visual_ekf",) + FUSION_ESTIMATORS:
         if f"{name}/t" in log and len(log[f"{name}/t"]):

@@ -133,6 +133,7 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     max_speed: .inf  # the horizontal speed allowed in any direction (inf: none) [m/s]
     unknown_stop_distance: 0.45  # the stop distance to an unknown voxel's centre (`unknown_poin... [m]
     unknown_sectors: 8  # azimuth sectors braked for separately in the unknown space
+    unobserved_speed: 0.0  # the approach speed always allowed toward voxels the camera ne... [m/s]
     std_margin: 2.0  # k, the stop distance's growth per metre of the position estim...
     enabled: true  # False passes the command through unchanged
   free_space:  # the 3-D pair on the SLAM's map also brakes before the space n...

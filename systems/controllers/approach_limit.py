@@ -41,8 +41,11 @@ a new map without its scale yet) every direction counts as not looked at.
 tilt limit: 2.2 m/s measured, where the SLAM loses its track).
 
 The map's unknown space (`systems.vision.free_space.FreeSpaceMap`'s
-``unknown_points``: voxels no line of sight has crossed), when connected,
-binds the same way with its own stop distance ``unknown_stop_distance``
+``unknown_points``: voxels no line of sight has crossed, seen and not
+crossed when the map tells; ``unobserved_points``: those never in the
+camera's view, the same but never slower than ``unobserved_speed``, so
+that a drone may creep into space it has not looked at while it turns to
+look), when connected, binds the same way with its own stop distance ``unknown_stop_distance``
 (a voxel's centre, so the hull and half the voxel's diagonal), in each of
 ``unknown_sectors`` azimuth sectors around the drone: every sector's
 binding points are braked for, the largest excess first (each
@@ -104,6 +107,9 @@ class ApproachLimitParams:
         [m] (``unknown_points`` input).
     unknown_sectors: azimuth sectors braked for separately in the unknown
         space.
+    unobserved_speed: the approach speed always allowed toward voxels the
+        camera never looked at [m/s] (``unobserved_points``; 0: as
+        unknown).
     std_margin: k, the stop distance's growth per metre of the position
         estimate's largest standard deviation (0: none).
     enabled: False passes the command through unchanged.
@@ -125,6 +131,7 @@ class ApproachLimitParams:
     max_speed: float = math.inf
     unknown_stop_distance: float = 0.45
     unknown_sectors: int = 8
+    unobserved_speed: float = 0.0
     std_margin: float = 0.0
     enabled: bool = True
 
@@ -144,6 +151,9 @@ class ApproachLimitParams:
                 and self.intrusion_gain >= 0, "intrusion_gain",
                 "must be >= 0 1/s")
         require(self.unknown_sectors >= 1, "unknown_sectors", "must be >= 1")
+        require(math.isfinite(self.unobserved_speed)
+                and self.unobserved_speed >= 0, "unobserved_speed",
+                "must be >= 0 m/s")
         require(self.unseen_speed >= 0, "unseen_speed",
                 "must be >= 0 m/s (inf: off)")
         require(math.isfinite(self.std_margin) and self.std_margin >= 0,
@@ -167,15 +177,16 @@ def allowed_speed(distance, params: ApproachLimitParams,
 
 def sector_violations(points, position, velocity,
                       params: ApproachLimitParams, margin: float = 0.0,
-                      sectors: int = 1) -> list[tuple[float, np.ndarray,
-                                                     float]]:
+                      sectors: int = 1, speed_floor: float = 0.0
+                      ) -> list[tuple[float, np.ndarray, float]]:
     """[(e, u, d), ...] of the module doc, one per azimuth sector of the
     directions drone -> point (``sectors`` equal sectors around the
     vertical; 1: all points together) in which at least ``min_points``
     points violate the limit: the ``min_points``-th largest excess e
     [m/s], the mean direction u (unit) of the points with the largest
     excesses and their nearest distance d [m]; largest e first. ``margin``
-    [m] is added to the stop distance."""
+    [m] is added to the stop distance; the approach speed allowed is never
+    below ``speed_floor`` [m/s] (0: the limit alone)."""
     pts = np.asarray(points, float).reshape(-1, 3)
     p = np.asarray(position, float).reshape(3)
     v = np.asarray(velocity, float).reshape(3)
@@ -190,6 +201,8 @@ def sector_violations(points, position, velocity,
     r, d = r[near], d[near]
     u = r / d[:, None]
     excess = u @ v - allowed_speed(d, params, margin)
+    if speed_floor > 0.0:
+        excess = np.minimum(excess, u @ v - speed_floor)
     sector = (np.floor((np.arctan2(u[:, 1], u[:, 0]) + math.pi)
                        * sectors / (2 * math.pi)).astype(int) % sectors
               if sectors > 1 else np.zeros(len(u), int))
@@ -285,6 +298,7 @@ class ApproachLimit(LeafSystem):
         - map_valid (optional)
         - position_std (optional)
         - unknown_points (optional)
+        - unobserved_points (optional)
         output_ports:
         - command
         - limit
@@ -295,7 +309,8 @@ class ApproachLimit(LeafSystem):
     0/1; unconnected: valid): 0 while the map is not current;
     ``position_std`` (3, the estimate's; unconnected: no margin) for
     ``std_margin``; ``unknown_points``: abstract (M, 3) world, the unknown
-    voxels' centres (unconnected: none). ``limit`` (3): the binding excess
+    voxels' centres (unconnected: none); ``unobserved_points``: the same,
+    never looked at (unconnected: none). ``limit`` (3): the binding excess
     e [m/s] (0: free), the nearest distance of its points [m] (NaN: free or
     a speed limit) and what binds: 1 the map, 2 a speed limit, 3 unknown
     space, 0 nothing.
@@ -312,6 +327,8 @@ class ApproachLimit(LeafSystem):
         self._position_std = self.DeclareVectorInputPort("position_std", 3)
         self._unknown = self.DeclareAbstractInputPort(
             "unknown_points", AbstractValue.Make(np.zeros((0, 3))))
+        self._unobserved = self.DeclareAbstractInputPort(
+            "unobserved_points", AbstractValue.Make(np.zeros((0, 3))))
         self._unknown_params = replace(
             params, stop_distance=params.unknown_stop_distance)
         # both outputs read one evaluation of the map (not the command)
@@ -322,7 +339,7 @@ class ApproachLimit(LeafSystem):
                 calc=lambda c, v: v.set_value(self._violation(c))),
             {port.ticket() for port in (self._map, self._state,
                                         self._map_valid, self._position_std,
-                                        self._unknown)})
+                                        self._unknown, self._unobserved)})
         self.DeclareVectorOutputPort("command", 4, self._calc_command)
         self.DeclareVectorOutputPort("limit", 3, self._calc_limit)
 
@@ -351,11 +368,13 @@ class ApproachLimit(LeafSystem):
                                           blind)
         if e_view > 0.0:
             found.append((e_view, u_view, math.nan, 2))
-        if self._unknown.HasValue(context):
-            found += [(*c, 3) for c in sector_violations(
-                self._unknown.Eval(context), x[0:3], x[6:9],
-                self._unknown_params, margin,
-                sectors=self._params.unknown_sectors)]
+        for port, floor in ((self._unknown, 0.0), (
+                self._unobserved, self._params.unobserved_speed)):
+            if port.HasValue(context):
+                found += [(*c, 3) for c in sector_violations(
+                    port.Eval(context), x[0:3], x[6:9],
+                    self._unknown_params, margin,
+                    sectors=self._params.unknown_sectors, speed_floor=floor)]
         return sorted(found, key=lambda c: -c[0])
 
     def _calc_command(self, context, output):

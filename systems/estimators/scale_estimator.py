@@ -59,7 +59,12 @@ class ScaleEstimatorParams:
 def ml_scale(x, y, sigma_x: float, sigma_y: float) -> float:
     """Closed-form ML scale lambda with y ~ lambda x, pairs (N, d) [28, 29].
 
-    Returns NaN when the pairs carry no information (sum x.y == 0).
+    Returns NaN when the pairs carry no information (sum x.y == 0). When
+    the closed form's denominator underflows (sigma_x tiny against sigma_y:
+    a map whose scale estimate ran away), the same root in its
+    cancellation-free form, 2 s_xy' / (sign(s_xy) root' - d'), with every
+    term divided by sigma_y^2 (its limit at sigma_x -> 0 is least squares,
+    sum x.y / sum x.x).
     """
     x = np.atleast_2d(np.asarray(x, float))
     y = np.atleast_2d(np.asarray(y, float))
@@ -70,7 +75,14 @@ def ml_scale(x, y, sigma_x: float, sigma_y: float) -> float:
         return math.nan
     d = s_yy - s_xx
     root = math.copysign(math.sqrt(d * d + 4.0 * s_xy * s_xy), s_xy)
-    return (d + root) / (2.0 * (sigma_x / sigma_y) * s_xy)
+    den = 2.0 * (sigma_x / sigma_y) * s_xy
+    if den != 0.0 and math.isfinite(den) and math.isfinite(root):
+        return (d + root) / den
+    r2 = (sigma_x / sigma_y) ** 2
+    sxy, sxx = float((x * y).sum()), float((x * x).sum())
+    d = r2 * float((y * y).sum()) - sxx
+    below = math.copysign(math.sqrt(d * d + 4.0 * r2 * sxy * sxy), sxy) - d
+    return 2.0 * sxy / below if below != 0.0 else math.nan
 
 
 def single_pair_scales(x, y, sigma_x: float, sigma_y: float) -> np.ndarray:

@@ -179,14 +179,15 @@ def mark_ball(free: np.ndarray, grid: VoxelGrid, centre,
 
 
 def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
-                   offsets: np.ndarray, all_within: float = math.inf
-                   ) -> np.ndarray:
+                   offsets: np.ndarray, all_within: float = math.inf,
+                   include: np.ndarray | None = None) -> np.ndarray:
     """Centres (M, 3) of the unknown voxels of the flight volume at
     ``offsets`` (`ball_offsets` of the range) around ``position``: those
     within ``all_within`` [m] of it, and farther only the frontier (an
     unknown voxel with a free face neighbour: one behind it, seen from a
     drone in free space, is farther in the same direction and never binds
-    first); (0, 3) when the position is outside the volume or not
+    first); only those where ``include`` (a grid of bool) is True when
+    given; (0, 3) when the position is outside the volume or not
     finite."""
     idx, inside = grid.index(np.asarray(position, float).reshape(1, 3))
     if not inside[0]:
@@ -197,6 +198,8 @@ def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
     around, near = around[ok], (np.linalg.norm(offsets[ok], axis=1)
                                 * grid.voxel <= all_within)
     unknown = ~free[around[:, 0], around[:, 1], around[:, 2]]
+    if include is not None:
+        unknown &= include[around[:, 0], around[:, 1], around[:, 2]]
     if not math.isinf(all_within):
         frontier = np.zeros(len(around), bool)
         for axis in range(3):
@@ -209,20 +212,45 @@ def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
     return grid.centres(around[unknown])
 
 
+def mark_observed(observed: np.ndarray, grid: VoxelGrid, centres,
+                  camera_centre, R_WC, K, size, depth: float) -> None:
+    """Marks observed (in place) the voxels whose centres (``centres``:
+    every voxel's, `VoxelGrid.centres` of the whole grid, flattened in C
+    order) lie in the camera's view: in front of it within ``depth`` [m]
+    and projecting into the ``size`` (width, height) image of intrinsics
+    ``K``; camera centre and orientation R_WC in the world (camera z
+    forward)."""
+    x_C = (np.asarray(centres) - np.asarray(camera_centre, float)) \
+        @ np.asarray(R_WC, float)
+    z = x_C[:, 2]
+    ahead = (z > 1e-3) & (z <= depth)
+    zs = np.where(ahead, z, 1.0)
+    u = K[0][0] * x_C[:, 0] / zs + K[0][2]
+    v = K[1][1] * x_C[:, 1] / zs + K[1][2]
+    seen = ahead & (u >= 0) & (u <= size[0]) & (v >= 0) & (v <= size[1])
+    observed.reshape(-1)[seen] = True
+
+
 @dataclass
 class FreeSpaceState:
-    """The carved grid (True: free), whether anything was carved, whether
-    the take-off ball was marked, and the unknown voxels' centres near the
-    estimate at the last update."""
+    """The carved grid (True: free), the observed grid (True: in a carved
+    view's frustum; all True without a camera model), whether anything
+    was carved, whether the take-off ball was marked, and the unknown
+    voxels' centres near the estimate at the last update: observed
+    (``unknown``) and never observed (``unobserved``)."""
 
     free: np.ndarray
+    observed: np.ndarray
     carved: bool = False
     started: bool = False
     unknown: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    unobserved: np.ndarray = field(
+        default_factory=lambda: np.zeros((0, 3)))
 
     def __deepcopy__(self, memo):
-        return FreeSpaceState(self.free.copy(), self.carved, self.started,
-                              self.unknown)
+        return FreeSpaceState(self.free.copy(), self.observed.copy(),
+                              self.carved, self.started, self.unknown,
+                              self.unobserved)
 
 
 class FreeSpaceMap(LeafSystem):
@@ -236,6 +264,7 @@ class FreeSpaceMap(LeafSystem):
         - map_valid (optional)
         output_ports:
         - unknown_points
+        - unobserved_points
         - free_space
 
     ``view_points``: abstract (1 + N, 3) world, the camera centre then the
@@ -243,15 +272,34 @@ class FreeSpaceMap(LeafSystem):
     ``estimated_state`` (12): the position; ``map_valid`` (1; unconnected:
     valid). ``unknown_points``: abstract (M, 3), the centres of the unknown
     voxels within ``range`` of the estimate at the last update (empty
-    before the first carve); ``free_space`` (2): the free share of the
-    flight volume and the number of unknown voxels output. Both are held
-    between updates (the state's).
+    before the first carve). With ``camera`` (a
+    `systems.sensors.cameras.CameraParams`: intrinsics, image size and
+    mount), a voxel counts as observed once it lay in a carved view's
+    frustum (the estimate's attitude and the mount give the camera's
+    orientation; within the view's farthest point and ``max_length``):
+    ``unknown_points`` then holds the observed unknown voxels (seen and
+    not crossed: occluded, likely an obstacle) and ``unobserved_points``
+    the never observed ones (never looked at: beside, above, below and
+    behind the drone); without it every unknown voxel is in
+    ``unknown_points``. ``free_space`` (2): the free share of the flight
+    volume and the number of unknown voxels output (both kinds). All are
+    held between updates (the state's).
     """
 
-    def __init__(self, params: FreeSpaceParams, lower, upper):
+    def __init__(self, params: FreeSpaceParams, lower, upper, camera=None):
         super().__init__()
         self._params = params
+        self._camera = camera
         self.grid = VoxelGrid.from_bounds(lower, upper, params.voxel)
+        if camera is not None:
+            from pydrake.math import RollPitchYaw
+
+            self._K = camera.intrinsic_matrix()
+            self._size = (camera.width, camera.height)
+            self._R_BC = RollPitchYaw(*camera.rpy_BC).ToRotationMatrix() \
+                .matrix()
+            self._centres = self.grid.centres(np.argwhere(
+                np.ones(self.grid.shape, bool)))
         self._start = self.grid.ball_offsets(params.start_radius)
         self._near = self.grid.ball_offsets(params.range)
         self._view = self.DeclareAbstractInputPort(
@@ -259,7 +307,8 @@ class FreeSpaceMap(LeafSystem):
         self._state_in = self.DeclareVectorInputPort("estimated_state", 12)
         self._map_valid = self.DeclareVectorInputPort("map_valid", 1)
         self._grid_state = self.DeclareAbstractState(AbstractValue.Make(
-            FreeSpaceState(np.zeros(self.grid.shape, bool))))
+            FreeSpaceState(np.zeros(self.grid.shape, bool),
+                           np.full(self.grid.shape, camera is None))))
         if params.enabled:
             self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / params.rate,
                                                         0.0, self._update)
@@ -268,6 +317,10 @@ class FreeSpaceMap(LeafSystem):
         self.DeclareAbstractOutputPort(
             "unknown_points", lambda: AbstractValue.Make(np.zeros((0, 3))),
             lambda c, o: o.set_value(self.space(c).unknown),
+            prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "unobserved_points", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            lambda c, o: o.set_value(self.space(c).unobserved),
             prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("free_space", 2, self._calc_summary,
                                      prerequisites_of_calc=deps)
@@ -285,19 +338,34 @@ class FreeSpaceMap(LeafSystem):
         valid = (not self._map_valid.HasValue(context)
                  or self._map_valid.Eval(context)[0] > 0.5)
         view = np.asarray(self._view.Eval(context), float).reshape(-1, 3)
+        x = self._state_in.Eval(context)
         if valid and len(view) - 1 >= p.min_rays:
             carve_lines_of_sight(s.free, self.grid, view[0], view[1:],
                                  p.end_margin, p.max_length)
             s.carved = True
-        position = self._state_in.Eval(context)[0:3]
+            if self._camera is not None and np.all(np.isfinite(x[3:6])):
+                from pydrake.math import RollPitchYaw
+
+                R_WC = RollPitchYaw(x[3:6]).ToRotationMatrix().matrix() \
+                    @ self._R_BC
+                depth = min(p.max_length, float(np.max(np.linalg.norm(
+                    view[1:] - view[0], axis=1))))
+                mark_observed(s.observed, self.grid, self._centres, view[0],
+                              R_WC, self._K, self._size, depth)
+        position = x[0:3]
         if not s.started and np.all(np.isfinite(position)):
             mark_ball(s.free, self.grid, position, self._start)
             s.started = True
         if s.carved:
             s.unknown = unknown_within(s.free, self.grid, position,
-                                       self._near, p.dense_radius)
+                                       self._near, p.dense_radius,
+                                       include=s.observed)
+            s.unobserved = unknown_within(s.free, self.grid, position,
+                                          self._near, p.dense_radius,
+                                          include=~s.observed)
         state.get_mutable_abstract_state(self._grid_state).set_value(s)
 
     def _calc_summary(self, context, output):
         s = self.space(context)
-        output.SetFromVector([float(s.free.mean()), float(len(s.unknown))])
+        output.SetFromVector([float(s.free.mean()), float(
+            len(s.unknown) + len(s.unobserved))])

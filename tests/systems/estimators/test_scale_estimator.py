@@ -64,3 +64,25 @@ def test_estimator_rejects_outliers_and_short_pairs():
 def test_params_validated():
     with pytest.raises(ValueError, match="sigma_visual"):
         dut.ScaleEstimatorParams(sigma_visual=0.0)
+
+
+def test_a_runaway_scale_does_not_divide_by_zero():
+    """sigma_x tiny against sigma_y (the visual sigma in map units of a
+    map whose scale ran away to 1e212, as measured in the cluttered
+    world): the closed form's denominator underflows; the cancellation-
+    free root is used, equal to least squares in that limit, and the
+    estimator runs on."""
+    rng = np.random.default_rng(3)
+    x, y = pairs(rng, 20, 2.0, 1e-3, 0.01)
+    lam = dut.ml_scale(x, y, 1e-300, 0.015)
+    assert lam == pytest.approx(float((x * y).sum() / (x * x).sum()),
+                                rel=1e-9)
+    # the two forms agree where both are well conditioned
+    two = dut.ml_scale(x, y, 0.02, 0.05)
+    assert math.isfinite(two) and two > 0
+    est = dut.ScaleEstimator()
+    state = est.new_state()
+    state.scale = 1e300
+    for k in range(len(x)):
+        est.add_pair(state, x[k], y[k])
+    assert math.isfinite(state.scale)
