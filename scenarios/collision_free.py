@@ -288,7 +288,11 @@ class YawConfig:
         first map is built on the front wall, where it starts), and turns
         at most 1.5 rad per metre flown (``turn_per_metre``: turned in
         place, the camera sees views the SLAM cannot triangulate; seed 2,
-        tracking lost 12.3 s without it, 1.4 s with it).
+        tracking lost 12.3 s without it, 1.4 s with it). Its
+        ``min_rate`` and ``chase_distance`` (a held drone still turning,
+        toward its reference; off) measured no better with the free space:
+        min_rate 0.3 rad/s + chase_distance 0.5 m flew 0.33/0.30 of the
+        path on seeds 2/5, 0.29/0.34 without.
     """
 
     mode: Literal["auto", "fixed", "travel"] = "auto"
@@ -313,7 +317,10 @@ class GovernorConfig:
         cluttered world, nominal by the wall). Default nominal: measured
         with the fixed yaw at seed 0 on a perfect map and true feedback,
         governed 1 contact (min clearance -0.20 m), nominal none (0.17 m);
-        on the SLAM map 5 contacts either way.
+        on the SLAM map 5 contacts either way. With the free space, the
+        governed pace waiting for the drone (``lag_min_factor`` 0) and the
+        heading's min_rate 0.3 + chase_distance 0.5: 0/0 contacts on seeds
+        2/6, the drone flying 5.4/5.7 m in 45 s (no more than without).
     params: the governor's factors.
     """
 

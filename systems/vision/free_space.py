@@ -32,13 +32,21 @@ then lets the drone into unknown space only as fast as it could still stop
 short of it, so it flies where it has seen. Nothing is reported before the
 first carve (nothing seen yet: flying blind, as without this map).
 
+With the camera's model (intrinsics, image size, mount), a voxel also
+counts as observed once it lay in a carved view's frustum, within the
+view's farthest point: an unknown voxel that was observed was looked at
+and not seen through (occluded: likely an obstacle), one never observed
+was never looked at (beside, above, below and behind the drone: a forward
+camera sees a cone). The two are output apart (``unknown_points``,
+``unobserved_points``) so that the braking filter may treat them apart.
+
 Lines of sight come in the estimate's frame (the visual EKF's
 ``view_points_world``), so the free space moves with the map's registration
 as the map points do; a view with fewer than ``min_rays`` points (a weak
 track) is not carved, nor one while ``map_valid`` is 0.
 
-`VoxelGrid`, `carve_lines_of_sight`, `mark_ball` and `unknown_within` are
-the kernels; `FreeSpaceMap` is the Drake system.
+`VoxelGrid`, `carve_lines_of_sight`, `mark_observed`, `mark_ball` and
+`unknown_within` are the kernels; `FreeSpaceMap` is the Drake system.
 """
 
 from __future__ import annotations

@@ -210,3 +210,46 @@ def test_params_validated(field, value):
 def test_bounds_validated():
     with pytest.raises(ValueError, match="bounds"):
         dut.VoxelGrid.from_bounds([0, 0, 0], [1, 1, 0], 0.1)
+
+
+def test_mark_observed_is_the_camera_frustum():
+    """A camera at CAMERA looking along +x (z_C = x_W, x_C = -y_W, y_C =
+    -z_W), 90 deg wide and 60 deg tall, 2 m deep: voxels ahead within the
+    angles are observed, those behind, beside, above or beyond are not."""
+    R_WC = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    K = np.array([[100.0, 0, 100.0], [0, 100.0 * math.tan(math.pi / 4)
+                                      / math.tan(math.pi / 6), 50.0],
+                  [0, 0, 1]])
+    size = (200, 100)
+    observed = np.zeros(GRID.shape, bool)
+    centres = GRID.centres(np.argwhere(np.ones(GRID.shape, bool)))
+    dut.mark_observed(observed, GRID, centres, CAMERA, R_WC, K, size, 2.0)
+    look = lambda p: bool(observed[tuple(GRID.index([p])[0][0])])  # noqa
+    assert look([1.0, 0.0, 1.0]) and look([1.5, 1.2, 1.0])  # ahead, 39 deg
+    assert not look([-0.5, 0.0, 1.0])  # behind
+    assert not look([1.0, 1.5, 1.0])  # 56 deg aside
+    assert not look([0.5, 0.0, 1.6])  # 50 deg above
+    assert not look([2.6, 0.0, 1.0])  # beyond the depth
+
+
+def test_system_splits_observed_from_never_observed_unknown_space():
+    from systems.sensors.cameras import FORWARD_CAMERA
+
+    system = dut.FreeSpaceMap(dut.FreeSpaceParams(voxel=0.1),
+                              [-1.0, -2.0, 0.0], [4.0, 2.0, 2.0],
+                              camera=FORWARD_CAMERA)
+    ctx = system.CreateDefaultContext()
+    x = np.zeros(12)
+    x[:3] = CAMERA  # yaw 0: the forward camera looks along +x
+    system.GetInputPort("estimated_state").FixValue(ctx, x)
+    visible, _ = seen_wall()
+    system.GetInputPort("view_points").FixValue(ctx, view(visible))
+    update(system, ctx)
+    occluded = system.GetOutputPort("unknown_points").Eval(ctx)
+    never = system.GetOutputPort("unobserved_points").Eval(ctx)
+    assert len(occluded) > 0 and len(never) > 0
+    # the unmapped box ahead is occluded (looked at, not seen through),
+    # what lies behind the camera was never observed
+    assert inside(occluded, BOX[0], BOX[1]).any()
+    assert not inside(never, BOX[0], BOX[1]).any()
+    assert np.all(occluded[:, 0] > CAMERA[0]) and (never[:, 0] < 0).any()
