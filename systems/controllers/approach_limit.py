@@ -48,10 +48,10 @@ that a drone may creep into space it has not looked at while it turns to
 look), when connected, binds the same way with its own stop distance ``unknown_stop_distance``
 (a voxel's centre, so the hull and half the voxel's diagonal), in each of
 ``unknown_sectors`` azimuth sectors around the drone: every sector's
-binding points are braked for, the largest excess first (each
-application takes out the command's part toward that sector's direction
-and adds its braking term): unknown space often surrounds the drone, and
-a brake along one direction leaves the others to the tracking command
+binding points are braked for at once (`brake_command_all`: the
+horizontal acceleration kept within every sector's braking bound by
+cyclic projections): unknown space often surrounds the drone, and a brake
+along one direction leaves the others to the tracking command
 (measured with one sector: a drone bound by unknown space reached 1.1 m/s
 sideways; in the cluttered world, without the intrusion term, 1/2
 contacts on seeds 1/2 with one sector, 2/0 with eight). The drone enters
@@ -62,8 +62,9 @@ the stop distance grows with the estimate's uncertainty,
 d_stop = stop_distance + k max(sigma_x, sigma_y, sigma_z): a map in the
 world frame is only as near as the estimate knows where the drone is.
 
-`allowed_speed`, `binding_violation`, `unseen_violation` and
-`brake_command` are the kernels;
+`allowed_speed`, `sector_violations`, `binding_violation`,
+`unseen_violation`, `brake_command` and `brake_command_all` are the
+kernels;
 `ApproachLimit` is the Drake system.
 """
 
@@ -286,6 +287,55 @@ def brake_command(command, excess: float, direction, yaw: float,
     return out
 
 
+def brake_command_all(command, constraints, yaw: float,
+                      params: ApproachLimitParams,
+                      iterations: int = 30) -> np.ndarray:
+    """The AR.Drone command braked for every (excess, direction) of
+    ``constraints``: one alone is `brake_command`; several at once bound
+    the horizontal acceleration a (from the tilt) by a . w_k <= -gain e_k
+    |u_k,h| for each (w_k the horizontal unit of u_k), the command's a
+    moved onto them by cyclic projections (``iterations`` sweeps: the
+    nearest point that meets them all when one exists, a compromise when
+    opposite sides both push; applied one after another instead, the last
+    undid the first's braking), and the climb rate braked for each in
+    turn."""
+    active = [(e, np.asarray(u, float).reshape(3)) for e, u in constraints
+              if e > 0.0 and np.all(np.isfinite(u))]
+    if len(active) <= 1 or not math.isfinite(yaw):
+        out = np.array(command, float).reshape(4)
+        for e, u in active:
+            out = brake_command(out, e, u, yaw, params)
+        return out
+    out = np.array(command, float).reshape(4)
+    g, c, s = params.gravity, math.cos(yaw), math.sin(yaw)
+    a_f, a_l = g * math.tan(out[1]), -g * math.tan(out[0])
+    a = np.array([c * a_f - s * a_l, s * a_f + c * a_l])
+    planes = []
+    for e, u in active:
+        n_h = float(np.linalg.norm(u[:2]))
+        if n_h > 1e-9:
+            planes.append((u[:2] / n_h, -params.gain * e * n_h))
+    for _ in range(iterations):
+        moved = 0.0
+        for w, bound in planes:
+            over = float(a @ w) - bound
+            if over > 0.0:
+                a = a - over * w
+                moved = max(moved, over)
+        if moved < 1e-9:
+            break
+    a_f, a_l = c * a[0] + s * a[1], -s * a[0] + c * a[1]
+    out[1] = float(np.clip(math.atan(a_f / g), -params.max_tilt,
+                           params.max_tilt))
+    out[0] = float(np.clip(math.atan(-a_l / g), -params.max_tilt,
+                           params.max_tilt))
+    for e, u in active:
+        if out[2] * u[2] > 0.0:  # climbing toward it
+            out[2] = out[2] * (1.0 - u[2] * u[2])
+        out[2] -= e * u[2]
+    return out
+
+
 class ApproachLimit(LeafSystem):
     """The braking-distance safety filter on the AR.Drone command.
 
@@ -380,9 +430,10 @@ class ApproachLimit(LeafSystem):
     def _calc_command(self, context, output):
         u = self._command.Eval(context)
         yaw = float(self._state.Eval(context)[5])
-        for e, direction, _, _ in self._violation_cache.Eval(context):
-            u = brake_command(u, e, direction, yaw, self._params)
-        output.SetFromVector(u)
+        found = self._violation_cache.Eval(context)
+        output.SetFromVector(brake_command_all(
+            u, [(e, direction) for e, direction, _, _ in found], yaw,
+            self._params))
 
     def _calc_limit(self, context, output):
         found = self._violation_cache.Eval(context)

@@ -296,3 +296,22 @@ def test_intrusion_gain_pushes_a_drone_back_out():
     assert cmd[1] < 0  # pitch back: away from the wall ahead
     with pytest.raises(ValueError, match="intrusion_gain"):
         dut.ApproachLimitParams(intrusion_gain=-1.0)
+
+
+def test_brake_command_all_keeps_every_bound_whatever_the_order():
+    """Two constraints, ahead (+x) and to the left (+y), and a command
+    pushing forward left at full tilt: the result brakes along both (a
+    sequence of single brakes depends on its order), and one constraint
+    alone is brake_command."""
+    cmd = [-0.21, 0.21, 0.0, 0.0]  # forward and to the left, yaw 0
+    cons = [(0.3, np.array([1.0, 0.0, 0.0])), (0.1, np.array([0.0, 1.0,
+                                                                0.0]))]
+    for order in (cons, cons[::-1]):
+        out = dut.brake_command_all(cmd, order, 0.0, P)
+        a_x = 9.81 * math.tan(out[1])
+        a_y = -9.81 * math.tan(out[0])
+        assert a_x <= -P.gain * 0.3 + 1e-9 and a_y <= -P.gain * 0.1 + 1e-9
+    one = dut.brake_command_all(cmd, cons[:1], 0.0, P)
+    np.testing.assert_allclose(one, dut.brake_command(cmd, 0.3, cons[0][1],
+                                                      0.0, P))
+    np.testing.assert_allclose(dut.brake_command_all(cmd, [], 0.0, P), cmd)
