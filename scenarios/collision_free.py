@@ -207,10 +207,10 @@ class AvoidanceConfig:
         terms: 2/7/5/1/5/5/2/2 contacts on seeds 0-7 (29), 0/2/6/0/4/6/2/2
         (22) before the visual EKF's map-offset state, 6/2/5/0/5/6/0/5
         (29) without the filter: the obstacles struck hold no map point.
-        On the perfect map with SLAM localization (no margin, no
-        intrusion term): 0/4/0/0/0/0/0/0 (min body clearance 0.23/-0.05/
-        0.20/0.15/0.23/0.15/0.23/0.25 m; the seed-1 contacts came with the
-        visual EKF 0.4 m off). ``unseen_speed`` and ``max_speed`` (off)
+        On the perfect map with SLAM localization: 0/2/0/0/0/0/0/0 on
+        seeds 0-7 with these defaults (84-110 % of the path flown; the
+        seed-1 contacts came with the visual EKF 0.45 m off, position NEES
+        25), 0/4/0/0/0/0/0/0 without the margin and the intrusion term. ``unseen_speed`` and ``max_speed`` (off)
         were measured only with other options: the governed pace +
         max_speed 1 m/s gave 1/3/2 on seeds 2/1/3, max_speed 1 +
         unseen_speed 0.3 beyond 1 rad + the map memory 3/8/0.
@@ -221,17 +221,22 @@ class AvoidanceConfig:
         to a voxel's centre, each of 8 azimuth sectors braked for); logged
         as ``free_space/*``, the carved voxels as ``free_space/voxels``
         (grey in the top view), metric ``free_space_false_free``. On by
-        default: measured on seeds 0-7 and held-out 8-11 (travel heading,
-        SLAM localization and map, 45 s) 0 contacts on every seed, min
-        body clearance 0.30-0.67 m; the price is progress: the drone flies
-        29-42 % of the reference's path (``flown_path_ratio``) and gives
-        the reference up 30-32 s of 45 (a forward camera sees a cone: the
-        space beside, above and below the drone that it has not flown
-        toward stays unknown, and it is kept 0.45 m away from it). Without
-        the margin (``std_margin`` 0): 0/0/0/3/0/0/2/0/0/0 on seeds 0-9;
-        without the intrusion term as well 1/2 contacts on seeds 1/2;
-        with the drone's own ball marked free at every step (it carved
-        its way into the unknown as it crept) 1 on seed 1.
+        default: measured on seeds 0-11 (travel heading, SLAM localization
+        and map, 45 s) 0 contacts on every seed, min body clearance
+        0.30-0.66 m, 0.2-0.9 % of the carved voxels inside an obstacle;
+        the price is progress: the drone flies 28-40 % of the reference's
+        path (``flown_path_ratio``) and gives the reference up 31-33 s of
+        45 (a forward camera sees a cone: the space beside, above and below
+        the drone that it has not looked at stays unknown, and the hull is
+        kept 0.45 m plus the margin from it). Seed 10 showed the unknown
+        space's sectors must be braked for at once (applied one after
+        another, 1 contact: pushed through a pole). Without the margin
+        (``std_margin`` 0) 0/0/0/3/0/0/2/0/0/0 on seeds 0-9; without the
+        intrusion term as well 1/2 contacts on seeds 1/2; with the drone's
+        own ball marked free at every step (it carved its way into the
+        unknown as it crept) 1 on seed 1. ``unobserved_speed`` 0.15 m/s
+        (creeping into never-observed space, 0 by default): 49-83 % of the
+        path flown, but 3 contacts on seeds 0-11 (seeds 7, 8, 10).
     """
 
     source: Literal["map", "truth"] = "map"
