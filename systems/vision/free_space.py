@@ -22,8 +22,9 @@ farther than ``max_length``:
 and the ball of ``start_radius`` around the drone's estimated position at
 the first update is free (it takes off there). The drone's later
 positions are not marked free: a drone held at the edge of the known space
-would otherwise carve its own way into the unknown as it creeps. The output, computed at each update, is the centres of the unknown
-voxels within ``range`` of the estimate (all of them within
+would otherwise carve its own way into the unknown as it creeps. The
+output, computed at each update, is the centres of the unknown voxels
+within ``range`` of the estimate (all of them within
 ``dense_radius``, farther only the frontier: those with a free face
 neighbour; the ones behind are farther in the same direction and never
 bind first): the braking-distance filter
@@ -41,8 +42,10 @@ camera sees a cone). The two are output apart (``unknown_points``,
 ``unobserved_points``) so that the braking filter may treat them apart.
 
 Lines of sight come in the estimate's frame (the visual EKF's
-``view_points_world``), so the free space moves with the map's registration
-as the map points do; a view with fewer than ``min_rays`` points (a weak
+``view_points_world``), so a view is carved where the estimate puts it;
+voxels already carved stay where they were when the map's registration
+changes later (a reset or re-anchored map keeps the earlier carving); a
+view with fewer than ``min_rays`` points (a weak
 track) is not carved, nor one while ``map_valid`` is 0.
 
 `VoxelGrid`, `carve_lines_of_sight`, `mark_observed`, `mark_ball` and
