@@ -236,7 +236,8 @@ class AvoidanceConfig:
         own ball marked free at every step (it carved its way into the
         unknown as it crept) 1 on seed 1. ``unobserved_speed`` 0.15 m/s
         (creeping into never-observed space, 0 by default): 49-83 % of the
-        path flown, but 3 contacts on seeds 0-11 (seeds 7, 8, 10).
+        path flown, but 3 contacts on seeds 0-11 (seeds 7, 8, 10; measured
+        with the sectors braked one after another).
     """
 
     source: Literal["map", "truth"] = "map"
