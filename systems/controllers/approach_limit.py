@@ -255,6 +255,34 @@ def unseen_violation(velocity, yaw: float, params: ApproachLimitParams,
     return speed - limit, np.array([v[0] / speed, v[1] / speed, 0.0])
 
 
+def _horizontal_acceleration(command, yaw: float, g: float) -> np.ndarray:
+    """World horizontal acceleration (2) of the command's tilt (a_f = g
+    theta, a_l = -g phi in the heading frame)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    a_f, a_l = g * math.tan(command[1]), -g * math.tan(command[0])
+    return np.array([c * a_f - s * a_l, s * a_f + c * a_l])
+
+
+def _set_tilt(out: np.ndarray, a, yaw: float,
+              params: ApproachLimitParams) -> None:
+    """Sets the command's roll and pitch (in place) to the world horizontal
+    acceleration ``a``, clamped to ``max_tilt``."""
+    g, c, s = params.gravity, math.cos(yaw), math.sin(yaw)
+    a_f, a_l = c * a[0] + s * a[1], -s * a[0] + c * a[1]
+    out[1] = float(np.clip(math.atan(a_f / g), -params.max_tilt,
+                           params.max_tilt))
+    out[0] = float(np.clip(math.atan(-a_l / g), -params.max_tilt,
+                           params.max_tilt))
+
+
+def _brake_climb(out: np.ndarray, excess: float, u) -> None:
+    """The climb rate (in place) without its part toward ``u`` and with
+    the braking term -excess u_z."""
+    if out[2] * u[2] > 0.0:  # climbing toward it
+        out[2] = out[2] * (1.0 - u[2] * u[2])
+    out[2] -= excess * u[2]
+
+
 def brake_command(command, excess: float, direction, yaw: float,
                   params: ApproachLimitParams) -> np.ndarray:
     """The AR.Drone command (phi_d, theta_d, zdot_d, psidot_d) without its
@@ -264,26 +292,17 @@ def brake_command(command, excess: float, direction, yaw: float,
     u = np.asarray(direction, float).reshape(3)
     if excess <= 0.0 or not np.all(np.isfinite(u)) or not math.isfinite(yaw):
         return out
-    g, c, s = params.gravity, math.cos(yaw), math.sin(yaw)
-    # tilt -> world horizontal acceleration (a_f = g theta, a_l = -g phi)
-    a_f, a_l = g * math.tan(out[1]), -g * math.tan(out[0])
-    a = np.array([c * a_f - s * a_l, s * a_f + c * a_l])
     u_h = u[:2]
     n_h = float(np.linalg.norm(u_h))
     if n_h > 1e-9:
+        a = _horizontal_acceleration(out, yaw, params.gravity)
         w = u_h / n_h
         toward = float(a @ w)
         if toward > 0.0:
             a = a - toward * w
         a = a - params.gain * excess * n_h * w
-        a_f, a_l = c * a[0] + s * a[1], -s * a[0] + c * a[1]
-        out[1] = float(np.clip(math.atan(a_f / g), -params.max_tilt,
-                               params.max_tilt))
-        out[0] = float(np.clip(math.atan(-a_l / g), -params.max_tilt,
-                               params.max_tilt))
-    if out[2] * u[2] > 0.0:  # climbing toward it
-        out[2] = out[2] * (1.0 - u[2] * u[2])
-    out[2] -= excess * u[2]
+        _set_tilt(out, a, yaw, params)
+    _brake_climb(out, excess, u)
     return out
 
 
@@ -301,15 +320,12 @@ def brake_command_all(command, constraints, yaw: float,
     turn."""
     active = [(e, np.asarray(u, float).reshape(3)) for e, u in constraints
               if e > 0.0 and np.all(np.isfinite(u))]
+    out = np.array(command, float).reshape(4)
     if len(active) <= 1 or not math.isfinite(yaw):
-        out = np.array(command, float).reshape(4)
         for e, u in active:
             out = brake_command(out, e, u, yaw, params)
         return out
-    out = np.array(command, float).reshape(4)
-    g, c, s = params.gravity, math.cos(yaw), math.sin(yaw)
-    a_f, a_l = g * math.tan(out[1]), -g * math.tan(out[0])
-    a = np.array([c * a_f - s * a_l, s * a_f + c * a_l])
+    a = _horizontal_acceleration(out, yaw, params.gravity)
     planes = []
     for e, u in active:
         n_h = float(np.linalg.norm(u[:2]))
@@ -324,15 +340,9 @@ def brake_command_all(command, constraints, yaw: float,
                 moved = max(moved, over)
         if moved < 1e-9:
             break
-    a_f, a_l = c * a[0] + s * a[1], -s * a[0] + c * a[1]
-    out[1] = float(np.clip(math.atan(a_f / g), -params.max_tilt,
-                           params.max_tilt))
-    out[0] = float(np.clip(math.atan(-a_l / g), -params.max_tilt,
-                           params.max_tilt))
+    _set_tilt(out, a, yaw, params)
     for e, u in active:
-        if out[2] * u[2] > 0.0:  # climbing toward it
-            out[2] = out[2] * (1.0 - u[2] * u[2])
-        out[2] -= e * u[2]
+        _brake_climb(out, e, u)
     return out
 
 

@@ -48,8 +48,8 @@ changes later (a reset or re-anchored map keeps the earlier carving); a
 view with fewer than ``min_rays`` points (a weak
 track) is not carved, nor one while ``map_valid`` is 0.
 
-`VoxelGrid`, `carve_lines_of_sight`, `mark_observed`, `mark_ball` and
-`unknown_within` are the kernels; `FreeSpaceMap` is the Drake system.
+`VoxelGrid`, `carve_lines_of_sight`, `mark_observed`, `mark_ball`,
+`unknown_indices` and `unknown_within` are the kernels; `FreeSpaceMap` is the Drake system.
 """
 
 from __future__ import annotations
@@ -59,6 +59,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RollPitchYaw
 from pydrake.systems.framework import LeafSystem
 
 from systems.validation import require
@@ -133,6 +134,20 @@ class VoxelGrid:
         """World centres (N, 3) of voxels idx (N, 3)."""
         return np.asarray(self.lower) + (np.asarray(idx) + 0.5) * self.voxel
 
+    def around(self, position, offsets: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """(indices (M, 3), kept (len(offsets),) bool): the voxels at
+        ``offsets`` around the voxel of ``position`` that lie in the grid,
+        and which offsets they are; none when the position is outside the
+        grid or not finite."""
+        idx, inside = self.index(np.asarray(position, float).reshape(1, 3))
+        if not inside[0]:
+            return np.zeros((0, 3), int), np.zeros(len(offsets), bool)
+        around = idx[0] + offsets
+        kept = np.all((around >= 0) & (around < np.asarray(self.shape)),
+                      axis=1)
+        return around[kept], kept
+
     def ball_offsets(self, radius: float) -> np.ndarray:
         """Index offsets (M, 3) of the voxels whose centres lie within
         ``radius`` of a voxel's centre."""
@@ -180,38 +195,26 @@ def mark_ball(free: np.ndarray, grid: VoxelGrid, centre,
               offsets: np.ndarray) -> None:
     """Marks free (in place) the voxels at ``offsets`` (`ball_offsets`)
     around the voxel of ``centre``."""
-    idx, inside = grid.index(np.asarray(centre, float).reshape(1, 3))
-    if not inside[0]:
-        return
-    around = idx[0] + offsets
-    ok = np.all((around >= 0) & (around < np.asarray(grid.shape)), axis=1)
-    around = around[ok]
+    around, _ = grid.around(centre, offsets)
     free[around[:, 0], around[:, 1], around[:, 2]] = True
 
 
-def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
-                   offsets: np.ndarray, all_within: float = math.inf,
-                   include: np.ndarray | None = None) -> np.ndarray:
-    """Centres (M, 3) of the unknown voxels of the flight volume at
+def unknown_indices(free: np.ndarray, grid: VoxelGrid, position,
+                    offsets: np.ndarray, all_within: float = math.inf
+                    ) -> np.ndarray:
+    """Indices (M, 3) of the unknown voxels of the flight volume at
     ``offsets`` (`ball_offsets` of the range) around ``position``: those
     within ``all_within`` [m] of it, and farther only the frontier (an
     unknown voxel with a free face neighbour: one behind it, seen from a
     drone in free space, is farther in the same direction and never binds
-    first); only those where ``include`` (a grid of bool) is True when
-    given; (0, 3) when the position is outside the volume or not
+    first); none when the position is outside the volume or not
     finite."""
-    idx, inside = grid.index(np.asarray(position, float).reshape(1, 3))
-    if not inside[0]:
-        return np.zeros((0, 3))
-    around = idx[0] + offsets
-    shape = np.asarray(grid.shape)
-    ok = np.all((around >= 0) & (around < shape), axis=1)
-    around, near = around[ok], (np.linalg.norm(offsets[ok], axis=1)
-                                * grid.voxel <= all_within)
+    around, kept = grid.around(position, offsets)
     unknown = ~free[around[:, 0], around[:, 1], around[:, 2]]
-    if include is not None:
-        unknown &= include[around[:, 0], around[:, 1], around[:, 2]]
     if not math.isinf(all_within):
+        near = np.linalg.norm(offsets[kept], axis=1) * grid.voxel \
+            <= all_within
+        shape = np.asarray(grid.shape)
         frontier = np.zeros(len(around), bool)
         for axis in range(3):
             for step in (-1, 1):
@@ -220,7 +223,19 @@ def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
                 inb = (n[:, axis] >= 0) & (n[:, axis] < shape[axis])
                 frontier[inb] |= free[n[inb, 0], n[inb, 1], n[inb, 2]]
         unknown &= near | frontier
-    return grid.centres(around[unknown])
+    return around[unknown]
+
+
+def unknown_within(free: np.ndarray, grid: VoxelGrid, position,
+                   offsets: np.ndarray, all_within: float = math.inf,
+                   include: np.ndarray | None = None) -> np.ndarray:
+    """Centres (M, 3) of `unknown_indices`' voxels, only those where
+    ``include`` (a grid of bool) is True when given; (0, 3) when the
+    position is outside the volume or not finite."""
+    idx = unknown_indices(free, grid, position, offsets, all_within)
+    if include is not None:
+        idx = idx[include[idx[:, 0], idx[:, 1], idx[:, 2]]]
+    return grid.centres(idx)
 
 
 def mark_observed(observed: np.ndarray, grid: VoxelGrid, centres,
@@ -303,8 +318,6 @@ class FreeSpaceMap(LeafSystem):
         self._camera = camera
         self.grid = VoxelGrid.from_bounds(lower, upper, params.voxel)
         if camera is not None:
-            from pydrake.math import RollPitchYaw
-
             self._K = camera.intrinsic_matrix()
             self._size = (camera.width, camera.height)
             self._R_BC = RollPitchYaw(*camera.rpy_BC).ToRotationMatrix() \
@@ -355,8 +368,6 @@ class FreeSpaceMap(LeafSystem):
                                  p.end_margin, p.max_length)
             s.carved = True
             if self._camera is not None and np.all(np.isfinite(x[3:6])):
-                from pydrake.math import RollPitchYaw
-
                 R_WC = RollPitchYaw(x[3:6]).ToRotationMatrix().matrix() \
                     @ self._R_BC
                 depth = min(p.max_length, float(np.max(np.linalg.norm(
@@ -368,12 +379,11 @@ class FreeSpaceMap(LeafSystem):
             mark_ball(s.free, self.grid, position, self._start)
             s.started = True
         if s.carved:
-            s.unknown = unknown_within(s.free, self.grid, position,
-                                       self._near, p.dense_radius,
-                                       include=s.observed)
-            s.unobserved = unknown_within(s.free, self.grid, position,
-                                          self._near, p.dense_radius,
-                                          include=~s.observed)
+            idx = unknown_indices(s.free, self.grid, position, self._near,
+                                  p.dense_radius)
+            seen = s.observed[idx[:, 0], idx[:, 1], idx[:, 2]]
+            s.unknown = self.grid.centres(idx[seen])
+            s.unobserved = self.grid.centres(idx[~seen])
         state.get_mutable_abstract_state(self._grid_state).set_value(s)
 
     def _calc_summary(self, context, output):
