@@ -306,7 +306,7 @@ def build_collision_free(
                                             command_offsets="climb"),
                           rate=camera.rate, map_source=avoidance_source,
                           memory=map_memory, approach_limit=approach_limit,
-                          free_space=free_space, room=room,
+                          free_space=free_space,
                           feedback_std=(h.visual["position_std"]
                                         if localization == "slam" else None))
     elif avoidance_source == "map":
@@ -355,7 +355,7 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                       memory: MapMemoryParams | None = None,
                       approach_limit: ApproachLimitParams | None = None,
                       free_space: FreeSpaceParams | None = None,
-                      room: World | None = None, feedback_std=None):
+                      feedback_std=None):
     """The 3-D pair on the sparse map and the feedback: its roll/pitch
     offsets into the sliding mode's ``angle_offset`` (4.24)-(4.25); the
     sliding mode's AR.Drone command passes through the pair's ``command``,
@@ -364,7 +364,7 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
     then, with ``approach_limit``, through the braking-distance filter
     (``feedback_std``: the feedback's position std, for its margin), which
     with ``free_space`` on the SLAM's map also brakes before the unknown
-    space of a `FreeSpaceMap` over ``room``'s interior."""
+    space of a `FreeSpaceMap` over the room's interior."""
 
     smc, plant = h.controller, h.plant
     h.obstacle = builder.AddNamedSystem(
@@ -423,7 +423,7 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
         if free_space is not None and map_source == "map":
             h.free_space = builder.AddNamedSystem(
                 "free_space", FreeSpaceMap(
-                    free_space, *room.interior_bounds(),
+                    free_space, *h.world.interior_bounds(),
                     camera=h.visual.params["camera"]))
             builder.Connect(h.visual["view_points_world"],
                             h.free_space.GetInputPort("view_points"))
