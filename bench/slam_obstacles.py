@@ -68,7 +68,7 @@ def _similarity(A, B):
 
 def measure(folder: str, overrides, min_found: int, distance) -> None:
     from diagrams.collision_free import surface_points
-    from scenarios.collision_free import CollisionFreeConfig, world_of
+    from scenarios.collision_free.config import CollisionFreeConfig, world_of
     from systems.plants.world import box_signed_distance
     from systems.sensors.cameras import FORWARD_CAMERA as cam
     from systems.vision.monocular_slam import MonocularSlam, Tracking

@@ -77,7 +77,7 @@ def _value(text: str):
 
 
 def _params(overrides):
-    from scenarios.collision_free import SlamConfig
+    from scenarios.collision_free.config import SlamConfig
 
     base = SlamConfig().slam
     orb, top = {}, {}

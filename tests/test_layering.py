@@ -8,8 +8,8 @@ functions), so a lazy import counts as much as a top-level one:
   ``scenarios``;
 - ``uavlab/`` imports ``scenarios``/``diagrams`` only in
   `uavlab.discovery`, inside functions; nothing imports `uavlab.cli`;
-- a scenario imports no other scenario (its own private helpers
-  ``scenarios/_<name>_*.py`` excepted);
+- a scenario imports no other scenario (a scenario package's own modules,
+  ``scenarios/<name>/*.py``, import each other);
 - no two modules import each other.
 """
 
@@ -168,11 +168,16 @@ def test_no_two_modules_import_each_other():
     assert not cycles, "\n".join(cycles)
 
 
+def scenario_of(name: str) -> str:
+    """``scenarios.collision_free.report`` -> ``scenarios.collision_free``."""
+    return ".".join(name.split(".")[:2])
+
+
 def test_no_scenario_imports_another_scenario():
     bad = sorted({f"{where(name, line)} imports {target}"
                   for name, found in IMPORTS.items()
                   if top(name) == "scenarios"
                   for target, line, _ in found
                   if top(target) == "scenarios" and target != "scenarios"
-                  and target != name})
+                  and scenario_of(target) != scenario_of(name)})
     assert not bad, "\n".join(bad)

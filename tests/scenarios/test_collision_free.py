@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import scenarios.collision_free as dut
+from scenarios.collision_free.config import world_of
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import default_config_path, run_scenario
 
@@ -97,15 +98,15 @@ def test_cluttered_layout_config():
     wall = load_config(dut.CollisionFreeConfig, None, [])
     assert wall.avoidance_mode == "frontal" and wall.yaw_mode == "fixed"
     assert not wall.governed
-    assert dut.world_of(wall).clutter == ()
+    assert world_of(wall).clutter == ()
     c0 = load_config(dut.CollisionFreeConfig, None, ["world.layout=cluttered"])
     assert c0.avoidance_mode == "3d" and c0.yaw_mode == "travel"
     assert not c0.governed
     c1 = load_config(dut.CollisionFreeConfig, None,
                      ["world.layout=cluttered", "seed=1"])
-    w0, w1 = dut.world_of(c0), dut.world_of(c1)
+    w0, w1 = world_of(c0), world_of(c1)
     assert len(w0.clutter) == 10 and w0.clutter != w1.clutter
-    assert w0.clutter == dut.world_of(c0).clutter  # same seed, same room
+    assert w0.clutter == world_of(c0).clutter  # same seed, same room
     frontal = load_config(dut.CollisionFreeConfig, None, [
         "world.layout=cluttered", "avoidance.mode=frontal"])
     assert frontal.avoidance_mode == "frontal"
@@ -143,7 +144,7 @@ def test_cluttered_short_run(tmp_path):
 
     rep = Replay()
     dut.replay(config, log, rep)
-    world = dut.world_of(config)
+    world = world_of(config)
     names = [n for n, _, _ in world.boxes() if n.startswith("clutter")]
     assert len(names) == 10
     for name in names:
