@@ -167,7 +167,7 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     reference_port = h.reference.GetOutputPort("reference")
     station = None
     if session is not None and session.live:  # the ground station flies it
-        from uavlab.live import add_gps_ground_station
+        from scenarios._gps_fusion_station import add_gps_ground_station
 
         station = add_gps_ground_station(h.builder, session.meshcat, h,
                                          config=c)

@@ -132,7 +132,7 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
         seed=c.seed, operator=operator)
     page = None
     if session is not None and session.live:
-        from uavlab.live import add_haptic_ground_station
+        from scenarios._haptic_teleop_station import add_haptic_ground_station
 
         live.connect(h)
         page, _ = add_haptic_ground_station(h.builder, session.meshcat, h,

@@ -120,7 +120,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
     command_port = h.controller.GetOutputPort("command")
     collect = initialize = None
     if session is not None and session.live:  # the ground station flies it
-        from uavlab.live import add_tracking_ground_station
+        from scenarios._tracking_station import add_tracking_ground_station
 
         station = add_tracking_ground_station(
             h.builder, session.meshcat,

@@ -8,8 +8,9 @@ functions), so a lazy import counts as much as a top-level one:
   ``scenarios``;
 - ``uavlab/`` imports ``scenarios``/``diagrams`` only in
   `uavlab.discovery`, inside functions; nothing imports `uavlab.cli`;
-- a scenario imports no other scenario (a scenario package's own modules,
-  ``scenarios/<name>/*.py``, import each other);
+- a scenario imports no other scenario (a scenario's own modules import
+  each other: a package's ``scenarios/<name>/*.py`` and its private helpers
+  ``scenarios/_<name>_*.py``);
 - no two modules import each other.
 """
 
@@ -169,8 +170,17 @@ def test_no_two_modules_import_each_other():
 
 
 def scenario_of(name: str) -> str:
-    """``scenarios.collision_free.report`` -> ``scenarios.collision_free``."""
-    return ".".join(name.split(".")[:2])
+    """The scenario a module belongs to: ``scenarios.collision_free.report``
+    and ``scenarios._tracking_station`` (a private helper) belong to
+    ``scenarios.collision_free`` and ``scenarios.tracking``."""
+    own = ".".join(name.split(".")[:2])
+    if own.startswith("scenarios._"):
+        helper = own.removeprefix("scenarios._")
+        for scenario in sorted(MODULES, key=len, reverse=True):
+            if scenario.count(".") == 1 and helper.startswith(
+                    scenario.removeprefix("scenarios.") + "_"):
+                return scenario
+    return own
 
 
 def test_no_scenario_imports_another_scenario():

@@ -68,6 +68,13 @@ def discover() -> dict[str, Scenario | Exception]:
     return found
 
 
+def live_scenarios() -> list[str]:
+    """The built-in scenarios that run ``--live`` (`Scenario.supports_live`),
+    sorted."""
+    return sorted(name for name, s in discover().items()
+                  if isinstance(s, Scenario) and s.supports_live)
+
+
 def get_scenario(name: str) -> Scenario:
     """The built-in scenario called `name`; ScenarioError listing the known
     ones, or saying why its module cannot be imported."""

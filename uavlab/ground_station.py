@@ -631,25 +631,10 @@ def station_of(meshcat) -> GroundStationServer | None:
 
 def live_capable(build):
     """Marks a scenario's ``build`` as wiring the ground station when
-    ``session.live`` (`live_refusal` refuses ``--live`` otherwise)."""
+    ``session.live`` (`uavlab.scenario.Scenario.live_refusal` refuses
+    ``--live`` otherwise)."""
     build.supports_live = True
     return build
-
-
-def live_refusal(scenario) -> str | None:
-    """One line saying why `scenario` cannot run ``--live``, or None."""
-    if getattr(scenario.build, "supports_live", False):
-        return None
-    try:
-        from uavlab.discovery import discover
-
-        able = sorted(name for name, s in discover().items()
-                      if getattr(s.build, "supports_live", False))
-    except Exception:  # noqa: BLE001 - the hint is optional
-        able = []
-    hint = f"; live mode runs {', '.join(able)}" if able else ""
-    return (f"{scenario.name} has no live ground station (its build wires "
-            f"no live controls or plots){hint}")
 
 
 # ------------------------------------------------------------ systems

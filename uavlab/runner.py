@@ -44,6 +44,7 @@ from uavlab.discovery import (  # noqa: F401 - re-exported
     default_config_path,
     discover,
     get_scenario,
+    live_scenarios,
     module_name,
     resolve_scenario,
 )
@@ -892,9 +893,9 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
     # 1. what to run
     scenario = resolve_scenario(scenario)
     if live:  # a scenario without a ground station says so (exit 2)
-        from uavlab.ground_station import live_refusal, wait_seconds
+        from uavlab.ground_station import wait_seconds
 
-        why = live_refusal(scenario)
+        why = scenario.live_refusal(live_scenarios)
         if why:
             raise ConfigError("--live", why)
         wait_seconds()  # a bad $UAVLAB_GROUND_STATION_WAIT: before the run

@@ -90,6 +90,27 @@ class Scenario:
             return None
         return bool(self.randomness(config))
 
+    @property
+    def supports_live(self) -> bool:
+        """Whether `build` wires the ground station when ``session.live``
+        (marked by `uavlab.ground_station.live_capable`)."""
+        return bool(getattr(self.build, "supports_live", False))
+
+    def live_refusal(self, able: Callable[[], list] | None = None
+                     ) -> str | None:
+        """One line saying why this scenario cannot run ``--live``, or
+        None; `able()` names the scenarios that can (the line's hint,
+        asked only on a refusal: `uavlab.discovery.live_scenarios`)."""
+        if self.supports_live:
+            return None
+        try:
+            names = list(able()) if able is not None else []
+        except Exception:  # noqa: BLE001 - the hint is optional
+            names = []
+        hint = f"; live mode runs {', '.join(names)}" if names else ""
+        return (f"{self.name} has no live ground station (its build wires "
+                f"no live controls or plots){hint}")
+
     def main(self, argv=None) -> int:
         """``python -m scenarios.<name> [options]``: the same as
         ``uavlab run <name> [options]``."""

@@ -5,7 +5,7 @@ browser (it checks no token, ``Host`` or ``Origin``), and every slider,
 button and gamepad message on it changes what ``Meshcat.GetSliderValue``,
 ``GetButtonClicks`` and ``GetGamepad`` return. A `ControlPanel` has that
 part of Meshcat's API (what the live systems read their inputs through:
-`uavlab.live.LiveParameters`, `systems.operators.meshcat_handle`) but
+`uavlab.live.controls.LiveParameters`, `systems.operators.meshcat_handle`) but
 keeps the values itself: only the program holding it changes them (in
 ``--live``, the ground station's relay, with what the token-checked page
 posted), so nothing a browser sends to Meshcat reaches the run. Meshcat

@@ -1,6 +1,7 @@
-"""uavlab.live without a browser: the live Meshcat's `ControlPanel` (what
-the live systems read, written in a run by the page's relay only) driven
-from the test: sliders set, buttons clicked, a gamepad state set."""
+"""uavlab.live and the stations without a browser: the live Meshcat's
+`ControlPanel` (what the live systems read, written in a run by the page's
+relay only) driven from the test: sliders set, buttons clicked, a gamepad
+state set."""
 
 from dataclasses import dataclass
 
@@ -11,13 +12,32 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from scenarios._gps_fusion_station import TunableSlidingMode
+from scenarios._tracking_station import (
+    TRACKING_GAINS,
+    add_tracking_ground_station,
+)
 from systems.controllers.pd import PDGains
 from systems.operators.control_panel import ControlPanel, inputs_of
 from systems.plants.ardrone import ArDrone
 from systems.references import Hold, ReferenceSource
-from uavlab import live as dut
 from uavlab.config import ConfigError
 from uavlab.ground_station import live_capable, live_meshcat
+from uavlab.live.adapters import CommandSwitch, ControlLaw, TunableLaw
+from uavlab.live.controls import (
+    CENTER_BUTTON,
+    MANUAL_BUTTON,
+    PILOT_NAMES,
+    LiveButton,
+    LiveParameters,
+    LiveSelector,
+    LiveSlider,
+    PilotParams,
+    gamepad_command,
+    value_history,
+)
+from uavlab.live.scene_plot import LivePlot, nice_ticks, plot_polyline
+from uavlab.live.view import VIEW_ASPECT, VIEW_FOV_DEG, fit_camera
 from uavlab.recording import SignalRecorder
 from uavlab.runner import load_log, run_scenario
 from uavlab.scenario import BuiltRun, Scenario
@@ -59,15 +79,15 @@ def toy_law(state, reference, gains):
 
 def _toy_diagram(meshcat, **kwargs):
     builder = DiagramBuilder()
-    params = builder.AddSystem(dut.LiveParameters(
-        meshcat, sliders=[dut.LiveSlider("kp", 0.0, 5.0, 1.0, step=0.1)],
-        selectors=[dut.LiveSelector("law", ("a", "b"))],
-        buttons=[dut.LiveButton("Jump", sets=(("kp", 4.0), ("law", 1))),
-                 dut.LiveButton("Next law", cycles="law")],
+    params = builder.AddSystem(LiveParameters(
+        meshcat, sliders=[LiveSlider("kp", 0.0, 5.0, 1.0, step=0.1)],
+        selectors=[LiveSelector("law", ("a", "b"))],
+        buttons=[LiveButton("Jump", sets=(("kp", 4.0), ("law", 1))),
+                 LiveButton("Next law", cycles="law")],
         period=PERIOD, **kwargs))
-    law = builder.AddSystem(dut.TunableLaw(
-        [dut.ControlLaw("a", toy_law, ToyGains()),
-         dut.ControlLaw("b", toy_law, ToyGains(offset=100.0))],
+    law = builder.AddSystem(TunableLaw(
+        [ControlLaw("a", toy_law, ToyGains()),
+         ControlLaw("b", toy_law, ToyGains(offset=100.0))],
         ["kp"], period=PERIOD))
     state = builder.AddSystem(ConstantVectorSource(np.zeros(12)))
     ref = builder.AddSystem(ConstantVectorSource([2.0] + [0.0] * 8))
@@ -116,19 +136,19 @@ def test_button_sets_values_and_switches_the_law(meshcat):
                zip(log["live/parameter_index"], log["live/value"])}
     assert changed == {"Jump": 1.0, "kp": 4.0, "law": 1.0}
     assert np.all(log["live/t"] == pytest.approx(0.11))
-    t, v = dut.value_history(log, "kp", 1.0)
+    t, v = value_history(log, "kp", 1.0)
     assert list(v) == [1.0, 4.0] and t[0] == 0.0
     click(meshcat, "Next law")  # law b -> a (cycles over two choices)
     simulator.AdvanceTo(0.105 + 2 * PERIOD)
     assert _command(diagram, law, simulator)[0] == pytest.approx(8.0)
 
 
-def _pilot_diagram(meshcat, pilot=dut.PilotParams()):
+def _pilot_diagram(meshcat, pilot=PilotParams()):
     builder = DiagramBuilder()
-    params = builder.AddSystem(dut.LiveParameters(meshcat, pilot=pilot,
+    params = builder.AddSystem(LiveParameters(meshcat, pilot=pilot,
                                                   period=PERIOD))
     auto = builder.AddSystem(ConstantVectorSource([0.01, 0.02, 0.03, 0.04]))
-    switch = builder.AddSystem(dut.CommandSwitch(4))
+    switch = builder.AddSystem(CommandSwitch(4))
     builder.Connect(auto.get_output_port(),
                     switch.GetInputPort("auto_command"))
     builder.Connect(params.GetOutputPort("pilot_command"),
@@ -146,15 +166,15 @@ def test_keyboard_pilot_and_manual_toggle(meshcat):
     simulator.AdvanceTo(0.055)  # mid-period: no event on the boundary
     np.testing.assert_allclose(out.Eval(ctx), [0.01, 0.02, 0.03, 0.04])
     # Two presses of W (a pilot slider's increment key) and M (manual).
-    panel(meshcat).SetSliderValue(dut.PILOT_NAMES[1], 2 * 0.21 / 5)
-    click(meshcat, dut.MANUAL_BUTTON)
+    panel(meshcat).SetSliderValue(PILOT_NAMES[1], 2 * 0.21 / 5)
+    click(meshcat, MANUAL_BUTTON)
     simulator.AdvanceTo(0.055 + PERIOD)
     np.testing.assert_allclose(out.Eval(ctx), [0.0, 0.084, 0.0, 0.0],
                                atol=1e-9)
-    click(meshcat, dut.CENTER_BUTTON)
+    click(meshcat, CENTER_BUTTON)
     simulator.AdvanceTo(0.055 + 3 * PERIOD)
     np.testing.assert_allclose(out.Eval(ctx), [0, 0, 0, 0], atol=1e-12)
-    click(meshcat, dut.MANUAL_BUTTON)  # back to autonomous flight
+    click(meshcat, MANUAL_BUTTON)  # back to autonomous flight
     simulator.AdvanceTo(0.055 + 4 * PERIOD)
     np.testing.assert_allclose(out.Eval(ctx), [0.01, 0.02, 0.03, 0.04])
     names = [params.names[i] for _, i, _ in
@@ -163,7 +183,7 @@ def test_keyboard_pilot_and_manual_toggle(meshcat):
 
 
 def test_gamepad_takes_over(meshcat):
-    pilot = dut.PilotParams()
+    pilot = PilotParams()
     diagram, params, switch = _pilot_diagram(meshcat, pilot)
     simulator = Simulator(diagram)
     ctx = switch.GetMyContextFromRoot(simulator.get_context())
@@ -174,16 +194,16 @@ def test_gamepad_takes_over(meshcat):
         switch.GetOutputPort("command").Eval(ctx),
         [0.5 * pilot.max_tilt, 0.0, pilot.max_climb_rate, 0.0], atol=1e-12)
     gamepad(meshcat, [])  # released: the keyboard sliders fly again
-    click(meshcat, dut.MANUAL_BUTTON)
+    click(meshcat, MANUAL_BUTTON)
     simulator.AdvanceTo(0.055 + 2 * PERIOD)
     np.testing.assert_allclose(
         switch.GetOutputPort("command").Eval(ctx), [0.01, 0.02, 0.03, 0.04])
 
 
 def test_gamepad_mapping_signs():
-    p = dut.PilotParams(deadzone=0.1)
-    assert dut.gamepad_command([0.05, 0.0, -0.09, 0.0], p) is None
-    roll, pitch, climb, yaw = dut.gamepad_command([1.0, 1.0, -1.0, -1.0], p)
+    p = PilotParams(deadzone=0.1)
+    assert gamepad_command([0.05, 0.0, -0.09, 0.0], p) is None
+    roll, pitch, climb, yaw = gamepad_command([1.0, 1.0, -1.0, -1.0], p)
     assert roll == -p.max_tilt  # right stick left: roll left
     assert pitch == p.max_tilt  # right stick up: forward
     assert climb == -p.max_climb_rate  # left stick down: sink
@@ -192,12 +212,12 @@ def test_gamepad_mapping_signs():
 
 def test_bad_specs_name_the_field(meshcat):
     with pytest.raises(ConfigError, match="kp.value"):
-        dut.LiveSlider("kp", 0.0, 1.0, 2.0)
+        LiveSlider("kp", 0.0, 1.0, 2.0)
     with pytest.raises(ConfigError, match="Go.sets"):
-        dut.LiveParameters(meshcat, buttons=[dut.LiveButton(
+        LiveParameters(meshcat, buttons=[LiveButton(
             "Go", sets=(("nothing", 1.0),))], pilot=None)
     with pytest.raises(ConfigError, match="Go.cycles"):
-        dut.LiveParameters(meshcat, buttons=[dut.LiveButton(
+        LiveParameters(meshcat, buttons=[LiveButton(
             "Go", cycles="nothing")], pilot=None)
 
 
@@ -207,7 +227,7 @@ def test_live_plot_window_and_drawing(meshcat):
 
     sine = builder.AddSystem(Sine(np.array([1.0, 2.0]), np.array([1.0, 1.0]),
                                   np.zeros(2)))
-    plot = builder.AddSystem(dut.LivePlot(
+    plot = builder.AddSystem(LivePlot(
         meshcat, title="toy", size=2, signals={"a": 0, "b": 1}, window=1.0,
         sample_period=0.05))
     builder.Connect(sine.get_output_port(0), plot.GetInputPort("signal"))
@@ -237,18 +257,18 @@ def test_live_plot_window_and_drawing(meshcat):
     assert np.all(np.diff(xyz[order, 2]) >= -1e-5)
     assert meshcat.GetSliderValue(plot.readout_names[1]) == pytest.approx(
         2.0 * np.sin(t[-1]), abs=1e-3)
-    u, v = dut.plot_polyline(t, values[:, 0], t[-1], window=1.0, lo=-1.0,
+    u, v = plot_polyline(t, values[:, 0], t[-1], window=1.0, lo=-1.0,
                              hi=1.0, width=4.0, height=2.0)
     assert u[0] == pytest.approx(0.0) and u[-1] == pytest.approx(4.0)
     assert np.all((v >= 0) & (v <= 2.0))
-    assert dut.nice_ticks(-0.3, 1.7) == pytest.approx([0.0, 0.5, 1.0, 1.5])
+    assert nice_ticks(-0.3, 1.7) == pytest.approx([0.0, 0.5, 1.0, 1.5])
 
 
 def test_tracking_ground_station_flies_lands_and_retunes(meshcat):
     builder = DiagramBuilder()
     drone = builder.AddSystem(ArDrone(initial_state=[0, 0, 1.0] + [0] * 9))
     ref = builder.AddSystem(ReferenceSource(Hold((0.5, 0.0, 1.0))))
-    station = dut.add_tracking_ground_station(
+    station = add_tracking_ground_station(
         builder, meshcat, state_port=drone.GetOutputPort("state"),
         reference_port=ref.GetOutputPort("reference"),
         command_port=drone.GetInputPort("command"), gains=PDGains())
@@ -271,7 +291,7 @@ def test_tracking_ground_station_flies_lands_and_retunes(meshcat):
     simulator.AdvanceTo(20.0 + 2 * PERIOD)
     law_ctx = station.controller.GetMyContextFromRoot(root)
     gains = station.controller.GetInputPort("gains").Eval(law_ctx)
-    assert gains[list(dut.TRACKING_GAINS).index("k_px")] == 0.0
+    assert gains[list(TRACKING_GAINS).index("k_px")] == 0.0
     log = station.collect(root)
     names = [str(log["live/names"][i]) for i in log["live/parameter_index"]]
     assert names[:3] == ["reference offset z [m]", "Land (L)", "flight"]
@@ -290,8 +310,8 @@ def _live_toy_build(config, session):
     """A toy scenario that opts in to the ground station when live."""
     builder = DiagramBuilder()
     assert session.live and session.meshcat is not None
-    params = builder.AddSystem(dut.LiveParameters(
-        session.meshcat, sliders=[dut.LiveSlider("rate", 0.0, 2.0, 0.0)],
+    params = builder.AddSystem(LiveParameters(
+        session.meshcat, sliders=[LiveSlider("rate", 0.0, 2.0, 0.0)],
         pilot=None, period=PERIOD))
     rec = SignalRecorder(builder)
     rec.add("gain", params.GetOutputPort("values"), {"rate": 0},
@@ -388,9 +408,9 @@ def test_meshcat_messages_reach_no_live_control(meshcat):
     simulator.AdvanceTo(0.05)
     for message in (
             {"type": "slider", "name": "kp", "value": 3.0},
-            {"type": "slider", "name": dut.PILOT_NAMES[2], "value": 0.5},
+            {"type": "slider", "name": PILOT_NAMES[2], "value": 0.5},
             {"type": "button", "name": "Jump"},
-            {"type": "button", "name": dut.MANUAL_BUTTON},
+            {"type": "button", "name": MANUAL_BUTTON},
             {"type": "gamepad", "name": "", "gamepad": {
                 "index": 0, "button_values": [0.0],
                 "axes": [0.0, -1.0, 0.5, 0.5]}}):
@@ -416,7 +436,7 @@ def test_ground_station_page_changes_reach_the_panel_and_the_log(meshcat):
     builder = DiagramBuilder()
     drone = builder.AddSystem(ArDrone(initial_state=[0, 0, 1.0] + [0] * 9))
     ref = builder.AddSystem(ReferenceSource(Hold((0.5, 0.0, 1.0))))
-    station = dut.add_tracking_ground_station(
+    station = add_tracking_ground_station(
         builder, meshcat, state_port=drone.GetOutputPort("state"),
         reference_port=ref.GetOutputPort("reference"),
         command_port=drone.GetInputPort("command"), gains=PDGains(),
@@ -435,7 +455,7 @@ def test_ground_station_page_changes_reach_the_panel_and_the_log(meshcat):
     assert controls["k_px"]["unit"] == "1/s^2"
     assert controls["reference offset z [m]"]["unit"] == "m"
     assert controls["control law"]["choices"][1] == "set-point PD (5.13)"
-    assert controls[dut.PILOT_NAMES[0]]["group"] == "manual piloting"
+    assert controls[PILOT_NAMES[0]]["group"] == "manual piloting"
     plots = {p["key"]: p for p in spec["plots"]}
     assert set(plots) == {"position", "tracking_error", "attitude",
                           "commands"}  # no estimator: no estimator error
@@ -541,7 +561,7 @@ def test_page_gamepad_reaches_the_pilot_and_the_live_log(meshcat):
     builder = DiagramBuilder()
     drone = builder.AddSystem(ArDrone(initial_state=[0, 0, 1.0] + [0] * 9))
     ref = builder.AddSystem(ReferenceSource(Hold((0.0, 0.0, 1.0))))
-    station = dut.add_tracking_ground_station(
+    station = add_tracking_ground_station(
         builder, meshcat, state_port=drone.GetOutputPort("state"),
         reference_port=ref.GetOutputPort("reference"),
         command_port=drone.GetInputPort("command"), gains=PDGains(),
@@ -570,7 +590,7 @@ def test_page_gamepad_reaches_the_pilot_and_the_live_log(meshcat):
     climb = [(t, v) for n, t, v in rows if n == "pilot climb rate [m/s]"]
     manual = [(t, v) for n, t, v in rows if n == "manual"]
     assert manual and manual[-1][1] == 1.0 and 0.1 <= manual[0][0] <= 0.2
-    assert climb[-1][1] == pytest.approx(0.8 * dut.PilotParams().max_climb_rate)
+    assert climb[-1][1] == pytest.approx(0.8 * PilotParams().max_climb_rate)
     command = station.command_port.Eval(
         station.switch.GetMyContextFromRoot(simulator.get_context()))
     assert command[2] == pytest.approx(0.56)
@@ -636,7 +656,7 @@ def test_gps_ground_station_tunes_lands_and_maps(meshcat):
     config = load_config(gps_fusion.GpsFusionConfig, None, ["duration=2"])
     built = gps_fusion.build(config, Session(live=True, meshcat=meshcat))
     h = built.handles
-    assert isinstance(h.controller, dut.TunableSlidingMode)  # flying
+    assert isinstance(h.controller, TunableSlidingMode)  # flying
     from uavlab import ground_station as gs
 
     page = gs.station_of(meshcat)
@@ -681,20 +701,20 @@ def test_gps_ground_station_tunes_lands_and_maps(meshcat):
 
 def test_fit_camera_sees_every_corner():
     lower, upper = np.array([-3.0, -2.0, 0.0]), np.array([2.7, 2.0, 2.5])
-    eye, target = dut.fit_camera(lower, upper, (-1.0, -0.8, 0.7))
+    eye, target = fit_camera(lower, upper, (-1.0, -0.8, 0.7))
     np.testing.assert_allclose(target, 0.5 * (lower + upper))
     forward = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(forward, [0, 0, 1.0])
     right /= np.linalg.norm(right)
     up = np.cross(right, forward)
-    tan_v = np.tan(np.radians(dut.VIEW_FOV_DEG) / 2)
+    tan_v = np.tan(np.radians(VIEW_FOV_DEG) / 2)
     worst = 0.0
     for corner in np.array(np.meshgrid(*zip(lower, upper))).T.reshape(-1, 3):
         c = corner - eye
         depth = c @ forward
         assert depth > 0
         worst = max(worst, abs(c @ up) / (depth * tan_v),
-                    abs(c @ right) / (depth * tan_v * dut.VIEW_ASPECT))
+                    abs(c @ right) / (depth * tan_v * VIEW_ASPECT))
     assert 0.8 < worst <= 1.0  # inside, and not needlessly far
 
 

@@ -268,15 +268,16 @@ def _meshcat_attacks() -> list[bytes]:
     moved (sliders, selectors, buttons) and a gamepad stick pushed."""
     import msgpack
 
-    from uavlab import live
+    from uavlab.live import controls, flight
 
     sliders = {"k_px": 0.0, "reference offset z [m]": 1.5,
                "flight (0 landed, 1 flying)": 0.0}
-    sliders.update({name: 0.1 for name in live.PILOT_NAMES})
+    sliders.update({name: 0.1 for name in controls.PILOT_NAMES})
     sent = [msgpack.packb({"type": "slider", "name": n, "value": v})
             for n, v in sliders.items()]
     sent += [msgpack.packb({"type": "button", "name": n}) for n in (
-        live.LAND, live.SWITCH_LAW, live.MANUAL_BUTTON, live.TAKE_OFF)]
+        flight.LAND, flight.SWITCH_LAW, controls.MANUAL_BUTTON,
+        flight.TAKE_OFF)]
     sent.append(msgpack.packb({"type": "gamepad", "name": "", "gamepad": {
         "index": 0, "button_values": [0.0] * 4,
         "axes": [0.0, -1.0, 0.8, 0.8]}}))
