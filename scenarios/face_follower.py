@@ -366,7 +366,7 @@ SCENARIO = Scenario(
     randomness=has_randomness,
 )
 
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

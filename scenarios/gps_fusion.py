@@ -538,7 +538,7 @@ SCENARIO = Scenario(
     min_duration=phases_duration,
     randomness=lambda config: True,  # GPS, IMU, flow, wind: always noisy
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

@@ -455,7 +455,7 @@ SCENARIO = Scenario(
     randomness=is_random,
 )
 
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

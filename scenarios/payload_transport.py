@@ -660,7 +660,7 @@ SCENARIO = Scenario(
     # truth feedback: no sensor noise, no wind; the seed moves nothing
     randomness=lambda config: config.localization != "truth",
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

@@ -208,7 +208,7 @@ SCENARIO = Scenario(
     min_duration=phases_duration,
     randomness=lambda config: False,  # no noise source: deterministic
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

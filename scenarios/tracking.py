@@ -356,7 +356,7 @@ SCENARIO = Scenario(
     # truth feedback reads no sensor: the seed moves nothing
     randomness=lambda config: config.feedback != "truth",
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

@@ -11,7 +11,10 @@ functions), so a lazy import counts as much as a top-level one:
 - a scenario imports no other scenario (a scenario's own modules import
   each other: a package's ``scenarios/<name>/*.py`` and its private helpers
   ``scenarios/_<name>_*.py``);
-- no two modules import each other.
+- no modules import each other, over any number of them (lazy imports
+  included): the framework's runner -> discovery -> scenario and
+  runner -> ground_station run one way (``python -m scenarios.<name>``
+  calls the runner from the scenario module, not from `Scenario`).
 """
 
 from __future__ import annotations
@@ -24,9 +27,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("uavlab", "systems", "blocks", "diagrams", "scenarios",
             "examples", "envs")
-# Scenario.main (``python -m scenarios.<name>``) calls the runner, which
-# runs scenarios: one lazy import back, inside that method.
-ALLOWED_PAIRS = {frozenset({"uavlab.scenario", "uavlab.runner"})}
 
 
 def module_of(path: Path) -> str:
@@ -156,17 +156,92 @@ def test_nothing_imports_the_command_line():
     assert not bad, "\n".join(bad)
 
 
-def _pairs(edges, names) -> list[str]:
-    """``a <-> b`` for every two of `names` that import each other."""
-    return sorted(f"{a} <-> {b}" for a in names for b in edges[a]
-                  if a < b and a in edges.get(b, ())
-                  and frozenset({a, b}) not in ALLOWED_PAIRS)
+def strongly_connected(edges: dict[str, set[str]]) -> list[list[str]]:
+    """The groups of modules that reach each other through imports
+    (Tarjan's algorithm, iterative), each sorted; single modules left
+    out."""
+    index, low, stack, on_stack, groups = {}, {}, [], set(), []
+    for root in sorted(edges):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(edges.get(root, ()))))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, targets = work[-1]
+            w = next(targets, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(sorted(edges.get(w, ())))))
+                elif w in on_stack:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                group = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    group.append(w)
+                    if w == v:
+                        break
+                if len(group) > 1:
+                    groups.append(sorted(group))
+    return sorted(groups)
 
 
-def test_no_two_modules_import_each_other():
-    edges = project_edges()
-    cycles = _pairs(edges, list(edges))
+def a_cycle(edges: dict[str, set[str]], group: list[str]) -> list[str]:
+    """A shortest import path from the group's first module back to it
+    (``[a, b, ..., a]``), inside the group."""
+    start, members = group[0], set(group)
+    came_from = {start: None}
+    queue = [start]
+    for v in queue:
+        for w in sorted(edges.get(v, ())):
+            if w == start:
+                path = [v]
+                while came_from[path[-1]] is not None:
+                    path.append(came_from[path[-1]])
+                return path[::-1] + [start]
+            if w in members and w not in came_from:
+                came_from[w] = v
+                queue.append(w)
+    raise AssertionError(f"no cycle through {start}")
+
+
+def import_cycles(edges: dict[str, set[str]]) -> list[str]:
+    """``a -> b -> ... -> a (of a, b, ...)`` for every group of modules
+    that import each other, over any number of modules: a shortest cycle
+    and the whole group."""
+    return [f"{' -> '.join(a_cycle(edges, group))} (of {', '.join(group)})"
+            for group in strongly_connected(edges)]
+
+
+def test_the_cycle_search_finds_long_cycles():
+    # the four-file cycle of lazy imports this test once missed
+    edges = {"runner": {"ground_station", "scenario"},
+             "ground_station": {"discovery"}, "discovery": {"scenario"},
+             "scenario": {"runner"}, "cli": {"runner"}}
+    assert import_cycles(edges) == [
+        "discovery -> scenario -> runner -> ground_station -> discovery "
+        "(of discovery, ground_station, runner, scenario)"]
+    edges["scenario"] = set()
+    assert import_cycles(edges) == []
+    assert import_cycles({"a": {"b"}, "b": {"a", "c"}, "c": set()}) == [
+        "a -> b -> a (of a, b)"]
+
+
+def test_no_modules_import_each_other_in_a_cycle():
+    """Lazy imports (inside functions) count: a cycle of any length."""
+    cycles = import_cycles(project_edges())
     assert not cycles, "\n".join(cycles)
+
 
 
 def scenario_of(name: str) -> str:

@@ -8,7 +8,7 @@ build, drawing, simulation, log, metrics, plots, maps, replay.
 
 The command line of one run lives here too: `add_run_options` (shared with
 ``uavlab sweep``), `add_run_parser` (``uavlab run``) and `main`, which
-``python -m scenarios.<name>`` (`Scenario.main`) calls. `uavlab.cli`
+``python -m scenarios.<name>`` calls (``main(SCENARIO)``). `uavlab.cli`
 gathers the commands; nothing imports it.
 """
 

@@ -110,10 +110,3 @@ class Scenario:
         hint = f"; live mode runs {', '.join(names)}" if names else ""
         return (f"{self.name} has no live ground station (its build wires "
                 f"no live controls or plots){hint}")
-
-    def main(self, argv=None) -> int:
-        """``python -m scenarios.<name> [options]``: the same as
-        ``uavlab run <name> [options]``."""
-        from uavlab.runner import main
-
-        raise SystemExit(main(self, argv))

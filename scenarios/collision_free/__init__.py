@@ -129,5 +129,3 @@ SCENARIO = Scenario(
     min_duration=phases_duration,
     randomness=has_randomness,
 )
-
-main = SCENARIO.main

@@ -1,5 +1,6 @@
-"""``python -m scenarios.collision_free``: `Scenario.main`."""
+"""``python -m scenarios.collision_free``: ``uavlab run collision-free``."""
 
-from scenarios.collision_free import main
+from scenarios.collision_free import SCENARIO
+from uavlab.runner import main
 
-main()
+raise SystemExit(main(SCENARIO))

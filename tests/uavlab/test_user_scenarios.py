@@ -73,9 +73,7 @@ def test_scenario_main_entry_point(tmp_path):
             "--no-replay", "--no-plots"]
     assert runner.main(scenario, args) == 0
     assert (tmp_path / "metrics.json").is_file()
-    with pytest.raises(SystemExit) as stop:
-        scenario.main(["--set", "nonsense=1"])
-    assert stop.value.code == 2
+    assert runner.main(scenario, ["--set", "nonsense=1"]) == 2
 
 
 def test_sweep_a_file_on_dask_workers(tmp_path, monkeypatch):
