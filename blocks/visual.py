@@ -95,11 +95,9 @@ class VisualLocalizationParams:
         metric position is worth as a ``position_fix`` for a ch. 3 fusion
         filter, per axis: a fast part [m] and a slowly varying part (first
         order Gauss-Markov, std [m] and correlation time [s]: the scale
-        error and the map's anchoring). Measured on the collision-free
-        run at seed 0 (``slam/position`` - ``truth/position`` while
-        ``visual_valid``, after 6 s): RMS 0.019 / 0.034 / 0.008 m in x / y /
-        z, 1/e correlation time 2.4 s horizontally, frame-to-frame
-        differences 1-2 mm.
+        error and the map's anchoring). Chosen from the collision-free
+        run's ``slam/position`` - ``truth/position`` while
+        ``visual_valid`` (``bench/RESULTS.md``).
     """
 
     rate: float = 15.0

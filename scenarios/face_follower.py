@@ -14,8 +14,8 @@ faces; ``lighting`` and ``detection.noise_std`` test robustness.
 Of the 30 Hz camera stream only the frames the detector reads are rendered
 (every other one at its 15 Hz); ``--set windowed_camera=true`` renders of
 each only the detector's ROI (2.2-2.4x faster in CPU time; its pixels differ from the full
-frame's at a few edges, so the run differs: seeds 0-2 RMSE y 0.055 / 0.053 /
-0.059 m instead of 0.060 / 0.054 / 0.051; ``python bench/speed.py face-follower face-windowed``).
+frame's at a few edges, so the run differs: the README's face-follower row;
+``python bench/speed.py face-follower face-windowed``).
 
 Built by ``diagrams/face_follower.py`` on the blocks: the drone camera
 (``blocks/camera_rig.py``), the face-tracking chain and the altitude-rate
@@ -33,12 +33,10 @@ window, ``[x0, y0, x1, y1, full_frame]``), ``tracker/state`` (6),
 ``tracker/acquired``, ``tracker/lost``, ``tracker/case``, ``tracker/measurement`` (zeta of (5.2)),
 ``altitude/*`` (Luenberger, Chebyshev, measured), ``command/*`` (100 Hz).
 
-Measured (default config, 50 s): relative-position RMSE 0.015 / 0.049 /
-0.012 m in x / y / z (thesis 0.129 / 0.239 / 0.180), detection rate 1.00,
-no frame on another face, depth held at 2 +- 0.24 m rms while walking
-0.5 m/s; at 0.8 m/s on a 3 x 1 m rectangle 0.032 / 0.082 / 0.018 m. The
-vision samples' truth is taken at the image's time: the RMSE is the vision
-algorithm's, its ~70 ms latency shows in the following error instead.
+The default run's relative-position RMSE beside the thesis's: the README's
+face-follower row (more in ``bench/RESULTS.md``). The vision samples'
+truth is taken at the image's time: the RMSE is the vision algorithm's,
+its ~70 ms latency shows in the following error instead.
 """
 
 from __future__ import annotations

@@ -35,17 +35,9 @@ the reference velocity of (5.13) (``feedforward``: from its own tracker's
 circle rate, optic flow, altitude and yaw rates, low-passed 1 s; lateral
 gain 1, forward 0.5), which removes most of the PD's lag k_d v / k_p.
 
-Measured (seed 0, chain of 2, 2 shared cores): a 50 s lap
-(the default: leader <= 0.27 m/s) gives following RMSE vs the slot of
-0.035/0.090/0.023 m (follower 1) and 0.039/0.117/0.037 m (follower 2) in
-x/y/z (thesis 0.129/0.239/0.180; without the feed-forward, at 15 Hz:
-0.124/0.120/0.013 and 0.118/0.126/0.018), vision RMSE 0.005/0.05/0.014
-m, no frame lost, min separation 1.59 m, 0.80x real time at load ~5
-(0.36x at load ~9; before the windowed 6 Hz render 0.10-0.16x under load,
-0.26x at load ~5); a 40 s lap (0.33 m/s):
-0.049/0.104/0.026 and 0.055/0.146/0.049 m (x was 0.149/0.145 without the
-feed-forward). ``shape=v`` (12 s): 0.049-0.050/0.073-0.078/0.026 m, min
-separation 1.52 m (before the feed-forward 0.13-0.15/0.12/0.02 m, 1.57 m).
+The default run's following RMSE, min separation and real-time factor:
+the README's formation row (other laps and ``shape=v``:
+``bench/RESULTS.md``; costs: ``python bench/formation.py``).
 
 Log groups: ``truth/*`` (the leader), ``follower<i>_truth/*``,
 ``reference/*``, ``follower<i>_vision/{relative_position,

@@ -56,18 +56,15 @@ class AvoidanceConfig:
         the same saturation).
     distance_3d: the 3-D pair's corridor
         (`systems.vision.obstacle_distance.ObstacleDistance3dParams`),
-        tuned here on a perfect map (avoidance.source=truth, seeds 0-3):
+        tuned here on a perfect map (avoidance.source=truth):
         the whole map, not only the camera's view (the forward camera
         holds the yaw at the front wall, so the lemniscate's sideways and
         backward legs fly out of its view: with the view filter the drone
-        met obstacles it could not see, 4 contacts at seed 0), a 0.7 m
+        met obstacles it could not see), a 0.7 m
         corridor (hull 0.265 m + margin) and the nearest point's distance
-        (min; the mean of 5 let a stalled drone graze a crate at seed 1).
-        Not adopted (measured on the perfect map, seed 0, true feedback,
-        45 s, 0 contacts with these defaults): proximity_radius 0.6 +
-        hold_s 0.5 + min_points 3 gave 3 contacts, with repulsion_3d's
-        max_command 2.0 as well 7 (the stiffer field throws the drone
-        about the room: tracking error away from obstacles 3.7 m).
+        (min; the mean of 5 let a stalled drone graze a crate). The
+        figures, and those of the options not adopted:
+        ``bench/RESULTS.md``.
     climb_unit: the 3-D field's climb rate per normalised unit [m/s].
     yield_distance: the 3-D pair: within it of the nearest obstacle the
         tracking command loses its component toward it
@@ -75,14 +72,13 @@ class AvoidanceConfig:
         the thesis's plain sum) [m]. 0.6 m: the hull's 0.265 m and a
         margin. Where the reference runs through an obstacle the saturated
         field (0.315 rad) and the saturated tracking command (0.30 rad)
-        balance and the drone was pressed into it (seed 0: 1.7 s in
-        contact with the field saturated and the map seeing the crate at
-        0.12 m); yielding, no contact there.
+        balance and the drone was pressed into it; yielding, it is not
+        (``bench/RESULTS.md``).
     memory: the 3-D pair also reads the SLAM's earlier maps, kept in the
         world frame across map resets
         (`systems.vision.map_memory.SparseMapMemory`). Off: measured with
-        the travel heading, seeds 0/2, 6/5 contacts with it and without
-        (min clearance -0.19/-0.41 m against -0.40/-0.43 m).
+        the travel heading, no fewer contacts with it
+        (``bench/RESULTS.md``).
     approach_limit: the 3-D pair's braking-distance filter on the flown
         command (`systems.controllers.approach_limit.ApproachLimit`: the
         speed toward any point of the same map within ``range`` kept low
@@ -90,19 +86,13 @@ class AvoidanceConfig:
         ``std_margin`` 2 times the visual EKF's position std; inside it
         the drone must move back out at ``intrusion_gain`` 1 m/s per m;
         the frontal pair flies without it); logged as ``approach/*``.
-        Measured with the travel heading (45 s, `bench/cluttered.py`):
-        with ``free_space`` (the defaults) see there. Without the free
-        space, on the SLAM's own map and without the margin and intrusion
-        terms: 2/7/5/1/5/5/2/2 contacts on seeds 0-7 (29), 0/2/6/0/4/6/2/2
-        (22) before the visual EKF's map-offset state, 6/2/5/0/5/6/0/5
-        (29) without the filter: the obstacles struck hold no map point.
-        On the perfect map with SLAM localization: 0/2/0/0/0/0/0/0 on
-        seeds 0-7 with these defaults (84-110 % of the path flown; the
-        seed-1 contacts came with the visual EKF 0.45 m off, position NEES
-        25), 0/4/0/0/0/0/0/0 without the margin and the intrusion term. ``unseen_speed`` and ``max_speed`` (off)
-        were measured only with other options: the governed pace +
-        max_speed 1 m/s gave 1/3/2 on seeds 2/1/3, max_speed 1 +
-        unseen_speed 0.3 beyond 1 rad + the map memory 3/8/0.
+        Measured with the travel heading (45 s, `bench/cluttered.py`;
+        the README's collision-free row, ``bench/RESULTS.md``): without
+        the free space the SLAM's own map leaves contacts, with the filter
+        as without it (the obstacles struck hold no map point); on a
+        perfect map few are left, fewer with the margin and the intrusion
+        term. ``unseen_speed`` and ``max_speed`` (off) were measured only
+        with other options.
     free_space: the 3-D pair on the SLAM's map also brakes before the
         space no line of sight of the SLAM has crossed
         (`systems.vision.free_space.FreeSpaceMap` in the room's bounding
@@ -110,23 +100,19 @@ class AvoidanceConfig:
         to a voxel's centre, each of 8 azimuth sectors braked for); logged
         as ``free_space/*``, the carved voxels as ``free_space/voxels``
         (grey in the top view), metric ``free_space_false_free``. On by
-        default: measured on seeds 0-11 (travel heading, SLAM localization
-        and map, 45 s) 0 contacts on every seed, min body clearance
-        0.30-0.66 m, 0.2-0.9 % of the carved voxels inside an obstacle;
-        the price is progress: the drone flies 28-40 % of the reference's
-        path (``flown_path_ratio``) and gives the reference up 31-33 s of
-        45 (a forward camera sees a cone: the space beside, above and below
-        the drone that it has not looked at stays unknown, and the hull is
-        kept 0.45 m plus the margin from it). Seed 10 showed the unknown
-        space's sectors must be braked for at once (applied one after
-        another, 1 contact: pushed through a pole). Without the margin
-        (``std_margin`` 0) 0/0/0/3/0/0/2/0/0/0 on seeds 0-9; without the
-        intrusion term as well 1/2 contacts on seeds 1/2; with the drone's
-        own ball marked free at every step (it carved its way into the
-        unknown as it crept) 1 on seed 1. ``unobserved_speed`` 0.15 m/s
-        (creeping into never-observed space, 0 by default): 49-83 % of the
-        path flown, but 3 contacts on seeds 0-11 (seeds 7, 8, 10; measured
-        with the sectors braked one after another).
+        default: no contacts where the SLAM's map alone left them (the
+        README's collision-free row: travel heading, SLAM localization
+        and map, 45 s); the price is progress: the drone flies a third of
+        the reference's path (``flown_path_ratio``) and gives the
+        reference up most of the run (a forward camera sees a cone: the
+        space beside, above and below the drone that it has not looked at
+        stays unknown, and the hull is kept 0.45 m plus the margin from
+        it). The unknown space's sectors must be braked for at once
+        (applied one after another, a drone was pushed through a pole);
+        the margin, the intrusion term and leaving the drone's own ball
+        unknown each removed contacts. ``unobserved_speed`` (creeping
+        into never-observed space, 0 by default) flies more of the path
+        but collides. The per-seed figures: ``bench/RESULTS.md``.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -174,20 +160,16 @@ class YawConfig:
         cluttered world, fixed by the wall). The free space
         (``avoidance.free_space``) needs the camera to look where the
         drone goes: with the fixed yaw the lemniscate's backward legs are
-        never seen (seed 0: every contact without it 103-173 deg off the
-        camera's axis). Before the free space, contacts on seeds 0-7
-        (SLAM localization and map, 45 s, `bench/cluttered.py`) were
-        3/5/4/2/4/4/2/3 fixed (27), 6/2/5/0/5/6/0/5 travel (29).
+        never seen (every contact without it far off the camera's axis;
+        ``bench/RESULTS.md``).
     travel: the travel heading's lead, lag and rate limits; it starts
         turning at 5 s, once the lemniscate's ramp is flown (the SLAM's
         first map is built on the front wall, where it starts), and turns
         at most 1.5 rad per metre flown (``turn_per_metre``: turned in
-        place, the camera sees views the SLAM cannot triangulate; seed 2,
-        tracking lost 12.3 s without it, 1.4 s with it). Its
-        ``min_rate`` and ``chase_distance`` (a held drone still turning,
-        toward its reference; off) measured no better with the free space:
-        min_rate 0.3 rad/s + chase_distance 0.5 m flew 0.33/0.30 of the
-        path on seeds 2/5, 0.29/0.34 without.
+        place, the camera sees views the SLAM cannot triangulate, and the
+        SLAM loses its track). Its ``min_rate`` and ``chase_distance`` (a
+        held drone still turning, toward its reference; off) measured no
+        better with the free space (``bench/RESULTS.md``).
     """
 
     mode: Literal["auto", "fixed", "travel"] = "auto"
@@ -209,13 +191,9 @@ class GovernorConfig:
     mode: nominal (the thesis's reference, its own pace) | governed
         (slower without a metric map, while the camera looks away from the
         path and near obstacles of the sparse map) | auto (governed in the
-        cluttered world, nominal by the wall). Default nominal: measured
-        with the fixed yaw at seed 0 on a perfect map and true feedback,
-        governed 1 contact (min clearance -0.20 m), nominal none (0.17 m);
-        on the SLAM map 5 contacts either way. With the free space, the
-        governed pace waiting for the drone (``lag_min_factor`` 0) and the
-        heading's min_rate 0.3 + chase_distance 0.5: 0/0 contacts on seeds
-        2/6, the drone flying 5.4/5.7 m in 45 s (no more than without).
+        cluttered world, nominal by the wall). Default nominal: governed,
+        the drone collided no less, and with the free space it flew no
+        farther (``bench/RESULTS.md``).
     params: the governor's factors.
     """
 
@@ -236,14 +214,11 @@ def _turning_slam() -> MonocularSlamParams:
     when the tracked points fall below 80 % of the last keyframe's, each
     triangulated against the last and the two farthest keyframes looking
     the same way (``kf_pairing=parallax``). Measured in the cluttered
-    world with the travel heading, seed 0 (45 s): tracking lost 16.1 s and
-    SLAM position RMSE 0.29 m with the faster keyframes alone, 12.3 s /
-    0.073 m with the grid too, 2.8 s / 0.029 m with the parallax pairing
-    as well; with the fixed yaw, seeds 0-7: RMSE 0.025-0.048 m, lost
-    0.2-4.1 s. By the wall (seeds 0/1) the same flight as with the
-    PTAM-like defaults: min true wall distance 1.237/1.268 m
-    (1.242/1.276 m), localization RMSE 0.033/0.023 m (0.037/0.025 m); the
-    extraction costs 27 ms a frame instead of 12."""
+    world with the travel heading: the grid, then the parallax pairing,
+    added to the faster keyframes cut the time the SLAM was lost and its
+    position error; by the wall the same flight as
+    with the PTAM-like defaults; the extraction costs about twice as much
+    a frame (``bench/RESULTS.md``)."""
     return MonocularSlamParams(
         orb=OrbParams(detection="grid"), kf_min_interval_s=0.2,
         kf_overlap_ratio=0.8, kf_pairing="parallax", kf_neighbours=3)

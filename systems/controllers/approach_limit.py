@@ -52,9 +52,8 @@ binding points are braked for at once (`brake_command_all`: the
 horizontal acceleration kept within every sector's braking bound by
 cyclic projections): unknown space often surrounds the drone, and a brake
 along one direction leaves the others to the tracking command
-(measured with one sector: a drone bound by unknown space reached 1.1 m/s
-sideways; in the cluttered world, without the intrusion term, 1/2
-contacts on seeds 1/2 with one sector, 2/0 with eight). The drone enters
+(measured with one sector: a drone bound by unknown space sped sideways,
+``bench/RESULTS.md``). The drone enters
 space it has not seen only as fast as it can stop short of it.
 
 With ``std_margin`` k > 0 and the estimate's ``position_std`` connected,

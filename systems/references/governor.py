@@ -54,8 +54,7 @@ class GovernorParams:
 
     no_map_factor: pace while the SLAM has no metric map (1: off; slower
         flight starves the visual EKF's scale pairs and the SLAM's
-        initialisation of motion: measured on the collision-free seed 0,
-        0.6 gave a 40 % scale error).
+        initialisation of motion: ``bench/RESULTS.md``).
     view_full_angle, view_stop_angle: camera-to-path angles of full pace
         and of ``view_min_factor`` [rad].
     view_min_factor: pace when the camera looks away from the path.
