@@ -120,19 +120,7 @@ class InputTap(LeafSystem):
 def _ekf_only(c):
     """gps-fusion's diagram as `c` builds it with the feedback EKF alone
     (the other filters do not change the flown path)."""
-    saved = dg.ESTIMATORS
-    dg.ESTIMATORS = ("ekf",)
-    try:
-        return dg.build_gps_fusion(
-            reference=c.reference, quadrotor=c.quadrotor,
-            plant_time_step=c.plant_time_step, attitude=c.attitude,
-            controller=c.controller, feedback=c.feedback, wind=c.wind,
-            imu=c.imu, gps=c.gps, dropout=c.dropout,
-            optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-            barometer=c.barometer, fusion=c.fusion, pf=c.pf, seed=c.seed,
-            sensor_profile=c.sensors.profile)
-    finally:
-        dg.ESTIMATORS = saved
+    return dg.build_gps_fusion(c, estimators=("ekf",))
 
 
 def record(seed: int, duration: float, cache: Path) -> np.ndarray:

@@ -46,3 +46,35 @@ class Block:
             out.outputs.update(b.outputs)
             out.params.update(b.params)
         return out
+
+
+class Section:
+    """Base of a block's config section (a frozen dataclass).
+
+    A scenario's config derives from the sections of the blocks it uses,
+    so it *is* each block's section (the block reads only its fields) and
+    its YAML keys are the sections' fields. Each section checks its own
+    fields in a ``check(self)`` method (not ``__post_init__``, so that a
+    config made of several sections runs every check: a scenario's own
+    ``__post_init__`` calls ``super().__post_init__()``).
+    """
+
+    def __post_init__(self):
+        for cls in reversed(type(self).__mro__):
+            check = cls.__dict__.get("check")
+            if check is not None:
+                check(self)
+
+
+@dataclass(frozen=True)
+class RunConfig(Section):
+    """The run's own fields, first in every config made of sections (put
+    it last among the bases: a dataclass lists the last base's fields
+    first).
+
+    duration: simulated seconds (a scenario sets its own default).
+    seed: the run's seed; every noise source's by `blocks.seeding`.
+    """
+
+    duration: float = 60.0
+    seed: int = 0

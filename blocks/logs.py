@@ -9,7 +9,10 @@ plots, the GPS map and the consistency checks read any run alike:
 - ``<estimator>/{position, rpy, velocity, euler_rates}`` and, with the
   contract's ``state_std`` and ``valid``, ``<estimator>/{position_std,
   rpy_std, velocity_std, valid}``;
-- ``command/<names>``: a controller's command vector, one name per entry.
+- ``gps/{position, valid, error}``: the GPS chain's fix after the
+  outages (NaN when lost), its valid flag and the receiver's error;
+- ``command/<names>``: a controller's command vector, one name per entry
+  (the names of each controller's command port below).
 """
 
 from __future__ import annotations
@@ -27,7 +30,20 @@ ESTIMATE_SIGNALS = {"position": slice(0, 3), "rpy": slice(3, 6),
 REFERENCE_SIGNALS = {"position": slice(0, 3), "velocity": slice(3, 6),
                      "acceleration": slice(6, 9)}
 
+GPS_SIGNALS = {"position": slice(0, 3), "valid": 3, "error": slice(4, 7)}
+
+# the entries of every controller's command port, in port order
+# the AR.Drone's command: `PDPositionController`, `FaceFollowingController`,
+# `SlidingModeController.ardrone_command`, `HapticTeleoperation`, the
+# repulsions' ``command`` (potential field, formation, approach limit)
 ARDRONE_COMMAND = ("phi_d", "theta_d", "zdot_d", "psidot_d")
+# `SlidingModeController.attitude_setpoint`: the outdoor PD's set-point
+ATTITUDE_SETPOINT = ("phi_d", "theta_d", "psi_d", "z_d", "zdot_d")
+# `SlidingModeController.attitude_command`
+ATTITUDE_COMMAND = ("thrust", "phi_d", "theta_d", "psi_d")
+# `AttitudeAltitudeController`, `IdaPbcController`,
+# `PayloadBaselineController`, `SwingFree3dController`: ``thrust_torque``
+THRUST_TORQUE = {"thrust": 0, "torque": slice(1, 4)}
 
 
 def log_truth(recorder, state_port, period: float, group: str = "truth"):
@@ -55,6 +71,19 @@ def log_estimate(builder, recorder, group: str, estimate, period: float):
 
 def log_command(recorder, command_port, names, period: float,
                 group: str = "command"):
-    """``command/<name>`` for each entry of ``command_port``."""
-    recorder.add(group, command_port, {n: i for i, n in enumerate(names)},
-                 period=period)
+    """``command/<name>`` for each entry of ``command_port`` (``names``: a
+    tuple above, or its first entries; or a mapping name -> columns)."""
+    signals = (dict(names) if isinstance(names, dict)
+               else {n: i for i, n in enumerate(names)})
+    recorder.add(group, command_port, signals, period=period)
+
+
+def log_gps(builder, recorder, gps, period: float, group: str = "gps"):
+    """``gps/*`` (`GPS_SIGNALS`) of a GPS `Block` (`blocks.sensors.add_gps`):
+    the fix after the outages, the valid flag and the receiver's error side
+    by side (one C++ Multiplexer, one clock)."""
+    mux = builder.AddNamedSystem(f"{group}_log_mux", Multiplexer([3, 1, 3]))
+    for i, name in enumerate(("position_fix", "position_fix_valid",
+                              "gps_error")):
+        builder.Connect(gps[name], mux.get_input_port(i))
+    recorder.add(group, mux.get_output_port(), GPS_SIGNALS, period=period)

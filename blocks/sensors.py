@@ -8,7 +8,7 @@ is seeded from the run's seed by :func:`blocks.seeding.seeded`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from systems.sensors.altimeter import (
@@ -24,7 +24,7 @@ from systems.sensors.mocap import Mocap, MocapParams
 from systems.sensors.optic_flow import OpticFlow, OpticFlowParams
 from systems.sensors.profiles import profile_params
 
-from blocks.block import Block
+from blocks.block import Block, Section
 from blocks.seeding import seeded
 
 
@@ -40,6 +40,49 @@ class SensorsConfig:
     """
 
     profile: Literal["thesis", "realistic"] = "thesis"
+
+
+@dataclass(frozen=True)
+class InertialSensorsConfig(Section):
+    """The inertial sensors' section (`apply_inertial_sensors`; systems
+    named as the fields).
+
+    imu, optic_flow, ultrasonic: the embedded sensors of ch. 2 / 3.3.
+    barometer: the barometric altimeter (outdoors); null: none.
+    sensors: the error profile over them (``sensors.profile=realistic``).
+    """
+
+    imu: ImuParams = field(default_factory=ImuParams)
+    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
+    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
+    barometer: BarometerParams | None = None
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+
+
+@dataclass(frozen=True)
+class GpsConfig(Section):
+    """The GPS chain's section (`apply_gps`; systems ``gps``,
+    ``gps_dropout``).
+
+    gps: the receiver (urban-canyon error, or a replay file).
+    dropout: its outages (every ``period_s`` plus random ones).
+    sensors: the error profile (shared with `InertialSensorsConfig`).
+    """
+
+    gps: GpsParams = field(default_factory=GpsParams)
+    dropout: GpsDropoutParams = field(default_factory=GpsDropoutParams)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+
+
+@dataclass(frozen=True)
+class MocapConfig(Section):
+    """The motion-capture section (`apply_motion_capture`; system
+    ``mocap``).
+
+    mocap: the Optitrack stream of 2.3 (rate, noise, latency).
+    """
+
+    mocap: MocapParams = field(default_factory=MocapParams)
 
 
 def _prepared(params, profile: str, run_seed: int, instance: int):
@@ -98,6 +141,34 @@ def add_inertial_sensors(builder, state_port, *, run_seed: int,
         block.outputs["barometer"] = s.GetOutputPort("altitude")
         block.params["barometer"] = barometer
     return block
+
+
+def apply_inertial_sensors(builder, config: InertialSensorsConfig,
+                           state_port, *, run_seed: int, prefix: str = "",
+                           instance: int = 0) -> Block:
+    """`add_inertial_sensors` with the fields of ``config``."""
+    return add_inertial_sensors(
+        builder, state_port, run_seed=run_seed, imu=config.imu,
+        optic_flow=config.optic_flow, ultrasonic=config.ultrasonic,
+        barometer=config.barometer, profile=config.sensors.profile,
+        prefix=prefix, instance=instance)
+
+
+def apply_gps(builder, config: GpsConfig, state_port, *, run_seed: int,
+              prefix: str = "", instance: int = 0) -> Block:
+    """`add_gps` with the fields of ``config``."""
+    return add_gps(builder, state_port, run_seed=run_seed, gps=config.gps,
+                   dropout=config.dropout, profile=config.sensors.profile,
+                   prefix=prefix, instance=instance)
+
+
+def apply_motion_capture(builder, config: MocapConfig, state_port, *,
+                         run_seed: int, prefix: str = "",
+                         instance: int = 0) -> Block:
+    """`add_motion_capture` with the fields of ``config``."""
+    return add_motion_capture(builder, state_port, run_seed=run_seed,
+                              mocap=config.mocap, prefix=prefix,
+                              instance=instance)
 
 
 def add_gps(builder, state_port, *, run_seed: int,

@@ -6,9 +6,10 @@
        EKF, bias EKF, PF <-- inertial block (IMU, flow, sonar, baro) <-+
                          <-- GPS block (receiver -> dropout) <---------+
 
-Built from `blocks`: all three estimators read the same sensor outputs, so
-they are compared on identical data; the one named by ``feedback`` closes
-the sliding-mode loop. A second, open-loop ("shadow") sliding-mode
+Built from `blocks`, each block reading its own section of
+`GpsFusionDiagramConfig`: all the estimators read the same sensor outputs,
+so they are compared on identical data; the one named by ``feedback``
+closes the sliding-mode loop. A second, open-loop ("shadow") sliding-mode
 controller with the other law reads the same estimate, so the chattering of
 twisting and super-twisting is measured on the same input. The embedded
 attitude/altitude PD runs on the sensors (`OnboardState`: attitude and
@@ -20,121 +21,124 @@ gives it the true state.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
 
-from blocks import Block, seeded
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
+from blocks import Block
+from blocks.block import RunConfig
+from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.fusion import FusionConfig, apply_fusion_estimators
+from blocks.sensors import GpsConfig, InertialSensorsConfig, apply_gps
+from blocks.vehicles import (
+    OutdoorQuadrotorConfig,
+    add_outdoor_quadrotor,
+    outdoor_sliding_mode,
 )
-from blocks.sensors import add_gps, add_inertial_sensors
-from systems.controllers.attitude import (
-    AttitudeAltitudeController,
-    AttitudeGains,
-)
+from blocks.wiring import Builder
 from systems.controllers.sliding_mode import (
     SlidingModeController,
     SlidingModeParams,
 )
-from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
-from systems.estimators.onboard_state import OnboardState
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
-from systems.plants.wind import GustyWind, WindParams
 from systems.references import ReferenceConfig, ReferenceSource, make_reference
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
-from systems.sensors.gps import GpsParams
-from systems.sensors.gps_dropout import GpsDropoutParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
+from systems.sensors.altimeter import BarometerParams
 
-ESTIMATORS = FUSION_ESTIMATORS
+ESTIMATORS = FUSION_ESTIMATORS  # the estimators added, in this order
+
+
+def _spiral() -> ReferenceConfig:
+    """Ch. 3.2.2: a spiral in the XY plane at a constant altitude of 3 m."""
+    return ReferenceConfig(shape="spiral", altitude=3.0, radius=1.0,
+                           period=30.0, spiral_growth=0.5, ramp_time=5.0)
+
+
+def _fusion() -> FusionParams:
+    """The filters at 50 Hz: a quarter of the IMU's rate, each tick using
+    the latest IMU sample. (The thesis gives no rate; 100 Hz changes the
+    RMSEs by a few per cent and costs ~40 % more time, see the report.)
+    The take-off point is known to 5 cm (the drone starts on its pad): a
+    0.5 m prior made every filter's early NEES far below its band."""
+    return FusionParams(rate_hz=50.0, initial_position_std=0.05)
+
+
+@dataclass(frozen=True)
+class GpsFusionLoopConfig(RunConfig):
+    """The loop's own section.
+
+    feedback: the estimate closing the sliding-mode loop.
+    reference: the spiral (ch. 3.2.2).
+    controller: sliding-mode law and gains (``controller.law``);
+        `blocks.vehicles.outdoor_sliding_mode` (k2 = 3, the altitude held
+        by the embedded PD: ``vertical = "external"``).
+    """
+
+    feedback: Literal["ekf", "pf", "bias_ekf", "pf_bias", "truth"] = "ekf"
+    reference: ReferenceConfig = field(default_factory=_spiral)
+    controller: SlidingModeParams = field(
+        default_factory=outdoor_sliding_mode)
+
+
+@dataclass(frozen=True)
+class GpsFusionDiagramConfig(FusionConfig, GpsConfig, InertialSensorsConfig,
+                             OutdoorQuadrotorConfig, GpsFusionLoopConfig):
+    """What the diagram reads: the run's and the loop's fields, then the
+    vehicle's, the sensors' and the estimators' sections (`blocks`), with
+
+    barometer: the outdoor platform's barometric altimeter.
+    fusion: the filters at 50 Hz from a prior of 5 cm (`_fusion`).
+    """
+
+    barometer: BarometerParams | None = field(
+        default_factory=BarometerParams)
+    fusion: FusionParams = field(default_factory=_fusion)
 
 
 @dataclass
 class GpsFusionHandles:
-    builder: DiagramBuilder
-    plant: QuadrotorPlant
+    builder: Builder
+    plant: object  # QuadrotorPlant
     reference: ReferenceSource
     controller: SlidingModeController
     shadow: SlidingModeController
-    attitude: AttitudeAltitudeController
-    wind: GustyWind
-    sensors: Block  # inertial + GPS signals
+    attitude: object  # AttitudeAltitudeController
+    wind: object  # GustyWind
+    sensors: Block  # the vehicle's signals + the GPS chain's
     estimators: dict  # name -> estimator Block
 
 
-def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
-                     plant_time_step: float, attitude: AttitudeGains,
-                     controller: SlidingModeParams, feedback: str,
-                     wind: WindParams, imu: ImuParams, gps: GpsParams,
-                     dropout: GpsDropoutParams, optic_flow: OpticFlowParams,
-                     ultrasonic: UltrasonicParams, barometer: BarometerParams,
-                     fusion: FusionParams, pf: ParticleFilterParams,
-                     seed: int, sensor_profile: str = "thesis",
-                     bias_ekf: BiasEkfParams = BiasEkfParams()
-                     ) -> GpsFusionHandles:
-    """Adds and wires every system; every noise source seeded from ``seed``."""
-    if feedback not in ESTIMATORS + ("truth",):
-        raise ValueError(f"feedback must be one of {ESTIMATORS + ('truth',)}")
-    b = DiagramBuilder()
-    ref = make_reference(reference)
-    p0, _, _ = ref.evaluate(0.0)
+def build_gps_fusion(config: GpsFusionDiagramConfig,
+                     estimators=None) -> GpsFusionHandles:
+    """Adds and wires every system (``estimators``: the names to add,
+    default `ESTIMATORS`); every noise source seeded from ``config.seed``."""
+    c, b = config, Builder()
+    ref = make_reference(c.reference)
     x0 = np.zeros(12)
-    x0[0:3] = p0
-    x0[5] = controller.yaw_d
+    x0[0:3] = ref.evaluate(0.0)[0]
+    x0[5] = c.controller.yaw_d
     source = b.AddNamedSystem("reference", ReferenceSource(ref))
-    plant = b.AddNamedSystem("quadrotor", QuadrotorPlant(
-        quadrotor, time_step=plant_time_step, initial_state=x0))
-    att = b.AddNamedSystem("attitude", AttitudeAltitudeController(
-        attitude, quadrotor))
-    wind_sys = b.AddNamedSystem("wind", GustyWind(seeded(wind, seed)))
-    state = plant.GetOutputPort("state")
-    b.Connect(wind_sys.GetOutputPort("force"),
-              plant.GetInputPort("external_force"))
-    b.Connect(att.GetOutputPort("thrust_torque"),
-              plant.GetInputPort("thrust_torque"))
-
-    sensors = add_inertial_sensors(
-        b, state, run_seed=seed, imu=imu, optic_flow=optic_flow,
-        ultrasonic=ultrasonic, barometer=barometer,
-        profile=sensor_profile).merged(
-        add_gps(b, state, run_seed=seed, gps=gps, dropout=dropout,
-                profile=sensor_profile))
-    sensors.outputs["thrust_torque"] = att.GetOutputPort("thrust_torque")
-    body = RigidBody.of(quadrotor)
-    estimators = {
-        kind: add_fusion_estimator(b, kind, sensors, body=body,
-                                   initial_state=x0, run_seed=seed,
-                                   fusion=fusion, pf=pf, bias_ekf=bias_ekf)
-        for kind in ESTIMATORS}
-
-    smc = b.AddNamedSystem("sliding_mode", SlidingModeController(controller))
-    other = ("super_twisting" if controller.law == "twisting"
-             else "twisting")
+    vehicle = add_outdoor_quadrotor(b, c, initial_state=x0, run_seed=c.seed,
+                                    sensors=c)
+    sensors = vehicle.merged(apply_gps(b, c, vehicle["state"],
+                                       run_seed=c.seed))
+    ests = apply_fusion_estimators(
+        b, c, ESTIMATORS if estimators is None else estimators, sensors,
+        body=RigidBody.of(c.quadrotor), initial_state=x0, run_seed=c.seed)
+    smc = b.AddNamedSystem("sliding_mode", SlidingModeController(c.controller))
+    other = "super_twisting" if c.controller.law == "twisting" else "twisting"
     shadow = b.AddNamedSystem("shadow_sliding_mode", SlidingModeController(
-        dataclasses.replace(controller, law=other)))
-    fb = state if feedback == "truth" else \
-        estimators[feedback]["estimated_state"]
-    for c in (smc, shadow):
-        b.Connect(fb, c.GetInputPort("estimated_state"))
+        dataclasses.replace(c.controller, law=other)))
+    fb = (None if c.feedback == "truth"
+          else ests[c.feedback]["estimated_state"])
+    for ctrl in (smc, shadow):
+        b.Connect(vehicle["state"] if fb is None else fb,
+                  ctrl.GetInputPort("estimated_state"))
         b.Connect(source.GetOutputPort("reference"),
-                  c.GetInputPort("reference"))
+                  ctrl.GetInputPort("reference"))
     b.Connect(smc.GetOutputPort("attitude_setpoint"),
-              att.GetInputPort("setpoint"))
-    if feedback == "truth":
-        b.Connect(state, att.GetInputPort("state"))
-    else:
-        onboard = b.AddNamedSystem("onboard_state", OnboardState())
-        b.Connect(fb, onboard.GetInputPort("estimated_state"))
-        b.Connect(sensors["imu_rpy"], onboard.GetInputPort("imu_rpy"))
-        b.Connect(sensors["imu_euler_rates"],
-                  onboard.GetInputPort("imu_euler_rates"))
-        b.Connect(onboard.GetOutputPort("state"), att.GetInputPort("state"))
-    return GpsFusionHandles(b, plant, source, smc, shadow, att, wind_sys,
-                            sensors, estimators)
+              vehicle.input("setpoint"))
+    vehicle.fly_on(b, fb)
+    return GpsFusionHandles(b, vehicle.system("plant"), source, smc, shadow,
+                            vehicle.system("attitude"),
+                            vehicle.system("wind"), sensors, ests)

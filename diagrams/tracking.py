@@ -6,42 +6,72 @@
 
 ``feedback="truth"``: the true state closes the loop (5.13)-(5.15), the
 AR.Drone's autopilot inside the plant. Any fusion estimator of
-`blocks.estimators` (``ekf``, ``bias_ekf``, ``pf``) can close it instead,
-fed by the inertial block (IMU, optic flow, ultrasonic), the motion-capture
-stream of 2.3 as its position fix and the autopilot's ``thrust_torque``.
+`blocks.estimators` (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) can close
+it instead, fed by the vehicle's inertial sensors (IMU, optic flow,
+ultrasonic), the motion-capture stream of 2.3 as its position fix and the
+autopilot's ``thrust_torque``. Each block reads its own section of
+`TrackingDiagramConfig`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
 
-from blocks.block import Block
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
+from blocks.block import Block, RunConfig
+from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.fusion import FusionConfig, apply_fusion_estimators
+from blocks.sensors import (
+    InertialSensorsConfig,
+    MocapConfig,
+    apply_motion_capture,
 )
-from blocks.sensors import add_inertial_sensors, add_motion_capture
+from blocks.vehicles import ArDroneConfig, add_ardrone
+from blocks.wiring import Builder
 from systems.controllers.pd import PDGains, PDPositionController
-from systems.estimators.bias_ekf import BiasEkfParams
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.plants.ardrone import ArDrone, ArDroneParams
+from systems.plants.ardrone import ArDrone
 from systems.references import ReferenceConfig, ReferenceSource, make_reference
-from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.mocap import MocapParams
-from systems.sensors.optic_flow import OpticFlowParams
+from systems.validation import require
 
 FEEDBACKS = ("truth",) + FUSION_ESTIMATORS
 
 
+def _lemniscate() -> ReferenceConfig:
+    """Ch. 4.5.1: a lemniscate 3 m long at 1 m height, 20 s a lap."""
+    return ReferenceConfig(shape="lemniscate", size=3.0, period=20.0,
+                           altitude=1.0, radius=1.0, ramp_time=4.0)
+
+
+@dataclass(frozen=True)
+class TrackingLoopConfig(RunConfig):
+    """The loop's own section.
+
+    feedback: what closes the PD loop: ``truth`` or a fusion estimator.
+    reference: the path (``reference.shape=circle|lemniscate``, ...).
+    controller: PD gains (5.13)-(5.15) (system ``pd_controller``).
+    """
+
+    feedback: str = "truth"
+    reference: ReferenceConfig = field(default_factory=_lemniscate)
+    controller: PDGains = field(default_factory=PDGains)
+
+    def check(self):
+        require(self.feedback in FEEDBACKS, "feedback",
+                f"must be one of {'|'.join(FEEDBACKS)}")
+
+
+@dataclass(frozen=True)
+class TrackingDiagramConfig(FusionConfig, MocapConfig, InertialSensorsConfig,
+                            ArDroneConfig, TrackingLoopConfig):
+    """What the diagram reads: the run's and the loop's fields, then the
+    AR.Drone's, its sensors', the motion capture's and the estimators'
+    sections (`blocks`)."""
+
+
 @dataclass
 class TrackingHandles:
-    builder: DiagramBuilder
+    builder: Builder
     drone: ArDrone
     controller: PDPositionController
     reference: ReferenceSource
@@ -58,44 +88,27 @@ def initial_state_at(reference) -> np.ndarray:
     return x0
 
 
-def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
-                   controller: PDGains, feedback: str = "truth",
-                   seed: int = 0, imu: ImuParams = ImuParams(),
-                   optic_flow: OpticFlowParams = OpticFlowParams(),
-                   ultrasonic: UltrasonicParams = UltrasonicParams(),
-                   mocap: MocapParams = MocapParams(),
-                   fusion: FusionParams = FusionParams(),
-                   pf: ParticleFilterParams = ParticleFilterParams(),
-                   bias_ekf: BiasEkfParams = BiasEkfParams(),
-                   sensor_profile: str = "thesis") -> TrackingHandles:
+def build_tracking(config: TrackingDiagramConfig) -> TrackingHandles:
     """Adds the systems to a new builder and wires them; the sensors and the
     estimator only when ``feedback`` names an estimator."""
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback must be one of {'|'.join(FEEDBACKS)}")
-    builder = DiagramBuilder()
-    ref = make_reference(reference)
+    c, b = config, Builder()
+    ref = make_reference(c.reference)
     x0 = initial_state_at(ref)
-    source = builder.AddNamedSystem("reference", ReferenceSource(ref))
-    plant = builder.AddNamedSystem("ardrone", ArDrone(drone, initial_state=x0))
-    pd = builder.AddNamedSystem("pd_controller", PDPositionController(controller))
-    h = TrackingHandles(builder, plant, pd, source,
-                        feedback=plant.GetOutputPort("state"))
-    if feedback != "truth":
-        state = plant.GetOutputPort("state")
-        h.sensors = add_inertial_sensors(
-            builder, state, run_seed=seed, imu=imu, optic_flow=optic_flow,
-            ultrasonic=ultrasonic, profile=sensor_profile).merged(
-            add_motion_capture(
-                builder, state, run_seed=seed, mocap=mocap))
-        h.sensors.outputs["thrust_torque"] = plant.GetOutputPort(
-            "thrust_torque")
-        h.estimator = add_fusion_estimator(
-            builder, feedback, h.sensors, body=RigidBody.of(drone),
-            initial_state=x0, run_seed=seed, fusion=fusion, pf=pf,
-            bias_ekf=bias_ekf)
+    source = b.AddNamedSystem("reference", ReferenceSource(ref))
+    closed = c.feedback != "truth"
+    drone = add_ardrone(b, c, initial_state=x0, run_seed=c.seed,
+                        sensors=c if closed else None)
+    pd = b.AddNamedSystem("pd_controller", PDPositionController(c.controller))
+    h = TrackingHandles(b, drone.system("plant"), pd, source,
+                        feedback=drone["state"])
+    if closed:
+        h.sensors = drone.merged(apply_motion_capture(
+            b, c, drone["state"], run_seed=c.seed))
+        h.estimator = apply_fusion_estimators(
+            b, c, (c.feedback,), h.sensors, body=RigidBody.of(c.drone),
+            initial_state=x0, run_seed=c.seed)[c.feedback]
         h.feedback = h.estimator["estimated_state"]
-    builder.Connect(source.GetOutputPort("reference"),
-                    pd.GetInputPort("reference"))
-    builder.Connect(h.feedback, pd.GetInputPort("state"))
-    builder.Connect(pd.GetOutputPort("command"), plant.GetInputPort("command"))
+    b.Connect(source.GetOutputPort("reference"), pd.GetInputPort("reference"))
+    b.Connect(h.feedback, pd.GetInputPort("state"))
+    b.Connect(pd.GetOutputPort("command"), drone.input("command"))
     return h

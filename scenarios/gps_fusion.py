@@ -18,28 +18,23 @@ estimators run side by side on the same measurements:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
-from pydrake.systems.primitives import Multiplexer
 
-from blocks.logs import log_estimate, log_reference, log_truth
-from blocks.sensors import SensorsConfig
-from diagrams.gps_fusion import ESTIMATORS, build_gps_fusion
-from systems.controllers.attitude import AttitudeGains
-from systems.controllers.sliding_mode import SlidingModeParams, TwistingGains
-from systems.estimators.bias_ekf import BiasEkfParams
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.plants.quadrotor import QuadrotorParams
-from systems.plants.wind import WindParams
-from systems.references import ReferenceConfig
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
-from systems.sensors.gps import GpsParams
-from systems.sensors.gps_dropout import GpsDropoutParams
-from systems.sensors.imu import ImuParams
+from blocks.logs import (
+    ATTITUDE_SETPOINT,
+    log_command,
+    log_estimate,
+    log_gps,
+    log_reference,
+    log_truth,
+)
+from diagrams.gps_fusion import (
+    ESTIMATORS,
+    GpsFusionDiagramConfig,
+    build_gps_fusion,
+)
 from systems.sensors.kinematics import world_to_body_batch
-from systems.sensors.optic_flow import OpticFlowParams
 from uavlab.config import require
 from uavlab.geo import GeoOrigin
 from uavlab.ground_station import live_capable
@@ -64,39 +59,10 @@ COLORS = {"ekf": "tab:red", "pf": "tab:green", "bias_ekf": "tab:purple",
           "gps": "0.6", "truth": "tab:orange", "reference": "tab:blue"}
 
 
-def _spiral() -> ReferenceConfig:
-    """Ch. 3.2.2: a spiral in the XY plane at a constant altitude of 3 m."""
-    return ReferenceConfig(shape="spiral", altitude=3.0, radius=1.0,
-                           period=30.0, spiral_growth=0.5, ramp_time=5.0)
-
-
-def _outdoor_controller() -> SlidingModeParams:
-    """Twisting with k1, epsilon of Table 4.1 and k2 lowered for this plant.
-
-    Table 4.1's k2 = 25 belongs to the AR.Drone loop; on the outdoor
-    quadrotor it puts the position loop (k2 + r2/epsilon ~ 28 rad/s) above
-    its embedded attitude loop (~15 rad/s) and the time-scale separation of
-    4.3.1 fails (a +-17 deg attitude limit cycle, measured). k2 = 3 keeps
-    the position poles under 5 rad/s. The embedded PD holds the altitude
-    (ch. 2.1.1), so the sliding-mode z channel is feed-forward only
-    (``vertical = "external"``).
-    """
-    return SlidingModeParams(twisting=TwistingGains(k2=(3.0, 3.0, 3.0)),
-                             vertical="external")
-
-
-def _fusion() -> FusionParams:
-    """The filters at 50 Hz: a quarter of the IMU's rate, each tick using
-    the latest IMU sample. (The thesis gives no rate; 100 Hz changes the
-    RMSEs by a few per cent and costs ~40 % more time, see the report.)
-    The take-off point is known to 5 cm (the drone starts on its pad): a
-    0.5 m prior made every filter's early NEES far below its band."""
-    return FusionParams(rate_hz=50.0, initial_position_std=0.05)
-
-
 @dataclass(frozen=True)
-class GpsFusionConfig:
-    """`gps-fusion` configuration.
+class GpsFusionConfig(GpsFusionDiagramConfig):
+    """`gps-fusion` configuration: the diagram's sections
+    (`diagrams.gps_fusion.GpsFusionDiagramConfig`) and the run's own.
 
     duration: simulated seconds (the thesis's runs span ~300 s, Fig. 3-1).
     seed: offsets every sensor's, the wind's and the PF's seed.
@@ -106,7 +72,9 @@ class GpsFusionConfig:
         (the attitude PD's 150 Hz, so the plant samples each new torque).
     attitude: its embedded attitude/altitude PD (on the IMU and the
         feedback estimate; on the true state only with feedback=truth).
-    controller: sliding-mode law and gains (``controller.law``).
+    controller: sliding-mode law and gains (``controller.law``), k2 = 3
+        and ``vertical = external`` (`blocks.vehicles.outdoor_sliding_mode`
+        says why).
     wind, imu, gps, dropout, optic_flow, ultrasonic, barometer: sensors
         and disturbance; the filters read their declared noise.
     sensors: ``sensors.profile=realistic`` turns on every realistic error
@@ -121,32 +89,13 @@ class GpsFusionConfig:
     """
 
     duration: float = 300.0
-    seed: int = 0
-    feedback: Literal["ekf", "pf", "bias_ekf", "pf_bias", "truth"] = "ekf"
-    reference: ReferenceConfig = field(default_factory=_spiral)
-    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
-    plant_time_step: float = 1.0 / 150.0  # RK4 at the DSP's 150 Hz
-    attitude: AttitudeGains = field(default_factory=AttitudeGains)
-    controller: SlidingModeParams = field(default_factory=_outdoor_controller)
-    wind: WindParams = field(default_factory=WindParams)
-    imu: ImuParams = field(default_factory=ImuParams)
-    gps: GpsParams = field(default_factory=GpsParams)
-    dropout: GpsDropoutParams = field(default_factory=GpsDropoutParams)
-    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
-    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
-    barometer: BarometerParams = field(default_factory=BarometerParams)
-    sensors: SensorsConfig = field(default_factory=SensorsConfig)
-    fusion: FusionParams = field(default_factory=_fusion)
-    pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
-    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
     log_period: float = 0.05
     settle_time: float = 5.0
     map_origin: GeoOrigin = field(default_factory=GeoOrigin)
 
     def __post_init__(self):
+        super().__post_init__()
         require(self.duration > 0, "duration", "must be > 0 s")
-        require(0 < self.plant_time_step <= 0.01, "plant_time_step",
-                "must be in (0, 0.01] s")
         require(self.log_period > 0, "log_period", "must be > 0 s")
         require(self.settle_time >= 0, "settle_time", "must be >= 0 s")
         require(abs(self.controller.mass - self.quadrotor.mass) < 1e-9,
@@ -156,14 +105,7 @@ class GpsFusionConfig:
 @live_capable
 def build(config: GpsFusionConfig, session) -> BuiltRun:
     c = config
-    h = build_gps_fusion(
-        reference=c.reference, quadrotor=c.quadrotor,
-        plant_time_step=c.plant_time_step, attitude=c.attitude,
-        controller=c.controller, feedback=c.feedback, wind=c.wind,
-        imu=c.imu, gps=c.gps, dropout=c.dropout, optic_flow=c.optic_flow,
-        ultrasonic=c.ultrasonic, barometer=c.barometer, fusion=c.fusion,
-        pf=c.pf, bias_ekf=c.bias_ekf, seed=c.seed,
-        sensor_profile=c.sensors.profile)
+    h = build_gps_fusion(c)
     reference_port = h.reference.GetOutputPort("reference")
     station = None
     if session is not None and session.live:  # the ground station flies it
@@ -177,15 +119,7 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     rec = SignalRecorder(b)
     log_truth(rec, h.plant.GetOutputPort("state"), c.log_period)
     log_reference(rec, reference_port, c.log_period)
-    # one "gps" group: the fix after the dropout (NaN when lost), the valid
-    # flag and the receiver's error, side by side (a C++ Multiplexer)
-    gps_mux = b.AddNamedSystem("gps_log_mux", Multiplexer([3, 1, 3]))
-    b.Connect(s["position_fix"], gps_mux.get_input_port(0))
-    b.Connect(s["position_fix_valid"], gps_mux.get_input_port(1))
-    b.Connect(s["gps_error"], gps_mux.get_input_port(2))
-    rec.add("gps", gps_mux.get_output_port(),
-            {"position": slice(0, 3), "valid": 3, "error": slice(4, 7)},
-            period=c.gps.period)
+    log_gps(b, rec, s, c.gps.period)
     for name, est in h.estimators.items():
         log_estimate(b, rec, name, est, c.log_period)
         rec.add(f"{name}_nis", est.system("estimator").GetOutputPort("nis"),
@@ -195,16 +129,15 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     rec.add("bias_ekf_bias", h.estimators["bias_ekf"].system(
         "estimator").GetOutputPort("gps_bias"), {"gps_bias": slice(0, 3)},
         period=c.log_period)
-    rec.add("wind", h.wind.GetOutputPort("force"), {"force": slice(0, 3)},
+    rec.add("wind", s["wind_force"], {"force": slice(0, 3)},
             period=c.log_period)
     rec.add("optic_flow", s["optic_flow"], {"velocity_body": slice(0, 2)},
             period=c.log_period)
     for group, smc in (("command", h.controller),
                        ("shadow_command", h.shadow)):
-        rec.add(group, smc.GetOutputPort("attitude_setpoint"),
-                {"phi_d": 0, "theta_d": 1}, period=c.controller.period)
-    diagram = b.Build()
-    return BuiltRun(diagram, rec, check=truth_check(h.plant), handles=h,
+        log_command(rec, smc.GetOutputPort("attitude_setpoint"),
+                    ATTITUDE_SETPOINT[:2], c.controller.period, group)
+    return BuiltRun(b.Build(), rec, check=truth_check(h.plant), handles=h,
                     collect=station and station.collect,
                     initialize=station and station.initialize)
 

@@ -12,7 +12,7 @@ This module is the template for the other scenarios (see BUILD.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,18 +24,7 @@ from blocks.logs import (
     log_reference,
     log_truth,
 )
-from blocks.sensors import SensorsConfig
-from diagrams.tracking import FEEDBACKS, build_tracking
-from systems.controllers.pd import PDGains
-from systems.estimators.bias_ekf import BiasEkfParams
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.plants.ardrone import ArDroneParams
-from systems.references import ReferenceConfig
-from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.mocap import MocapParams
-from systems.sensors.optic_flow import OpticFlowParams
+from diagrams.tracking import TrackingDiagramConfig, build_tracking
 from uavlab.config import require
 from uavlab.ground_station import live_capable
 from uavlab.metrics import (
@@ -51,27 +40,23 @@ from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
 
 
-def _lemniscate() -> ReferenceConfig:
-    """Ch. 4.5.1: a lemniscate 3 m long at 1 m height, 20 s a lap."""
-    return ReferenceConfig(shape="lemniscate", size=3.0, period=20.0,
-                           altitude=1.0, radius=1.0, ramp_time=4.0)
-
-
 @dataclass(frozen=True)
-class TrackingConfig:
-    """`tracking` configuration.
+class TrackingConfig(TrackingDiagramConfig):
+    """`tracking` configuration: the diagram's sections
+    (`diagrams.tracking.TrackingDiagramConfig`) and the run's own.
 
     duration: simulated seconds.
     seed: seeds the sensors and the estimator (``feedback`` other than
         ``truth``); the truth-feedback run is deterministic.
     feedback: what closes the PD loop: ``truth`` or a fusion estimator
-        (``ekf``, ``bias_ekf``, ``pf``) on the sensors below.
+        (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) on the sensors below.
     reference: the path (``reference.shape=circle|lemniscate``, size,
         radius, period, altitude).
     drone: the AR.Drone's body, firmware limits and autopilot.
     controller: PD gains (5.13)-(5.15).
-    imu, optic_flow, ultrasonic, mocap: the sensors an estimator reads;
-        ``sensors.profile=realistic`` turns on their realistic errors.
+    imu, optic_flow, ultrasonic, barometer, mocap: the sensors an
+        estimator reads; ``sensors.profile=realistic`` turns on their
+        realistic errors.
     fusion, pf: the estimator's rate, process noise, particles.
     bias_ekf: the bias EKF's own process noise (``feedback=bias_ekf``).
     log_period: truth/reference logging period [s].
@@ -79,25 +64,11 @@ class TrackingConfig:
     """
 
     duration: float = 60.0
-    seed: int = 0
-    feedback: str = "truth"
-    reference: ReferenceConfig = field(default_factory=_lemniscate)
-    drone: ArDroneParams = field(default_factory=ArDroneParams)
-    controller: PDGains = field(default_factory=PDGains)
-    imu: ImuParams = field(default_factory=ImuParams)
-    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
-    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
-    mocap: MocapParams = field(default_factory=MocapParams)
-    sensors: SensorsConfig = field(default_factory=SensorsConfig)
-    fusion: FusionParams = field(default_factory=FusionParams)
-    pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
-    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
     log_period: float = 0.01
     settle_time: float = 5.0
 
     def __post_init__(self):
-        require(self.feedback in FEEDBACKS, "feedback",
-                f"must be one of {'|'.join(FEEDBACKS)}")
+        super().__post_init__()
         require(self.log_period > 0, "log_period", "must be > 0 s")
         require(self.settle_time >= 0, "settle_time", "must be >= 0 s")
 
@@ -110,12 +81,7 @@ def state_signals() -> dict:
 @live_capable
 def build(config: TrackingConfig, session) -> BuiltRun:
     c = config
-    h = build_tracking(reference=c.reference, drone=c.drone,
-                       controller=c.controller, feedback=c.feedback,
-                       seed=c.seed, imu=c.imu, optic_flow=c.optic_flow,
-                       ultrasonic=c.ultrasonic, mocap=c.mocap,
-                       fusion=c.fusion, pf=c.pf, bias_ekf=c.bias_ekf,
-                       sensor_profile=c.sensors.profile)
+    h = build_tracking(c)
     reference_port = h.reference.GetOutputPort("reference")
     command_port = h.controller.GetOutputPort("command")
     collect = initialize = None

@@ -21,28 +21,7 @@ reference:  # the spiral (ch. 3.2.2)
   dwell_time: 4.0  # square/waypoints minimum-jerk transition and rest at each cor...
   waypoints: [[0.0, 0.0, 1.0]]  # (x, y, z) points for shape=waypoints [m]
   loop: true  # square/waypoints close the path and repeat
-quadrotor:  # the outdoor platform (ch. 2.1), RK4 step (the attitude PD's 1...
-  mass: 1.38  # 1.38 kg including the 0.46 kg battery (ch. 2.1.1)
-  inertia: [0.016, 0.016, 0.03]  # not given by the thesis
-  arm_length: 0.225  # l of (1.8), the moment arm of each rotor about the roll and p... [m]
-  k_m: 1.2e-05  # rotor thrust coefficient of (1.7), f = k_m omega^2 (ROXXY BL... [N s^2]
-  b: 0.016  # reactive-torque-to-thrust ratio of (1.8), tau_psi = b sum(+-f... [m]
-  gravity: 9.81  # g [m/s^2]
-  ground: true  # flat floor at z = 0 (see the module docstring)
-  ground_time_constant: 0.02  # how fast skidding, rotation and tilt die out on the floor [s]
-  ground_penalty_frequency: 300.0  # natural frequency of the critically damped penalty that pushe... [rad/s]
-plant_time_step: 0.006666666666666667  # the outdoor platform (ch. 2.1), RK4 step (the attitude PD's 1...
-attitude:  # its embedded attitude/altitude PD (on the IMU and the feedbac...
-  k_p_att: 3.6  # roll and pitch [N m/rad]
-  k_d_att: 0.384  # roll and pitch [N m s/rad]
-  k_p_psi: 1.08  # yaw [N m/rad]
-  k_d_psi: 0.324  # yaw [N m s/rad]
-  k_p_z: 4.0  # altitude [1/s^2]
-  k_d_z: 3.6  # altitude [1/s]
-  max_thrust_to_weight: 2.0  # motor saturation
-  max_tilt_compensation: 2.0  # the 1/(cos phi cos theta) factor is capped (at ~60 deg of com...
-  period: 0.006666666666666667  # the DSP loop, at the IMU's 150 Hz (ch. 2.1.1) [s]
-controller:  # sliding-mode law and gains (`controller.law`)
+controller:  # sliding-mode law and gains (`controller.law`), k2 = 3 and `ve...
   law: twisting
   vertical: external
   twisting:  # Gains of (4.4)-(4.6), (4.28); x, y from Table 4.1, z the same
@@ -67,6 +46,27 @@ controller:  # sliding-mode law and gains (`controller.law`)
   integral_limit: 5.0  # anti-windup on int(e) [m s]
   ardrone_vz_time_constant: 0.25  # AR.Drone vertical loop [s]
   yaw_rate_gain: 1.0  # psidot_d = -gain (psi - psi_d) [1/s]
+quadrotor:  # the outdoor platform (ch. 2.1), RK4 step (the attitude PD's 1...
+  mass: 1.38  # 1.38 kg including the 0.46 kg battery (ch. 2.1.1)
+  inertia: [0.016, 0.016, 0.03]  # not given by the thesis
+  arm_length: 0.225  # l of (1.8), the moment arm of each rotor about the roll and p... [m]
+  k_m: 1.2e-05  # rotor thrust coefficient of (1.7), f = k_m omega^2 (ROXXY BL... [N s^2]
+  b: 0.016  # reactive-torque-to-thrust ratio of (1.8), tau_psi = b sum(+-f... [m]
+  gravity: 9.81  # g [m/s^2]
+  ground: true  # flat floor at z = 0 (see the module docstring)
+  ground_time_constant: 0.02  # how fast skidding, rotation and tilt die out on the floor [s]
+  ground_penalty_frequency: 300.0  # natural frequency of the critically damped penalty that pushe... [rad/s]
+plant_time_step: 0.006666666666666667  # the outdoor platform (ch. 2.1), RK4 step (the attitude PD's 1...
+attitude:  # its embedded attitude/altitude PD (on the IMU and the feedbac...
+  k_p_att: 3.6  # roll and pitch [N m/rad]
+  k_d_att: 0.384  # roll and pitch [N m s/rad]
+  k_p_psi: 1.08  # yaw [N m/rad]
+  k_d_psi: 0.324  # yaw [N m s/rad]
+  k_p_z: 4.0  # altitude [1/s^2]
+  k_d_z: 3.6  # altitude [1/s]
+  max_thrust_to_weight: 2.0  # motor saturation
+  max_tilt_compensation: 2.0  # the 1/(cos phi cos theta) factor is capped (at ~60 deg of com...
+  period: 0.006666666666666667  # the DSP loop, at the IMU's 150 Hz (ch. 2.1.1) [s]
 wind:  # sensors and disturbance; the filters read their declared noise
   rate_hz: 100.0  #  [Hz]
   mean: [0.4, -0.2, 0.0]  #  [N]
@@ -95,37 +95,6 @@ imu:  # sensors and disturbance; the filters read their declared noise
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
-gps:  # sensors and disturbance; the filters read their declared noise
-  rate_hz: 5.0  # "low measurement rate of about 5Hz", 3.1 [Hz]
-  error_source: synthetic
-  path: ''  # csv/nmea file; relative names also looked up in gps_data
-  nmea_origin: []  # (lat deg, lon deg, h m); () = mean
-  drift_std: 4.0  # stationary std of the Gaussian drift core [m]
-  error_bound: 8.5  # soft bound of drift + multipath [m]
-  drift_tau_s: 60.0  # mean-reversion time of the drift [s]
-  drift_velocity_tau_s: 10.0  # smoothness of the wander [s]
-  multipath_rate_hz: 0.03333333333333333  # jump arrivals, per axis [Hz]
-  multipath_scale: 3.0  # Laplace scale of a jump [m]
-  multipath_tau_s: 10.0  # relaxation of a jump [s]
-  white_std: 0.4  # receiver white noise [m]
-  vertical_scale: 2.2
-  seed: 2
-  satellites_mean: 8.0
-  satellites_std: 0.0  # Gauss-Markov wander of the count
-  satellites_tau_s: 60.0  #  [s]
-  satellites_max: 20
-  hdop_geometry: 2.2  # HDOP = hdop_geometry / sqrt(n - 3)
-  hdop_scales_error: false  # error x HDOP(t) / HDOP(mean)
-  reported_uere: 0.0  # receiver's assumed UERE; 0: declared [m]
-  vdop_ratio: 1.6  # VDOP / HDOP of the reported vertical
-dropout:  # sensors and disturbance; the filters read their declared noise
-  period_s: 100.0  # "zero values every 100 seconds", 3.2.2 [s]
-  duration_s: 5.0  #  [s]
-  first_s: 100.0  #  [s]
-  random_rate_hz: 0.006666666666666667  #  [Hz]
-  random_mean_s: 3.0  #  [s]
-  horizon_s: 7200.0  #  [s]
-  seed: 3
 optic_flow:  # sensors and disturbance; the filters read their declared noise
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
@@ -160,6 +129,37 @@ barometer:  # sensors and disturbance; the filters read their declared noise
   drift_rw_std: 0.0
 sensors:  # `sensors.profile=realistic` turns on every realistic error mo...
   profile: thesis
+gps:  # sensors and disturbance; the filters read their declared noise
+  rate_hz: 5.0  # "low measurement rate of about 5Hz", 3.1 [Hz]
+  error_source: synthetic
+  path: ''  # csv/nmea file; relative names also looked up in gps_data
+  nmea_origin: []  # (lat deg, lon deg, h m); () = mean
+  drift_std: 4.0  # stationary std of the Gaussian drift core [m]
+  error_bound: 8.5  # soft bound of drift + multipath [m]
+  drift_tau_s: 60.0  # mean-reversion time of the drift [s]
+  drift_velocity_tau_s: 10.0  # smoothness of the wander [s]
+  multipath_rate_hz: 0.03333333333333333  # jump arrivals, per axis [Hz]
+  multipath_scale: 3.0  # Laplace scale of a jump [m]
+  multipath_tau_s: 10.0  # relaxation of a jump [s]
+  white_std: 0.4  # receiver white noise [m]
+  vertical_scale: 2.2
+  seed: 2
+  satellites_mean: 8.0
+  satellites_std: 0.0  # Gauss-Markov wander of the count
+  satellites_tau_s: 60.0  #  [s]
+  satellites_max: 20
+  hdop_geometry: 2.2  # HDOP = hdop_geometry / sqrt(n - 3)
+  hdop_scales_error: false  # error x HDOP(t) / HDOP(mean)
+  reported_uere: 0.0  # receiver's assumed UERE; 0: declared [m]
+  vdop_ratio: 1.6  # VDOP / HDOP of the reported vertical
+dropout:  # sensors and disturbance; the filters read their declared noise
+  period_s: 100.0  # "zero values every 100 seconds", 3.2.2 [s]
+  duration_s: 5.0  #  [s]
+  first_s: 100.0  #  [s]
+  random_rate_hz: 0.006666666666666667  #  [Hz]
+  random_mean_s: 3.0  #  [s]
+  horizon_s: 7200.0  #  [s]
+  seed: 3
 fusion:  # filter rate and process noise shared by the estimators
   rate_hz: 50.0  #  [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]

@@ -21,6 +21,19 @@ reference:  # the path (`reference.shape=circle|lemniscate`, size, radius,...
   dwell_time: 4.0  # square/waypoints minimum-jerk transition and rest at each cor...
   waypoints: [[0.0, 0.0, 1.0]]  # (x, y, z) points for shape=waypoints [m]
   loop: true  # square/waypoints close the path and repeat
+controller:  # PD gains (5.13)-(5.15)
+  k_px: 2.0  # horizontal PD (5.12) [1/s^2]
+  k_py: 2.0  # horizontal PD (5.12) [1/s^2]
+  k_dx: 2.5  # horizontal PD (5.12) [1/s]
+  k_dy: 2.5  # horizontal PD (5.12) [1/s]
+  k_pz: 1.5  # altitude (5.15) [1/s]
+  k_dz: 0.0  # altitude (5.15) [-]
+  k_ppsi: 1.5  # yaw (5.14); psi_d the desired yaw [1/s]
+  k_dpsi: 0.0  # yaw (5.14); psi_d the desired yaw [-]
+  psi_d: 0.0
+  gravity: 9.81  # g (T/m at hover) [m/s^2]
+  max_tilt: 0.52  # clip of phi_d, theta_d (the firmware's 30 deg ceiling [rad]
+  period: 0.01  # control rate, 100 Hz (ch. 2.2.1) [s]
 drone:  # the AR.Drone's body, firmware limits and autopilot
   mass: 0.42  # 0.42 kg (ch. 2.2.1, indoor hull, 53 x 52 cm)
   inertia: [0.0022, 0.0029, 0.0048]  # estimated for the 0.42 kg, 53 x 52 cm airframe (motors at ~0....
@@ -38,19 +51,6 @@ drone:  # the AR.Drone's body, firmware limits and autopilot
   vz_time_constant: 0.25  # first-order loops
   max_thrust_to_weight: 2.0  # motor saturation (thrust / weight)
   ground: true  # the flat floor at z = 0 of the quadrotor core
-controller:  # PD gains (5.13)-(5.15)
-  k_px: 2.0  # horizontal PD (5.12) [1/s^2]
-  k_py: 2.0  # horizontal PD (5.12) [1/s^2]
-  k_dx: 2.5  # horizontal PD (5.12) [1/s]
-  k_dy: 2.5  # horizontal PD (5.12) [1/s]
-  k_pz: 1.5  # altitude (5.15) [1/s]
-  k_dz: 0.0  # altitude (5.15) [-]
-  k_ppsi: 1.5  # yaw (5.14); psi_d the desired yaw [1/s]
-  k_dpsi: 0.0  # yaw (5.14); psi_d the desired yaw [-]
-  psi_d: 0.0
-  gravity: 9.81  # g (T/m at hover) [m/s^2]
-  max_tilt: 0.52  # clip of phi_d, theta_d (the firmware's 30 deg ceiling [rad]
-  period: 0.01  # control rate, 100 Hz (ch. 2.2.1) [s]
 imu:  # the sensors an estimator reads
   rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
   rpy_noise_std: 0.008726646259971648  # attitude white noise
@@ -93,6 +93,9 @@ ultrasonic:  # the sensors an estimator reads
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+barometer: null  # the sensors an estimator reads
+sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
+  profile: thesis
 mocap:  # the sensors an estimator reads
   rate_hz: 120.0  # VRPN stream rate, 2.3 [Hz]
   position_noise_std: 0.0005  # "within millimeters" [m]
@@ -103,8 +106,6 @@ mocap:  # the sensors an estimator reads
   dropout_rate_hz: 0.0  # occlusions per second (0: none) [Hz]
   dropout_mean_s: 0.05  # mean occlusion length [s]
   seed: 9
-sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
-  profile: thesis
 fusion:  # the estimator's rate, process noise, particles
   rate_hz: 100.0  #  [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]

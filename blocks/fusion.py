@@ -1,0 +1,64 @@
+"""The fusion estimators' section: the config that `blocks.estimators`
+reads, and the estimators added from it, their inputs checked first.
+
+``apply_fusion_estimators(builder, config, ("ekf", "pf"), sources, ...)``
+adds one estimator per name (`blocks.estimators.add_fusion_estimator`),
+each wired by signal name to ``sources`` (a vehicle `Block` merged with a
+position source). A signal an estimator cannot run without that no block
+provides is one line naming it and the block that provides it
+(`blocks.wiring.require_signals`), never a ``KeyError`` from deep inside.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from systems.estimators.bias_ekf import BiasEkfParams
+from systems.estimators.fusion_system import FusionParams
+from systems.estimators.particle_filter import ParticleFilterParams
+
+from blocks.block import Block, Section
+from blocks.estimators import RigidBody, add_fusion_estimator
+from blocks.wiring import require_signals
+
+# what every 12-state fusion estimator reads (its REQUIRED_INPUTS) and the
+# prediction's input (3.13)
+ESTIMATOR_INPUTS = ("imu_rpy", "imu_euler_rates", "optic_flow", "altitude",
+                    "position_fix", "position_fix_valid")
+
+
+@dataclass(frozen=True)
+class FusionConfig(Section):
+    """The fusion estimators' section.
+
+    fusion: filter rate, initial uncertainty and process noise shared by
+        the estimators.
+    pf: particle count N_p, threshold N_th, likelihood, process noise.
+    bias_ekf: the bias EKF's own process noise.
+    """
+
+    fusion: FusionParams = field(default_factory=FusionParams)
+    pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
+
+
+def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
+                            Block, *, body: RigidBody, initial_state,
+                            run_seed: int, assume_hover_thrust: bool = False
+                            ) -> dict[str, Block]:
+    """One estimator per name in ``kinds`` (system and name the same),
+    in that order; returns name -> estimator `Block`.
+
+    ``sources`` must provide `ESTIMATOR_INPUTS` and ``thrust_torque`` (a
+    vehicle block gives it): the prediction (3.13) integrates the applied
+    thrust and torques. ``assume_hover_thrust=True`` leaves it out on
+    purpose: the filter then predicts with hover thrust and no torque.
+    """
+    needed = ESTIMATOR_INPUTS + (() if assume_hover_thrust
+                                 else ("thrust_torque",))
+    for kind in kinds:
+        require_signals(sources, needed, f"estimator '{kind}'")
+    return {kind: add_fusion_estimator(
+        builder, kind, sources, body=body, initial_state=initial_state,
+        run_seed=run_seed, fusion=config.fusion, pf=config.pf,
+        bias_ekf=config.bias_ekf) for kind in kinds}
