@@ -34,8 +34,8 @@ camera:  # The AR.Drone's forward camera (`FORWARD_CAMERA`: 640x360, ren...
   rate: 30.0  # frame rate (the AR.Drone's forward stream: 30 Hz) [Hz]
   on_demand: true  # render only the frames a consumer reads (the SLAM at its rate...
 controller:  # Controller configuration; `mass` and `gravity` of the airframe
-  law: twisting
-  vertical: sliding_mode
+  law: twisting  # `twisting` (4.4)-(4.7) or `super_twisting` (4.5.1, 7.3)
+  vertical: sliding_mode  # who holds the altitude. `sliding_mode`: this controller (the...
   twisting:  # Gains of (4.4)-(4.6), (4.28); x, y from Table 4.1, z the same
     k1: [2.0, 2.0, 1.0]  # Table 4.1 [1/s]
     k2: [25.0, 25.0, 3.0]  # Table 4.1 [1/s]

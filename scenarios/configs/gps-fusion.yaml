@@ -22,8 +22,8 @@ reference:  # the spiral (ch. 3.2.2)
   waypoints: [[0.0, 0.0, 1.0]]  # (x, y, z) points for shape=waypoints [m]
   loop: true  # square/waypoints close the path and repeat
 controller:  # sliding-mode law and gains (`controller.law`), k2 = 3 and `ve...
-  law: twisting
-  vertical: external
+  law: twisting  # `twisting` (4.4)-(4.7) or `super_twisting` (4.5.1, 7.3)
+  vertical: external  # who holds the altitude. `sliding_mode`: this controller (the...
   twisting:  # Gains of (4.4)-(4.6), (4.28); x, y from Table 4.1, z the same
     k1: [2.0, 2.0, 2.0]  # Table 4.1 [1/s]
     k2: [3.0, 3.0, 3.0]  # Table 4.1 [1/s]

@@ -31,10 +31,13 @@ boundary layer, where the pure STA linearises to s_dd + (alpha/eps) s = 0,
 an undamped oscillation that the attitude loop's lag destabilises
 (measured on the outdoor quadrotor: a growing +-3 m oscillation).
 
-Two adapters read the same core: ``attitude_command`` (T, phi_d, theta_d,
-psi_d) for the outdoor quadrotor's attitude controller and
-``ardrone_command`` (phi_d, theta_d, zdot_d, psidot_d) for the AR.Drone,
-with the repulsive term of (4.24) entering through ``angle_offset``.
+Three adapters read the same core: ``attitude_setpoint`` (phi_d, theta_d,
+psi_d, z_d, zdot_d), the set-point of the outdoor quadrotor's embedded PD
+(`systems.controllers.attitude`, its ``setpoint`` input);
+``ardrone_command`` (phi_d, theta_d, zdot_d, psidot_d) for the AR.Drone;
+``attitude_command`` (T_d, phi_d, theta_d, psi_d), the thrust and angles
+of (4.18)-(4.21) for an attitude loop that takes a thrust. The repulsive
+term of (4.24) enters through ``angle_offset``.
 """
 
 from __future__ import annotations
@@ -104,12 +107,22 @@ class SuperTwistingGains:
 
 @dataclass(frozen=True)
 class SlidingModeParams:
-    """Controller configuration; ``mass`` and ``gravity`` of the airframe."""
+    """Controller configuration; ``mass`` and ``gravity`` of the airframe.
+
+    The defaults are the thesis's AR.Drone loop (Table 4.1, the sliding
+    mode of 4.5.1 holding z itself); the outdoor quadrotor flies
+    `blocks.vehicles.outdoor_sliding_mode` (k2 = 3, ``vertical =
+    "external"``), which says why.
+
+    law: ``twisting`` (4.4)-(4.7) or ``super_twisting`` (4.5.1, 7.3).
+    vertical: who holds the altitude. ``sliding_mode``: this controller
+        (the z channel like x and y). ``external``: an on-board altitude
+        loop (the outdoor platform's embedded PD, ch. 2.1.1); the z channel
+        then gives u_z = m (g + zdd_d) and its integrators stay at zero
+        instead of winding up.
+    """
 
     law: Literal["twisting", "super_twisting"] = "twisting"
-    # "external": an on-board altitude loop holds z (the outdoor platform's
-    # embedded PD, ch. 2.1.1); the z channel then gives u_z = m (g + zdd_d)
-    # and its integrators stay at zero instead of winding up.
     vertical: Literal["sliding_mode", "external"] = "sliding_mode"
     twisting: TwistingGains = field(default_factory=TwistingGains)
     super_twisting: SuperTwistingGains = field(
@@ -236,6 +249,9 @@ class SlidingModeController(LeafSystem):
     (4.20)-(4.21) at the estimated yaw psi (the AR.Drone's phi_d, theta_d
     are body-frame tilts: with a moving psi_d the body lags it); unconnected,
     the constant ``yaw_d`` is used in both, as in the thesis.
+    ``attitude_setpoint`` = (phi_d, theta_d, psi_d [rad], z_d [m],
+    zdot_d [m/s]) with z_d, zdot_d the reference's: the embedded PD's
+    ``setpoint`` (`AttitudeAltitudeController`);
     ``attitude_command`` = (T_d [N], phi_d, theta_d, psi_d);
     ``ardrone_command`` = (phi_d, theta_d, zdot_d, psidot_d) with
     zdot_d = zdot + tau_vz (u_z / m - g) (the AR.Drone's vertical-speed loop
