@@ -5,48 +5,56 @@
           +------------- state ------ QuadrotorPlant
 
 True state feedback (ch. 2.1: the DSP's PD attitude stabilisation and PD
-altitude regulation with automatic take-off and landing routines).
+altitude regulation with automatic take-off and landing routines): the
+outdoor quadrotor block (`blocks.vehicles.add_outdoor_quadrotor`, calm air
+by default) and the mode manager.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from pydrake.systems.framework import DiagramBuilder
-
-from systems.controllers.attitude import (
-    AttitudeAltitudeController,
-    AttitudeGains,
-)
+from blocks.block import RunConfig
+from blocks.vehicles import OutdoorQuadrotorConfig, add_outdoor_quadrotor
+from blocks.wiring import Builder
+from systems.controllers.attitude import AttitudeAltitudeController
 from systems.controllers.flight_modes import FlightModeManager, FlightModeParams
-from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
+from systems.plants.quadrotor import QuadrotorPlant
+from systems.plants.wind import WindParams
+
+
+@dataclass(frozen=True)
+class TakeoffDiagramConfig(OutdoorQuadrotorConfig, RunConfig):
+    """The run's fields and the outdoor quadrotor's section, with
+
+    plant_time_step: the plant's RK4 step [s] (300 Hz here).
+    wind: none by default (the take-off of ch. 2.1 in calm air).
+    flight_modes: take-off/landing schedule and ramps (system
+        ``flight_modes``).
+    """
+
+    plant_time_step: float = 1.0 / 300.0
+    wind: WindParams | None = None
+    flight_modes: FlightModeParams = field(default_factory=FlightModeParams)
 
 
 @dataclass
 class TakeoffHandles:
-    builder: DiagramBuilder
+    builder: Builder
     plant: QuadrotorPlant
     controller: AttitudeAltitudeController
     modes: FlightModeManager
 
 
-def build_takeoff_hover_land(*, quadrotor: QuadrotorParams,
-                             attitude: AttitudeGains,
-                             flight_modes: FlightModeParams,
-                             physics_step: float) -> TakeoffHandles:
+def build_takeoff_hover_land(config: TakeoffDiagramConfig) -> TakeoffHandles:
     """The plant on the floor at the origin, its PD loops and mode manager."""
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem(
-        "quadrotor", QuadrotorPlant(quadrotor, time_step=physics_step))
-    controller = builder.AddNamedSystem(
-        "attitude_altitude_pd", AttitudeAltitudeController(attitude, quadrotor))
-    modes = builder.AddNamedSystem("flight_modes",
-                                   FlightModeManager(flight_modes))
-    builder.Connect(plant.GetOutputPort("state"), modes.GetInputPort("state"))
-    builder.Connect(plant.GetOutputPort("state"),
-                    controller.GetInputPort("state"))
-    builder.Connect(modes.GetOutputPort("setpoint"),
-                    controller.GetInputPort("setpoint"))
-    builder.Connect(controller.GetOutputPort("thrust_torque"),
-                    plant.GetInputPort("thrust_torque"))
-    return TakeoffHandles(builder, plant, controller, modes)
+    b = Builder()
+    vehicle = add_outdoor_quadrotor(b, config, initial_state=None,
+                                    run_seed=config.seed)
+    modes = b.AddNamedSystem("flight_modes",
+                             FlightModeManager(config.flight_modes))
+    b.Connect(vehicle["state"], modes.GetInputPort("state"))
+    b.Connect(modes.GetOutputPort("setpoint"), vehicle.input("setpoint"))
+    vehicle.fly_on(b)
+    return TakeoffHandles(b, vehicle.system("plant"),
+                          vehicle.system("attitude"), modes)

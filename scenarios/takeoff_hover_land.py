@@ -11,21 +11,21 @@ state feedback.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from blocks.logs import log_truth
-from diagrams.takeoff_hover_land import build_takeoff_hover_land
-from systems.controllers.attitude import AttitudeGains
+from blocks.logs import THRUST_TORQUE, log_command, log_truth
+from diagrams.takeoff_hover_land import (
+    TakeoffDiagramConfig,
+    build_takeoff_hover_land,
+)
 from systems.controllers.flight_modes import (
     LANDED,
     LANDING,
     MISSION,
     MODE_NAMES,
-    FlightModeParams,
 )
-from systems.plants.quadrotor import QuadrotorParams
 from uavlab.config import require
 from uavlab.metrics import metric, not_reached
 from uavlab.plotting import figure, save
@@ -35,36 +35,29 @@ from uavlab.simulate import truth_check
 
 
 @dataclass(frozen=True)
-class TakeoffConfig:
+class TakeoffConfig(TakeoffDiagramConfig):
     """`takeoff-hover-land` configuration.
 
     duration: simulated seconds (long enough for the landing to finish).
-    seed: unused (deterministic), kept for uniformity.
+    seed: seeds the wind (with ``wind`` set); calm air is deterministic.
     quadrotor: the outdoor platform's rigid body (ch. 2.1).
+    plant_time_step: the plant's RK4 step [s].
     attitude: the embedded PD gains.
+    wind: the gusty wind (Fig. 3-3); null: calm air.
     flight_modes: take-off/landing schedule and ramps.
-    physics_step: the plant's RK4 step [s].
     log_period: logging period [s].
     """
 
     duration: float = 30.0
-    seed: int = 0
-    quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
-    attitude: AttitudeGains = field(default_factory=AttitudeGains)
-    flight_modes: FlightModeParams = field(default_factory=FlightModeParams)
-    physics_step: float = 1.0 / 300.0
     log_period: float = 0.01
 
     def __post_init__(self):
-        require(0 < self.physics_step <= 0.01, "physics_step",
-                "must be in (0, 0.01] s")
+        super().__post_init__()
         require(self.log_period > 0, "log_period", "must be > 0 s")
 
 
 def build(config: TakeoffConfig, session) -> BuiltRun:
-    h = build_takeoff_hover_land(
-        quadrotor=config.quadrotor, attitude=config.attitude,
-        flight_modes=config.flight_modes, physics_step=config.physics_step)
+    h = build_takeoff_hover_land(config)
     rec = SignalRecorder(h.builder)
     log_truth(rec, h.plant.GetOutputPort("state"), config.log_period)
     rec.add("setpoint", h.modes.GetOutputPort("setpoint"),
@@ -72,8 +65,8 @@ def build(config: TakeoffConfig, session) -> BuiltRun:
             period=config.log_period)
     rec.add("mode", h.modes.GetOutputPort("mode"), {"mode": 0},
             period=config.log_period)
-    rec.add("thrust_torque", h.controller.GetOutputPort("thrust_torque"),
-            {"thrust": 0, "torque": slice(1, 4)}, period=config.log_period)
+    log_command(rec, h.controller.GetOutputPort("thrust_torque"),
+                THRUST_TORQUE, config.log_period, "thrust_torque")
     return BuiltRun(h.builder.Build(), rec, check=truth_check(h.plant),
                     handles=h)
 
@@ -206,7 +199,8 @@ SCENARIO = Scenario(
     replay=replay,
     thesis_reference="ch. 2.1",
     min_duration=phases_duration,
-    randomness=lambda config: False,  # no noise source: deterministic
+    # calm air has no noise source: the seed moves nothing
+    randomness=lambda config: config.wind is not None,
 )
 main = SCENARIO.main
 

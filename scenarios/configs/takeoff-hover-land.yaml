@@ -4,7 +4,7 @@
 # with --config FILE, or set one key with --set key=value (`uavlab run
 # takeoff-hover-land --help` lists them).
 duration: 30.0  # simulated seconds (long enough for the landing to finish) [s]
-seed: 0  # unused (deterministic), kept for uniformity
+seed: 0  # seeds the wind (with `wind` set); calm air is deterministic
 quadrotor:  # the outdoor platform's rigid body (ch. 2.1)
   mass: 1.38  # 1.38 kg including the 0.46 kg battery (ch. 2.1.1)
   inertia: [0.016, 0.016, 0.03]  # not given by the thesis
@@ -15,6 +15,7 @@ quadrotor:  # the outdoor platform's rigid body (ch. 2.1)
   ground: true  # flat floor at z = 0 (see the module docstring)
   ground_time_constant: 0.02  # how fast skidding, rotation and tilt die out on the floor [s]
   ground_penalty_frequency: 300.0  # natural frequency of the critically damped penalty that pushe... [rad/s]
+plant_time_step: 0.0033333333333333335  # the plant's RK4 step [s]
 attitude:  # the embedded PD gains
   k_p_att: 3.6  # roll and pitch [N m/rad]
   k_d_att: 0.384  # roll and pitch [N m s/rad]
@@ -25,6 +26,7 @@ attitude:  # the embedded PD gains
   max_thrust_to_weight: 2.0  # motor saturation
   max_tilt_compensation: 2.0  # the 1/(cos phi cos theta) factor is capped (at ~60 deg of com...
   period: 0.006666666666666667  # the DSP loop, at the IMU's 150 Hz (ch. 2.1.1) [s]
+wind: null  # the gusty wind (Fig. 3-3); null: calm air
 flight_modes:  # take-off/landing schedule and ramps
   takeoff_time: 1.0  # when the ground station commands them (land_time = inf: never)
   land_time: 20.0  # when the ground station commands them (land_time = inf: never)
@@ -36,5 +38,4 @@ flight_modes:  # take-off/landing schedule and ramps
   touchdown_height: 0.01  # measured height counted as on the floor [m]
   landed_setpoint: -0.3  # altitude set-point while landed, below the floor [m]
   period: 0.01  # the manager's update rate [s]
-physics_step: 0.0033333333333333335  # the plant's RK4 step [s]
 log_period: 0.01  # logging period [s]
