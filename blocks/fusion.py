@@ -18,8 +18,12 @@ from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 
 from blocks.block import Block, Section
-from blocks.estimators import RigidBody, add_fusion_estimator
-from blocks.wiring import require_signals
+from blocks.estimators import (
+    FUSION_ESTIMATORS,
+    RigidBody,
+    add_fusion_estimator,
+)
+from blocks.wiring import CompositionError, require_signals
 
 # what every 12-state fusion estimator reads (its REQUIRED_INPUTS) and the
 # prediction's input (3.13)
@@ -47,7 +51,8 @@ def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
                             run_seed: int, assume_hover_thrust: bool = False
                             ) -> dict[str, Block]:
     """One estimator per name in ``kinds`` (system and name the same),
-    in that order; returns name -> estimator `Block`.
+    in that order; returns name -> estimator `Block`. An unknown name is
+    a `CompositionError` naming the known ones.
 
     ``sources`` must provide `ESTIMATOR_INPUTS` and ``thrust_torque`` (a
     vehicle block gives it): the prediction (3.13) integrates the applied
@@ -57,6 +62,10 @@ def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
     needed = ESTIMATOR_INPUTS + (() if assume_hover_thrust
                                  else ("thrust_torque",))
     for kind in kinds:
+        if kind not in FUSION_ESTIMATORS:
+            raise CompositionError(
+                f"no estimator '{kind}'; the fusion estimators are "
+                f"{'|'.join(FUSION_ESTIMATORS)}")
         require_signals(sources, needed, f"estimator '{kind}'")
     return {kind: add_fusion_estimator(
         builder, kind, sources, body=body, initial_state=initial_state,

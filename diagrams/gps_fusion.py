@@ -24,10 +24,9 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
-import numpy as np
-
 from blocks import Block
 from blocks.block import RunConfig
+from blocks.control import add_reference, add_sliding_mode
 from blocks.estimators import FUSION_ESTIMATORS, RigidBody
 from blocks.fusion import FusionConfig, apply_fusion_estimators
 from blocks.sensors import GpsConfig, InertialSensorsConfig, apply_gps
@@ -42,7 +41,7 @@ from systems.controllers.sliding_mode import (
     SlidingModeParams,
 )
 from systems.estimators.fusion_system import FusionParams
-from systems.references import ReferenceConfig, ReferenceSource, make_reference
+from systems.references import ReferenceConfig, ReferenceSource
 from systems.sensors.altimeter import BarometerParams
 
 ESTIMATORS = FUSION_ESTIMATORS  # the estimators added, in this order
@@ -113,11 +112,8 @@ def build_gps_fusion(config: GpsFusionDiagramConfig,
     """Adds and wires every system (``estimators``: the names to add,
     default `ESTIMATORS`); every noise source seeded from ``config.seed``."""
     c, b = config, Builder()
-    ref = make_reference(c.reference)
-    x0 = np.zeros(12)
-    x0[0:3] = ref.evaluate(0.0)[0]
-    x0[5] = c.controller.yaw_d
-    source = b.AddNamedSystem("reference", ReferenceSource(ref))
+    ref = add_reference(b, c.reference, yaw=c.controller.yaw_d)
+    x0 = ref.params["initial_state"]
     vehicle = add_outdoor_quadrotor(b, c, initial_state=x0, run_seed=c.seed,
                                     sensors=c)
     sensors = vehicle.merged(apply_gps(b, c, vehicle["state"],
@@ -125,20 +121,19 @@ def build_gps_fusion(config: GpsFusionDiagramConfig,
     ests = apply_fusion_estimators(
         b, c, ESTIMATORS if estimators is None else estimators, sensors,
         body=RigidBody.of(c.quadrotor), initial_state=x0, run_seed=c.seed)
-    smc = b.AddNamedSystem("sliding_mode", SlidingModeController(c.controller))
-    other = "super_twisting" if c.controller.law == "twisting" else "twisting"
-    shadow = b.AddNamedSystem("shadow_sliding_mode", SlidingModeController(
-        dataclasses.replace(c.controller, law=other)))
     fb = (None if c.feedback == "truth"
           else ests[c.feedback]["estimated_state"])
-    for ctrl in (smc, shadow):
-        b.Connect(vehicle["state"] if fb is None else fb,
-                  ctrl.GetInputPort("estimated_state"))
-        b.Connect(source.GetOutputPort("reference"),
-                  ctrl.GetInputPort("reference"))
-    b.Connect(smc.GetOutputPort("attitude_setpoint"),
-              vehicle.input("setpoint"))
+    other = "super_twisting" if c.controller.law == "twisting" else "twisting"
+    smc, shadow = (add_sliding_mode(
+        b, p, feedback=vehicle["state"] if fb is None else fb,
+        reference=ref["reference"], name=name) for name, p in (
+        ("sliding_mode", c.controller),
+        ("shadow_sliding_mode", dataclasses.replace(c.controller, law=other))))
+    b.Connect(smc["attitude_setpoint"], vehicle.input("setpoint"))
     vehicle.fly_on(b, fb)
-    return GpsFusionHandles(b, vehicle.system("plant"), source, smc, shadow,
+    return GpsFusionHandles(b, vehicle.system("plant"),
+                            ref.system("reference"),
+                            smc.system("controller"),
+                            shadow.system("controller"),
                             vehicle.system("attitude"),
                             vehicle.system("wind"), sensors, ests)

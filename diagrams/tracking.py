@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from blocks.block import Block, RunConfig
+from blocks.control import add_pd_position, add_reference
 from blocks.estimators import FUSION_ESTIMATORS, RigidBody
 from blocks.fusion import FusionConfig, apply_fusion_estimators
 from blocks.sensors import (
@@ -31,7 +32,7 @@ from blocks.vehicles import ArDroneConfig, add_ardrone
 from blocks.wiring import Builder
 from systems.controllers.pd import PDGains, PDPositionController
 from systems.plants.ardrone import ArDrone
-from systems.references import ReferenceConfig, ReferenceSource, make_reference
+from systems.references import ReferenceConfig, ReferenceSource
 from systems.validation import require
 
 FEEDBACKS = ("truth",) + FUSION_ESTIMATORS
@@ -92,15 +93,13 @@ def build_tracking(config: TrackingDiagramConfig) -> TrackingHandles:
     """Adds the systems to a new builder and wires them; the sensors and the
     estimator only when ``feedback`` names an estimator."""
     c, b = config, Builder()
-    ref = make_reference(c.reference)
-    x0 = initial_state_at(ref)
-    source = b.AddNamedSystem("reference", ReferenceSource(ref))
+    ref = add_reference(b, c.reference)
+    x0 = ref.params["initial_state"]
     closed = c.feedback != "truth"
     drone = add_ardrone(b, c, initial_state=x0, run_seed=c.seed,
                         sensors=c if closed else None)
-    pd = b.AddNamedSystem("pd_controller", PDPositionController(c.controller))
-    h = TrackingHandles(b, drone.system("plant"), pd, source,
-                        feedback=drone["state"])
+    h = TrackingHandles(b, drone.system("plant"), None,
+                        ref.system("reference"), feedback=drone["state"])
     if closed:
         h.sensors = drone.merged(apply_motion_capture(
             b, c, drone["state"], run_seed=c.seed))
@@ -108,7 +107,8 @@ def build_tracking(config: TrackingDiagramConfig) -> TrackingHandles:
             b, c, (c.feedback,), h.sensors, body=RigidBody.of(c.drone),
             initial_state=x0, run_seed=c.seed)[c.feedback]
         h.feedback = h.estimator["estimated_state"]
-    b.Connect(source.GetOutputPort("reference"), pd.GetInputPort("reference"))
-    b.Connect(h.feedback, pd.GetInputPort("state"))
-    b.Connect(pd.GetOutputPort("command"), drone.input("command"))
+    pd = add_pd_position(b, c.controller, feedback=h.feedback,
+                         reference=ref["reference"])
+    b.Connect(pd["command"], drone.input("command"))
+    h.controller = pd.system("controller")
     return h
