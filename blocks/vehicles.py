@@ -48,11 +48,11 @@ from blocks.wiring import CompositionError, require_signals
 class ArDroneConfig(Section):
     """The AR.Drone block's section.
 
-    drone: the AR.Drone's body, firmware limits and autopilot (system
+    ardrone: the AR.Drone's body, firmware limits and autopilot (system
         ``ardrone``).
     """
 
-    drone: ArDroneParams = field(default_factory=ArDroneParams)
+    ardrone: ArDroneParams = field(default_factory=ArDroneParams)
 
 
 @dataclass(frozen=True)
@@ -154,7 +154,7 @@ def add_ardrone(builder, config: ArDroneConfig, *, initial_state,
     autopilot applies: an estimator's prediction input) and the sensors'
     signals. Inputs: ``command`` (4), ``external_force`` (3, world).
     """
-    plant = builder.AddNamedSystem(name, ArDrone(config.drone,
+    plant = builder.AddNamedSystem(name, ArDrone(config.ardrone,
                                                  initial_state=initial_state))
     vehicle = Vehicle(
         systems={"plant": plant},

@@ -42,7 +42,9 @@ from blocks.face import (
     add_true_relative_position,
     frames_read_every,
 )
-from blocks.sensors import add_inertial_sensors
+from blocks.sensors import InertialSensorsConfig
+from blocks.vehicles import ArDroneConfig, add_ardrone
+from blocks.wiring import Builder
 from systems.controllers.face_following import (
     FaceFollowingController,
     FaceFollowingParams,
@@ -50,12 +52,9 @@ from systems.controllers.face_following import (
 from systems.estimators.kalman import FaceTrackerParams
 from systems.estimators.lowpass import ChebyshevParams
 from systems.estimators.luenberger import LuenbergerParams
-from systems.plants.ardrone import ArDrone, ArDroneParams
+from systems.plants.ardrone import ArDrone
 from systems.plants.walker import WalkerParams, add_room_renderer, add_walker
-from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import CameraParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.face_detection import FaceDetectionParams
 
 
@@ -76,9 +75,8 @@ class FaceFollowerHandles:
 def build_face_follower(*, walker: WalkerParams, lighting: float,
                         camera: CameraParams, detection: FaceDetectionParams,
                         tracker: FaceTrackerParams, face_diameter: float,
-                        ardrone: ArDroneParams, imu: ImuParams,
-                        optic_flow: OpticFlowParams,
-                        ultrasonic: UltrasonicParams,
+                        vehicle: ArDroneConfig,
+                        sensors: InertialSensorsConfig,
                         luenberger: LuenbergerParams,
                         chebyshev: ChebyshevParams,
                         control: FaceFollowingParams, altitude_rate: str,
@@ -87,17 +85,19 @@ def build_face_follower(*, walker: WalkerParams, lighting: float,
     """The closed loop of Fig. 5-2: the drone starts hovering with its
     camera ``control.distance`` in front of the walker's face; the
     controller reads the estimator named by ``altitude_rate``
-    (``luenberger`` | ``chebyshev``). ``windowed_camera``: the camera
+    (``luenberger`` | ``chebyshev``). ``vehicle``, ``sensors``: the
+    AR.Drone's and its inertial sensors' sections. ``windowed_camera``: the camera
     renders only the window the detector reads next (its ROI around the
     tracker's prediction; the full frame while no face is tracked:
     `WindowedColorCamera`), else the whole frame."""
-    b = DiagramBuilder()
+    b = Builder()
     scene_graph = b.AddSystem(SceneGraph())
     add_room_renderer(scene_graph, lighting=lighting)
     walker_sys = add_walker(b, scene_graph, walker)
     x0 = initial_drone_state(walker, control.distance, camera)
-    plant = b.AddNamedSystem("ardrone", ArDrone(ardrone, x0))
-    state = plant.GetOutputPort("state")
+    drone = add_ardrone(b, vehicle, initial_state=x0, run_seed=seed,
+                        sensors=sensors)
+    plant, state = drone.system("plant"), drone["state"]
 
     # Only the frames the detector reads are rendered (every n-th).
     cam = add_drone_camera(b, scene_graph, state, camera=camera,
@@ -112,9 +112,7 @@ def build_face_follower(*, walker: WalkerParams, lighting: float,
         connect_window(b, cam, face["render_window"])
     truth = add_true_relative_position(
         b, state, walker_sys.GetOutputPort("face_position"), camera=camera)
-    sensors = add_inertial_sensors(b, state, run_seed=seed, imu=imu,
-                                   optic_flow=optic_flow,
-                                   ultrasonic=ultrasonic)
+    sensors = drone
     altitude = add_altitude_rate_estimators(
         b, sensors["altitude"], luenberger=luenberger, chebyshev=chebyshev,
         initial_altitude=x0[2], select=altitude_rate)

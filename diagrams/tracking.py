@@ -104,7 +104,7 @@ def build_tracking(config: TrackingDiagramConfig) -> TrackingHandles:
         h.sensors = drone.merged(apply_motion_capture(
             b, c, drone["state"], run_seed=c.seed))
         h.estimator = apply_fusion_estimators(
-            b, c, (c.feedback,), h.sensors, body=RigidBody.of(c.drone),
+            b, c, (c.feedback,), h.sensors, body=RigidBody.of(c.ardrone),
             initial_state=x0, run_seed=c.seed)[c.feedback]
         h.feedback = h.estimator["estimated_state"]
     pd = add_pd_position(b, c.controller, feedback=h.feedback,

@@ -51,14 +51,14 @@ import numpy as np
 
 from blocks.face import TrackerTuning, chebyshev_for, luenberger_for
 from blocks.face import relative_position_params as _relative_position_params
+from blocks.block import RunConfig
 from blocks.logs import ARDRONE_COMMAND, log_command, log_truth
 from blocks.seeding import seeded
+from blocks.sensors import InertialSensorsConfig
+from blocks.vehicles import ArDroneConfig
 from systems.controllers.face_following import FaceFollowingParams
-from systems.plants.ardrone import ArDroneParams
 from systems.plants.walker import WalkerParams
 from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.face_detection import FaceDetectionParams
 from uavlab.config import require
 from uavlab.recording import SignalRecorder
@@ -76,11 +76,14 @@ def _altimeter() -> UltrasonicParams:
 
 
 @dataclass(frozen=True)
-class FaceFollowerConfig:
-    """The experiment of ch. 5.5."""
+class FaceFollowerConfig(InertialSensorsConfig, ArDroneConfig, RunConfig):
+    """The experiment of ch. 5.5: the run's fields, the AR.Drone's and its
+    inertial sensors' sections (`blocks.vehicles`, `blocks.sensors`; the
+    ultrasonic is the AR.Drone's own, `_altimeter`) and the face chain's
+    fields below."""
 
     duration: float = 50.0  # the walker's whole programme (49 s)
-    seed: int = 0
+    ultrasonic: UltrasonicParams = field(default_factory=_altimeter)
     walker: WalkerParams = field(default_factory=WalkerParams)
     camera_rate: float = 30.0  # forward camera [Hz] (ch. 2.2.1)
     # Only the frames the detector reads are rendered (every other one at
@@ -98,14 +101,11 @@ class FaceFollowerConfig:
     luenberger_bandwidth: float = 8.0  # double pole of (5.20) [rad/s]
     chebyshev_ripple: float = 0.5  # [dB]
     chebyshev_cutoff: float = 8.0  # [Hz] (5.17)
-    ardrone: ArDroneParams = field(default_factory=ArDroneParams)
-    imu: ImuParams = field(default_factory=ImuParams)
-    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
-    altimeter: UltrasonicParams = field(default_factory=_altimeter)
     log_period: float = 0.01  # truth and command [s]
     frames_at: tuple[float, ...] = (4.0, 12.0, 20.0, 40.0)  # Fig. 5-4 [s]
 
     def __post_init__(self):
+        super().__post_init__()
         require(self.camera_rate > 0, "camera_rate", "must be > 0 Hz")
         require(self.lighting > 0, "lighting", "must be > 0")
         require(self.face_diameter > 0, "face_diameter", "must be > 0 m")
@@ -117,7 +117,7 @@ class FaceFollowerConfig:
                 and abs(ratio - round(ratio)) < 1e-9, "detection.rate",
                 f"must divide the camera rate {self.camera_rate} Hz "
                 "(e.g. 30, 15, 10, 6)")
-        require(self.chebyshev_cutoff < 0.5 * self.altimeter.rate_hz,
+        require(self.chebyshev_cutoff < 0.5 * self.ultrasonic.rate_hz,
                 "chebyshev_cutoff", "must be below half the altimeter rate")
 
     # --- the systems' parameters, derived -------------------------------
@@ -143,10 +143,10 @@ class FaceFollowerConfig:
                                    face_diameter=self.face_diameter)
 
     def luenberger_params(self):
-        return luenberger_for(self.altimeter, self.luenberger_bandwidth)
+        return luenberger_for(self.ultrasonic, self.luenberger_bandwidth)
 
     def chebyshev_params(self):
-        return chebyshev_for(self.altimeter, cutoff=self.chebyshev_cutoff,
+        return chebyshev_for(self.ultrasonic, cutoff=self.chebyshev_cutoff,
                              ripple=self.chebyshev_ripple)
 
 
@@ -159,8 +159,7 @@ def build(config: FaceFollowerConfig, session=None) -> BuiltRun:
     h = build_face_follower(
         walker=c.walker, lighting=c.lighting, camera=camera,
         detection=c.detection, tracker=c.tracker_params(camera),
-        face_diameter=c.face_diameter, ardrone=c.ardrone, imu=c.imu,
-        optic_flow=c.optic_flow, ultrasonic=c.altimeter,
+        face_diameter=c.face_diameter, vehicle=c, sensors=c,
         luenberger=c.luenberger_params(), chebyshev=c.chebyshev_params(),
         control=c.control, altitude_rate=c.altitude_rate, seed=c.seed,
         windowed_camera=c.windowed_camera)
@@ -182,7 +181,7 @@ def build(config: FaceFollowerConfig, session=None) -> BuiltRun:
     _log_mux(b, rec, "altitude", [
         ("luenberger", h.altitude["altitude_state_luenberger"], 2),
         ("chebyshev", h.altitude["altitude_state_chebyshev"], 2),
-        ("measured", h.sensors["altitude"], 1)], c.altimeter.period)
+        ("measured", h.sensors["altitude"], 1)], c.ultrasonic.period)
     log_command(rec, h.controller.GetOutputPort("command"), ARDRONE_COMMAND,
                 c.log_period)
     diagram = b.Build()
@@ -348,7 +347,7 @@ def has_randomness(config: FaceFollowerConfig) -> bool:
     imu = any(v > 0 for k, v in vars(config.imu).items()
               if k.endswith("_std"))
     return (imu or config.optic_flow.noise_std > 0
-            or config.altimeter.noise_std > 0
+            or config.ultrasonic.noise_std > 0
             or config.detection.noise_std > 0)
 
 

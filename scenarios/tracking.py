@@ -52,7 +52,7 @@ class TrackingConfig(TrackingDiagramConfig):
         (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) on the sensors below.
     reference: the path (``reference.shape=circle|lemniscate``, size,
         radius, period, altitude).
-    drone: the AR.Drone's body, firmware limits and autopilot.
+    ardrone: the AR.Drone's body, firmware limits and autopilot.
     controller: PD gains (5.13)-(5.15).
     imu, optic_flow, ultrasonic, barometer, mocap: the sensors an
         estimator reads; ``sensors.profile=realistic`` turns on their
@@ -304,7 +304,7 @@ def replay(config: TrackingConfig, log, rep) -> None:
     rep.add_trajectory_line("reference", log["reference/position"], BLUE)
     rep.add_trajectory_line("flown_path", log["truth/position"], ORANGE)
     rep.add_drone("drone", log["truth/t"], log["truth/position"],
-                  log["truth/rpy"], arm_length=config.drone.arm_length)
+                  log["truth/rpy"], arm_length=config.ardrone.arm_length)
     # Replay.save frames the camera on the paths' bounding box.
 
 

@@ -34,7 +34,7 @@ controller:  # PD gains (5.13)-(5.15)
   gravity: 9.81  # g (T/m at hover) [m/s^2]
   max_tilt: 0.52  # clip of phi_d, theta_d (the firmware's 30 deg ceiling [rad]
   period: 0.01  # control rate, 100 Hz (ch. 2.2.1) [s]
-drone:  # the AR.Drone's body, firmware limits and autopilot
+ardrone:  # the AR.Drone's body, firmware limits and autopilot
   mass: 0.42  # 0.42 kg (ch. 2.2.1, indoor hull, 53 x 52 cm)
   inertia: [0.0022, 0.0029, 0.0048]  # estimated for the 0.42 kg, 53 x 52 cm airframe (motors at ~0....
   arm_length: 0.18

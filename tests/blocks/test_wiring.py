@@ -46,7 +46,7 @@ def test_no_position_source_names_the_signal_and_its_provider():
     drone = _drone(b)
     with pytest.raises(CompositionError) as e:
         apply_fusion_estimators(b, FusionConfig(), ("ekf",), drone,
-                                body=RigidBody.of(ArDroneConfig().drone),
+                                body=RigidBody.of(ArDroneConfig().ardrone),
                                 initial_state=np.zeros(12), run_seed=0)
     text = str(e.value)
     assert "estimator 'ekf' needs the signal 'position_fix'" in text
@@ -59,7 +59,7 @@ def test_thrust_torque_is_required_unless_hover_is_asked_for():
     sources = drone.merged(apply_motion_capture(b, MocapConfig(),
                                                 drone["state"], run_seed=0))
     del sources.outputs["thrust_torque"]
-    kw = dict(body=RigidBody.of(ArDroneConfig().drone),
+    kw = dict(body=RigidBody.of(ArDroneConfig().ardrone),
               initial_state=np.zeros(12), run_seed=0)
     with pytest.raises(CompositionError, match="'thrust_torque'.*vehicle"):
         apply_fusion_estimators(b, FusionConfig(), ("ekf",), sources, **kw)

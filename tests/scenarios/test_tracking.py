@@ -38,7 +38,7 @@ def test_replay_written_and_same_log_twice(tmp_path):
 
 def test_unstable_autopilot_is_stopped_saying_when_and_which(tmp_path):
     # An attitude loop far too fast for the 200 Hz RK4 physics step blows up.
-    r = run_scenario("tracking", overrides=["drone.attitude_frequency=1000"],
+    r = run_scenario("tracking", overrides=["ardrone.attitude_frequency=1000"],
                      duration=20.0, out=tmp_path, quiet=True, replay=False)
     assert r.diverged is not None
     assert "first at t = " in r.diverged and "roll" in r.diverged

@@ -131,10 +131,10 @@ def test_run_probes_are_one_line_exit_2(tmp_path, capsys, monkeypatch,
     for args, words in [
         (["gps-fusion", "--set", f"pf.particles={10 ** 32}"],
          "pf.particles"),
-        (["tracking", "--set", "drone.substeps=100000"], "drone.substeps"),
+        (["tracking", "--set", "ardrone.substeps=100000"], "ardrone.substeps"),
         (["tracking", "--set", "log_period=1e-9"], "log_period"),
-        (["tracking", "--set", "drone.command_period=1e-9"],
-         "drone.command_period"),
+        (["tracking", "--set", "ardrone.command_period=1e-9"],
+         "ardrone.command_period"),
         (["tracking", "--config", deep_yaml], "deeper than 32"),
     ]:
         code, lines = _main(capsys, "run", *args, "--out", out)
