@@ -30,12 +30,10 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
 from blocks import Block
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
-)
-from blocks.sensors import add_inertial_sensors
+from blocks.wiring import Builder
+from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.fusion import FusionConfig, apply_fusion_estimators
+from blocks.sensors import InertialSensorsConfig, apply_inertial_sensors
 from blocks.visual import (
     ForwardCameraParams,
     RoomParams,
@@ -52,8 +50,6 @@ from systems.controllers.swing_free_3d import (
     SwingFree3dController,
     SwingFree3dParams,
 )
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.cable_payload import (
     AddCablePayloadQuadrotor,
     CablePayloadHandles,
@@ -61,9 +57,6 @@ from systems.plants.cable_payload import (
 )
 from systems.plants.drone_geometry import add_drone_geometry
 from systems.references import ReferenceSource
-from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 
 CONTROLLERS = ("ida_pbc", "baseline", "swing_free_3d")
 LOCALIZATIONS = ("truth", "slam") + FUSION_ESTIMATORS
@@ -104,24 +97,21 @@ def build_payload_transport(
         room_centre=(0.0, 0.0),
         camera: ForwardCameraParams = ForwardCameraParams(),
         visual: VisualLocalizationParams = VisualLocalizationParams(),
-        imu: ImuParams = ImuParams(),
-        optic_flow: OpticFlowParams = OpticFlowParams(),
-        ultrasonic: UltrasonicParams = UltrasonicParams(),
-        fusion: FusionParams = FusionParams(),
-        pf: ParticleFilterParams = ParticleFilterParams(), seed: int = 0
+        sensors: InertialSensorsConfig = InertialSensorsConfig(),
+        estimators: FusionConfig = FusionConfig(), seed: int = 0
 ) -> PayloadTransportHandles:
     """``reference``: an object with ``evaluate(t) -> (p, v, a)`` (the
     square of :mod:`systems.references.waypoints`). The drone starts
     hovering at the reference's start with the load hanging at rest.
     ``localization``: truth | slam | ekf | pf | bias_ekf (see the module
     doc); ``room`` (centred on ``room_centre``, front wall along +x),
-    ``camera``, ``visual``, ``imu``, ``optic_flow``, ``ultrasonic``,
-    ``fusion`` and ``pf`` are the localization chain's, unused with
-    ``truth``. Every noise source is seeded from ``seed``."""
+    ``camera``, ``visual``, ``sensors`` (the inertial sensors' section)
+    and ``estimators`` (the fusion estimators' section) are the
+    localization chain's, unused with ``truth``. Every noise source is seeded from ``seed``."""
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
                          f"{'|'.join(LOCALIZATIONS)}, got {localization!r}")
-    builder = DiagramBuilder()
+    builder = Builder()
     source = builder.AddNamedSystem("reference", ReferenceSource(reference))
     handles = AddCablePayloadQuadrotor(builder, plant, time_step=time_step,
                                        visuals=localization == "truth")
@@ -137,9 +127,8 @@ def build_payload_transport(
         state = handles.state_output
         add_room(handles.scene_graph, room, centre=room_centre)
         drone = add_drone_geometry(builder, handles.scene_graph, state)
-        h.inertial = add_inertial_sensors(
-            builder, state, run_seed=seed, imu=imu, optic_flow=optic_flow,
-            ultrasonic=ultrasonic)
+        h.inertial = apply_inertial_sensors(builder, sensors, state,
+                                            run_seed=seed)
         h.visual = add_visual_localization(
             builder, handles.scene_graph, drone_frame_id=drone.frame_id,
             inertial=h.inertial, initial_state=x0, run_seed=seed,
@@ -151,9 +140,9 @@ def build_payload_transport(
         sources.outputs["thrust_torque"] = law.GetOutputPort("thrust_torque")
         body = RigidBody(mass=plant.total_mass, gravity=plant.gravity,
                          inertia=tuple(plant.inertia))
-        h.estimators[localization] = add_fusion_estimator(
-            builder, localization, sources, body=body, initial_state=x0,
-            run_seed=seed, fusion=fusion, pf=pf)
+        h.estimators.update(apply_fusion_estimators(
+            builder, estimators, (localization,), sources, body=body,
+            initial_state=x0, run_seed=seed))
         h.feedback = h.estimators[localization]["estimated_state"]
     builder.Connect(source.GetOutputPort("reference"),
                     law.GetInputPort("reference"))

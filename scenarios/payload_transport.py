@@ -31,7 +31,10 @@ from typing import Literal
 
 import numpy as np
 
+from blocks.block import RunConfig
+from blocks.fusion import FusionConfig
 from blocks.logs import STATE_SIGNALS, log_estimate, log_reference, log_truth
+from blocks.sensors import InertialSensorsConfig
 from blocks.visual import (
     ForwardCameraParams,
     RoomParams,
@@ -43,14 +46,9 @@ from systems.controllers.ida_pbc import IdaPbcGains, IdaPbcParams
 from systems.controllers.payload_baseline import PayloadBaselineParams
 from systems.controllers.pd import PDGains
 from systems.controllers.swing_free_3d import SwingFree3dParams
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDroneParams
 from systems.plants.cable_payload import CablePayloadParams
 from systems.references import Waypoints, square_corners
-from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from uavlab.config import require
 from uavlab.metrics import metric, not_reached
 from uavlab.plotting import figure, interp_rows, save
@@ -116,8 +114,11 @@ class PayloadConfig:
 
 
 @dataclass(frozen=True)
-class PayloadTransportConfig:
-    """`payload-transport` configuration.
+class PayloadTransportConfig(FusionConfig, InertialSensorsConfig,
+                             RunConfig):
+    """`payload-transport` configuration: the run's fields, the
+    localization chain's sections (`blocks.sensors`, `blocks.fusion`) and
+    the transport's own fields.
 
     duration: one lap of the square and a final hold [s].
     seed: unused (deterministic), kept for uniformity.
@@ -149,8 +150,8 @@ class PayloadTransportConfig:
         the same path for ``swing_comparison.png`` (about 1 s each).
     log_period: logging period [s].
     time_step: MultibodyPlant step (0: continuous, error-controlled).
-    slam, world, camera, imu, optic_flow, ultrasonic, fusion, pf: the
-        localization chain for ``localization`` other than truth
+    slam, world, camera, imu, optic_flow, ultrasonic, barometer,
+        sensors, fusion, pf, bias_ekf: the localization chain for ``localization`` other than truth
         (`blocks.visual`, `blocks.sensors`, `blocks.estimators`; the room's
         front wall 3 m ahead of the square's centre).
     """
@@ -159,7 +160,6 @@ class PayloadTransportConfig:
     _ALLOW_INF = ("ida_pbc_max_position_error",)
 
     duration: float = 38.0
-    seed: int = 0
     localization: Literal["truth", "slam", "ekf", "pf", "bias_ekf"] = "truth"
     controller: Literal["ida_pbc", "baseline", "swing_free_3d"] = "ida_pbc"
     square: SquareConfig = field(default_factory=SquareConfig)
@@ -180,13 +180,9 @@ class PayloadTransportConfig:
     world: RoomParams = field(
         default_factory=lambda: RoomParams(wall_distance=3.0))
     camera: ForwardCameraParams = field(default_factory=ForwardCameraParams)
-    imu: ImuParams = field(default_factory=ImuParams)
-    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
-    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
-    fusion: FusionParams = field(default_factory=FusionParams)
-    pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
 
     def __post_init__(self):
+        super().__post_init__()
         require(self.ida_pbc_max_position_error > 0,
                 "ida_pbc_max_position_error", "must be > 0 m (.inf: none)")
         require(self.transfer_margin >= 0, "transfer_margin", "must be >= 0")
@@ -229,8 +225,7 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
         swing_free_3d=c.swing_free_3d, time_step=c.time_step,
         localization=c.localization, room=c.world,
         room_centre=c.square.center, camera=c.camera, visual=c.slam,
-        imu=c.imu, optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-        fusion=c.fusion, pf=c.pf, seed=c.seed)
+        sensors=c, estimators=c, seed=c.seed)
     rec = SignalRecorder(h.builder)
     period = c.log_period
     log_truth(rec, h.plant.state_output, period)

@@ -5,6 +5,83 @@
 # payload-transport --help` lists them).
 duration: 38.0  # one lap of the square and a final hold [s]
 seed: 0  # unused (deterministic), kept for uniformity
+imu:  # Noise of the IMU
+  rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
+  rpy_noise_std: 0.008726646259971648  # attitude white noise
+  rpy_bias_std: 0.005235987755982988  # slow attitude bias
+  rpy_bias_tau_s: 300.0  #  [s]
+  gyro_noise_std: 0.01  #  [rad/s]
+  gyro_bias_std: 0.005  #  [rad/s]
+  gyro_bias_tau_s: 100.0  #  [s]
+  accel_noise_std: 0.05  #  [m/s^2]
+  accel_bias_std: 0.02  #  [m/s^2]
+  accel_bias_tau_s: 300.0  #  [s]
+  gravity: 9.81
+  seed: 1
+  gyro_bias_rw_std: 0.0  # rad/s/sqrt(s), var = sigma^2 t
+  accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
+  gyro_scale_std: 0.0  # relative, constant per run
+  accel_scale_std: 0.0  # relative, constant per run
+optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
+  rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
+  noise_std: 0.1  # white noise of Fig. 3-2
+  noise_std_per_m: 0.0  # extra std per metre of height [m]
+  seed: 4
+  scale_error_std: 0.0
+  height_offset_std: 0.0
+  min_scale_height: 0.2  # floor of z in dh / z [m]
+  bias_std: 0.0
+  bias_tau_s: 10.0  #  [s]
+  max_height: .inf
+  low_texture_fraction: 0.0
+  texture_cell_m: 2.0  #  [m]
+ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
+  rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
+  min_range: 0.1524  #  [15.24 cm]
+  max_range: 6.45  #  [645 cm]
+  resolution: 0.0254  #  [2.54 cm]
+  noise_std: 0.02  # analog/ADC noise before quantisation [m]
+  max_tilt: 0.6981317007977318  # beam loses the ground beyond
+  seed: 5
+  spike_prob: 0.0  # per reading: a wrong echo, flagged valid
+  dropout_fraction: 0.0  # readings lost at level (soft ground)
+  dropout_mean_length: 1.0  # mean burst of lost readings
+  slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+barometer: null
+sensors:  # the localization chain for `localization` other than truth
+  profile: thesis
+fusion:  # the localization chain for `localization` other than truth
+  rate_hz: 100.0  #  [Hz]
+  phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
+  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
+  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
+  position_noise_std: 0.02  # m/sqrt(s)
+  angle_noise_std: 0.02  # rad/sqrt(s)
+  gps_between_fixes: dead_reckoning
+  initial_position_std: 0.5  # known take-off point
+  initial_velocity_std: 0.2
+  initial_angle_std: 0.05
+  initial_rate_std: 0.1
+pf:  # the localization chain for `localization` other than truth
+  particles: 100  # N_p
+  resample_threshold: 10.0  # N_th
+  gps_likelihood: gaussian
+  student_dof: 3.0
+  likelihood_inflation: 1.0  # std multiplier of p_theta
+  state: translational
+  roughening: 0.0
+  seed: 8
+  preset: honest
+  kernel_bandwidth: 0.3
+  gps_bias: false
+  position_noise_std: 0.025  # m/sqrt(s)
+  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
+  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
+bias_ekf:  # the localization chain for `localization` other than truth
+  position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
+  accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
+  vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
+  angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
 localization: truth  # feedback: truth
 controller: ida_pbc  # ida_pbc (6.5)-(6.6) | baseline (PD (5.13) + autopilot, no ene...
 square:  # path and load
@@ -83,7 +160,7 @@ corner_tolerance: 0.1  # "corner reached" radius (0.1 m) [m]
 compare_controllers: true  # the plots also fly the other two controllers on the same path...
 log_period: 0.01  # logging period [s]
 time_step: 0.0  # MultibodyPlant step (0: continuous, error-controlled)
-slam:  # the localization chain for `localization` other than truth (`...
+slam:  # The monocular SLAM and the visual EKF (`slam.*` keys)
   rate: 15.0  # frames the SLAM processes per second (every other frame of th... [Hz]
   slam:  # the PTAM-like SLAM's settings
     orb:  # ORB detector settings (OpenCV names); defaults tuned for 640x360
@@ -184,7 +261,7 @@ slam:  # the localization chain for `localization` other than truth (`...
   fix_white_std: 0.005  # what the visual EKF's metric position is worth as a `position...
   fix_bias_std: 0.03  # what the visual EKF's metric position is worth as a `position...
   fix_bias_tau_s: 2.5  # what the visual EKF's metric position is worth as a `position... [s]
-world:  # the localization chain for `localization` other than truth (`...
+world:  # The textured room of :mod:`systems.plants.world` as a scenari...
   wall_distance: 3.0  # centre -> front wall face [m]
   obstacles: true  # the columns and crates near the side walls
   texture_seed: 7  # the walls' texture
@@ -192,76 +269,7 @@ world:  # the localization chain for `localization` other than truth (`...
   clutter_count: 10  # obstacles of the cluttered layout
   clutter_crossing: 3  # how many of them stand on the path (0-4)
   start_clearance: 0.8  # no clutter within this of the start (horizontal) [m]
-camera:  # the localization chain for `localization` other than truth (`...
+camera:  # The AR.Drone's forward camera (`FORWARD_CAMERA`: 640x360, ren...
   render: true  # add the camera at all (the visual localization needs it)
   rate: 30.0  # frame rate (the AR.Drone's forward stream: 30 Hz) [Hz]
   on_demand: true  # render only the frames a consumer reads (the SLAM at its rate...
-imu:  # the localization chain for `localization` other than truth (`...
-  rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
-  rpy_noise_std: 0.008726646259971648  # attitude white noise
-  rpy_bias_std: 0.005235987755982988  # slow attitude bias
-  rpy_bias_tau_s: 300.0  #  [s]
-  gyro_noise_std: 0.01  #  [rad/s]
-  gyro_bias_std: 0.005  #  [rad/s]
-  gyro_bias_tau_s: 100.0  #  [s]
-  accel_noise_std: 0.05  #  [m/s^2]
-  accel_bias_std: 0.02  #  [m/s^2]
-  accel_bias_tau_s: 300.0  #  [s]
-  gravity: 9.81
-  seed: 1
-  gyro_bias_rw_std: 0.0  # rad/s/sqrt(s), var = sigma^2 t
-  accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
-  gyro_scale_std: 0.0  # relative, constant per run
-  accel_scale_std: 0.0  # relative, constant per run
-optic_flow:  # the localization chain for `localization` other than truth (`...
-  rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
-  noise_std: 0.1  # white noise of Fig. 3-2
-  noise_std_per_m: 0.0  # extra std per metre of height [m]
-  seed: 4
-  scale_error_std: 0.0
-  height_offset_std: 0.0
-  min_scale_height: 0.2  # floor of z in dh / z [m]
-  bias_std: 0.0
-  bias_tau_s: 10.0  #  [s]
-  max_height: .inf
-  low_texture_fraction: 0.0
-  texture_cell_m: 2.0  #  [m]
-ultrasonic:  # the localization chain for `localization` other than truth (`...
-  rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
-  min_range: 0.1524  #  [15.24 cm]
-  max_range: 6.45  #  [645 cm]
-  resolution: 0.0254  #  [2.54 cm]
-  noise_std: 0.02  # analog/ADC noise before quantisation [m]
-  max_tilt: 0.6981317007977318  # beam loses the ground beyond
-  seed: 5
-  spike_prob: 0.0  # per reading: a wrong echo, flagged valid
-  dropout_fraction: 0.0  # readings lost at level (soft ground)
-  dropout_mean_length: 1.0  # mean burst of lost readings
-  slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
-fusion:  # the localization chain for `localization` other than truth (`...
-  rate_hz: 100.0  #  [Hz]
-  phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
-  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
-  position_noise_std: 0.02  # m/sqrt(s)
-  angle_noise_std: 0.02  # rad/sqrt(s)
-  gps_between_fixes: dead_reckoning
-  initial_position_std: 0.5  # known take-off point
-  initial_velocity_std: 0.2
-  initial_angle_std: 0.05
-  initial_rate_std: 0.1
-pf:  # the localization chain for `localization` other than truth (`...
-  particles: 100  # N_p
-  resample_threshold: 10.0  # N_th
-  gps_likelihood: gaussian
-  student_dof: 3.0
-  likelihood_inflation: 1.0  # std multiplier of p_theta
-  state: translational
-  roughening: 0.0
-  seed: 8
-  preset: honest
-  kernel_bandwidth: 0.3
-  gps_bias: false
-  position_noise_std: 0.025  # m/sqrt(s)
-  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
-  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
