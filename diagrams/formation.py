@@ -43,7 +43,9 @@ from blocks.face import (
     add_face_tracking,
     add_true_relative_position,
 )
-from blocks.sensors import add_inertial_sensors
+from blocks.sensors import InertialSensorsConfig, add_inertial_sensors
+from blocks.vehicles import ArDroneConfig, add_ardrone
+from blocks.wiring import Builder
 from blocks.visual import RoomParams, add_room
 from systems.controllers.face_following import (
     FaceFollowingController,
@@ -62,15 +64,12 @@ from systems.controllers.pd import PDGains, PDPositionController
 from systems.estimators.kalman import FaceTrackerParams
 from systems.estimators.lowpass import ChebyshevParams
 from systems.estimators.luenberger import LuenbergerParams
-from systems.plants.ardrone import ArDrone, ArDroneParams
+from systems.plants.ardrone import ArDrone
 from systems.plants.drone_geometry import add_drone_geometry
 from systems.plants.face_plate import FacePlateParams, add_face_plate
 from systems.plants.walker import add_room_renderer
 from systems.references import ReferenceConfig, ReferenceSource, make_reference
-from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import CameraParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from systems.validation import ConfigError
 from systems.vision.face_detection import FaceDetectionParams
 from systems.vision.relative_position import (
@@ -142,9 +141,8 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
                     room: RoomParams | None, lighting: float,
                     camera: CameraParams, detection: FaceDetectionParams,
                     tracker: FaceTrackerParams, face_diameter: float,
-                    ardrone: ArDroneParams, leader_gains: PDGains,
-                    imu: ImuParams, optic_flow: OpticFlowParams,
-                    ultrasonic: UltrasonicParams,
+                    vehicle: ArDroneConfig, leader_gains: PDGains,
+                    sensors: InertialSensorsConfig,
                     luenberger: LuenbergerParams, chebyshev: ChebyshevParams,
                     control: FaceFollowingParams, altitude_rate: str,
                     separations: SeparationsParams,
@@ -162,13 +160,15 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
     frame every tick. ``feedforward``: each follower's PD gets the face's
     velocity over the ground, estimated from its own tracker's circle rate,
     optic flow, altitude rate and yaw rate (`FaceVelocityEstimator`), as
-    its reference velocity; None or gain 0: none (the PD alone)."""
+    its reference velocity; None or gain 0: none (the PD alone).
+    ``vehicle``, ``sensors``: every drone's AR.Drone and inertial-sensor
+    sections (the leader reads only its IMU)."""
     if len(slots) != len(targets) or not slots:
         raise ConfigError("formation.followers",
                           "needs one slot and one target per follower (>= 1)")
     separations = replace(separations, targets=tuple(targets),
                           p_BF=plate.p_BF)
-    b = DiagramBuilder()
+    b = Builder()
     scene_graph = b.AddSystem(SceneGraph())
     add_room_renderer(scene_graph, lighting=lighting)
     states = formation_initial_states(reference, slots, targets, camera,
@@ -182,7 +182,8 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
     # --- the leader: the reference, its PD on its true state, its IMU ----
     ref = b.AddNamedSystem("reference", ReferenceSource(make_reference(
         reference)))
-    leader = b.AddNamedSystem("leader", ArDrone(ardrone, states[0]))
+    leader = add_ardrone(b, vehicle, initial_state=states[0],
+                         name="leader").system("plant")
     leader_state = leader.GetOutputPort("state")
     geometry = add_drone_geometry(b, scene_graph, leader_state,
                                   name="leader_drone")
@@ -195,8 +196,9 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
     b.Connect(ref.GetOutputPort("reference"), pd.GetInputPort("reference"))
     b.Connect(leader_state, pd.GetInputPort("state"))
     leader_sensors = add_inertial_sensors(
-        b, leader_state, run_seed=seed, imu=imu, optic_flow=None,
-        ultrasonic=None, prefix="leader_", instance=0)
+        b, leader_state, run_seed=seed, imu=sensors.imu, optic_flow=None,
+        ultrasonic=None, profile=sensors.sensors.profile, prefix="leader_",
+        instance=0)
 
     seps = b.AddNamedSystem("separations", FormationSeparations(
         camera, separations))
@@ -215,8 +217,7 @@ def build_formation(*, reference: ReferenceConfig, slots: tuple,
             b, scene_graph, name, i, slot, target, states[i],
             plate=plate if i in carriers else None, plates=plates,
             camera=camera, detection=detection, tracker=tracker,
-            face_diameter=face_diameter, ardrone=ardrone, imu=imu,
-            optic_flow=optic_flow, ultrasonic=ultrasonic,
+            face_diameter=face_diameter, vehicle=vehicle, sensors=sensors,
             luenberger=luenberger, chebyshev=chebyshev, control=control,
             altitude_rate=altitude_rate, seps=seps, repulsion=repulsion,
             n=n, seed=seed, windowed_camera=windowed_camera,
@@ -240,13 +241,15 @@ def _connect_repulsion(b, repulsion, command_port, rpy_port, seps, k,
 
 
 def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
-                  plates, camera, detection, tracker, face_diameter, ardrone,
-                  imu, optic_flow, ultrasonic, luenberger, chebyshev, control,
+                  plates, camera, detection, tracker, face_diameter, vehicle,
+                  sensors, luenberger, chebyshev, control,
                   altitude_rate, seps, repulsion, n, seed,
                   windowed_camera, feedforward) -> Follower:
     prefix = f"{name}_"
-    plant = b.AddNamedSystem(name, ArDrone(ardrone, x0))
-    state = plant.GetOutputPort("state")
+    drone = add_ardrone(b, vehicle, initial_state=x0, run_seed=seed,
+                        sensors=sensors, name=name, prefix=prefix,
+                        instance=i)
+    plant, state = drone.system("plant"), drone["state"]
     cam = add_drone_camera(b, scene_graph, state, camera=camera,
                            prefix=prefix, windowed=windowed_camera)
     if plate is not None:
@@ -265,10 +268,7 @@ def _add_follower(b, scene_graph, name, i, slot, target, x0, *, plate,
     truth = add_true_relative_position(
         b, state, plates[target].GetOutputPort("face_position"),
         camera=camera, prefix=prefix)
-    sensors = add_inertial_sensors(b, state, run_seed=seed, imu=imu,
-                                   optic_flow=optic_flow,
-                                   ultrasonic=ultrasonic, prefix=prefix,
-                                   instance=i)
+    sensors = drone
     altitude = add_altitude_rate_estimators(
         b, sensors["altitude"], luenberger=luenberger, chebyshev=chebyshev,
         initial_altitude=x0[2], select=altitude_rate, prefix=prefix)

@@ -66,6 +66,7 @@ from typing import Literal
 
 import numpy as np
 
+from blocks.block import RunConfig
 from blocks.face import TrackerTuning, chebyshev_for, luenberger_for
 from blocks.logs import (
     ARDRONE_COMMAND,
@@ -73,6 +74,8 @@ from blocks.logs import (
     log_reference,
     log_truth,
 )
+from blocks.sensors import InertialSensorsConfig
+from blocks.vehicles import ArDroneConfig
 from blocks.visual import RoomParams
 from systems.controllers.face_following import FaceFollowingParams
 from systems.controllers.formation import (
@@ -81,12 +84,9 @@ from systems.controllers.formation import (
     SlotParams,
 )
 from systems.controllers.pd import PDGains
-from systems.plants.ardrone import ArDroneParams
 from systems.plants.face_plate import FacePlateParams
 from systems.references import ReferenceConfig
 from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.face_detection import FaceDetectionParams
 from systems.vision.relative_position import FaceVelocityParams
 from uavlab.config import require
@@ -224,11 +224,14 @@ def _follower_gains() -> PDGains:
 
 
 @dataclass(frozen=True)
-class FormationConfig:
-    """Formation flight on the face chain (7.4)."""
+class FormationConfig(InertialSensorsConfig, ArDroneConfig, RunConfig):
+    """Formation flight on the face chain (7.4): the run's fields, every
+    drone's AR.Drone and inertial-sensor sections (`blocks.vehicles`,
+    `blocks.sensors`; the ultrasonic is the AR.Drone's own, `_altimeter`)
+    and the formation's fields below."""
 
     duration: float = 50.0  # one lemniscate lap
-    seed: int = 0
+    ultrasonic: UltrasonicParams = field(default_factory=_altimeter)
     formation: FormationParams = field(default_factory=FormationParams)
     plate: FacePlateParams = field(default_factory=FacePlateParams)
     room: RoomConfig = field(default_factory=RoomConfig)
@@ -258,13 +261,10 @@ class FormationConfig:
         default_factory=SeparationsParams)
     repulsion: SeparationRepulsionParams = field(
         default_factory=SeparationRepulsionParams)
-    ardrone: ArDroneParams = field(default_factory=ArDroneParams)
-    imu: ImuParams = field(default_factory=ImuParams)
-    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
-    altimeter: UltrasonicParams = field(default_factory=_altimeter)
     log_period: float = 0.02  # truth and command [s]
 
     def __post_init__(self):
+        super().__post_init__()
         require(self.camera_rate > 0, "camera_rate", "must be > 0 Hz")
         require(self.lighting > 0, "lighting", "must be > 0")
         require(self.face_diameter > 0, "face_diameter", "must be > 0 m")
@@ -275,7 +275,7 @@ class FormationConfig:
         require(self.detection.rate <= self.camera_rate
                 and abs(ratio - round(ratio)) < 1e-9, "detection.rate",
                 f"must divide the camera rate {self.camera_rate} Hz")
-        require(self.chebyshev_cutoff < 0.5 * self.altimeter.rate_hz,
+        require(self.chebyshev_cutoff < 0.5 * self.ultrasonic.rate_hz,
                 "chebyshev_cutoff", "must be below half the altimeter rate")
         require(abs(self.plate.face_diameter - self.face_diameter) < 1e-12,
                 "plate.face_diameter", "must equal face_diameter (d_f of "
@@ -292,10 +292,10 @@ class FormationConfig:
                                    face_diameter=self.face_diameter)
 
     def luenberger_params(self):
-        return luenberger_for(self.altimeter, self.luenberger_bandwidth)
+        return luenberger_for(self.ultrasonic, self.luenberger_bandwidth)
 
     def chebyshev_params(self):
-        return chebyshev_for(self.altimeter, cutoff=self.chebyshev_cutoff,
+        return chebyshev_for(self.ultrasonic, cutoff=self.chebyshev_cutoff,
                              ripple=self.chebyshev_ripple)
 
 
@@ -310,8 +310,7 @@ def build(config: FormationConfig, session=None) -> BuiltRun:
         targets=c.formation.targets(), plate=c.plate, room=c.room.params(),
         lighting=c.lighting, camera=camera, detection=c.detection,
         tracker=c.tracker_params(camera), face_diameter=c.face_diameter,
-        ardrone=c.ardrone, leader_gains=c.leader_gains, imu=c.imu,
-        optic_flow=c.optic_flow, ultrasonic=c.altimeter,
+        vehicle=c, leader_gains=c.leader_gains, sensors=c,
         luenberger=c.luenberger_params(), chebyshev=c.chebyshev_params(),
         control=FaceFollowingParams(c.formation.distance, c.follower_gains),
         altitude_rate=c.altitude_rate, separations=c.separations,
@@ -549,7 +548,7 @@ def has_randomness(config: FormationConfig) -> bool:
     imu = any(v > 0 for k, v in vars(config.imu).items()
               if k.endswith("_std"))
     return (imu or config.optic_flow.noise_std > 0
-            or config.altimeter.noise_std > 0
+            or config.ultrasonic.noise_std > 0
             or config.detection.noise_std > 0)
 
 

@@ -5,6 +5,68 @@
 # formation --help` lists them).
 duration: 50.0  # one lemniscate lap [s]
 seed: 0  # the run seed of every noise source (--seed; blocks/seeding.py)
+ardrone:  # AR.Drone body, firmware limits and autopilot response
+  mass: 0.42  # 0.42 kg (ch. 2.2.1, indoor hull, 53 x 52 cm)
+  inertia: [0.0022, 0.0029, 0.0048]  # estimated for the 0.42 kg, 53 x 52 cm airframe (motors at ~0....
+  arm_length: 0.18
+  gravity: 9.81
+  euler_angle_max: 0.21  # tilt limit for phi_d and theta_d [rad]
+  control_vz_max: 0.7  # vertical-speed limit [m/s]
+  control_yaw: 1.75  # yaw-rate limit [rad/s]
+  altitude_max: 3.0  # ceiling; firmware `control:altitude_max`, 3 m default (up to... [m]
+  command_period: 0.01  # the 100 Hz command rate of ch. 2.2.1 [s]
+  substeps: 2  # physics RK4 steps per command period (2: 200 Hz)
+  attitude_frequency: 12.0
+  attitude_damping: 0.9
+  yaw_rate_time_constant: 0.1  # first-order loops
+  vz_time_constant: 0.25  # first-order loops
+  max_thrust_to_weight: 2.0  # motor saturation (thrust / weight)
+  ground: true  # the flat floor at z = 0 of the quadrotor core
+imu:  # Noise of the IMU
+  rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
+  rpy_noise_std: 0.008726646259971648  # attitude white noise
+  rpy_bias_std: 0.005235987755982988  # slow attitude bias
+  rpy_bias_tau_s: 300.0  #  [s]
+  gyro_noise_std: 0.01  #  [rad/s]
+  gyro_bias_std: 0.005  #  [rad/s]
+  gyro_bias_tau_s: 100.0  #  [s]
+  accel_noise_std: 0.05  #  [m/s^2]
+  accel_bias_std: 0.02  #  [m/s^2]
+  accel_bias_tau_s: 300.0  #  [s]
+  gravity: 9.81
+  seed: 1
+  gyro_bias_rw_std: 0.0  # rad/s/sqrt(s), var = sigma^2 t
+  accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
+  gyro_scale_std: 0.0  # relative, constant per run
+  accel_scale_std: 0.0  # relative, constant per run
+optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
+  rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
+  noise_std: 0.1  # white noise of Fig. 3-2
+  noise_std_per_m: 0.0  # extra std per metre of height [m]
+  seed: 4
+  scale_error_std: 0.0
+  height_offset_std: 0.0
+  min_scale_height: 0.2  # floor of z in dh / z [m]
+  bias_std: 0.0
+  bias_tau_s: 10.0  #  [s]
+  max_height: .inf
+  low_texture_fraction: 0.0
+  texture_cell_m: 2.0  #  [m]
+ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
+  rate_hz: 75.0  # LV-EZ4 reading rate [Hz]
+  min_range: 0.1524  #  [15.24 cm]
+  max_range: 6.45  #  [645 cm]
+  resolution: 0.001  #  [2.54 cm]
+  noise_std: 0.003  # analog/ADC noise before quantisation [m]
+  max_tilt: 0.6981317007977318  # beam loses the ground beyond
+  seed: 5
+  spike_prob: 0.0  # per reading: a wrong echo, flagged valid
+  dropout_fraction: 0.0  # readings lost at level (soft ground)
+  dropout_mean_length: 1.0  # mean burst of lost readings
+  slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+barometer: null
+sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
+  profile: thesis
 formation:  # The formation (`formation.*`)
   followers: 2  # how many followers (1-9: one noise instance each)
   shape: chain  # chain (each behind the one ahead) | v (alternately left and r...
@@ -108,63 +170,4 @@ repulsion:  # field: the (4.23) gains and saturation (`safe_distance` d_s c...
     axis: pitch  # command entry F_rep is added to
     enabled: true  # False: the command passes through unchanged
   climb_unit: 0.5
-ardrone:  # AR.Drone body, firmware limits and autopilot response
-  mass: 0.42  # 0.42 kg (ch. 2.2.1, indoor hull, 53 x 52 cm)
-  inertia: [0.0022, 0.0029, 0.0048]  # estimated for the 0.42 kg, 53 x 52 cm airframe (motors at ~0....
-  arm_length: 0.18
-  gravity: 9.81
-  euler_angle_max: 0.21  # tilt limit for phi_d and theta_d [rad]
-  control_vz_max: 0.7  # vertical-speed limit [m/s]
-  control_yaw: 1.75  # yaw-rate limit [rad/s]
-  altitude_max: 3.0  # ceiling; firmware `control:altitude_max`, 3 m default (up to... [m]
-  command_period: 0.01  # the 100 Hz command rate of ch. 2.2.1 [s]
-  substeps: 2  # physics RK4 steps per command period (2: 200 Hz)
-  attitude_frequency: 12.0
-  attitude_damping: 0.9
-  yaw_rate_time_constant: 0.1  # first-order loops
-  vz_time_constant: 0.25  # first-order loops
-  max_thrust_to_weight: 2.0  # motor saturation (thrust / weight)
-  ground: true  # the flat floor at z = 0 of the quadrotor core
-imu:  # Noise of the IMU
-  rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
-  rpy_noise_std: 0.008726646259971648  # attitude white noise
-  rpy_bias_std: 0.005235987755982988  # slow attitude bias
-  rpy_bias_tau_s: 300.0  #  [s]
-  gyro_noise_std: 0.01  #  [rad/s]
-  gyro_bias_std: 0.005  #  [rad/s]
-  gyro_bias_tau_s: 100.0  #  [s]
-  accel_noise_std: 0.05  #  [m/s^2]
-  accel_bias_std: 0.02  #  [m/s^2]
-  accel_bias_tau_s: 300.0  #  [s]
-  gravity: 9.81
-  seed: 1
-  gyro_bias_rw_std: 0.0  # rad/s/sqrt(s), var = sigma^2 t
-  accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
-  gyro_scale_std: 0.0  # relative, constant per run
-  accel_scale_std: 0.0  # relative, constant per run
-optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
-  rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
-  noise_std: 0.1  # white noise of Fig. 3-2
-  noise_std_per_m: 0.0  # extra std per metre of height [m]
-  seed: 4
-  scale_error_std: 0.0
-  height_offset_std: 0.0
-  min_scale_height: 0.2  # floor of z in dh / z [m]
-  bias_std: 0.0
-  bias_tau_s: 10.0  #  [s]
-  max_height: .inf
-  low_texture_fraction: 0.0
-  texture_cell_m: 2.0  #  [m]
-altimeter:  # Maxbotix LV-EZ4 (section 2.1.1)
-  rate_hz: 75.0  # LV-EZ4 reading rate [Hz]
-  min_range: 0.1524  #  [15.24 cm]
-  max_range: 6.45  #  [645 cm]
-  resolution: 0.001  #  [2.54 cm]
-  noise_std: 0.003  # analog/ADC noise before quantisation [m]
-  max_tilt: 0.6981317007977318  # beam loses the ground beyond
-  seed: 5
-  spike_prob: 0.0  # per reading: a wrong echo, flagged valid
-  dropout_fraction: 0.0  # readings lost at level (soft ground)
-  dropout_mean_length: 1.0  # mean burst of lost readings
-  slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
 log_period: 0.02  # truth and command [s]
