@@ -109,7 +109,7 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     reference_port = h.reference.GetOutputPort("reference")
     station = None
     if session is not None and session.live:  # the ground station flies it
-        from uavlab.live import add_gps_ground_station
+        from scenarios._gps_fusion_station import add_gps_ground_station
 
         station = add_gps_ground_station(h.builder, session.meshcat, h,
                                          config=c)
@@ -471,7 +471,7 @@ SCENARIO = Scenario(
     min_duration=phases_duration,
     randomness=lambda config: True,  # GPS, IMU, flow, wind: always noisy
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

@@ -132,7 +132,7 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
         seed=c.seed, operator=operator)
     page = None
     if session is not None and session.live:
-        from uavlab.live import add_haptic_ground_station
+        from scenarios._haptic_teleop_station import add_haptic_ground_station
 
         live.connect(h)
         page, _ = add_haptic_ground_station(h.builder, session.meshcat, h,
@@ -455,7 +455,7 @@ SCENARIO = Scenario(
     randomness=is_random,
 )
 
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

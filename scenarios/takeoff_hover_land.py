@@ -202,7 +202,7 @@ SCENARIO = Scenario(
     # calm air has no noise source: the seed moves nothing
     randomness=lambda config: config.wind is not None,
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

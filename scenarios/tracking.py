@@ -86,7 +86,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
     command_port = h.controller.GetOutputPort("command")
     collect = initialize = None
     if session is not None and session.live:  # the ground station flies it
-        from uavlab.live import add_tracking_ground_station
+        from scenarios._tracking_station import add_tracking_ground_station
 
         station = add_tracking_ground_station(
             h.builder, session.meshcat,
@@ -322,7 +322,7 @@ SCENARIO = Scenario(
     # truth feedback reads no sensor: the seed moves nothing
     randomness=lambda config: config.feedback != "truth",
 )
-main = SCENARIO.main
+if __name__ == "__main__":  # ``python -m scenarios.<name>``
+    from uavlab.runner import main
 
-if __name__ == "__main__":
-    main()
+    raise SystemExit(main(SCENARIO))

@@ -8,7 +8,7 @@ build, drawing, simulation, log, metrics, plots, maps, replay.
 
 The command line of one run lives here too: `add_run_options` (shared with
 ``uavlab sweep``), `add_run_parser` (``uavlab run``) and `main`, which
-``python -m scenarios.<name>`` (`Scenario.main`) calls. `uavlab.cli`
+``python -m scenarios.<name>`` calls (``main(SCENARIO)``). `uavlab.cli`
 gathers the commands; nothing imports it.
 """
 
@@ -44,6 +44,7 @@ from uavlab.discovery import (  # noqa: F401 - re-exported
     default_config_path,
     discover,
     get_scenario,
+    live_scenarios,
     module_name,
     resolve_scenario,
 )
@@ -892,9 +893,9 @@ def run_scenario(scenario: Scenario | str, *, config=None, config_path=None,
     # 1. what to run
     scenario = resolve_scenario(scenario)
     if live:  # a scenario without a ground station says so (exit 2)
-        from uavlab.ground_station import live_refusal, wait_seconds
+        from uavlab.ground_station import wait_seconds
 
-        why = live_refusal(scenario)
+        why = scenario.live_refusal(live_scenarios)
         if why:
             raise ConfigError("--live", why)
         wait_seconds()  # a bad $UAVLAB_GROUND_STATION_WAIT: before the run
