@@ -3,8 +3,8 @@
 ``add_reference`` adds the path (system ``reference``) and says where a
 vehicle starts on it; ``add_sliding_mode`` the 2-sliding mode (4.4)-(4.21)
 and ``add_pd_position`` the PD (5.13)-(5.15), each reading a 12-state
-feedback port (the truth or an estimate's ``estimated_state``) and a
-reference port. Each returns a `Block` of its command ports, whose entries
+feedback port (the truth or an estimate's ``estimated_state``; None:
+connected later by the caller) and a reference port. Each returns a `Block` of its command ports, whose entries
 `blocks.logs` names (``ATTITUDE_SETPOINT``, ``ARDRONE_COMMAND``, ...).
 """
 
@@ -40,7 +40,8 @@ def add_reference(builder, config: ReferenceConfig, *, yaw: float = 0.0,
 def _loop(builder, name: str, controller, feedback, reference, state_input,
           outputs) -> Block:
     c = builder.AddNamedSystem(name, controller)
-    builder.Connect(feedback, c.GetInputPort(state_input))
+    if feedback is not None:
+        builder.Connect(feedback, c.GetInputPort(state_input))
     builder.Connect(reference, c.GetInputPort("reference"))
     return Block(systems={"controller": c},
                  outputs={n: c.GetOutputPort(n) for n in outputs})

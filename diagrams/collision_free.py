@@ -57,15 +57,10 @@ from typing import Any
 
 import numpy as np
 from pydrake.geometry import SceneGraph
-from pydrake.systems.framework import DiagramBuilder
-
 from blocks import Block
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
-)
-from blocks.sensors import add_inertial_sensors
+from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.fusion import FusionConfig, apply_fusion_estimators
+from blocks.wiring import Builder, CompositionError
 from blocks.visual import (
     ForwardCameraParams,
     RoomParams,
@@ -85,28 +80,14 @@ from systems.controllers.potential_field import (
     PotentialFieldParams,
     Repulsion3dParams,
 )
-from systems.controllers.sliding_mode import (
-    SlidingModeController,
-    SlidingModeParams,
-)
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.plants.ardrone import ArDrone, ArDroneParams
-from systems.plants.drone_geometry import add_drone_geometry
+from systems.controllers.sliding_mode import SlidingModeController
+from systems.plants.ardrone import ArDrone
 from systems.plants.world import World, WorldClearance, WorldDistance
-from systems.references import (
-    ReferenceConfig,
-    ReferenceSource,
-    long_axis_yaw,
-    make_reference,
-)
+from systems.references import ReferenceConfig, ReferenceSource, long_axis_yaw
 from systems.references.governor import GovernorParams, ReferenceGovernor
 from systems.references.heading import TravelHeading, TravelHeadingParams
 from systems.references.weave import Weave, WeaveParams
-from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import ImageSnapshots
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.free_space import FreeSpaceMap, FreeSpaceParams
 from systems.vision.map_memory import MapMemoryParams, SparseMapMemory
 from systems.vision.obstacle_distance import (
@@ -123,7 +104,7 @@ AVOIDANCE_MODES = ("frontal", "3d")
 
 @dataclass
 class CollisionFreeHandles:
-    builder: DiagramBuilder
+    builder: Builder
     scene_graph: SceneGraph
     world: World
     plant: ArDrone
@@ -148,207 +129,153 @@ class CollisionFreeHandles:
     free_space: Any = None  # FreeSpaceMap, when given (3-D mode, SLAM map)
 
 
-def build_collision_free(
-        *, reference: ReferenceConfig, world: RoomParams,
-        ardrone: ArDroneParams, controller: SlidingModeParams,
-        localization: str, camera: ForwardCameraParams,
-        visual: VisualLocalizationParams | None, imu: ImuParams,
-        optic_flow: OpticFlowParams, ultrasonic: UltrasonicParams,
-        fusion: FusionParams, pf: ParticleFilterParams,
-        avoidance_source: str, repulsion: PotentialFieldParams,
-        distance: ObstacleDistanceParams, seed: int,
-        frames: tuple[float, ...] = (), frames_dir=None,
-        avoidance_mode: str = "frontal",
-        distance3d: ObstacleDistance3dParams = ObstacleDistance3dParams(),
-        repulsion3d: Repulsion3dParams | None = None,
-        heading: TravelHeadingParams | None = None,
-        governor: GovernorParams | None = None,
-        map_memory: MapMemoryParams | None = None,
-        weave: WeaveParams | None = None,
-        approach_limit: ApproachLimitParams | None = None,
-        free_space: FreeSpaceParams | None = None,
-) -> CollisionFreeHandles:
-    """Builds the diagram (unbuilt ``builder`` returned in the handles).
-
-    ``visual=None`` leaves out the SLAM, the visual EKF and the inertial
-    sensors (then ``localization`` must be ``truth`` and
-    ``avoidance_source`` ``truth``); ``camera.render=False`` leaves out the
-    camera too. ``frames``: times [s] of the camera frames saved to
-    ``frames_dir`` with the tracked features drawn. Every noise source
-    (and the cluttered layout) is seeded from ``seed``. ``avoidance_mode="3d"``:
-    `ObstacleDistance3d` (``distance3d``) and `CollisionAvoidance3d`
-    (``repulsion3d``; by default ``repulsion`` with the climb rate added
-    to zdot_d) replace the frontal pair. ``heading``: the yaw reference
-    toward the direction of travel (`TravelHeading` on the reference, into
-    the sliding mode's ``yaw_reference``); None holds the front wall's yaw.
-    ``governor``: the lemniscate flown at a governed pace
-    (`ReferenceGovernor`: slower without a metric map, while the camera
-    looks away from the path, near obstacles of the sparse map); the
-    travel heading then follows the path at the governed phase.
-    ``map_memory``: the 3-D distance also reads the earlier SLAM maps
-    (`SparseMapMemory`, kept across map resets). ``weave``: the controller
-    flies the lemniscate weaving across it (`Weave`, with the nominal pace
-    only); the travel heading follows the lemniscate itself.
-    ``approach_limit``: the 3-D pair's command passes through the
-    braking-distance filter (`ApproachLimit`, on the same map) before the
-    AR.Drone. ``free_space`` (with ``approach_limit`` on the SLAM's map):
-    the filter also brakes before the space no line of sight of the SLAM
-    has crossed (`FreeSpaceMap` in the room's bounding box).
-    """
-    if localization not in LOCALIZATIONS:
-        raise ValueError(f"localization must be one of "
-                         f"{'|'.join(LOCALIZATIONS)}, got {localization!r}")
-    if avoidance_source not in AVOIDANCE_SOURCES:
-        raise ValueError(f"avoidance.source must be one of "
-                         f"{'|'.join(AVOIDANCE_SOURCES)}, "
-                         f"got {avoidance_source!r}")
-    if avoidance_mode not in AVOIDANCE_MODES:
-        raise ValueError(f"avoidance.mode must be one of "
-                         f"{'|'.join(AVOIDANCE_MODES)}, "
-                         f"got {avoidance_mode!r}")
-    if visual is None and (localization != "truth"
-                           or avoidance_source == "map"):
-        raise ValueError("localization and avoidance.source other than "
-                         "truth need the visual chain (slam.enabled)")
-    builder = DiagramBuilder()
+def add_scene(builder, world: RoomParams, reference: ReferenceConfig,
+              seed: int):
+    """The SceneGraph and the textured room (cluttered: boxes seeded from
+    ``seed``) with its front wall across the path's long axis; returns
+    ``(scene_graph, room, yaw)``, ``yaw`` the heading that points the
+    forward camera at that wall."""
     scene_graph = builder.AddSystem(SceneGraph())
     yaw = long_axis_yaw(reference)
     room = add_room(scene_graph, world, centre=reference.center,
                     wall_yaw=yaw, clutter_seed=room_clutter_seed(seed),
                     path_size=reference.size,
                     path_altitude=reference.altitude)
+    return scene_graph, room, yaw
 
-    x0 = np.zeros(12)
-    path = make_reference(reference)  # evaluate(t) -> (p, v, a), stateless
-    x0[:3] = path.evaluate(0.0)[0]
-    x0[5] = yaw
-    plant = builder.AddNamedSystem("ardrone", ArDrone(ardrone,
-                                                      initial_state=x0))
-    state = plant.GetOutputPort("state")
+
+def add_flown_reference(builder, path, *,
+                        governor: GovernorParams | None = None,
+                        weave: WeaveParams | None = None) -> Block:
+    """The reference flown along ``path`` (an ``evaluate(t)`` path): as it
+    is (system ``reference``), woven across it (``weave``, system
+    ``weave``) or at a governed pace (``governor``, `ReferenceGovernor`).
+
+    Signals: ``reference`` (9, flown), ``path`` (9, the path itself at the
+    flown phase, for the travel heading). Systems: ``reference`` (the
+    last source added: the weave's, or the governor).
+    """
     weaving = weave is not None and weave.amplitude > 0
     if weaving and governor is not None:
-        raise ValueError("weave needs the nominal pace (governor.mode="
-                         "nominal)")
+        raise CompositionError("weave needs the nominal pace "
+                               "(governor.mode=nominal)")
     if governor is None:
         source = builder.AddNamedSystem("reference", ReferenceSource(path))
-        reference_port = path_port = source.get_output_port()
+        flown = path_port = source.get_output_port()
         if weaving:
             source = builder.AddNamedSystem(
                 "weave", ReferenceSource(Weave(path, weave)))
-            reference_port = source.get_output_port()
+            flown = source.get_output_port()
     else:
         source = builder.AddNamedSystem(
             "reference", ReferenceGovernor(path, governor))
-        reference_port = source.GetOutputPort("reference")
+        flown = source.GetOutputPort("reference")
         path_port = source.GetOutputPort("path")
-    smc = builder.AddNamedSystem("sliding_mode", SlidingModeController(
-        replace(controller, mass=ardrone.mass, yaw_d=yaw,
-                max_tilt=min(controller.max_tilt, ardrone.euler_angle_max))))
-    builder.Connect(reference_port, smc.GetInputPort("reference"))
-    heading_system = None
-    if heading is not None:
-        heading_system = builder.AddNamedSystem(
-            "travel_heading", TravelHeading(heading, initial_yaw=yaw))
-        builder.Connect(path_port, heading_system.GetInputPort("reference"))
-        builder.Connect(heading_system.GetOutputPort("yaw_reference"),
-                        smc.GetInputPort("yaw_reference"))
+    return Block(systems={"reference": source},
+                 outputs={"reference": flown, "path": path_port})
 
-    drone = add_drone_geometry(builder, scene_graph, state)
-    true_distance = builder.AddNamedSystem(
-        "true_distance", WorldDistance(room, rate=camera.rate,
-                                       initial_state=x0))
-    builder.Connect(state, true_distance.GetInputPort("state"))
-    h = CollisionFreeHandles(
-        builder=builder, scene_graph=scene_graph, world=room, plant=plant,
-        reference=source, controller=smc, avoidance=None,
-        true_distance=true_distance, obstacle=None, drone=drone,
-        plant_initial_state=x0, feedback=state, heading=heading_system,
-        reference_port=reference_port)
 
+def add_travel_heading(builder, params: TravelHeadingParams, *, path,
+                       yaw: float, controller) -> TravelHeading:
+    """`TravelHeading` (system ``travel_heading``) on ``path`` into the
+    sliding mode's ``yaw_reference``; connect its ``estimated_state``
+    once the feedback exists."""
+    heading = builder.AddNamedSystem("travel_heading",
+                                     TravelHeading(params, initial_yaw=yaw))
+    builder.Connect(path, heading.GetInputPort("reference"))
+    builder.Connect(heading.GetOutputPort("yaw_reference"),
+                    controller.GetInputPort("yaw_reference"))
+    return heading
+
+
+def add_localization(builder, h: CollisionFreeHandles, vehicle, *,
+                     camera: ForwardCameraParams,
+                     visual: VisualLocalizationParams | None,
+                     estimators: FusionConfig, localization: str,
+                     seed: int) -> None:
+    """The forward camera (when rendered), the visual chain (SLAM + visual
+    EKF, when ``visual``) on the vehicle's inertial sensors and, for a
+    fusion ``localization``, that estimator with the visual chain as its
+    position source; sets the handles' ``camera``, ``inertial``,
+    ``visual``, ``estimators`` and ``feedback`` (the port the controller
+    reads: the visual EKF's for ``slam``, the truth for ``truth``)."""
+    if localization not in LOCALIZATIONS:
+        raise CompositionError(f"localization must be one of "
+                               f"{'|'.join(LOCALIZATIONS)}, got "
+                               f"{localization!r}")
+    if visual is None and localization != "truth":
+        raise CompositionError("localization other than truth needs the "
+                               "visual chain (slam.enabled)")
     if camera.render:
-        h.camera = add_forward_camera(builder, scene_graph, drone.frame_id,
-                                      camera)
+        h.camera = add_forward_camera(builder, h.scene_graph,
+                                      h.drone.frame_id, camera)
     if visual is not None:
         if h.camera is None:
-            raise ValueError("the visual chain needs the rendered camera "
-                             "(camera.render=true)")
-        h.inertial = add_inertial_sensors(
-            builder, state, run_seed=seed, imu=imu, optic_flow=optic_flow,
-            ultrasonic=ultrasonic)
+            raise CompositionError("the visual chain needs the rendered "
+                                   "camera (camera.render=true)")
+        h.inertial = vehicle
         h.visual = add_visual_estimator(
             builder, h.camera["color_image"], h.camera.params["camera"],
-            inertial=h.inertial, initial_state=x0, run_seed=seed,
-            visual=visual)
+            inertial=vehicle, initial_state=h.plant_initial_state,
+            run_seed=seed, visual=visual)
         h.estimators["visual_ekf"] = h.visual
     if localization in FUSION_ESTIMATORS:
-        sources = h.inertial.merged(h.visual)
-        sources.outputs["thrust_torque"] = plant.GetOutputPort(
-            "thrust_torque")
-        h.estimators[localization] = add_fusion_estimator(
-            builder, localization, sources, body=RigidBody.of(ardrone),
-            initial_state=x0, run_seed=seed, fusion=fusion, pf=pf)
+        h.estimators.update(apply_fusion_estimators(
+            builder, estimators, (localization,), vehicle.merged(h.visual),
+            body=RigidBody.of(h.plant.params),
+            initial_state=h.plant_initial_state, run_seed=seed))
     if localization == "slam":
         h.feedback = h.visual["estimated_state"]
     elif localization != "truth":
         h.feedback = h.estimators[localization]["estimated_state"]
-    builder.Connect(h.feedback, smc.GetInputPort("estimated_state"))
-    if heading_system is not None:  # its speed (turn_per_metre)
-        builder.Connect(h.feedback,
-                        heading_system.GetInputPort("estimated_state"))
 
-    if avoidance_mode == "3d":  # the 3-D distance's truth twin, for the log
-        h.clearance = builder.AddNamedSystem(
-            "true_clearance", WorldClearance(room, rate=camera.rate))
-        builder.Connect(state, h.clearance.GetInputPort("state"))
-    if avoidance_mode == "3d":
-        _add_avoidance_3d(builder, h, distance3d, repulsion3d or
-                          Repulsion3dParams(repulsion=repulsion,
-                                            command_offsets="climb"),
-                          rate=camera.rate, map_source=avoidance_source,
-                          memory=map_memory, approach_limit=approach_limit,
-                          free_space=free_space,
-                          feedback_std=(h.visual["position_std"]
-                                        if localization == "slam" else None))
-    elif avoidance_source == "map":
+
+def add_avoidance_frontal(builder, h: CollisionFreeHandles, *,
+                          distance: ObstacleDistanceParams,
+                          repulsion: PotentialFieldParams, rate: float,
+                          map_source: str = "map") -> None:
+    """The frontal pair (4.22)-(4.25): the obstacle distance on the sparse
+    map and the feedback (``map_source="map"``) or the room's exact one
+    (``"truth"``), the potential field's roll/pitch offsets into the
+    sliding mode's ``angle_offset``, its AR.Drone command to the plant."""
+    if map_source == "map":
         h.obstacle = builder.AddNamedSystem(
-            "obstacle_distance", ObstacleDistance(replace(
-                distance, rate=camera.rate)))
+            "obstacle_distance", ObstacleDistance(replace(distance,
+                                                          rate=rate)))
         builder.Connect(h.visual["map_points_world"],
                         h.obstacle.GetInputPort("sparse_map"))
         builder.Connect(h.feedback,
                         h.obstacle.GetInputPort("estimated_state"))
     else:
-        h.obstacle = true_distance
-    if avoidance_mode == "frontal":
-        h.avoidance = builder.AddNamedSystem(
-            "collision_avoidance", CollisionAvoidance(repulsion))
+        h.obstacle = h.true_distance
+    h.avoidance = builder.AddNamedSystem("collision_avoidance",
+                                         CollisionAvoidance(repulsion))
+    for name in ("distance", "valid"):
+        builder.Connect(h.obstacle.GetOutputPort(name),
+                        h.avoidance.GetInputPort(name))
+    builder.Connect(h.avoidance.GetOutputPort("angle_offset"),
+                    h.controller.GetInputPort("angle_offset"))
+    builder.Connect(h.controller.GetOutputPort("ardrone_command"),
+                    h.plant.GetInputPort("command"))
+
+
+def connect_governor(builder, h: CollisionFreeHandles, *,
+                     three_d: bool, map_source: str) -> None:
+    """The governor's inputs: the feedback, the 3-D distance (``three_d``)
+    and the SLAM's tracking flag and scale (on the SLAM's map)."""
+    governor = h.reference
+    builder.Connect(h.feedback, governor.GetInputPort("estimated_state"))
+    if three_d:
         for name in ("distance", "valid"):
             builder.Connect(h.obstacle.GetOutputPort(name),
-                            h.avoidance.GetInputPort(name))
-        builder.Connect(h.avoidance.GetOutputPort("angle_offset"),
-                        smc.GetInputPort("angle_offset"))
-        builder.Connect(smc.GetOutputPort("ardrone_command"),
-                        plant.GetInputPort("command"))
-
-    if governor is not None:
-        builder.Connect(h.feedback, source.GetInputPort("estimated_state"))
-        if avoidance_mode == "3d":
-            for name in ("distance", "valid"):
-                builder.Connect(h.obstacle.GetOutputPort(name),
-                                source.GetInputPort(name))
-        if h.visual is not None and avoidance_source == "map":
-            builder.Connect(h.visual["tracking"],
-                            source.GetInputPort("map_tracking"))
-            builder.Connect(h.visual["scale"],
-                            source.GetInputPort("map_scale"))
-
-    if frames_dir is not None and h.camera is not None and frames:
-        h.snapshots = add_snapshots(builder, h.camera, h.visual, frames,
-                                    frames_dir)
-    return h
+                            governor.GetInputPort(name))
+    if h.visual is not None and map_source == "map":
+        builder.Connect(h.visual["tracking"],
+                        governor.GetInputPort("map_tracking"))
+        builder.Connect(h.visual["scale"], governor.GetInputPort("map_scale"))
 
 
-def _add_avoidance_3d(builder, h: CollisionFreeHandles,
+def add_avoidance_3d(builder, h: CollisionFreeHandles,
                       distance3d: ObstacleDistance3dParams,
                       repulsion3d: Repulsion3dParams, *, rate: float,
                       map_source: str = "map",

@@ -7,6 +7,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from blocks.block import RunConfig
+from blocks.fusion import FusionConfig
+from blocks.sensors import InertialSensorsConfig
+from blocks.vehicles import ArDroneConfig
 from blocks.visual import (
     ForwardCameraParams,
     RoomParams,
@@ -18,16 +22,11 @@ from systems.controllers.sliding_mode import (
     SlidingModeParams,
     TwistingGains,
 )
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDroneParams
 from systems.references import ReferenceConfig, long_axis_yaw
 from systems.references.governor import GovernorParams
 from systems.references.heading import TravelHeadingParams
 from systems.references.weave import WeaveParams
-from systems.sensors.altimeter import UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from systems.vision.features import OrbParams
 from systems.vision.free_space import FreeSpaceParams
 from systems.vision.monocular_slam import MonocularSlamParams
@@ -280,16 +279,21 @@ def _ardrone_controller() -> SlidingModeParams:
 
 
 @dataclass(frozen=True)
-class CollisionFreeConfig:
-    """The experiment of 4.5.1.
+class CollisionFreeConfig(FusionConfig, InertialSensorsConfig, ArDroneConfig,
+                          RunConfig):
+    """The experiment of 4.5.1: the run's fields, the AR.Drone's, its
+    inertial sensors' and the fusion filters' sections (`blocks.vehicles`,
+    `blocks.sensors`, `blocks.fusion`) and the experiment's own fields.
 
     localization: the controller's feedback: slam (the visual EKF), truth,
         or a chapter-3 fusion filter (ekf | pf | bias_ekf) on the IMU,
         optic flow, ultrasonic, the AR.Drone's thrust and the visual EKF's
         position as its position fix.
-    imu, optic_flow, ultrasonic: the inertial sensors of the visual EKF
-        (and of the fusion filter).
-    fusion, pf: the fusion filter's tuning (localization=ekf|pf|bias_ekf).
+    ardrone: the AR.Drone's body, firmware limits and autopilot.
+    imu, optic_flow, ultrasonic, barometer, sensors: the inertial sensors
+        of the visual EKF (and of the fusion filter).
+    fusion, pf, bias_ekf: the fusion filter's tuning
+        (localization=ekf|pf|bias_ekf).
     world: the room; ``world.layout=cluttered`` adds seeded boxes and poles
         around and across the lemniscate, placed from the run's seed
         (`blocks.visual.room_clutter_seed`: stream 11 of `blocks.seeding`).
@@ -314,23 +318,16 @@ class CollisionFreeConfig:
     """
 
     duration: float = 45.0
-    seed: int = 0
     localization: Literal["slam", "truth", "ekf", "pf", "bias_ekf"] = "slam"
     reference: ReferenceConfig = field(default_factory=_lemniscate)
     world: RoomParams = field(default_factory=RoomParams)
     camera: ForwardCameraParams = field(default_factory=ForwardCameraParams)
     controller: SlidingModeParams = field(default_factory=_ardrone_controller)
-    ardrone: ArDroneParams = field(default_factory=ArDroneParams)
     avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
     yaw: YawConfig = field(default_factory=YawConfig)
     governor: GovernorConfig = field(default_factory=GovernorConfig)
     weave: WeaveParams = field(default_factory=WeaveParams)
     slam: SlamConfig = field(default_factory=SlamConfig)
-    imu: ImuParams = field(default_factory=ImuParams)
-    optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
-    ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
-    fusion: FusionParams = field(default_factory=FusionParams)
-    pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
     frames: tuple[float, ...] = (4.0, 8.0, 12.0, 20.0)  # saved images [s]
     log_period: float = 0.01  # [s]
     collision_distance: float = 0.3  # target: true distance stays above [m]
@@ -341,6 +338,7 @@ class CollisionFreeConfig:
     slowed_pace: float = 0.5
 
     def __post_init__(self):
+        super().__post_init__()
         require(math.isfinite(self.log_period) and self.log_period > 0,
                 "log_period", "must be > 0 s")
         require(not self.slam.enabled or self.camera.render, "camera.render",

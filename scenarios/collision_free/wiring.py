@@ -1,5 +1,5 @@
-"""collision-free's `build`: the diagram (`diagrams.collision_free`) and
-its log groups."""
+"""collision-free's `build`: the diagram as a sequence of block calls
+(`diagrams.collision_free`, `blocks`) and its log groups."""
 
 from __future__ import annotations
 
@@ -16,13 +16,98 @@ from blocks.logs import (
     log_truth,
 )
 from blocks.visual import log_visual_localization
-from diagrams.collision_free import build_collision_free
+from blocks.control import add_sliding_mode
+from blocks.vehicles import add_ardrone
+from blocks.wiring import Builder
+from diagrams.collision_free import (
+    CollisionFreeHandles,
+    add_avoidance_3d,
+    add_avoidance_frontal,
+    add_flown_reference,
+    add_localization,
+    add_scene,
+    add_snapshots,
+    add_travel_heading,
+    connect_governor,
+)
 from scenarios.collision_free.config import CollisionFreeConfig
 from systems.controllers.potential_field import Repulsion3dParams
+from systems.plants.drone_geometry import add_drone_geometry
+from systems.plants.world import WorldClearance, WorldDistance
+from systems.references import make_reference
 from systems.vision.map_memory import MapMemoryParams
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun
 from uavlab.simulate import truth_check
+
+
+def build_diagram(c: CollisionFreeConfig, frames_dir=None) -> CollisionFreeHandles:
+    """The diagram of `diagrams.collision_free`, one block per line of its
+    picture, each reading its section of ``c``."""
+    b = Builder()
+    scene_graph, room, yaw = add_scene(b, c.world, c.reference, c.seed)
+    path = make_reference(c.reference)  # evaluate(t) -> (p, v, a)
+    x0 = np.zeros(12)
+    x0[:3], x0[5] = path.evaluate(0.0)[0], yaw
+    visual = c.slam if c.slam.enabled else None
+    drone = add_ardrone(b, c, initial_state=x0, run_seed=c.seed,
+                        sensors=c if visual is not None else None)
+    ref = add_flown_reference(
+        b, path, governor=c.governor.params if c.governed else None,
+        weave=c.weave)
+    smc = add_sliding_mode(b, replace(
+        c.controller, mass=c.ardrone.mass, yaw_d=yaw,
+        max_tilt=min(c.controller.max_tilt, c.ardrone.euler_angle_max)),
+        feedback=None, reference=ref["reference"]).system("controller")
+    heading = (add_travel_heading(b, c.yaw.travel, path=ref["path"], yaw=yaw,
+                                  controller=smc)
+               if c.yaw_mode == "travel" else None)
+    geometry = add_drone_geometry(b, scene_graph, drone["state"])
+    true_distance = b.AddNamedSystem("true_distance", WorldDistance(
+        room, rate=c.camera.rate, initial_state=x0))
+    b.Connect(drone["state"], true_distance.GetInputPort("state"))
+    h = CollisionFreeHandles(
+        builder=b, scene_graph=scene_graph, world=room,
+        plant=drone.system("plant"), reference=ref.system("reference"),
+        controller=smc, avoidance=None, true_distance=true_distance,
+        obstacle=None, drone=geometry, plant_initial_state=x0,
+        feedback=drone["state"], heading=heading,
+        reference_port=ref["reference"])
+    add_localization(b, h, drone, camera=c.camera, visual=visual,
+                     estimators=c, localization=c.localization, seed=c.seed)
+    b.Connect(h.feedback, smc.GetInputPort("estimated_state"))
+    if heading is not None:  # its speed (turn_per_metre)
+        b.Connect(h.feedback, heading.GetInputPort("estimated_state"))
+    a = c.avoidance
+    if c.avoidance_mode == "3d":
+        h.clearance = b.AddNamedSystem("true_clearance", WorldClearance(
+            room, rate=c.camera.rate))
+        b.Connect(drone["state"], h.clearance.GetInputPort("state"))
+        add_avoidance_3d(
+            b, h, a.distance_3d, Repulsion3dParams(
+                repulsion=a.repulsion_3d, climb_unit=a.climb_unit,
+                command_offsets="climb", yield_distance=a.yield_distance),
+            rate=c.camera.rate, map_source=a.source,
+            memory=MapMemoryParams() if a.memory else None,
+            approach_limit=replace(
+                a.approach_limit, max_tilt=min(a.approach_limit.max_tilt,
+                                               c.ardrone.euler_angle_max),
+                gravity=c.ardrone.gravity)
+            if a.approach_limit.enabled else None,
+            free_space=a.free_space if a.free_space.enabled else None,
+            feedback_std=(h.visual["position_std"]
+                          if c.localization == "slam" else None))
+    else:
+        add_avoidance_frontal(b, h, distance=a.distance,
+                              repulsion=a.repulsion, rate=c.camera.rate,
+                              map_source=a.source)
+    if c.governed:
+        connect_governor(b, h, three_d=c.avoidance_mode == "3d",
+                         map_source=a.source)
+    if frames_dir is not None and h.camera is not None and c.frames:
+        h.snapshots = add_snapshots(b, h.camera, h.visual, c.frames,
+                                    frames_dir)
+    return h
 
 
 def build(config: CollisionFreeConfig, session) -> BuiltRun:
@@ -32,32 +117,7 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     frames_dir = None
     if session is not None and session.out_dir is not None:
         frames_dir = session.out_dir / "frames"
-    h = build_collision_free(
-        reference=c.reference, world=c.world, ardrone=c.ardrone,
-        controller=c.controller, localization=c.localization,
-        camera=c.camera, visual=c.slam if c.slam.enabled else None,
-        imu=c.imu, optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-        fusion=c.fusion, pf=c.pf, avoidance_source=c.avoidance.source,
-        repulsion=c.avoidance.repulsion, distance=c.avoidance.distance,
-        seed=c.seed, frames=c.frames, frames_dir=frames_dir,
-        avoidance_mode=c.avoidance_mode, distance3d=c.avoidance.distance_3d,
-        repulsion3d=Repulsion3dParams(repulsion=c.avoidance.repulsion_3d,
-                                      climb_unit=c.avoidance.climb_unit,
-                                      command_offsets="climb",
-                                      yield_distance=c.avoidance
-                                      .yield_distance),
-        heading=c.yaw.travel if c.yaw_mode == "travel" else None,
-        governor=c.governor.params if c.governed else None,
-        map_memory=MapMemoryParams() if c.avoidance.memory else None,
-        weave=c.weave,
-        approach_limit=replace(c.avoidance.approach_limit,
-                               max_tilt=min(c.avoidance.approach_limit
-                                            .max_tilt,
-                                            c.ardrone.euler_angle_max),
-                               gravity=c.ardrone.gravity)
-        if c.avoidance.approach_limit.enabled else None,
-        free_space=c.avoidance.free_space
-        if c.avoidance.free_space.enabled else None)
+    h = build_diagram(c, frames_dir)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)

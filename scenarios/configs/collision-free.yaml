@@ -5,6 +5,100 @@
 # collision-free --help` lists them).
 duration: 45.0  # simulated seconds (--duration) [s]
 seed: 0  # the run seed of every noise source (--seed; blocks/seeding.py)
+ardrone:  # the AR.Drone's body, firmware limits and autopilot
+  mass: 0.42  # 0.42 kg (ch. 2.2.1, indoor hull, 53 x 52 cm)
+  inertia: [0.0022, 0.0029, 0.0048]  # estimated for the 0.42 kg, 53 x 52 cm airframe (motors at ~0....
+  arm_length: 0.18
+  gravity: 9.81
+  euler_angle_max: 0.21  # tilt limit for phi_d and theta_d [rad]
+  control_vz_max: 0.7  # vertical-speed limit [m/s]
+  control_yaw: 1.75  # yaw-rate limit [rad/s]
+  altitude_max: 3.0  # ceiling; firmware `control:altitude_max`, 3 m default (up to... [m]
+  command_period: 0.01  # the 100 Hz command rate of ch. 2.2.1 [s]
+  substeps: 2  # physics RK4 steps per command period (2: 200 Hz)
+  attitude_frequency: 12.0
+  attitude_damping: 0.9
+  yaw_rate_time_constant: 0.1  # first-order loops
+  vz_time_constant: 0.25  # first-order loops
+  max_thrust_to_weight: 2.0  # motor saturation (thrust / weight)
+  ground: true  # the flat floor at z = 0 of the quadrotor core
+imu:  # the inertial sensors of the visual EKF (and of the fusion fil...
+  rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
+  rpy_noise_std: 0.008726646259971648  # attitude white noise
+  rpy_bias_std: 0.005235987755982988  # slow attitude bias
+  rpy_bias_tau_s: 300.0  #  [s]
+  gyro_noise_std: 0.01  #  [rad/s]
+  gyro_bias_std: 0.005  #  [rad/s]
+  gyro_bias_tau_s: 100.0  #  [s]
+  accel_noise_std: 0.05  #  [m/s^2]
+  accel_bias_std: 0.02  #  [m/s^2]
+  accel_bias_tau_s: 300.0  #  [s]
+  gravity: 9.81
+  seed: 1
+  gyro_bias_rw_std: 0.0  # rad/s/sqrt(s), var = sigma^2 t
+  accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
+  gyro_scale_std: 0.0  # relative, constant per run
+  accel_scale_std: 0.0  # relative, constant per run
+optic_flow:  # the inertial sensors of the visual EKF (and of the fusion fil...
+  rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
+  noise_std: 0.1  # white noise of Fig. 3-2
+  noise_std_per_m: 0.0  # extra std per metre of height [m]
+  seed: 4
+  scale_error_std: 0.0
+  height_offset_std: 0.0
+  min_scale_height: 0.2  # floor of z in dh / z [m]
+  bias_std: 0.0
+  bias_tau_s: 10.0  #  [s]
+  max_height: .inf
+  low_texture_fraction: 0.0
+  texture_cell_m: 2.0  #  [m]
+ultrasonic:  # the inertial sensors of the visual EKF (and of the fusion fil...
+  rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
+  min_range: 0.1524  #  [15.24 cm]
+  max_range: 6.45  #  [645 cm]
+  resolution: 0.0254  #  [2.54 cm]
+  noise_std: 0.02  # analog/ADC noise before quantisation [m]
+  max_tilt: 0.6981317007977318  # beam loses the ground beyond
+  seed: 5
+  spike_prob: 0.0  # per reading: a wrong echo, flagged valid
+  dropout_fraction: 0.0  # readings lost at level (soft ground)
+  dropout_mean_length: 1.0  # mean burst of lost readings
+  slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+barometer: null  # the inertial sensors of the visual EKF (and of the fusion fil...
+sensors:  # the inertial sensors of the visual EKF (and of the fusion fil...
+  profile: thesis
+fusion:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+  rate_hz: 100.0  #  [Hz]
+  phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
+  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
+  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
+  position_noise_std: 0.02  # m/sqrt(s)
+  angle_noise_std: 0.02  # rad/sqrt(s)
+  gps_between_fixes: dead_reckoning
+  initial_position_std: 0.5  # known take-off point
+  initial_velocity_std: 0.2
+  initial_angle_std: 0.05
+  initial_rate_std: 0.1
+pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+  particles: 100  # N_p
+  resample_threshold: 10.0  # N_th
+  gps_likelihood: gaussian
+  student_dof: 3.0
+  likelihood_inflation: 1.0  # std multiplier of p_theta
+  state: translational
+  roughening: 0.0
+  seed: 8
+  preset: honest
+  kernel_bandwidth: 0.3
+  gps_bias: false
+  position_noise_std: 0.025  # m/sqrt(s)
+  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
+  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
+bias_ekf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+  position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
+  accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
+  vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
+  angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
 localization: slam  # the controller's feedback: slam (the visual EKF), truth, or a...
 reference:  # Which reference to fly and its geometry (`reference.*` keys)
   shape: lemniscate  # hold | circle | lemniscate | spiral | square | waypoints
@@ -58,23 +152,6 @@ controller:  # Controller configuration; `mass` and `gravity` of the airframe
   integral_limit: 5.0  # anti-windup on int(e) [m s]
   ardrone_vz_time_constant: 0.25  # AR.Drone vertical loop [s]
   yaw_rate_gain: 1.0  # psidot_d = -gain (psi - psi_d) [1/s]
-ardrone:  # AR.Drone body, firmware limits and autopilot response
-  mass: 0.42  # 0.42 kg (ch. 2.2.1, indoor hull, 53 x 52 cm)
-  inertia: [0.0022, 0.0029, 0.0048]  # estimated for the 0.42 kg, 53 x 52 cm airframe (motors at ~0....
-  arm_length: 0.18
-  gravity: 9.81
-  euler_angle_max: 0.21  # tilt limit for phi_d and theta_d [rad]
-  control_vz_max: 0.7  # vertical-speed limit [m/s]
-  control_yaw: 1.75  # yaw-rate limit [rad/s]
-  altitude_max: 3.0  # ceiling; firmware `control:altitude_max`, 3 m default (up to... [m]
-  command_period: 0.01  # the 100 Hz command rate of ch. 2.2.1 [s]
-  substeps: 2  # physics RK4 steps per command period (2: 200 Hz)
-  attitude_frequency: 12.0
-  attitude_damping: 0.9
-  yaw_rate_time_constant: 0.1  # first-order loops
-  vz_time_constant: 0.25  # first-order loops
-  max_thrust_to_weight: 2.0  # motor saturation (thrust / weight)
-  ground: true  # the flat floor at z = 0 of the quadrotor core
 avoidance:  # the distance and repulsion pair (`avoidance.mode`)
   source: map  # what the distance reads: map (the SLAM's sparse map) | truth...
   mode: auto  # auto (3d in the cluttered world, frontal by the wall) | front...
@@ -281,75 +358,6 @@ slam:  # The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and...
   fix_bias_std: 0.03
   fix_bias_tau_s: 2.5  #  [s]
   enabled: true
-imu:  # the inertial sensors of the visual EKF (and of the fusion fil...
-  rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
-  rpy_noise_std: 0.008726646259971648  # attitude white noise
-  rpy_bias_std: 0.005235987755982988  # slow attitude bias
-  rpy_bias_tau_s: 300.0  #  [s]
-  gyro_noise_std: 0.01  #  [rad/s]
-  gyro_bias_std: 0.005  #  [rad/s]
-  gyro_bias_tau_s: 100.0  #  [s]
-  accel_noise_std: 0.05  #  [m/s^2]
-  accel_bias_std: 0.02  #  [m/s^2]
-  accel_bias_tau_s: 300.0  #  [s]
-  gravity: 9.81
-  seed: 1
-  gyro_bias_rw_std: 0.0  # rad/s/sqrt(s), var = sigma^2 t
-  accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
-  gyro_scale_std: 0.0  # relative, constant per run
-  accel_scale_std: 0.0  # relative, constant per run
-optic_flow:  # the inertial sensors of the visual EKF (and of the fusion fil...
-  rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
-  noise_std: 0.1  # white noise of Fig. 3-2
-  noise_std_per_m: 0.0  # extra std per metre of height [m]
-  seed: 4
-  scale_error_std: 0.0
-  height_offset_std: 0.0
-  min_scale_height: 0.2  # floor of z in dh / z [m]
-  bias_std: 0.0
-  bias_tau_s: 10.0  #  [s]
-  max_height: .inf
-  low_texture_fraction: 0.0
-  texture_cell_m: 2.0  #  [m]
-ultrasonic:  # the inertial sensors of the visual EKF (and of the fusion fil...
-  rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
-  min_range: 0.1524  #  [15.24 cm]
-  max_range: 6.45  #  [645 cm]
-  resolution: 0.0254  #  [2.54 cm]
-  noise_std: 0.02  # analog/ADC noise before quantisation [m]
-  max_tilt: 0.6981317007977318  # beam loses the ground beyond
-  seed: 5
-  spike_prob: 0.0  # per reading: a wrong echo, flagged valid
-  dropout_fraction: 0.0  # readings lost at level (soft ground)
-  dropout_mean_length: 1.0  # mean burst of lost readings
-  slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
-fusion:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
-  rate_hz: 100.0  #  [Hz]
-  phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
-  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
-  position_noise_std: 0.02  # m/sqrt(s)
-  angle_noise_std: 0.02  # rad/sqrt(s)
-  gps_between_fixes: dead_reckoning
-  initial_position_std: 0.5  # known take-off point
-  initial_velocity_std: 0.2
-  initial_angle_std: 0.05
-  initial_rate_std: 0.1
-pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
-  particles: 100  # N_p
-  resample_threshold: 10.0  # N_th
-  gps_likelihood: gaussian
-  student_dof: 3.0
-  likelihood_inflation: 1.0  # std multiplier of p_theta
-  state: translational
-  roughening: 0.0
-  seed: 8
-  preset: honest
-  kernel_bandwidth: 0.3
-  gps_bias: false
-  position_noise_std: 0.025  # m/sqrt(s)
-  accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
-  vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
 frames: [4.0, 8.0, 12.0, 20.0]  # saved images [s]
 log_period: 0.01  #  [s]
 collision_distance: 0.3  # target: true distance stays above [m]
