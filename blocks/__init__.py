@@ -1,15 +1,29 @@
 """Blocks: coherent subsystems added to a `DiagramBuilder` in one call.
 
-A block takes typed parameter dataclasses (never a scenario config), adds
-its systems with their names, wires them and returns a `Block`: its
-systems by role and its output ports by the signal names of the estimator
-contract (:mod:`systems.estimators.contract`), so blocks plug into each
-other by name. Every noise source a block adds is seeded by one rule from
-the run's seed (:mod:`blocks.seeding`).
+A block takes its config section (a `Section` dataclass: ``add_ardrone(
+builder, ArDroneConfig(...))``, ``apply_gps(builder, GpsConfig(...),
+...)``) or typed parameter dataclasses, adds its systems with their names
+(the section's field names: YAML key, system and log group agree), wires
+them and returns a `Block`: its systems by role and its output ports by the
+signal names of the estimator contract (:mod:`systems.estimators.contract`),
+so blocks plug into each other by name. A scenario's config derives from
+the sections of the blocks it uses (`RunConfig` last), so it *is* each
+block's section. Every noise source a block adds is seeded by one rule
+from the run's seed (:mod:`blocks.seeding`). Build on `blocks.wiring.
+Builder`: a taken system name or a signal no block provides is then one
+line naming who (`CompositionError`, exit 2, no run folder).
 
 =========================== ==================================================
 module                      adds
 =========================== ==================================================
+`blocks.vehicles`           the AR.Drone (autopilot inside) and the outdoor
+                            quadrotor (embedded PD, onboard-state view, wind),
+                            each with its inertial sensors: a `Vehicle`
+`blocks.control`            the reference, the sliding mode, the PD position
+                            loop, wired by port name
+`blocks.fusion`             the fusion estimators from their section, their
+                            inputs checked first (`thrust_torque` required)
+`blocks.wiring`             `Builder` (taken names refused), `require_signals`
 `blocks.sensors`            the inertial set (IMU, optic flow, ultrasonic,
                             barometer) and the GPS chain (receiver or replay
                             + dropout), motion capture
@@ -25,11 +39,12 @@ module                      adds
 `blocks.face_figures`       the figures (Figs. 5-4, 5-6..5-12) and replay of
                             a run logged from the face chain
 `blocks.logs`               the standard log groups (truth, reference,
-                            estimate, command)
+                            estimate, gps, command) and every controller's
+                            command names
 =========================== ==================================================
 """
 
-from blocks.block import Block
+from blocks.block import Block, RunConfig, Section
 from blocks.seeding import seeded
 
-__all__ = ["Block", "seeded"]
+__all__ = ["Block", "RunConfig", "Section", "seeded"]
