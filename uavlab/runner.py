@@ -960,6 +960,10 @@ def _run_in(scenario, config, folder: RunFolder, out_dir: Path, *, plots,
                                                 meshcat))
     except ConfigError:
         raise
+    except SystemExit as e:  # a Drake assertion (e.g. a system name twice)
+        raise ConfigError("build", f"Drake refused the diagram: "
+                          f"{_first_line(e)} (build on blocks.wiring."
+                          "Builder to be told which adders)") from None
     except Exception as e:  # noqa: BLE001 - recorded, exit 1
         status, error = "failed", e
         system = failing_system(e)

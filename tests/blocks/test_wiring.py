@@ -114,3 +114,23 @@ def test_through_the_runner_one_line_exit_2_and_no_folder(tmp_path, capsys):
         assert not out.exists()
         runs = tmp_path / "runs"  # no hidden partial folder either
         assert not runs.exists() or not any(runs.iterdir())
+
+
+PLAIN_BUILDER_FILE = SCENARIO_FILE.replace(
+    "from blocks.wiring import Builder",
+    "from pydrake.systems.framework import DiagramBuilder as Builder")
+
+
+def test_drakes_own_assertion_is_one_line_too(tmp_path, capsys):
+    """A plain DiagramBuilder: Drake's NamesAreUniqueAndNonEmpty() ends
+    the build in SystemExit; the runner makes it one line, exit 2, no
+    folder (the adders are unknown)."""
+    spec = tmp_path / "plain.py"
+    spec.write_text(textwrap.dedent(PLAIN_BUILDER_FILE))
+    out = tmp_path / "runs" / "x"
+    code = cli.main(["run", str(spec), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "NamesAreUniqueAndNonEmpty" in err[0]
+    runs = tmp_path / "runs"
+    assert not runs.exists() or not any(runs.iterdir())
