@@ -80,6 +80,11 @@ class Builder(DiagramBuilder):
         self._adders[name] = _adder()
         return super().AddNamedSystem(name, system)
 
+    def RemoveSystem(self, system):  # noqa: N802 - Drake's name
+        """Drake's, and the name is free again."""
+        self._adders.pop(system.get_name(), None)
+        return super().RemoveSystem(system)
+
     def Build(self):  # noqa: N802 - Drake's name
         seen: dict[str, int] = {}
         for s in self.GetSystems():

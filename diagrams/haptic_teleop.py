@@ -27,6 +27,8 @@ from pydrake.systems.primitives import Multiplexer
 from blocks import Block
 from blocks.seeding import seeded
 from blocks.sensors import add_inertial_sensors
+from blocks.vehicles import ArDroneConfig, add_ardrone
+from blocks.wiring import Builder
 from blocks.visual import (
     ForwardCameraParams,
     VisualLocalizationParams,
@@ -35,7 +37,7 @@ from blocks.visual import (
 from systems.controllers.haptic import HapticTeleoperation, HapticTeleopParams
 from systems.operators.haptic_device import FalconParams, NovintFalcon
 from systems.operators.pilot import HumanOperator, PilotParams
-from systems.plants.ardrone import ArDrone, ArDroneParams
+from systems.plants.ardrone import ArDrone
 from systems.plants.wall_contact import WallContact, WallContactParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
@@ -155,11 +157,12 @@ def build_haptic_teleop(*, start, feedback: bool, wall: FrontalWall,
         raise ValueError(f"obstacle.source must be one of "
                          f"{'|'.join(OBSTACLE_SOURCES)}, "
                          f"got {obstacle_source!r}")
-    builder = DiagramBuilder()
-    drone_params = ArDroneParams()
+    builder = Builder()
+    vehicle = ArDroneConfig()
+    drone_params = vehicle.ardrone
     x0 = np.zeros(12)
     x0[0:3] = start
-    plant = builder.AddNamedSystem("ardrone", ArDrone(drone_params, x0))
+    plant = add_ardrone(builder, vehicle, initial_state=x0).system("plant")
     device = builder.AddNamedSystem("falcon", NovintFalcon(device))
     haptic_params = replace(
         haptic, repulsion=bool(feedback and haptic.repulsion),

@@ -33,6 +33,14 @@ def test_a_taken_name_names_both_adders():
     assert isinstance(e.value, ConfigError)  # exit 2, no folder
 
 
+def test_a_removed_system_frees_its_name():
+    b = Builder()
+    first = b.AddNamedSystem("a", ConstantVectorSource([1.0]))
+    b.RemoveSystem(first)
+    b.AddNamedSystem("a", ConstantVectorSource([2.0]))
+    assert [s.get_name() for s in b.Build().GetSystems()] == ["a"]
+
+
 def test_a_name_set_by_another_route_is_caught_at_build():
     b = Builder()
     b.AddNamedSystem("a", ConstantVectorSource([1.0]))
