@@ -94,3 +94,24 @@ def test_outdoor_sliding_mode_is_the_gps_fusion_default():
     p = outdoor_sliding_mode()
     assert p.vertical == "external" and p.twisting.k2 == (3.0, 3.0, 3.0)
     assert GpsFusionConfig().controller == p
+
+
+@pytest.mark.parametrize("scenario, fields", [
+    ("gps_fusion", ("quadrotor", "attitude", "wind", "imu", "optic_flow",
+                    "ultrasonic", "barometer", "gps")),
+    ("takeoff_hover_land", ("quadrotor", "attitude", "flight_modes")),
+    ("tracking", ("ardrone",)),
+])
+def test_one_name_from_the_yaml_key_to_the_system(scenario, fields):
+    """A section's field that configures a system is that system's name
+    (and the config's YAML key: the config derives from the section)."""
+    import dataclasses
+    import importlib
+
+    module = importlib.import_module(f"scenarios.{scenario}")
+    config = module.SCENARIO.config_type()
+    keys = {f.name for f in dataclasses.fields(config)}
+    built = module.SCENARIO.build(config, None)
+    names = {s.get_name() for s in built.diagram.GetSystems()}
+    for name in fields:
+        assert name in keys and name in names, name
