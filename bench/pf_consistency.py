@@ -48,6 +48,7 @@ def _patch():
         return make(kind, **kw)
 
     be.make_fusion_estimator = make_fusion_estimator
+    be.FUSION_ESTIMATORS = KINDS  # blocks.fusion refuses unknown names
     dg.ESTIMATORS = KINDS
     sg.ESTIMATORS = KINDS  # the scenario logs each one's nis itself
 

@@ -18,11 +18,8 @@ from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 
 from blocks.block import Block, Section
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
-)
+from blocks import estimators as _estimators
+from blocks.estimators import RigidBody, add_fusion_estimator
 from blocks.wiring import CompositionError, require_signals
 
 # what every 12-state fusion estimator reads (its REQUIRED_INPUTS) and the
@@ -62,10 +59,11 @@ def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
     needed = ESTIMATOR_INPUTS + (() if assume_hover_thrust
                                  else ("thrust_torque",))
     for kind in kinds:
-        if kind not in FUSION_ESTIMATORS:
+        known = _estimators.FUSION_ESTIMATORS  # read now: benches add some
+        if kind not in known:
             raise CompositionError(
                 f"no estimator '{kind}'; the fusion estimators are "
-                f"{'|'.join(FUSION_ESTIMATORS)}")
+                f"{'|'.join(known)}")
         require_signals(sources, needed, f"estimator '{kind}'")
     return {kind: add_fusion_estimator(
         builder, kind, sources, body=body, initial_state=initial_state,
