@@ -42,7 +42,6 @@ from systems.sensors.kinematics import world_to_body_batch
 from systems.sensors.optic_flow import OpticFlowParams
 from uavlab.config import require
 from uavlab.geo import GeoOrigin
-from uavlab.ground_station import live_capable
 from uavlab.metrics import (
     max_norm,
     metric,
@@ -54,7 +53,7 @@ from uavlab.metrics import (
 from uavlab.plotting import figure, interp_rows, save
 from uavlab.recording import SignalRecorder
 from uavlab.replay import BLUE, ORANGE
-from uavlab.scenario import BuiltRun, Scenario
+from uavlab.scenario import BuiltRun, Scenario, live_capable
 from uavlab.simulate import truth_check
 
 LABELS = {"ekf": "EKF", "pf": "PF", "bias_ekf": "bias EKF",

@@ -46,9 +46,8 @@ from systems.sensors.optic_flow import OpticFlowParams
 from systems.sensors.wall_distance import FrontalWall
 from systems.vision.obstacle_distance import ObstacleDistanceParams
 from uavlab.config import require
-from uavlab.ground_station import live_capable
 from uavlab.recording import SignalRecorder
-from uavlab.scenario import BuiltRun, Scenario
+from uavlab.scenario import BuiltRun, Scenario, live_capable
 from uavlab.simulate import truth_check
 
 

@@ -37,7 +37,6 @@ from systems.sensors.imu import ImuParams
 from systems.sensors.mocap import MocapParams
 from systems.sensors.optic_flow import OpticFlowParams
 from uavlab.config import require
-from uavlab.ground_station import live_capable
 from uavlab.metrics import (
     max_norm,
     metric,
@@ -47,7 +46,7 @@ from uavlab.metrics import (
 )
 from uavlab.plotting import figure, interp_rows, save, time_axes
 from uavlab.recording import SignalRecorder
-from uavlab.scenario import BuiltRun, Scenario
+from uavlab.scenario import BuiltRun, Scenario, live_capable
 from uavlab.simulate import truth_check
 
 

@@ -2,7 +2,8 @@
 
 `write_diagram` renders Drake's ``GetGraphvizString`` with Graphviz's
 ``dot`` into ``diagram.svg`` (``diagram.dot`` and one warning line when
-``dot`` is missing or fails: a run never fails for its drawing);
+``dot`` is missing or fails: a run never fails for its drawing;
+`start_diagram` runs ``dot`` in the background while a run simulates);
 `describe_diagram` lists every system with its ports and every connection,
 as ``uavlab show`` prints it.
 """
@@ -12,6 +13,8 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 from pydrake.systems.framework import Diagram, PortDataType
@@ -24,22 +27,53 @@ def _warn(message: str) -> None:
     sys.stderr.write(f"uavlab: warning: {message}\n")
 
 
+class _Dot:
+    """One ``dot -Tsvg`` drawing into a file, running in the background
+    from `__init__` until `wait`."""
+
+    def __init__(self, dot_source: str, svg_path: Path,
+                 timeout: float = DOT_TIMEOUT):
+        self.svg_path, self.timeout = svg_path, timeout
+        self.started = time.monotonic()
+        dot = shutil.which("dot")
+        if dot is None:
+            raise RuntimeError("Graphviz 'dot' not found (bash "
+                               "scripts/system-deps.sh installs it)")
+        self.stderr = tempfile.TemporaryFile()  # no pipe to fill
+        self.proc = subprocess.Popen(
+            [dot, "-Tsvg", "-o", str(svg_path)], stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL, stderr=self.stderr)
+        try:
+            self.proc.stdin.write(dot_source.encode())
+            self.proc.stdin.close()
+        except BrokenPipeError:  # it exited without reading: `wait` says
+            pass
+
+    def wait(self) -> None:
+        """Waits for the drawing; RuntimeError naming why it failed."""
+        left = self.timeout - (time.monotonic() - self.started)
+        try:
+            code = self.proc.wait(timeout=max(left, 0.0))
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise RuntimeError(f"'dot' took over {self.timeout:.0f} s"
+                               ) from None
+        finally:
+            self.stderr.seek(0)
+            message = self.stderr.read().decode(errors="replace")
+            self.stderr.close()
+        if code != 0:
+            first = (message.strip().splitlines() or ["no message"])[0]
+            raise RuntimeError(f"'dot' failed: {first}")
+
+
 def render_svg(dot_source: str, timeout: float = DOT_TIMEOUT) -> str:
     """SVG text of a Graphviz source; RuntimeError naming why not."""
-    dot = shutil.which("dot")
-    if dot is None:
-        raise RuntimeError("Graphviz 'dot' not found (bash "
-                           "scripts/system-deps.sh installs it)")
-    try:
-        done = subprocess.run([dot, "-Tsvg"], input=dot_source,
-                              capture_output=True, text=True,
-                              timeout=timeout)
-    except subprocess.TimeoutExpired:
-        raise RuntimeError(f"'dot' took over {timeout:.0f} s") from None
-    if done.returncode != 0:
-        first = (done.stderr.strip().splitlines() or ["no message"])[0]
-        raise RuntimeError(f"'dot' failed: {first}")
-    return done.stdout
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "drawing.svg"
+        _Dot(dot_source, path, timeout).wait()
+        return path.read_text()
 
 
 def write_diagram(diagram, out_dir, *, max_depth: int = DEFAULT_MAX_DEPTH,
@@ -47,21 +81,44 @@ def write_diagram(diagram, out_dir, *, max_depth: int = DEFAULT_MAX_DEPTH,
     """Writes ``diagram.svg`` (or `svg_path`) into `out_dir`; falls back to
     ``diagram.dot`` with one warning line. Returns the file written, or
     None when not even the Graphviz source could be made."""
+    return start_diagram(diagram, out_dir, max_depth=max_depth,
+                         svg_path=svg_path)()
+
+
+def start_diagram(diagram, out_dir, *, max_depth: int = DEFAULT_MAX_DEPTH,
+                  svg_path=None):
+    """`write_diagram` with ``dot`` running in the background (a run
+    simulates meanwhile, on the other core); returns the call that waits
+    for it and returns what `write_diagram` returns."""
     out_dir = Path(out_dir)
     svg_path = Path(svg_path) if svg_path else out_dir / "diagram.svg"
     try:
         source = diagram.GetGraphvizString(max_depth=max_depth)
     except Exception as e:  # noqa: BLE001 - a drawing never fails a run
         _warn(f"no diagram drawing: {type(e).__name__}: {e}")
-        return None
-    try:
-        svg_path.write_text(render_svg(source))
-        return svg_path
-    except (RuntimeError, OSError) as e:
+        return lambda: None
+
+    def fallback(error) -> Path:
+        svg_path.unlink(missing_ok=True)  # a failed dot's partial file
         dot_path = svg_path.with_suffix(".dot")
         dot_path.write_text(source)
-        _warn(f"{e}; wrote {dot_path} instead of {svg_path.name}")
+        _warn(f"{error}; wrote {dot_path} instead of {svg_path.name}")
         return dot_path
+
+    try:
+        drawing = _Dot(source, svg_path)
+    except (RuntimeError, OSError) as e:
+        error = e  # (`e` is unbound after the except clause)
+        return lambda: fallback(error)
+
+    def finish() -> Path:
+        try:
+            drawing.wait()
+            return svg_path
+        except (RuntimeError, OSError) as e:
+            return fallback(e)
+
+    return finish
 
 
 # ------------------------------------------------------------ the listing

@@ -92,6 +92,7 @@ from pydrake.systems.framework import LeafSystem
 from systems.operators.control_panel import attach_panel, inputs_of
 from uavlab import station_http as http
 from uavlab.config import ConfigError
+from uavlab.scenario import live_capable  # noqa: F401 - re-exported
 
 # ------------------------------------------------------------------ specs
 
@@ -628,13 +629,6 @@ def station_of(meshcat) -> GroundStationServer | None:
 
 
 # ------------------------------------------------ --live: who supports it
-
-def live_capable(build):
-    """Marks a scenario's ``build`` as wiring the ground station when
-    ``session.live`` (`live_refusal` refuses ``--live`` otherwise)."""
-    build.supports_live = True
-    return build
-
 
 def live_refusal(scenario) -> str | None:
     """One line saying why `scenario` cannot run ``--live``, or None."""

@@ -2,29 +2,37 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
 
 
+DPI = 110  # the PNGs' resolution
+
+
 def figure(rows: int = 1, cols: int = 1, *, size=(8.0, 4.5), **kwargs):
-    """A new figure and its axes, non-interactive."""
-    import matplotlib
+    """A new figure and its axes (`Figure.subplots` keywords: ``sharex``,
+    ``gridspec_kw``, ...), drawn by Agg without pyplot (no figure
+    manager, and pyplot's import is not paid)."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt.subplots(rows, cols, figsize=size, squeeze=False, **kwargs)
+    fig = Figure(figsize=size, dpi=DPI)
+    return fig, fig.subplots(rows, cols, squeeze=False, **kwargs)
 
 
 def save(fig, folder, name: str) -> Path:
-    """Writes `fig` as ``folder/name.png`` and closes it."""
-    import matplotlib.pyplot as plt
-
+    """Writes `fig` as ``folder/name.png`` and closes it (also a pyplot
+    figure). Laid out once, at the resolution it is drawn at, and drawn
+    once: the tight layout is applied and then removed, so that `savefig`
+    does not draw a second time for a layout engine."""
     path = Path(folder) / f"{name}.png"
+    fig.set_dpi(DPI)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.set_layout_engine(None)  # no placeholder engine: one draw pass
+    fig.savefig(path, dpi=DPI)
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close(fig)
     return path
 
 

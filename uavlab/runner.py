@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from uavlab.config import ConfigError, check_duration, load_config, to_dict
-from uavlab.diagram_view import write_diagram
+from uavlab.diagram_view import start_diagram
 from uavlab.discovery import (  # noqa: F401 - re-exported
     default_config_path,
     discover,
@@ -969,9 +969,9 @@ def _run_in(scenario, config, folder: RunFolder, out_dir: Path, *, plots,
         stop.building = False
     root = stopped = None
     if built is not None:
-        drawn = time.perf_counter()
-        write_diagram(built.diagram, out_dir)
-        start += time.perf_counter() - drawn  # wall_time: without drawing
+        drawn = time.perf_counter()  # wall_time: without the drawing,
+        drawing = start_diagram(built.diagram, out_dir)  # done meanwhile
+        start += time.perf_counter() - drawn
         # 4. the simulation and its log
         try:
             root, stopped, sim_wall = _simulate(scenario, built, config,
@@ -984,6 +984,10 @@ def _run_in(scenario, config, folder: RunFolder, out_dir: Path, *, plots,
             reason = (f"starting the simulation of {scenario.name} failed "
                       f"in {failing_system(e)}: {type(e).__name__}: "
                       f"{_first_line(e)}")
+        finally:
+            drawn = time.perf_counter()
+            drawing()
+            start += time.perf_counter() - drawn
         if isinstance(stopped, SimulationFailed) and isinstance(
                 stopped.error, ConfigError):
             raise stopped.error

@@ -47,6 +47,15 @@ class BuiltRun:
     handles: Any = None  # the builder's handles, for tests and notebooks
 
 
+def live_capable(build):
+    """Marks a scenario's ``build`` as wiring the ground station when
+    ``session.live`` (`uavlab.ground_station.live_refusal` refuses
+    ``--live`` otherwise). Here, not in `uavlab.ground_station`, so that
+    a scenario module does not import the station's HTTP server."""
+    build.supports_live = True
+    return build
+
+
 def _no_plots(config, log, folder):
     return []
 
