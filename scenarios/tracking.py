@@ -354,6 +354,7 @@ SCENARIO = Scenario(
     min_duration=phases_duration,
     # truth feedback reads no sensor: the seed moves nothing
     randomness=lambda config: config.feedback != "truth",
+    shared_plots=True,  # figures only: drawn by two processes
 )
 main = SCENARIO.main
 

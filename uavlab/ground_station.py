@@ -176,7 +176,7 @@ class MapTrack:
 # seconds a live run waits for its page before simulating (tests, demos)
 WAIT_ENV = "UAVLAB_GROUND_STATION_WAIT"
 MAX_WAIT = 86400.0
-LOOPBACK = "127.0.0.1"  # the only interface the page and Meshcat serve on
+LOOPBACK = http.LOOPBACK  # (there: `uavlab.replay` does not import this)
 GAMEPAD_INDICES = 16  # the browser's gamepad slots, index 0..15
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
@@ -9,6 +10,31 @@ import numpy as np
 
 
 DPI = 110  # the PNGs' resolution
+_claiming = False  # inside `claiming()`
+
+
+def load_matplotlib() -> None:
+    """Imports what `figure` and `save` draw with (Agg, no pyplot), so
+    that a process forked after this does not import it again."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.backends.backend_agg  # noqa: F401 - savefig's
+    import matplotlib.figure  # noqa: F401
+
+
+@contextlib.contextmanager
+def claiming():
+    """Inside, `save` draws a figure only when this process creates its
+    file (an exclusive create): processes running the same plots (a
+    scenario's `shared_plots`) draw each figure once between them; the
+    others only close it."""
+    global _claiming
+    _claiming, before = True, _claiming
+    try:
+        yield
+    finally:
+        _claiming = before
 
 
 def figure(rows: int = 1, cols: int = 1, *, size=(8.0, 4.5), **kwargs):
@@ -25,14 +51,20 @@ def save(fig, folder, name: str) -> Path:
     """Writes `fig` as ``folder/name.png`` and closes it (also a pyplot
     figure). Laid out once, at the resolution it is drawn at, and drawn
     once: the tight layout is applied and then removed, so that `savefig`
-    does not draw a second time for a layout engine."""
+    does not draw a second time for a layout engine. Inside `claiming`,
+    only when no other process has created the file."""
     path = Path(folder) / f"{name}.png"
-    fig.set_dpi(DPI)
-    fig.tight_layout()
-    fig.set_layout_engine(None)  # no placeholder engine: one draw pass
-    fig.savefig(path, dpi=DPI)
-    if "matplotlib.pyplot" in sys.modules:
-        sys.modules["matplotlib.pyplot"].close(fig)
+    try:
+        with open(path, "xb" if _claiming else "wb") as file:
+            fig.set_dpi(DPI)
+            fig.tight_layout()
+            fig.set_layout_engine(None)  # no placeholder engine: one draw
+            fig.savefig(file, dpi=DPI, format="png")
+    except FileExistsError:  # claimed: another process draws it
+        pass
+    finally:
+        if "matplotlib.pyplot" in sys.modules:
+            sys.modules["matplotlib.pyplot"].close(fig)
     return path
 
 

@@ -32,7 +32,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.perception import BaseField, Fields, PointCloud
 
-from uavlab.ground_station import LOOPBACK
+from uavlab.station_http import LOOPBACK
 
 GREY = Rgba(0.25, 0.25, 0.28, 1.0)
 RED = Rgba(0.85, 0.15, 0.1, 1.0)

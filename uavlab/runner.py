@@ -47,7 +47,9 @@ from uavlab.discovery import (  # noqa: F401 - re-exported
     module_name,
     resolve_scenario,
 )
+from uavlab.forked import Forked, can_fork
 from uavlab.metrics import not_reached
+from uavlab.plotting import claiming, load_matplotlib
 from uavlab.scenario import BuiltRun, Scenario, Session
 from uavlab.simulate import (
     SimulationDiverged,
@@ -770,9 +772,7 @@ def _too_short(log: dict) -> bool:
 def _write_plots(scenario: Scenario, config, log: dict, out_dir: Path):
     plot_dir = out_dir / "plots"
     plot_dir.mkdir(exist_ok=True)
-    import matplotlib
-
-    matplotlib.use("Agg")
+    load_matplotlib()
     scenario.plots(config, log, plot_dir)
 
 
@@ -819,40 +819,77 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
     replay. Another output is one more call here. The optional ones are
     skipped once a stop is requested (an interrupted run writes only its
     log and metrics, so that it ends soon after the signal); returns
-    those skipped."""
-    if log:
-        write_log(folder, log, mcap=False)
-    _write_json(folder / "metrics.json", metrics)
+    those skipped.
+
+    With two cores, the figures (plots, consistency plot, GPS maps) are
+    drawn by a child forked when the outputs start (`uavlab.forked`),
+    while this process writes the rest, then (a scenario's
+    `shared_plots`) draws the plots the child has not claimed yet
+    (`uavlab.plotting.claiming`). The figures, once started, are
+    finished; an error of either process surfaces here as in a serial
+    run."""
     full = status == "complete"
-    steps = []
+    steps = []  # (name, step, draws figures), in the serial order
     if log:  # slow for a long log: skipped once a stop is requested
-        steps.append(("mcap log", lambda: write_mcap_log(folder, log)))
+        steps.append(("mcap log", lambda: write_mcap_log(folder, log),
+                      False))
     if plots and full:
         steps.append(("plots", lambda: _write_plots(scenario, config, log,
-                                                    folder)))
+                                                    folder), True))
     if plots and full and "truth/t" in log:  # NEES of every estimator
         def consistency():
             from uavlab.consistency import plot_consistency
 
             plot_consistency(log, folder)
 
-        steps.append(("consistency plot", consistency))
+        steps.append(("consistency plot", consistency, True))
     if "gps/position" in log:  # Fig. 2-5: every GPS run's map files
         def maps():
             from uavlab.geo import write_gps_map
 
             write_gps_map(config, log, folder, png=plots and full)
 
-        steps.append(("gps maps", maps))
+        steps.append(("gps maps", maps, True))
     if replay and log:
         steps.append(("replay", lambda: _write_replay(scenario, config, log,
-                                                      folder)))
-    skipped = []
-    for name, step in steps:
-        if should_stop is not None and should_stop():
-            skipped.append(name)
-            continue
-        step()
+                                                      folder), False))
+    figures = [step for _, step, drawn in steps if drawn]
+    stopping = should_stop if should_stop is not None else (lambda: False)
+    worker = None
+    shared = False  # this process helps with the scenario's plots
+    if (figures and len(figures) < len(steps) and can_fork()
+            and not stopping()):
+        load_matplotlib()  # once, before the fork: both processes draw
+        shared = plots and full and scenario.shared_plots
+
+        def draw():
+            with claiming() if shared else contextlib.nullcontext():
+                for step in figures:
+                    step()
+
+        worker = Forked(draw, "figures")
+        steps = [s for s in steps if not s[2]]
+    try:
+        if log:
+            write_log(folder, log, mcap=False)
+        _write_json(folder / "metrics.json", metrics)
+        skipped = []
+        for name, step, _ in steps:
+            if stopping():
+                skipped.append(name)
+                continue
+            step()
+        if shared and not stopping():  # the figures the worker has not
+            with claiming():           # claimed yet
+                _write_plots(scenario, config, log, folder)
+        if worker is not None:
+            worker.join()
+    except BaseException as e:
+        if worker is not None and isinstance(e, StopNow):
+            worker.kill()  # the run is abandoned at once
+        elif worker is not None:
+            worker.wait()  # its files complete; this error is the one told
+        raise
     return skipped
 
 

@@ -84,6 +84,11 @@ class Scenario:
     # None: not declared (taken as random). False makes `uavlab list` and
     # `uavlab sweep` say that every seed gives the same run.
     randomness: Callable[[Any], bool] | None = None
+    # True when `plots` only computes and draws figures saved by
+    # `uavlab.plotting.save` (no simulation inside): then two processes
+    # share its figures, each drawing those it claims first (the runner's
+    # forked figure worker and the run itself, `uavlab.runner`).
+    shared_plots: bool = False
 
     def phases_duration(self, config) -> float | None:
         """`min_duration` for `config` (None when not declared)."""

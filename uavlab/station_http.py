@@ -32,6 +32,8 @@ import re
 import secrets
 from urllib.parse import parse_qs
 
+LOOPBACK = "127.0.0.1"  # the only interface the page and Meshcat serve on
+
 BODY_CAP = 64 * 1024  # bytes of a POST body
 TOKEN_HEADER = "X-Uavlab-Token"
 TEXT_CAP = 200  # characters of a string field
