@@ -11,8 +11,12 @@ Times, for 10 s of simulated time on seed 0:
   log.npz/mat/mcap, diagram.svg, metrics), without plots and replay.
 
 Wall and CPU seconds (process time: on a shared machine the CPU figure is
-the fair one). Target (issue 14): the env's make+reset+steps at most the
-scenario's build+simulate+log.
+the fair one), beside Drake's C++ yardstick timed in the same process
+(`speed.yardstick_factor`: QuadrotorPlant under LQR, its CPU real-time
+factor) and the env's share of it (the reused episode's simulated
+seconds per CPU second over the yardstick's). Targets: the env's
+make+reset+steps at most the scenario's build+simulate+log (issue 14);
+issue 23: ms CPU per step.
 
     .venv/bin/python bench/gym.py [--repeat 2] [--duration 10]
 """
@@ -28,6 +32,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def _clocks():
@@ -100,8 +105,11 @@ def main(argv=None) -> int:
     print(f"load average before: {os.getloadavg()[0]:.1f} "
           f"({os.cpu_count()} CPUs)")
     scenario_run(1.0)  # imports and caches out of the figures
+    from speed import yardstick_factor
+
     ratios = []
     for i in range(args.repeat):
+        yard = yardstick_factor(clock=time.process_time)
         env, (wall, cpu), (rwall, _), steps = env_episode(args.duration)
         _, (again, again_cpu), _, _ = env_episode(args.duration, env)
         env.close()
@@ -111,7 +119,11 @@ def main(argv=None) -> int:
         print(f"[{i}] env make+reset+{steps} steps: {wall:5.2f} s wall "
               f"{cpu:5.2f} s CPU (reset {rwall:.2f} s, "
               f"{1e3 * cpu / steps:.2f} ms CPU/step); reused "
-              f"{again:5.2f} s wall {again_cpu:5.2f} s CPU")
+              f"{again:5.2f} s wall {again_cpu:5.2f} s CPU "
+              f"({1e3 * again_cpu / steps:.3f} ms CPU/step)")
+        env_factor = steps * env.unwrapped.params.time_step / again_cpu
+        print(f"    C++ yardstick {yard:6.0f}x real time (CPU); the env "
+              f"reused {env_factor:5.1f}x, share {100 * env_factor / yard:.2f} %")
         print(f"    scenario build+simulate+log: {swall:5.2f} s wall "
               f"{scpu:5.2f} s CPU; whole run_scenario {rwall_all:5.2f} s "
               f"wall {rcpu_all:5.2f} s CPU; env/scenario CPU "

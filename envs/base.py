@@ -62,8 +62,8 @@ def normalise_command(command, drone: ArDroneParams) -> np.ndarray:
 class DroneGymEnv(DrakeGymEnv):
     """Base class: subclasses implement `_build(run_seed) -> Diagram`
     (input ``action``, outputs ``observations`` and whatever `_error`
-    reads) and `_error(diagram, context) -> np.ndarray` (the true error
-    vector of the reward)."""
+    reads) and `_error(diagram, context, observation) -> np.ndarray` (the
+    true error vector of the reward)."""
 
     observation_size: int = 0
 
@@ -100,7 +100,9 @@ class DroneGymEnv(DrakeGymEnv):
     def _build(self, run_seed: int):
         raise NotImplementedError
 
-    def _error(self, diagram, context) -> np.ndarray:
+    def _error(self, diagram, context, observation=None) -> np.ndarray:
+        """The true error vector; `observation` (when given) is this
+        step's raw observation, for what it already holds."""
         raise NotImplementedError
 
     def _output(self, diagram, name: str):
@@ -151,33 +153,38 @@ class DroneGymEnv(DrakeGymEnv):
     def step(self, action):
         """`DrakeGymEnv.step` without its extra evaluations: holds the
         action for ``time_step`` (to the next multiple of it, so the
-        episode stays on the 100 Hz grid), then observes and scores."""
+        episode stays on the 100 Hz grid), then observes and scores (the
+        observation evaluated once, and handed to `_error`)."""
         assert self.simulator, "You must call reset() first"
         # np.clip's wrapper costs more than the two ufuncs (NaN kept alike)
         a = np.minimum(np.maximum(np.asarray(action, float).reshape(4), -1.0),
                        1.0)
         self._action = a
-        context = self.simulator.get_mutable_context()
+        simulator = self.simulator
+        context = simulator.get_mutable_context()
         self._fixed_action.GetMutableData().get_mutable_value() \
             .SetFromVector(a)
         self._steps += 1
         try:
-            self.simulator.AdvanceTo(self._steps * self.time_step)
+            simulator.AdvanceTo(self._steps * self.time_step)
         except RuntimeError as e:  # as DrakeGymEnv: a failed step
             import warnings
 
             warnings.warn(f"simulation step failed: {e}")
             return (self._observation, 0.0, False, True,
                     self._info({}, None))
-        error = self._error(self.simulator.get_system(), context)
+        observed = self.observation_port.Eval(context)
+        error = self._error(simulator.get_system(), context, observed)
         norm = math.sqrt(sum(e * e for e in error.tolist()))
         reward = self._score(norm)
         self._previous_action = a
         terminated = not norm <= self.params.max_error  # NaN too
-        truncated = context.get_time() >= self.params.duration - 1e-9
-        self._observation = self._clean(self.observation_port.Eval(context))
+        t = context.get_time()
+        truncated = t >= self.params.duration - 1e-9
+        self._observation = self._clean(observed)
         return (self._observation, reward, terminated, truncated,
-                self._info({}, error))
+                {"run_seed": self._run_seed, "time": t,
+                 "error": np.asarray(error, float)})
 
     def _reward(self, system, context) -> float:
         """DrakeGymEnv's reward callable (the same score, for its API)."""
@@ -202,7 +209,8 @@ class DroneGymEnv(DrakeGymEnv):
 
     def _clean(self, observation) -> np.ndarray:
         observation = np.array(observation, dtype=np.float64)
-        if not math.isfinite(observation.sum()):  # a NaN or an inf
+        # (a sum of the floats: cheaper than ndarray.sum on 21 numbers)
+        if not math.isfinite(sum(observation.tolist())):  # a NaN or an inf
             observation[~np.isfinite(observation)] = 0.0
         return observation
 

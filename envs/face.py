@@ -157,6 +157,6 @@ class FaceFollowingEnv(DroneGymEnv):
     def _build(self, run_seed: int):
         return build_face_env_diagram(self.params, run_seed)
 
-    def _error(self, diagram, context) -> np.ndarray:
+    def _error(self, diagram, context, observation=None) -> np.ndarray:
         return self._output(diagram, "relative_position_true").Eval(
             context) - self._set_point

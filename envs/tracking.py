@@ -122,7 +122,11 @@ class TrackingEnv(DroneGymEnv):
     def _build(self, run_seed: int):
         return build_tracking_env_diagram(self.params, run_seed)
 
-    def _error(self, diagram, context) -> np.ndarray:
+    def _error(self, diagram, context, observation=None) -> np.ndarray:
+        """True position minus the reference's (the observation's
+        elements 12-14: the multiplexed ``reference`` port, the same
+        numbers)."""
         x = self._output(diagram, "truth_state").Eval(context)
-        r = self._output(diagram, "reference").Eval(context)
-        return x[:3] - r[:3]
+        if observation is None:
+            observation = self._output(diagram, "observations").Eval(context)
+        return x[:3] - observation[12:15]

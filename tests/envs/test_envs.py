@@ -76,6 +76,34 @@ def test_reset_seed_reproduces_the_episode_and_seeds_differ():
     assert env.run_seed == 3
 
 
+def test_a_recorded_episode_is_replayed_exactly():
+    """The seed-0 episode of tests/envs/data/tracking_seed0_episode.npz
+    (300 steps of the PD plus a wiggle, recorded by the env before its
+    step was trimmed): the same actions give the same observations,
+    rewards, flags and info. Bit for bit on the recording's machine; the
+    tolerance only allows another BLAS's last bits in the estimator."""
+    data = np.load(ROOT / "tests" / "envs" / "data"
+                   / "tracking_seed0_episode.npz")
+    env = TrackingEnv(duration=3.0)
+    observation, info = env.reset(seed=0)
+    rows = {k: [] for k in ("observation", "reward", "terminated",
+                            "truncated", "error", "time")}
+    rows["observation"].append(observation)
+    for action in data["action"]:
+        observation, reward, terminated, truncated, info = env.step(action)
+        for key, value in (("observation", observation), ("reward", reward),
+                           ("terminated", terminated),
+                           ("truncated", truncated),
+                           ("error", info["error"]), ("time", info["time"])):
+            rows[key].append(value)
+    assert len(data["action"]) == 300 and rows["truncated"][-1]
+    for key, value in rows.items():
+        np.testing.assert_allclose(np.asarray(value, float),
+                                   np.asarray(data[key], float),
+                                   rtol=1e-12, atol=1e-12, err_msg=key)
+    np.testing.assert_array_equal(rows["terminated"], data["terminated"])
+
+
 def test_pd_policy_tracks_and_beats_hovering():
     from gym_pd_policy import evaluate, pd_policy, zero_policy
 
