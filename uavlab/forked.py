@@ -48,7 +48,9 @@ def _pickled(error: BaseException) -> bytes:
     text = "".join(traceback.format_exception(type(error), error,
                                               error.__traceback__))
     try:
-        return pickle.dumps((error, text))
+        payload = pickle.dumps((error, text))
+        pickle.loads(payload)  # some rebuild only with other arguments
+        return payload
     except Exception:  # noqa: BLE001 - an exception pickle cannot carry
         return pickle.dumps((RuntimeError(
             f"{type(error).__name__}: {error}"), text))
