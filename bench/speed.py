@@ -20,7 +20,10 @@ runs it twice, short and long (no plots, no replay), and prints
 
 Then the start-up of a 1 s `tracking` run with its default outputs: the
 time from the process's start to the first simulated step and the whole
-process, best of ``--startup-runs`` fresh processes.
+process, best of ``--startup-runs`` fresh processes, beside the C++
+yardstick (``--bytecode-cache``: with the modules' bytecode cached, as a
+user's Python keeps it; this machine's ``PYTHONDONTWRITEBYTECODE`` makes
+every start compile the project's modules).
 
 Run: ``python bench/speed.py [SCENARIO ...] [--scale F] [--no-profile]``;
 ``SCENARIO`` is one of the keys of `SCENARIOS` (``python bench/speed.py
@@ -273,20 +276,29 @@ def _child_env() -> dict:
     return env
 
 
-def startup(extra=(), repeat: int = 3) -> dict[str, float]:
+def startup(extra=(), repeat: int = 3, bytecode: bool = False
+            ) -> dict[str, float]:
     """Best of `repeat` fresh processes running ``uavlab run tracking
     --duration 1`` (+ `extra` options): CPU and wall seconds from process
     start to the first simulated step (``first_cpu``, ``first_wall``), and
-    of the whole process (``cpu``, ``wall``)."""
+    of the whole process (``cpu``, ``wall``: the figure-drawing child
+    included). With `bytecode`, the children keep their compiled modules
+    in a cache (``PYTHONPYCACHEPREFIX``, filled by one run first), as a
+    user's Python does: a ``PYTHONDONTWRITEBYTECODE`` environment
+    otherwise compiles every project module at every start."""
     rows = []
+    env = _child_env()
     with tempfile.TemporaryDirectory() as out:
-        for _ in range(repeat):
+        if bytecode:
+            env.pop("PYTHONDONTWRITEBYTECODE", None)
+            env["PYTHONPYCACHEPREFIX"] = str(Path(out) / "pycache")
+        for i in range(repeat + bytecode):
             before = resource.getrusage(resource.RUSAGE_CHILDREN)
             start = time.time()
             p = subprocess.run(
                 [sys.executable, "-c", _STARTUP_CHILD, "--duration", "1",
-                 "--out", out, "--overwrite", "--quiet", *extra],
-                capture_output=True, text=True, env=_child_env())
+                 "--out", str(Path(out) / "run"), "--overwrite", "--quiet",
+                 *extra], capture_output=True, text=True, env=env)
             wall = time.time() - start
             after = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (after.ru_utime + after.ru_stime
@@ -294,6 +306,8 @@ def startup(extra=(), repeat: int = 3) -> dict[str, float]:
             line = [x for x in p.stderr.splitlines()
                     if x.startswith("FIRST-STEP ")]
             first = json.loads(line[-1].split(" ", 1)[1]) if line else {}
+            if bytecode and i == 0:
+                continue  # the run that fills the cache
             rows.append((first.get("cpu", math.nan),
                          first.get("wall", math.nan) - start, cpu, wall))
     best = [min((r[i] for r in rows if not math.isnan(r[i])),
@@ -334,6 +348,10 @@ def main() -> None:
     parser.add_argument("--scale", type=float, default=1.0)
     parser.add_argument("--no-profile", action="store_true")
     parser.add_argument("--startup-runs", type=int, default=3)
+    parser.add_argument("--startup-only", action="store_true",
+                        help="only the start-up figures")
+    parser.add_argument("--bytecode-cache", action="store_true",
+                        help="start-up with compiled modules cached")
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--json", help="also write the figures here")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
@@ -354,25 +372,30 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.2f} "
           f"({os.cpu_count()} cores)")
     rows = []
-    for key in args.scenarios:
+    for key in [] if args.startup_only else args.scenarios:
         extra = ["--scale", str(args.scale)]
         if args.no_profile:
             extra.append("--no-profile")
         rows.append(_child(["--worker", key, *extra]))
         print(f"  {key}: {rows[-1]['marginal_rtf']:.2f}x real time",
               file=sys.stderr)
-    print()
-    _print_table(rows)
+    if rows:
+        print()
+        _print_table(rows)
     for row in rows:
         _print_costs(row)
     result = {"scenarios": rows}
     if args.startup_runs > 0:
-        s = startup(repeat=args.startup_runs)
-        result["startup"] = s
-        print(f"\nstart-up, 1 s tracking run (best of {args.startup_runs}): "
-              f"first simulated step after {s['first_wall']:.2f} s "
-              f"({s['first_cpu']:.2f} s CPU), whole process "
-              f"{s['wall']:.2f} s ({s['cpu']:.2f} s CPU)")
+        yard = yardstick_factor(clock=time.process_time)
+        s = startup(repeat=args.startup_runs, bytecode=args.bytecode_cache)
+        yard = max(yard, yardstick_factor(clock=time.process_time))
+        result["startup"] = dict(s, yardstick_cpu_x=yard)
+        cache = ", bytecode cached" if args.bytecode_cache else ""
+        print(f"\nstart-up, 1 s tracking run (best of {args.startup_runs}"
+              f"{cache}): first simulated step after "
+              f"{s['first_wall']:.2f} s ({s['first_cpu']:.2f} s CPU), whole "
+              f"process {s['wall']:.2f} s ({s['cpu']:.2f} s CPU); C++ "
+              f"yardstick {yard:.0f}x real time (CPU) beside it")
     print(f"load average at end: {os.getloadavg()[0]:.2f}")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))
