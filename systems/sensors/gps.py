@@ -487,17 +487,21 @@ def _floats(v):
     return tuple(float(a) for a in v)
 
 
-# Gauss-Hermite (probabilists') nodes for expectations over N(0, 1).
-_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(64)
-_GH_W = _GH_W / _GH_W.sum()
+@functools.lru_cache(maxsize=1)
+def _gauss_hermite() -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Hermite (probabilists') nodes and weights (summing to 1) for
+    expectations over N(0, 1); computed on first use (numpy.polynomial is
+    not imported at start-up)."""
+    x, w = np.polynomial.hermite_e.hermegauss(64)
+    return x, w / w.sum()
 
 
 def squashed_std(std: float, bound: float) -> float:
     """Std of ``bound * tanh(x / bound)`` for x ~ N(0, std^2)."""
     if std <= 0.0:
         return 0.0
-    return bound * math.sqrt(float(np.dot(
-        _GH_W, np.tanh((std / bound) * _GH_X) ** 2)))
+    x, w = _gauss_hermite()
+    return bound * math.sqrt(float(np.dot(w, np.tanh((std / bound) * x) ** 2)))
 
 
 # --- the error model ------------------------------------------------------
@@ -660,10 +664,11 @@ class GpsErrorModel:
         p = self.params
         if not p.hdop_scales_error or p.satellites_std == 0:
             return 1.0
-        n = np.clip(np.round(p.satellites_mean + p.satellites_std * _GH_X),
+        x, w = _gauss_hermite()
+        n = np.clip(np.round(p.satellites_mean + p.satellites_std * x),
                     4, p.satellites_max)
         m2 = (p.hdop_geometry**2 / (n - 3.0)) / p.reference_hdop**2
-        return float(math.sqrt(np.dot(_GH_W, m2)))
+        return float(math.sqrt(np.dot(w, m2)))
 
     def recorded_error(self, t: float) -> np.ndarray:
         tr, err = self.recorded
