@@ -10,8 +10,8 @@ sent, and writes its files into the same (still hidden) run folder.
 
 `Forked(work)` forks; the child ignores SIGINT/SIGTERM/SIGHUP (a started
 step finishes, as in a serial run; the parent kills it when it must stop
-at once), calls ``work()`` and sends back through a pipe nothing or the
-exception it raised, pickled; `Forked.join` waits for it and raises that
+at once; on Linux it dies with its parent), calls ``work()`` and sends
+back through a pipe nothing or the exception it raised, pickled; `Forked.join` waits for it and raises that
 exception in the parent (the child's traceback as its ``__cause__``), so
 an error surfaces as the same one line it would in a serial run.
 `can_fork` says when forking is safe: a POSIX system with more than one
@@ -56,6 +56,36 @@ def _pickled(error: BaseException) -> bytes:
             f"{type(error).__name__}: {error}"), text))
 
 
+def _die_with(parent: int) -> None:
+    """SIGKILL when `parent` dies (Linux's PR_SET_PDEATHSIG): a child of
+    a killed run, or of a killed child, does not draw on alone."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # it died before that
+        os._exit(1)
+
+
+def _run_child(work, write: int, parent: int) -> None:
+    """The child's part: `work`, then its outcome into the pipe."""
+    payload = pickle.dumps(None)
+    try:
+        for s in _IGNORED:
+            signal.signal(s, signal.SIG_IGN)
+        _die_with(parent)
+        work()
+    except BaseException as e:  # noqa: BLE001 - sent to the parent
+        payload = _pickled(e)
+    try:
+        with os.fdopen(write, "wb") as pipe:
+            pipe.write(payload)
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except OSError:  # the parent is gone
+        pass
+
+
 class Forked:
     """`work` running in a forked child from construction to `join`."""
 
@@ -64,21 +94,13 @@ class Forked:
         sys.stdout.flush()  # else the child's exit would write them again
         sys.stderr.flush()
         read, write = os.pipe()
+        parent = os.getpid()
         pid = os.fork()
         if pid == 0:  # the child: never returns
-            os.close(read)
-            payload = pickle.dumps(None)
             try:
-                for s in _IGNORED:
-                    signal.signal(s, signal.SIG_IGN)
-                work()
-            except BaseException as e:  # noqa: BLE001 - sent to the parent
-                payload = _pickled(e)
+                os.close(read)
+                _run_child(work, write, parent)
             finally:
-                with os.fdopen(write, "wb") as pipe:
-                    pipe.write(payload)
-                sys.stdout.flush()
-                sys.stderr.flush()
                 os._exit(0)
         os.close(write)
         self.pid: int | None = pid

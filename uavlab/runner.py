@@ -776,6 +776,32 @@ def _write_plots(scenario: Scenario, config, log: dict, out_dir: Path):
     scenario.plots(config, log, plot_dir)
 
 
+def _draw_figures(figures, shared=None) -> None:
+    """The forked figure worker's part: imports matplotlib, then draws the
+    `figures` steps in order; with `shared` (a scenario's `shared_plots`)
+    it forks once more, matplotlib imported, a second drawer that runs
+    `shared` beside it, each drawing the figures it claims first
+    (`uavlab.plotting.claiming`)."""
+    load_matplotlib()
+    second = None
+    if shared is not None:
+        def draw():
+            with claiming():
+                shared()
+
+        second = Forked(draw, "figures")
+    try:
+        with claiming() if second else contextlib.nullcontext():
+            for step in figures:
+                step()
+    except BaseException:
+        if second is not None:
+            second.wait()  # its files complete; this error is the one told
+        raise
+    if second is not None:
+        second.join()
+
+
 def _write_replay(scenario: Scenario, config, log: dict, out_dir: Path):
     from uavlab.replay import Replay
 
@@ -822,12 +848,10 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
     those skipped.
 
     With two cores, the figures (plots, consistency plot, GPS maps) are
-    drawn by a child forked when the outputs start (`uavlab.forked`),
-    while this process writes the rest, then (a scenario's
-    `shared_plots`) draws the plots the child has not claimed yet
-    (`uavlab.plotting.claiming`). The figures, once started, are
-    finished; an error of either process surfaces here as in a serial
-    run."""
+    drawn by a child forked when the outputs start (`uavlab.forked`,
+    `_draw_figures`; with a scenario's `shared_plots`, by two), while this
+    process writes the rest. The figures, once started, are finished; an
+    error of any process surfaces here as in a serial run."""
     full = status == "complete"
     steps = []  # (name, step, draws figures), in the serial order
     if log:  # slow for a long log: skipped once a stop is requested
@@ -856,18 +880,14 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
     figures = [step for _, step, drawn in steps if drawn]
     stopping = should_stop if should_stop is not None else (lambda: False)
     worker = None
-    shared = False  # this process helps with the scenario's plots
     if (figures and len(figures) < len(steps) and can_fork()
             and not stopping()):
-        load_matplotlib()  # once, before the fork: both processes draw
-        shared = plots and full and scenario.shared_plots
+        shared = None  # a second drawer for the scenario's plots
+        if plots and full and scenario.shared_plots:
+            def shared():
+                _write_plots(scenario, config, log, folder)
 
-        def draw():
-            with claiming() if shared else contextlib.nullcontext():
-                for step in figures:
-                    step()
-
-        worker = Forked(draw, "figures")
+        worker = Forked(lambda: _draw_figures(figures, shared), "figures")
         steps = [s for s in steps if not s[2]]
     try:
         if log:
@@ -879,9 +899,6 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
                 skipped.append(name)
                 continue
             step()
-        if shared and not stopping():  # the figures the worker has not
-            with claiming():           # claimed yet
-                _write_plots(scenario, config, log, folder)
         if worker is not None:
             worker.join()
     except BaseException as e:
