@@ -847,8 +847,8 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
     log and metrics, so that it ends soon after the signal); returns
     those skipped.
 
-    With two cores, the figures (plots, consistency plot, GPS maps) are
-    drawn by a child forked when the outputs start (`uavlab.forked`,
+    With two cores and a replay asked, the figures (plots, consistency
+    plot, GPS maps) are drawn by a child forked when the outputs start (`uavlab.forked`,
     `_draw_figures`; with a scenario's `shared_plots`, by two), while this
     process writes the rest. The figures, once started, are finished; an
     error of any process surfaces here as in a serial run."""
@@ -873,15 +873,16 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
 
             write_gps_map(config, log, folder, png=plots and full)
 
-        steps.append(("gps maps", maps, True))
+        steps.append(("gps maps", maps, plots and full))  # its PNG
     if replay and log:
         steps.append(("replay", lambda: _write_replay(scenario, config, log,
                                                       folder), False))
     figures = [step for _, step, drawn in steps if drawn]
     stopping = should_stop if should_stop is not None else (lambda: False)
     worker = None
-    if (figures and len(figures) < len(steps) and can_fork()
-            and not stopping()):
+    # A single run with its replay (a sweep asks none: its workers keep
+    # matplotlib imported from one run to the next, in-process)
+    if figures and replay and log and can_fork() and not stopping():
         shared = None  # a second drawer for the scenario's plots
         if plots and full and scenario.shared_plots:
             def shared():
