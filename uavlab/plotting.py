@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 
 
 DPI = 110  # the PNGs' resolution
-_claiming = False  # inside `claiming()`
+_claims = None  # inside `claiming`: where this process claims figures
 
 
 def load_matplotlib() -> None:
@@ -23,24 +24,71 @@ def load_matplotlib() -> None:
     import matplotlib.figure  # noqa: F401
 
 
+class _Claims:
+    """The claims of one process: the n-th `figure` is its own when it
+    creates ``folder/n`` first."""
+
+    def __init__(self, folder):
+        self.folder, self.count = Path(folder), 0
+
+    def next(self) -> bool:
+        self.count += 1
+        try:
+            os.close(os.open(self.folder / str(self.count),
+                             os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            return True
+        except FileExistsError:
+            return False
+
+
+class _Elsewhere:
+    """A figure (and its axes) that another process draws: takes any
+    attribute, call and index and does nothing; loops over it are empty;
+    `save` skips it."""
+
+    def __getattr__(self, name):
+        return self
+
+    def __call__(self, *args, **kwargs):
+        return self
+
+    def __getitem__(self, key):
+        return self
+
+    def __iter__(self):
+        return iter(())
+
+    def __len__(self):
+        return 0
+
+
+ELSEWHERE = _Elsewhere()
+
+
 @contextlib.contextmanager
-def claiming():
-    """Inside, `save` draws a figure only when this process creates its
-    file (an exclusive create): processes running the same plots (a
-    scenario's `shared_plots`) draw each figure once between them; the
-    others only close it."""
-    global _claiming
-    _claiming, before = True, _claiming
+def claiming(folder):
+    """Processes running the same plots (a scenario's `shared_plots`),
+    each inside ``claiming(folder)`` with the same empty `folder`, draw
+    each figure once between them: the n-th `figure` call is made by the
+    process that claims it first, the others get `ELSEWHERE` (so a
+    shared plots function may only draw on its figures, never read
+    from them); and `save` writes a file only if no other process has
+    created it (for a figure made otherwise)."""
+    global _claims
+    _claims, before = _Claims(folder), _claims
     try:
         yield
     finally:
-        _claiming = before
+        _claims = before
 
 
 def figure(rows: int = 1, cols: int = 1, *, size=(8.0, 4.5), **kwargs):
     """A new figure and its axes (`Figure.subplots` keywords: ``sharex``,
     ``gridspec_kw``, ...), drawn by Agg without pyplot (no figure
-    manager, and pyplot's import is not paid)."""
+    manager, and pyplot's import is not paid); inside `claiming`,
+    ``(ELSEWHERE, ELSEWHERE)`` when another process makes it."""
+    if _claims is not None and not _claims.next():
+        return ELSEWHERE, ELSEWHERE
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=size, dpi=DPI)
@@ -54,8 +102,10 @@ def save(fig, folder, name: str) -> Path:
     does not draw a second time for a layout engine. Inside `claiming`,
     only when no other process has created the file."""
     path = Path(folder) / f"{name}.png"
+    if fig is ELSEWHERE:
+        return path
     try:
-        with open(path, "xb" if _claiming else "wb") as file:
+        with open(path, "xb" if _claims is not None else "wb") as file:
             fig.set_dpi(DPI)
             fig.tight_layout()
             fig.set_layout_engine(None)  # no placeholder engine: one draw

@@ -782,23 +782,26 @@ def _draw_figures(figures, shared=None) -> None:
     it forks once more, matplotlib imported, a second drawer that runs
     `shared` beside it, each drawing the figures it claims first
     (`uavlab.plotting.claiming`)."""
+    import tempfile
+
     load_matplotlib()
-    second = None
-    if shared is not None:
+    if shared is None:
+        for step in figures:
+            step()
+        return
+    with tempfile.TemporaryDirectory(prefix="uavlab-figures-") as claims:
         def draw():
-            with claiming():
+            with claiming(claims):
                 shared()
 
         second = Forked(draw, "figures")
-    try:
-        with claiming() if second else contextlib.nullcontext():
-            for step in figures:
-                step()
-    except BaseException:
-        if second is not None:
+        try:
+            with claiming(claims):
+                for step in figures:
+                    step()
+        except BaseException:
             second.wait()  # its files complete; this error is the one told
-        raise
-    if second is not None:
+            raise
         second.join()
 
 

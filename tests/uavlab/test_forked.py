@@ -64,34 +64,42 @@ def test_kill_ends_a_child_at_once():
     assert worker.pid is None and os.WIFSIGNALED(worker.status)
 
 
-def _figures(folder, drawn):
+def _figures(folder, log=None):
+    """Six figures; `log` (a file) gets the number of each made here."""
     for i in range(6):
         fig, axes = plotting.figure()
-        axes[0, 0].plot(np.arange(10) * i)
+        for ax in axes[:, 0]:  # a loop over ELSEWHERE's axes is empty
+            ax.plot(np.arange(10) * i)
         axes[0, 0].set_title(f"figure {i}")
+        if log is not None and fig is not plotting.ELSEWHERE:
+            with open(log, "a") as f:
+                f.write(f"{i}\n")
         plotting.save(fig, folder, f"f{i}")
-        drawn.append(i)
 
 
 def test_two_claiming_processes_draw_every_figure_once(tmp_path):
-    serial = tmp_path / "serial"
-    shared = tmp_path / "shared"
-    serial.mkdir()
-    shared.mkdir()
-    _figures(serial, [])
+    serial, shared, claims = (tmp_path / n for n in ("s", "p", "claims"))
+    for folder in (serial, shared, claims):
+        folder.mkdir()
+    _figures(serial)
     plotting.load_matplotlib()
-    worker = forked.Forked(lambda: _with_claims(shared), "figures")
-    _with_claims(shared)
+
+    def draw(log):
+        with plotting.claiming(claims):
+            _figures(shared, log)
+
+    worker = forked.Forked(lambda: draw(tmp_path / "child.txt"), "figures")
+    draw(tmp_path / "parent.txt")
     worker.join()
-    for i in range(6):  # every figure once, the same bytes as serially
+    made = [set((tmp_path / f"{who}.txt").read_text().split())
+            if (tmp_path / f"{who}.txt").exists() else set()
+            for who in ("child", "parent")]
+    assert made[0].isdisjoint(made[1])  # each figure made once
+    assert made[0] | made[1] == {str(i) for i in range(6)}
+    for i in range(6):  # the same bytes as serially
         assert ((shared / f"f{i}.png").read_bytes()
                 == (serial / f"f{i}.png").read_bytes())
-    assert not plotting._claiming
-
-
-def _with_claims(folder):
-    with plotting.claiming():
-        _figures(folder, [])
+    assert plotting._claims is None
 
 
 def test_outside_claiming_save_overwrites(tmp_path):
