@@ -84,10 +84,10 @@ class Scenario:
     # None: not declared (taken as random). False makes `uavlab list` and
     # `uavlab sweep` say that every seed gives the same run.
     randomness: Callable[[Any], bool] | None = None
-    # True when `plots` only computes and draws figures saved by
-    # `uavlab.plotting.save` (no simulation inside): then two processes
-    # share its figures, each drawing those it claims first (the runner's
-    # forked figure worker and the run itself, `uavlab.runner`).
+    # True when `plots` only computes and draws on figures made by
+    # `uavlab.plotting.figure` and saved by `save`, reading nothing back
+    # from them (no simulation inside): then two forked processes share
+    # its figures, each making those it claims first (`uavlab.runner`).
     shared_plots: bool = False
 
     def phases_duration(self, config) -> float | None:
