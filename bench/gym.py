@@ -123,7 +123,8 @@ def main(argv=None) -> int:
               f"({1e3 * again_cpu / steps:.3f} ms CPU/step)")
         env_factor = steps * env.unwrapped.params.time_step / again_cpu
         print(f"    C++ yardstick {yard:6.0f}x real time (CPU); the env "
-              f"reused {env_factor:5.1f}x, share {100 * env_factor / yard:.2f} %")
+              f"reused {env_factor:5.1f}x, share "
+              f"{100 * env_factor / yard:.2f} %")
         print(f"    scenario build+simulate+log: {swall:5.2f} s wall "
               f"{scpu:5.2f} s CPU; whole run_scenario {rwall_all:5.2f} s "
               f"wall {rcpu_all:5.2f} s CPU; env/scenario CPU "

@@ -11,9 +11,10 @@ sent, and writes its files into the same (still hidden) run folder.
 `Forked(work)` forks; the child ignores SIGINT/SIGTERM/SIGHUP (a started
 step finishes, as in a serial run; the parent kills it when it must stop
 at once; on Linux it dies with its parent), calls ``work()`` and sends
-back through a pipe nothing or the exception it raised, pickled; `Forked.join` waits for it and raises that
-exception in the parent (the child's traceback as its ``__cause__``), so
-an error surfaces as the same one line it would in a serial run.
+back through a pipe nothing or the exception it raised, pickled;
+`Forked.join` waits for it and raises that exception in the parent (the
+child's traceback as its ``__cause__``), so an error surfaces as the
+same one line it would in a serial run.
 `can_fork` says when forking is safe: a POSIX system with more than one
 CPU and no other Python thread running (the live ground station's
 threads would not survive a fork).

@@ -851,9 +851,9 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
     those skipped.
 
     With two cores and a replay asked, the figures (plots, consistency
-    plot, GPS maps) are drawn by a child forked when the outputs start (`uavlab.forked`,
-    `_draw_figures`; with a scenario's `shared_plots`, by two), while this
-    process writes the rest. The figures, once started, are finished; an
+    plot, GPS maps) are drawn by a child forked when the outputs start
+    (`uavlab.forked`, `_draw_figures`; with a scenario's `shared_plots`,
+    by two), while this process writes the rest. The figures, once started, are finished; an
     error of any process surfaces here as in a serial run."""
     full = status == "complete"
     steps = []  # (name, step, draws figures), in the serial order
