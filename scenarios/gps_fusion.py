@@ -37,7 +37,6 @@ from diagrams.gps_fusion import (
 from systems.sensors.kinematics import world_to_body_batch
 from uavlab.config import require
 from uavlab.geo import GeoOrigin
-from uavlab.ground_station import live_capable
 from uavlab.metrics import (
     max_norm,
     metric,
@@ -49,7 +48,7 @@ from uavlab.metrics import (
 from uavlab.plotting import figure, interp_rows, save
 from uavlab.recording import SignalRecorder
 from uavlab.replay import BLUE, ORANGE
-from uavlab.scenario import BuiltRun, Scenario
+from uavlab.scenario import BuiltRun, Scenario, live_capable
 from uavlab.simulate import truth_check
 
 LABELS = {"ekf": "EKF", "pf": "PF", "bias_ekf": "bias EKF",

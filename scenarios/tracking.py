@@ -26,7 +26,6 @@ from blocks.logs import (
 )
 from diagrams.tracking import TrackingDiagramConfig, build_tracking
 from uavlab.config import require
-from uavlab.ground_station import live_capable
 from uavlab.metrics import (
     max_norm,
     metric,
@@ -36,7 +35,7 @@ from uavlab.metrics import (
 )
 from uavlab.plotting import figure, interp_rows, save, time_axes
 from uavlab.recording import SignalRecorder
-from uavlab.scenario import BuiltRun, Scenario
+from uavlab.scenario import BuiltRun, Scenario, live_capable
 from uavlab.simulate import truth_check
 
 
@@ -321,6 +320,7 @@ SCENARIO = Scenario(
     min_duration=phases_duration,
     # truth feedback reads no sensor: the seed moves nothing
     randomness=lambda config: config.feedback != "truth",
+    shared_plots=True,  # figures only: drawn by two processes
 )
 if __name__ == "__main__":  # ``python -m scenarios.<name>``
     from uavlab.runner import main

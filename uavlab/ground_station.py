@@ -92,6 +92,7 @@ from pydrake.systems.framework import LeafSystem
 from systems.operators.control_panel import attach_panel, inputs_of
 from uavlab import station_http as http
 from uavlab.config import ConfigError
+from uavlab.scenario import live_capable  # noqa: F401 - re-exported
 
 # ------------------------------------------------------------------ specs
 
@@ -175,7 +176,7 @@ class MapTrack:
 # seconds a live run waits for its page before simulating (tests, demos)
 WAIT_ENV = "UAVLAB_GROUND_STATION_WAIT"
 MAX_WAIT = 86400.0
-LOOPBACK = "127.0.0.1"  # the only interface the page and Meshcat serve on
+LOOPBACK = http.LOOPBACK  # (there: `uavlab.replay` does not import this)
 GAMEPAD_INDICES = 16  # the browser's gamepad slots, index 0..15
 
 
@@ -626,15 +627,6 @@ def open_station(meshcat, title: str, *, duration: float | None = None,
 def station_of(meshcat) -> GroundStationServer | None:
     return _STATIONS.get(id(meshcat))
 
-
-# ------------------------------------------------ --live: who supports it
-
-def live_capable(build):
-    """Marks a scenario's ``build`` as wiring the ground station when
-    ``session.live`` (`uavlab.scenario.Scenario.live_refusal` refuses
-    ``--live`` otherwise)."""
-    build.supports_live = True
-    return build
 
 
 # ------------------------------------------------------------ systems

@@ -39,7 +39,7 @@ import numpy as np
 import yaml
 
 from uavlab.config import ConfigError, check_duration, load_config, to_dict
-from uavlab.diagram_view import write_diagram
+from uavlab.diagram_view import start_diagram
 from uavlab.discovery import (  # noqa: F401 - re-exported
     default_config_path,
     discover,
@@ -48,7 +48,9 @@ from uavlab.discovery import (  # noqa: F401 - re-exported
     module_name,
     resolve_scenario,
 )
+from uavlab.forked import Forked, can_fork
 from uavlab.metrics import not_reached
+from uavlab.plotting import claiming, load_matplotlib
 from uavlab.scenario import BuiltRun, Scenario, Session
 from uavlab.simulate import (
     SimulationDiverged,
@@ -771,10 +773,37 @@ def _too_short(log: dict) -> bool:
 def _write_plots(scenario: Scenario, config, log: dict, out_dir: Path):
     plot_dir = out_dir / "plots"
     plot_dir.mkdir(exist_ok=True)
-    import matplotlib
-
-    matplotlib.use("Agg")
+    load_matplotlib()
     scenario.plots(config, log, plot_dir)
+
+
+def _draw_figures(figures, shared=None) -> None:
+    """The forked figure worker's part: imports matplotlib, then draws the
+    `figures` steps in order; with `shared` (a scenario's `shared_plots`)
+    it forks once more, matplotlib imported, a second drawer that runs
+    `shared` beside it, each drawing the figures it claims first
+    (`uavlab.plotting.claiming`)."""
+    import tempfile
+
+    load_matplotlib()
+    if shared is None:
+        for step in figures:
+            step()
+        return
+    with tempfile.TemporaryDirectory(prefix="uavlab-figures-") as claims:
+        def draw():
+            with claiming(claims):
+                shared()
+
+        second = Forked(draw, "figures")
+        try:
+            with claiming(claims):
+                for step in figures:
+                    step()
+        except BaseException:
+            second.wait()  # its files complete; this error is the one told
+            raise
+        second.join()
 
 
 def _write_replay(scenario: Scenario, config, log: dict, out_dir: Path):
@@ -820,40 +849,69 @@ def write_outputs(scenario: Scenario, config, log: dict, folder: Path, *,
     replay. Another output is one more call here. The optional ones are
     skipped once a stop is requested (an interrupted run writes only its
     log and metrics, so that it ends soon after the signal); returns
-    those skipped."""
-    if log:
-        write_log(folder, log, mcap=False)
-    _write_json(folder / "metrics.json", metrics)
+    those skipped.
+
+    With two cores and a replay asked, the figures (plots, consistency
+    plot, GPS maps) are drawn by a child forked when the outputs start
+    (`uavlab.forked`, `_draw_figures`; with a scenario's `shared_plots`,
+    by two), while this process writes the rest. The figures, once started, are finished; an
+    error of any process surfaces here as in a serial run."""
     full = status == "complete"
-    steps = []
+    steps = []  # (name, step, draws figures), in the serial order
     if log:  # slow for a long log: skipped once a stop is requested
-        steps.append(("mcap log", lambda: write_mcap_log(folder, log)))
+        steps.append(("mcap log", lambda: write_mcap_log(folder, log),
+                      False))
     if plots and full:
         steps.append(("plots", lambda: _write_plots(scenario, config, log,
-                                                    folder)))
+                                                    folder), True))
     if plots and full and "truth/t" in log:  # NEES of every estimator
         def consistency():
             from uavlab.consistency import plot_consistency
 
             plot_consistency(log, folder)
 
-        steps.append(("consistency plot", consistency))
+        steps.append(("consistency plot", consistency, True))
     if "gps/position" in log:  # Fig. 2-5: every GPS run's map files
         def maps():
             from uavlab.geo import write_gps_map
 
             write_gps_map(config, log, folder, png=plots and full)
 
-        steps.append(("gps maps", maps))
+        steps.append(("gps maps", maps, plots and full))  # its PNG
     if replay and log:
         steps.append(("replay", lambda: _write_replay(scenario, config, log,
-                                                      folder)))
-    skipped = []
-    for name, step in steps:
-        if should_stop is not None and should_stop():
-            skipped.append(name)
-            continue
-        step()
+                                                      folder), False))
+    figures = [step for _, step, drawn in steps if drawn]
+    stopping = should_stop if should_stop is not None else (lambda: False)
+    worker = None
+    # A single run with its replay (a sweep asks none: its workers keep
+    # matplotlib imported from one run to the next, in-process)
+    if figures and replay and log and can_fork() and not stopping():
+        shared = None  # a second drawer for the scenario's plots
+        if plots and full and scenario.shared_plots:
+            def shared():
+                _write_plots(scenario, config, log, folder)
+
+        worker = Forked(lambda: _draw_figures(figures, shared), "figures")
+        steps = [s for s in steps if not s[2]]
+    try:
+        if log:
+            write_log(folder, log, mcap=False)
+        _write_json(folder / "metrics.json", metrics)
+        skipped = []
+        for name, step, _ in steps:
+            if stopping():
+                skipped.append(name)
+                continue
+            step()
+        if worker is not None:
+            worker.join()
+    except BaseException as e:
+        if worker is not None and isinstance(e, StopNow):
+            worker.kill()  # the run is abandoned at once
+        elif worker is not None:
+            worker.wait()  # its files complete; this error is the one told
+        raise
     return skipped
 
 
@@ -974,9 +1032,9 @@ def _run_in(scenario, config, folder: RunFolder, out_dir: Path, *, plots,
         stop.building = False
     root = stopped = None
     if built is not None:
-        drawn = time.perf_counter()
-        write_diagram(built.diagram, out_dir)
-        start += time.perf_counter() - drawn  # wall_time: without drawing
+        drawn = time.perf_counter()  # wall_time: without the drawing,
+        drawing = start_diagram(built.diagram, out_dir)  # done meanwhile
+        start += time.perf_counter() - drawn
         # 4. the simulation and its log
         try:
             root, stopped, sim_wall = _simulate(scenario, built, config,
@@ -989,6 +1047,10 @@ def _run_in(scenario, config, folder: RunFolder, out_dir: Path, *, plots,
             reason = (f"starting the simulation of {scenario.name} failed "
                       f"in {failing_system(e)}: {type(e).__name__}: "
                       f"{_first_line(e)}")
+        finally:
+            drawn = time.perf_counter()
+            drawing()
+            start += time.perf_counter() - drawn
         if isinstance(stopped, SimulationFailed) and isinstance(
                 stopped.error, ConfigError):
             raise stopped.error

@@ -47,6 +47,15 @@ class BuiltRun:
     handles: Any = None  # the builder's handles, for tests and notebooks
 
 
+def live_capable(build):
+    """Marks a scenario's ``build`` as wiring the ground station when
+    ``session.live`` (`Scenario.live_refusal` refuses
+    ``--live`` otherwise). Here, not in `uavlab.ground_station`, so that
+    a scenario module does not import the station's HTTP server."""
+    build.supports_live = True
+    return build
+
+
 def _no_plots(config, log, folder):
     return []
 
@@ -75,6 +84,11 @@ class Scenario:
     # None: not declared (taken as random). False makes `uavlab list` and
     # `uavlab sweep` say that every seed gives the same run.
     randomness: Callable[[Any], bool] | None = None
+    # True when `plots` only computes and draws on figures made by
+    # `uavlab.plotting.figure` and saved by `save`, reading nothing back
+    # from them (no simulation inside): then two forked processes share
+    # its figures, each making those it claims first (`uavlab.runner`).
+    shared_plots: bool = False
 
     def phases_duration(self, config) -> float | None:
         """`min_duration` for `config` (None when not declared)."""
@@ -93,7 +107,7 @@ class Scenario:
     @property
     def supports_live(self) -> bool:
         """Whether `build` wires the ground station when ``session.live``
-        (marked by `uavlab.ground_station.live_capable`)."""
+        (marked by `live_capable`)."""
         return bool(getattr(self.build, "supports_live", False))
 
     def live_refusal(self, able: Callable[[], list] | None = None
