@@ -39,15 +39,21 @@ with the repulsive term of (4.24) entering through ``angle_offset``.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.sensors.noise import nonnegative, positive
 from systems.validation import require
+
+# the native tick (sliding_mode_step's operations in the same order)
+KERNEL = Path(__file__).with_name("sliding_mode_kernel.c")
 
 
 def _three(name, value):
@@ -242,6 +248,9 @@ class SlidingModeController(LeafSystem):
     then yields the vertical acceleration u_z / m - g) and
     psidot_d = -k (psi - psi_d); ``virtual_control`` = u (3) [N].
     State: int(e) (3), the super-twisting integral v (3), the outputs.
+    A tick runs the native kernel ``sliding_mode_kernel.c`` (the
+    operations of `sliding_mode_step`, which is the fallback without a C
+    compiler: the same bits).
     """
 
     def __init__(self, params: SlidingModeParams = SlidingModeParams()):
@@ -267,60 +276,114 @@ class SlidingModeController(LeafSystem):
         self.DeclareStateOutputPort("ardrone_command", self._ardrone)
         self.DeclareStateOutputPort("virtual_control", self._u)
         self.DeclarePeriodicDiscreteUpdateEvent(self.dt, 0.0, self._update)
+        # the kernel's buffers: estimate, reference, int(e) and v, the
+        # optional inputs (yaw_reference, angle_offset), parameters, out
+        self._xb, self._rb, self._ib = np.zeros(12), np.zeros(9), np.zeros(6)
+        self._opt, self._out = np.zeros(4), np.zeros(22)
+        self._p, self._p_of = kernel_params(p, self.max_thrust), p
+        lib = native.load(KERNEL)
+        self._native = None if lib is None else native.bind(
+            lib, "smc_step", [self._xb, self._rb, self._ib, self._opt,
+                              self._p, self._out],
+            [ctypes.c_int], restype=ctypes.c_int)
 
     def integral(self, context) -> np.ndarray:
         """int(e) dt (3) held in ``context``."""
         return context.get_discrete_state(self._int).value()[0:3]
 
     def _update(self, context, discrete_state):
-        p = self.params
-        x = self._x.Eval(context).tolist()
-        ref = self._ref.Eval(context).tolist()
-        e = [x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]]
-        e_dot = [x[6] - ref[3], x[7] - ref[4], x[8] - ref[5]]
-        if not math.isfinite(sum(e) + sum(e_dot)):
-            return  # NaN feedback: hold the last command, state untouched
-        if p.vertical == "external":
-            e[2] = e_dot[2] = 0.0
-        acc_d = ref[6:9]
-        internal = context.get_discrete_state(self._int).value().tolist()
-        e_int, v = internal[0:3], internal[3:6]
-        dt = self.dt
-        if p.law == "twisting":
-            u = twisting_control(e, e_dot, e_int, acc_d, p.twisting,
-                                 p.mass, p.gravity)
-        else:
-            u, v_dot = super_twisting_control(
-                e, e_dot, e_int, v, acc_d, p.super_twisting, p.mass,
-                p.gravity,
-            )
-            v = [v[0] + dt * v_dot[0], v[1] + dt * v_dot[1],
-                 v[2] + dt * v_dot[2]]
-        lim = p.integral_limit
-        e_int = [min(lim, max(-lim, e_int[i] + dt * e[i])) for i in range(3)]
-        # arrays: set_value converts a list element by element
-        discrete_state.set_value(self._int, np.array(e_int + v))
-        psi_d, psi_d_dot, psi_extract = p.yaw_d, 0.0, p.yaw_d
+        x, r, opt = self._xb, self._rb, self._opt
+        x[:] = self._x.Eval(context)
+        r[:] = self._ref.Eval(context)
+        flags = 0
         if self._yaw_ref.HasValue(context):
-            yaw_ref = self._yaw_ref.Eval(context)
-            if math.isfinite(yaw_ref[0]) and math.isfinite(yaw_ref[1]):
-                psi_d, psi_d_dot = float(yaw_ref[0]), float(yaw_ref[1])
-                psi_extract = x[5] if math.isfinite(x[5]) else psi_d
-        t_d, phi, theta = desired_attitude(u, psi_extract, p.max_tilt,
-                                           self.max_thrust)
+            opt[0:2] = self._yaw_ref.Eval(context)
+            flags = 1
         if self._offset.HasValue(context):
-            off = self._offset.Eval(context)
-            phi += float(off[0])
-            theta += float(off[1])
-        zdot_d = x[8] + p.ardrone_vz_time_constant * (
-            u[2] / p.mass - p.gravity)
-        psidot_d = psi_d_dot - p.yaw_rate_gain * math.remainder(
-            x[5] - psi_d, 2 * math.pi)
-        # the four outputs in one array; set_value copies from its views
-        out = np.array((t_d, phi, theta, psi_d,
-                        phi, theta, psi_d, ref[2], ref[5],
-                        phi, theta, zdot_d, psidot_d, *u))
-        discrete_state.set_value(self._att, out[0:4])
-        discrete_state.set_value(self._setpoint, out[4:9])
-        discrete_state.set_value(self._ardrone, out[9:13])
-        discrete_state.set_value(self._u, out[13:16])
+            opt[2:4] = self._offset.Eval(context)
+            flags |= 2
+        self._ib[:] = context.get_discrete_state(self._int).value()
+        if self._native is not None:
+            if self.params is not self._p_of:  # replaced (live tuning)
+                self._p[:] = kernel_params(self.params, self.max_thrust)
+                self._p_of = self.params
+            if not self._native(flags):
+                return  # NaN feedback: hold the last command
+            out = self._out
+        else:
+            out = sliding_mode_step(
+                x.tolist(), r.tolist(), self._ib.tolist(),
+                opt[0:2].tolist() if flags & 1 else None,
+                opt[2:4].tolist() if flags & 2 else None,
+                self.params, self.max_thrust)
+            if out is None:
+                return
+            out = np.array(out)
+        # the five state groups from one array; set_value copies its views
+        discrete_state.set_value(self._int, out[0:6])
+        discrete_state.set_value(self._att, out[6:10])
+        discrete_state.set_value(self._setpoint, out[10:15])
+        discrete_state.set_value(self._ardrone, out[15:19])
+        discrete_state.set_value(self._u, out[19:22])
+
+
+def kernel_params(p: SlidingModeParams, max_thrust: float) -> np.ndarray:
+    """The native kernel's parameters ``p`` (sliding_mode_kernel.c)."""
+    tw, st = p.twisting, p.super_twisting
+    return np.array([
+        0.0 if p.law == "twisting" else 1.0,
+        1.0 if p.vertical == "external" else 0.0,
+        p.mass, p.gravity, p.period, p.integral_limit, p.max_tilt,
+        max_thrust, p.yaw_d, p.ardrone_vz_time_constant, p.yaw_rate_gain,
+        *tw.k1, *tw.k2, tw.r1, tw.r2, tw.epsilon,
+        *st.k1, *st.c, st.lam, st.alpha, st.k_s, st.epsilon], dtype=float)
+
+
+def sliding_mode_step(x, ref, internal, yaw_ref, offset,
+                      p: SlidingModeParams, max_thrust: float):
+    """One controller tick on plain floats (the kernel's reference).
+
+    ``x`` (12) the estimate, ``ref`` (9), ``internal`` (6): int(e) and the
+    super-twisting v; ``yaw_ref`` (psi_d, psi_d_dot) and ``offset`` (2)
+    or None when unconnected. Returns the 22 numbers [int(e), v,
+    attitude_command (4), attitude_setpoint (5), ardrone_command (4),
+    virtual_control (3)], or None on NaN feedback (hold the command).
+    """
+    e = [x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]]
+    e_dot = [x[6] - ref[3], x[7] - ref[4], x[8] - ref[5]]
+    if not math.isfinite(sum(e) + sum(e_dot)):
+        return None
+    if p.vertical == "external":
+        e[2] = e_dot[2] = 0.0
+    acc_d = ref[6:9]
+    e_int, v = internal[0:3], internal[3:6]
+    dt = p.period
+    if p.law == "twisting":
+        u = twisting_control(e, e_dot, e_int, acc_d, p.twisting,
+                             p.mass, p.gravity)
+    else:
+        u, v_dot = super_twisting_control(
+            e, e_dot, e_int, v, acc_d, p.super_twisting, p.mass,
+            p.gravity,
+        )
+        v = [v[0] + dt * v_dot[0], v[1] + dt * v_dot[1],
+             v[2] + dt * v_dot[2]]
+    lim = p.integral_limit
+    e_int = [min(lim, max(-lim, e_int[i] + dt * e[i])) for i in range(3)]
+    psi_d, psi_d_dot, psi_extract = p.yaw_d, 0.0, p.yaw_d
+    if yaw_ref is not None:
+        if math.isfinite(yaw_ref[0]) and math.isfinite(yaw_ref[1]):
+            psi_d, psi_d_dot = float(yaw_ref[0]), float(yaw_ref[1])
+            psi_extract = x[5] if math.isfinite(x[5]) else psi_d
+    t_d, phi, theta = desired_attitude(u, psi_extract, p.max_tilt,
+                                       max_thrust)
+    if offset is not None:
+        phi += float(offset[0])
+        theta += float(offset[1])
+    zdot_d = x[8] + p.ardrone_vz_time_constant * (
+        u[2] / p.mass - p.gravity)
+    psidot_d = psi_d_dot - p.yaw_rate_gain * math.remainder(
+        x[5] - psi_d, 2 * math.pi)
+    return [*e_int, *v, t_d, phi, theta, psi_d,
+            phi, theta, psi_d, ref[2], ref[5],
+            phi, theta, zdot_d, psidot_d, *u]

@@ -139,12 +139,14 @@ class EkfCore:
         chi, P = self.predict(chi, P, thrust, gamma)
         return self.update(chi, P, meas)
 
-    def tick(self, chi, P, thrust, gamma, meas: Measurements):
+    def tick(self, chi, P, thrust, gamma, meas: Measurements, copy=True):
         """One filter tick: (chi+, P+, [NIS, dof]), the NIS of the real
         blocks at the prior (`gaussian_nis`); chi+, P+ None when not
         finite (the caller keeps its state). The native kernel when
         loaded, else (and where S is not numerically positive definite)
-        `tick_reference`."""
+        `tick_reference`. ``copy=False``: chi+, P+ may be views of the
+        kernel's buffers, valid until the next call (the adapter copies
+        them into its state at once)."""
         if self._kernel is not None:
             n, m = len(chi), len(meas.z)
             self._chi[:] = chi
@@ -161,6 +163,8 @@ class EkfCore:
             rc = self._kernel(n, len(meas.blocks), int(meas.pseudo_fix))
             nis = [float(self._out[0]), float(self._out[1])]
             if rc == 0:
+                if not copy:
+                    return self._chi_out, self._P_out.reshape(n, n), nis
                 return (self._chi_out.copy(),
                         self._P_out.reshape(n, n).copy(), nis)
             if rc == 1:
@@ -215,8 +219,9 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         n = self.model.n
         chi = context.get_discrete_state(self._chi).value()
         P = context.get_discrete_state(self._P).value().reshape(n, n)
-        chi_new, P_new, nis = self.core.tick(chi, P, thrust, gamma, meas)
-        discrete_state.set_value(self._nis, nis)
+        chi_new, P_new, nis = self.core.tick(chi, P, thrust, gamma, meas,
+                                             copy=False)
+        discrete_state.set_value(self._nis, np.array(nis))
         if chi_new is None:
             chi_new, P_new = chi, P  # never poison the state
         discrete_state.set_value(self._chi, chi_new)

@@ -202,6 +202,7 @@ class FusionEstimatorSystem(LeafSystem):
         std = {b: noise.block_std(b, 0.0).tolist()
                for b in ("rpy", "rates", "range", "baro", "gps")}
         self._std = std
+        self._dead_reckoning = params.gps_between_fixes == "dead_reckoning"
         x0_plant = self.chi0[PLANT_FROM_THESIS]
         self._est = self.DeclareDiscreteState(x0_plant)
         P0 = np.diag(params.initial_std() ** 2)
@@ -244,35 +245,41 @@ class FusionEstimatorSystem(LeafSystem):
     def gather(self, context, discrete_state) -> Measurements:
         """The (3.12) blocks of this tick, with the (3.15) pseudo-fix.
 
-        Plain-float bookkeeping (this runs at 100 Hz in three filters).
+        Plain-float bookkeeping in locals (this runs at the filter rate in
+        every filter of a run, four in gps-fusion): a port is evaluated
+        only when its block can enter the tick (a sensor's sample is new).
         """
         std = self._std
         memo = context.get_discrete_state(self._memo).value().tolist()
-        new = list(memo)
+        new = memo[:]
         blocks, z, s = [], [], []
+        # IMU attitude and Euler rates: every tick; a NaN or an inf
+        # propagates through the sum (the `_finite` test, inline)
         rpy = self._rpy.Eval(context).tolist()
-        if _finite(rpy):
+        if math.isfinite(rpy[0] + rpy[1] + rpy[2]):
             blocks.append("rpy")
             z += rpy
             s += std["rpy"]
         rates = self._rates.Eval(context).tolist()
-        if _finite(rates):
+        if math.isfinite(rates[0] + rates[1] + rates[2]):
             blocks.append("rates")
             z += rates
             s += std["rates"]
         t = context.get_time()
-        idx = [math.floor(t / p + 1e-9) for p in self._periods]
-        if idx[0] > memo[0]:  # a new optic-flow sample since the last tick
-            new[0] = idx[0]
+        p_flow, p_range, p_baro, p_gps = self._periods
+        i = math.floor(t / p_flow + 1e-9)
+        if i > memo[0]:  # a new optic-flow sample since the last tick
+            new[0] = i
             flow = self._flow.Eval(context).tolist()
-            if _finite(flow):
+            if math.isfinite(flow[0] + flow[1]):
                 est = context.get_discrete_state(self._est).value()
                 f = self.noise.flow_std(float(est[2]))
                 blocks.append("flow")
                 z += flow
-                s += [f, f]
-        if idx[1] > memo[1]:
-            new[1] = idx[1]
+                s += (f, f)
+        i = math.floor(t / p_range + 1e-9)
+        if i > memo[1]:
+            new[1] = i
             alt = self._alt.Eval(context)[0]
             ok = (not self._alt_valid.HasValue(context)
                   or self._alt_valid.Eval(context)[0] > 0.5)
@@ -280,25 +287,28 @@ class FusionEstimatorSystem(LeafSystem):
                 blocks.append("range")
                 z.append(alt)
                 s += std["range"]
-        if idx[2] > memo[2] and self._baro.HasValue(context):
-            new[2] = idx[2]
+        i = math.floor(t / p_baro + 1e-9)
+        if i > memo[2] and self._baro.HasValue(context):
+            new[2] = i
             baro = self._baro.Eval(context)[0]
             if math.isfinite(baro):
                 blocks.append("baro")
                 z.append(baro)
                 s += std["baro"]
         fresh = False
-        if idx[3] > memo[3]:
-            new[3] = idx[3]
+        i = math.floor(t / p_gps + 1e-9)
+        if i > memo[3]:
+            new[3] = i
             gps = self._gps.Eval(context).tolist()
-            fresh = _finite(gps) and self._gps_valid.Eval(context)[0] > 0.5
+            fresh = (math.isfinite(gps[0] + gps[1] + gps[2])
+                     and self._gps_valid.Eval(context)[0] > 0.5)
         if fresh:
             new[4:7] = gps
             blocks.append("gps")
             z += gps
             s += std["gps"]
-        elif self.params.gps_between_fixes == "dead_reckoning" and \
-                _finite(memo[4:7]):
+        elif self._dead_reckoning and \
+                math.isfinite(memo[4] + memo[5] + memo[6]):
             est = context.get_discrete_state(self._est).value()
             dt = self.dt
             anchor = [memo[4] + dt * est[6], memo[5] + dt * est[7],
@@ -307,13 +317,14 @@ class FusionEstimatorSystem(LeafSystem):
             blocks.append("gps")
             z += anchor
             s += std["gps"]
-        discrete_state.set_value(self._memo, np.array(new, dtype=float))
+        if new != memo:
+            discrete_state.set_value(self._memo, np.array(new, dtype=float))
         return Measurements(tuple(blocks), np.array(z), np.array(s),
-                            pseudo_fix=("gps" in blocks and not fresh))
+                            pseudo_fix=not fresh and "gps" in blocks)
 
     def _calc_std(self, context, output):
-        P = context.get_discrete_state(self._cov).value().reshape(12, 12)
-        output.SetFromVector(np.sqrt(np.maximum(np.diag(P), 0.0)))
+        P = context.get_discrete_state(self._cov).value()
+        output.SetFromVector(np.sqrt(np.maximum(P[::13], 0.0)))  # diag
 
     def _calc_valid(self, context, output):
         x = context.get_discrete_state(self._est).value()
@@ -326,16 +337,15 @@ class FusionEstimatorSystem(LeafSystem):
             context.get_discrete_state(self._est).value()[0:3])
 
     def _update(self, context, discrete_state):
-        tt = (self._thrust_torque.Eval(context).tolist()
-              if self._thrust_torque.HasValue(context) else (math.nan,))
-        if _finite(tt):
-            thrust, gamma = self.model.inputs(tt)
-        else:
-            thrust, gamma = self._hover
+        thrust, gamma = self._hover
+        port = self._thrust_torque
+        if port.HasValue(context):
+            tt = port.Eval(context).tolist()
+            if math.isfinite(tt[0] + tt[1] + tt[2] + tt[3]):
+                thrust, gamma = self.model.inputs(tt)
         meas = self.gather(context, discrete_state)
         chi, P = self._step(context, discrete_state, thrust, gamma, meas)
-        x = chi[PLANT_FROM_THESIS]
-        discrete_state.set_value(self._est, x)
+        discrete_state.set_value(self._est, chi[PLANT_FROM_THESIS])
         discrete_state.set_value(self._cov, P.ravel()[self._cov_index])
-        k = context.get_discrete_state(self._tick).GetAtIndex(0)
-        discrete_state.get_mutable_value(self._tick)[0] = k + 1
+        # the update starts from the context's state (Drake copies it in)
+        discrete_state.get_mutable_value(self._tick)[0] += 1.0

@@ -292,10 +292,13 @@ class ParticleFilterCore:
             self._nout, self._nwork], (ctypes.c_int, ctypes.c_int,
                                        ctypes.c_long, ctypes.c_long))
 
-    def _try_native(self, X, w, thrust, attitude, attitude_std, meas, k):
+    def _try_native(self, X, w, thrust, attitude, attitude_std, meas, k,
+                    copy=True):
         """`predict` + `update` as one call of the C kernel, or None where
         it cannot take the tick (no kernel, no IMU attitude, a block out
-        of the adapter's order): the numpy reference runs then."""
+        of the adapter's order): the numpy reference runs then.
+        ``copy=False`` returns views of the kernel's buffers (valid until
+        the next call) instead of copies."""
         if self._native_step is None or attitude is None:
             return None
         key = (meas.blocks, bool(getattr(meas, "pseudo_fix", False)))
@@ -332,6 +335,9 @@ class ParticleFilterCore:
         out = self._nout
         dof = int(out[158])
         self.last_nis = (float(out[157]), dof) if dof else (math.nan, 0)
+        if not copy:
+            return (self._nX, self._nw, out[0:12],
+                    out[12:156].reshape(12, 12), float(out[156]))
         return (self._nX.copy(), self._nw.copy(), out[0:12].copy(),
                 out[12:156].reshape(12, 12).copy(), float(out[156]))
 
@@ -539,14 +545,20 @@ class ParticleFilterCore:
                + len(self.pool) // 2) % (len(self.pool) - self.window)
         X[:, 0:d] += std * self.pool[off:off + self.window].reshape(self.n, d)
 
-    def step(self, X, w, thrust, gamma, meas, k):
+    def step(self, X, w, thrust, gamma, meas, k, copy=True):
+        """One tick: (X+, w+, mean, cov, n_eff). ``X`` is changed in place
+        unless ``copy=False``, which leaves it alone (the reference then
+        works on a copy) and may return views of the kernel's buffers,
+        valid until the next call."""
         attitude = attitude_std = None
         if self.translational:
             attitude, attitude_std, meas = split_attitude(meas)
         done = self._try_native(X, w, thrust, attitude, attitude_std, meas,
-                                k)
+                                k, copy)
         if done is not None:
             return done
+        if not copy:
+            X = X.copy()
         X = self.predict(X, thrust, gamma, k, attitude)
         return self.update(X, w, meas, k, attitude, attitude_std)
 
@@ -787,12 +799,15 @@ class MarginalParticleFilterCore(ParticleFilterCore):
                 self._regularise(X, k, *kernel)
         return X, w, mean, cov, n_eff
 
-    def step(self, X, w, thrust, gamma, meas, k):
+    def step(self, X, w, thrust, gamma, meas, k, copy=True):
+        """As `ParticleFilterCore.step`."""
         attitude, attitude_std, meas = split_attitude(meas)
         done = self._try_native(X, w, thrust, attitude, attitude_std, meas,
-                                k)
+                                k, copy)
         if done is not None:
             return done
+        if not copy:
+            X = X.copy()
         X = self.predict(X, thrust, gamma, k, attitude, w)
         return self.update(X, w, meas, k, attitude, attitude_std)
 
@@ -871,6 +886,7 @@ class ParticleFilter(FusionEstimatorSystem):
             np.full(self.pf.particles, 1.0 / self.pf.particles)
         )
         self._neff = self.DeclareDiscreteState([float(self.pf.particles)])
+        self._scalars = np.zeros(3)  # n_eff, NIS, dof: set_value's source
         self.DeclareStateOutputPort("effective_sample_size", self._neff)
 
     def _particles(self, context):
@@ -888,18 +904,22 @@ class ParticleFilter(FusionEstimatorSystem):
         k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
         X = self._particles(context)
         w = context.get_discrete_state(self._w).value()
+        # copy=False: X is left alone, the results are copied into the
+        # state below (no array allocated for them)
         X_new, w_new, mean, cov, n_eff = self.core.step(
-            X.copy(), w, thrust, gamma, meas, k)
-        if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(w_new))):
+            X, w, thrust, gamma, meas, k, copy=False)
+        if not (np.isfinite(mean).all() and np.isfinite(w_new).all()):
             # never poison the state: keep particles, weights, estimate
-            discrete_state.set_value(self._nis, [math.nan, 0.0])
+            discrete_state.set_value(self._nis, np.array([math.nan, 0.0]))
             est = context.get_discrete_state(self._est).value()
             cov = context.get_discrete_state(self._cov).value()
             idx = np.ix_(THESIS_FROM_PLANT, THESIS_FROM_PLANT)
             return to_thesis_order(est), cov.reshape(12, 12)[idx]
         discrete_state.set_value(self._X, X_new.ravel())
         discrete_state.set_value(self._w, w_new)
-        discrete_state.set_value(self._neff, [n_eff])
         value, dof = self.core.last_nis
-        discrete_state.set_value(self._nis, [value, float(dof)])
+        out = self._scalars
+        out[0], out[1], out[2] = n_eff, value, dof
+        discrete_state.set_value(self._neff, out[0:1])
+        discrete_state.set_value(self._nis, out[1:3])
         return mean, cov
