@@ -53,10 +53,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.sensors.kinematics import (
     body_rates_to_euler_rates,
     euler_rates_to_body_rates,
@@ -70,6 +72,8 @@ from systems.sensors.noise import (
     random_walk_step_std,
 )
 from systems.validation import require
+
+KERNEL = Path(__file__).with_name("imu_kernel.c")
 
 
 @dataclass(frozen=True)
@@ -250,6 +254,13 @@ class ImuModel:
         return rpy, gyro, euler_rates, accel, new_bias
 
 
+def kernel_coefficients(model: ImuModel) -> np.ndarray:
+    """The native kernel's ``c`` (imu_kernel.c): (a, s, white std) of the
+    9 bias entries, 1/dt and gravity."""
+    return np.array([v for abc in model._coef for v in abc]
+                    + [1.0 / model.dt, model.params.gravity], dtype=float)
+
+
 class Imu(LeafSystem):
     """IMU sampled at ``rate_hz`` (200 Hz).
 
@@ -265,7 +276,9 @@ class Imu(LeafSystem):
 
     ``rpy`` [rad], ``angular_velocity`` body gyro [rad/s], ``euler_rates``
     [rad/s] via (1.6), ``acceleration`` body specific force [m/s^2]. Outputs
-    hold the last sample (zero before the first tick at t = 0).
+    hold the last sample (zero before the first tick at t = 0). The
+    thesis's model ticks in the native kernel ``imu_kernel.c`` (the
+    operations of `ImuModel.step`, its fallback: the same bits).
     """
 
     def __init__(self, params: ImuParams = ImuParams()):
@@ -289,12 +302,37 @@ class Imu(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             params.period, 0.0, self._update
         )
+        # the native tick of the thesis's model (`KERNEL`; the realistic
+        # errors run `ImuModel.step`): state, internal, normals, the
+        # coefficients, the outputs and the next internal
+        self._native = None
+        lib = None if self.model.realistic else native.load(KERNEL)
+        if lib is not None:
+            self._x, self._in = np.zeros(12), np.zeros(13)
+            self._n, self._out = np.zeros(18), np.zeros(25)
+            self._c = kernel_coefficients(self.model)
+            self._native = native.bind(
+                lib, "imu_step",
+                [self._x, self._in, self._n, self._c, self._out])
 
     def ticks(self, context) -> int:
         """How many samples the IMU has taken in ``context``."""
         return int(context.get_discrete_state(self._internal).GetAtIndex(12))
 
     def _update(self, context, discrete_state):
+        if self._native is not None:  # the thesis's model, in C
+            self._x[:] = self._state.Eval(context)
+            internal = context.get_discrete_state(self._internal).value()
+            self._in[:] = internal
+            self._n[:] = self.model.noise.row(int(internal[12]))
+            self._native()
+            out = self._out
+            discrete_state.set_value(self._rpy, out[0:3])
+            discrete_state.set_value(self._gyro, out[3:6])
+            discrete_state.set_value(self._euler, out[6:9])
+            discrete_state.set_value(self._accel, out[9:12])
+            discrete_state.set_value(self._internal, out[12:25])
+            return
         # plain floats throughout (12 + 13 numbers: cheaper than numpy)
         x = self._state.Eval(context).tolist()
         internal = context.get_discrete_state(self._internal).value().tolist()
