@@ -221,12 +221,15 @@ class FusionEstimatorSystem(LeafSystem):
             "position", 3, self._calc_position,
             prerequisites_of_calc={self.xd_ticket()})
         self.DeclareStateOutputPort("covariance", self._cov)
-        self.DeclareVectorOutputPort(
-            "state_std", 12, self._calc_std,
-            prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort(
-            "valid", 1, self._calc_valid,
-            prerequisites_of_calc={self.xd_ticket()})
+        # state_std and valid: functions of the estimate and covariance,
+        # held beside them (set with them each tick), so that a read (the
+        # logs, the ground station) is C++, not a Python call
+        self._std_out = self.DeclareDiscreteState(self._std_of(P0.ravel()[
+            self._cov_index]))
+        self._valid_out = self.DeclareDiscreteState(self._valid_of(
+            x0_plant, P0))
+        self.DeclareStateOutputPort("state_std", self._std_out)
+        self.DeclareStateOutputPort("valid", self._valid_out)
         self.DeclareStateOutputPort("nis", self._nis)
         self.DeclarePeriodicDiscreteUpdateEvent(
             self.dt, params.phase_s, self._update
@@ -322,15 +325,17 @@ class FusionEstimatorSystem(LeafSystem):
         return Measurements(tuple(blocks), np.array(z), np.array(s),
                             pseudo_fix=not fresh and "gps" in blocks)
 
-    def _calc_std(self, context, output):
-        P = context.get_discrete_state(self._cov).value()
-        output.SetFromVector(np.sqrt(np.maximum(P[::13], 0.0)))  # diag
+    @staticmethod
+    def _std_of(cov):
+        """``state_std``: the square roots of the (plant-order, flat)
+        covariance's diagonal, negative round-off clipped to 0."""
+        return np.sqrt(np.maximum(cov[::13], 0.0))
 
-    def _calc_valid(self, context, output):
-        x = context.get_discrete_state(self._est).value()
-        P = context.get_discrete_state(self._cov).value()
-        output.SetAtIndex(0, 1.0 if np.isfinite(x).all()
-                          and np.isfinite(P).all() else 0.0)
+    @staticmethod
+    def _valid_of(x, cov):
+        """``valid`` (1): 1 when the estimate and covariance are finite."""
+        return np.array([1.0 if np.isfinite(x).all()
+                         and np.isfinite(cov).all() else 0.0])
 
     def _calc_position(self, context, output):
         output.SetFromVector(
@@ -345,7 +350,11 @@ class FusionEstimatorSystem(LeafSystem):
                 thrust, gamma = self.model.inputs(tt)
         meas = self.gather(context, discrete_state)
         chi, P = self._step(context, discrete_state, thrust, gamma, meas)
-        discrete_state.set_value(self._est, chi[PLANT_FROM_THESIS])
-        discrete_state.set_value(self._cov, P.ravel()[self._cov_index])
+        x = chi[PLANT_FROM_THESIS]
+        cov = P.ravel()[self._cov_index]
+        discrete_state.set_value(self._est, x)
+        discrete_state.set_value(self._cov, cov)
+        discrete_state.set_value(self._std_out, self._std_of(cov))
+        discrete_state.set_value(self._valid_out, self._valid_of(x, cov))
         # the update starts from the context's state (Drake copies it in)
         discrete_state.get_mutable_value(self._tick)[0] += 1.0
