@@ -121,6 +121,10 @@ class FusionParams:
         )
 
 
+_ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
+_ONE.flags.writeable = _ZERO.flags.writeable = False
+
+
 def _finite(values) -> bool:
     """All finite (NaN and inf propagate through the sum)."""
     return math.isfinite(sum(values))
@@ -333,9 +337,11 @@ class FusionEstimatorSystem(LeafSystem):
 
     @staticmethod
     def _valid_of(x, cov):
-        """``valid`` (1): 1 when the estimate and covariance are finite."""
-        return np.array([1.0 if np.isfinite(x).all()
-                         and np.isfinite(cov).all() else 0.0])
+        """``valid`` (1): 1 when the estimate and covariance are finite
+        (a finite sum says so at once; an overflowing one asks each)."""
+        ok = (math.isfinite(x.sum() + cov.sum())
+              or (np.isfinite(x).all() and np.isfinite(cov).all()))
+        return _ONE if ok else _ZERO
 
     def _calc_position(self, context, output):
         output.SetFromVector(

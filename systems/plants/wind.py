@@ -159,5 +159,6 @@ class GustyWind(LeafSystem):
         s = context.get_discrete_state(self._model_state).value()
         k = int(s[-1])
         force, s_new = self.model.step(s[:-1], k)
-        discrete_state.set_value(self._force, force)
+        # arrays: set_value converts a tuple element by element
+        discrete_state.set_value(self._force, np.array(force))
         discrete_state.set_value(self._model_state, np.array(s_new + [k + 1]))

@@ -244,10 +244,9 @@ class OpticFlow(LeafSystem):
         k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
         x = self._state.Eval(context)
         if self.model is None:
-            discrete_state.set_value(
-                self._out,
-                optic_flow_measurement(x, self.noise.row(k), self.params),
-            )
+            # an array: set_value converts a tuple element by element
+            discrete_state.set_value(self._out, np.array(
+                optic_flow_measurement(x, self.noise.row(k), self.params)))
         else:
             bias = context.get_discrete_state(self._bias).value()
             vx, vy, ok, new_bias = self.model.step(x, bias, k)
