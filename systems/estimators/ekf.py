@@ -215,6 +215,38 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         self._chi = self.DeclareDiscreteState(chi0)
         self._P = self.DeclareDiscreteState(P0.ravel())
 
+    def _native_spec(self):
+        core = self.core
+        if not core.native:
+            return None
+        # the gather writes T, Gamma_bar and the blocks into the kernel's
+        # own inputs; the outputs read its results
+        return dict(tg=core._p[6:10], codes=core._codes, z=core._z,
+                    std=core._std, chi=core._chi_out, P=core._P_out,
+                    n=self.model.n)
+
+    def _native_step(self, context, discrete_state) -> bool:
+        """`_step` on the gathered buffers (`EkfCore.tick`'s kernel call);
+        False (nothing written) where the kernel passes the tick to the
+        numpy reference."""
+        core = self.core
+        core._chi[:] = context.get_discrete_state(self._chi).value()
+        core._P[:] = context.get_discrete_state(self._P).value()
+        core._blocks = None  # the codes buffer holds the gather's blocks
+        info = self._info
+        rc = core._kernel(self.model.n, int(info[0]), int(info[2]))
+        if rc == -1:
+            return False
+        discrete_state.set_value(self._nis, core._out[0:2])
+        if rc == 0:
+            discrete_state.set_value(self._chi, core._chi_out)
+            discrete_state.set_value(self._P, core._P_out)
+        else:  # not finite: the state is kept, the outputs of the old one
+            core._chi_out[:] = core._chi
+            core._P_out[:] = core._P
+        self._write_native(discrete_state)
+        return True
+
     def _step(self, context, discrete_state, thrust, gamma, meas):
         n = self.model.n
         chi = context.get_discrete_state(self._chi).value()

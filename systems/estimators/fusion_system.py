@@ -46,13 +46,16 @@ measurements (the (3.15) pseudo-fix excluded) and its degrees of freedom,
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.estimators.fusion_model import (
     PLANT_FROM_THESIS,
     FusionModel,
@@ -61,6 +64,10 @@ from systems.estimators.fusion_model import (
     yaw_rows,
 )
 from systems.sensors.noise import nonnegative, positive
+
+# the native gather and outputs (fusion_kernel.c); the filters' own kernels
+# take the tick in between
+KERNEL = Path(__file__).with_name("fusion_kernel.c")
 
 
 @dataclass(frozen=True)
@@ -176,7 +183,15 @@ def gaussian_nis(model: FusionModel, prior, meas: Measurements,
 class FusionEstimatorSystem(LeafSystem):
     """Base adapter: subclasses implement ``_filter_state`` declaration and
     ``_step(context, discrete_state, thrust, gamma, meas) -> (chi12, P12)``
-    (thesis order), which also sets the ``_nis`` state."""
+    (thesis order), which also sets the ``_nis`` state.
+
+    With the native kernels, a tick is the port reads, `fusion_gather`
+    (`gather`'s and the (3.14) inputs' arithmetic, bit for bit), the
+    filter's kernel and `fusion_outputs` (fusion_kernel.c), no Python
+    object made per tick: a subclass gives its kernel's buffers
+    (``_native_spec``) and its step on them (``_native_step``, False where
+    the kernel cannot take the tick: the Python tick then runs, as
+    without the kernels)."""
 
     REQUIRED_INPUTS = ("imu_rpy", "imu_euler_rates", "optic_flow",
                        "altitude", "position_fix", "position_fix_valid")
@@ -238,6 +253,91 @@ class FusionEstimatorSystem(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             self.dt, params.phase_s, self._update
         )
+        self._native_gather = None
+        spec = self._native_spec()
+        lib = native.load(KERNEL) if spec is not None else None
+        if lib is not None:
+            self._bind_native(lib, spec)
+
+    def _native_spec(self):
+        """None, or the buffers of the subclass's kernel that the native
+        gather and outputs use: ``tg`` (4: T, Gamma_bar), ``codes``,
+        ``z``, ``std`` (mode of the EKF kernel), ``chi`` and ``P`` (the
+        new estimate, thesis order) and ``n`` (P is n x n)."""
+        return None
+
+    def _native_step(self, context, discrete_state) -> bool:
+        raise NotImplementedError
+
+    def _bind_native(self, lib, spec):
+        noise = self.noise
+        std = self._std
+        self._raw = np.zeros(22)
+        self._fmemo, self._fest = np.zeros(7), np.zeros(12)
+        self._new_memo, self._info = np.zeros(7), np.zeros(3)
+        self._tg, self._codes = spec["tg"], spec["codes"]
+        self._z, self._zstd = spec["z"], spec["std"]
+        self._cfg = np.array([
+            *self._periods, *std["rpy"], *std["rates"], *std["range"],
+            *std["baro"], *std["gps"], noise.flow_base, noise.flow_per_m,
+            self.dt, 1.0 if self._dead_reckoning else 0.0, self._hover[0],
+            *self.model.inv_inertia], dtype=float)
+        self._out_est, self._out_cov = np.zeros(12), np.zeros(144)
+        self._out_std, self._out_valid = np.zeros(12), np.zeros(1)
+        self._native_gather = native.bind(lib, "fusion_gather", [
+            self._raw, self._fmemo, self._fest, self._cfg, self._new_memo,
+            self._tg, self._codes, self._z, self._zstd, self._info])
+        self._native_outputs = native.bind(lib, "fusion_outputs", [
+            spec["chi"], spec["P"], self._out_est, self._out_cov,
+            self._out_std, self._out_valid], [ctypes.c_int])
+        self._native_n = spec["n"]
+        self._native_pf_input = native.bind(lib, "fusion_pf_input", [
+            self._codes, self._z, self._zstd, self._info, self._tg,
+            spec["pf_in"]], restype=ctypes.c_int) if "pf_in" in spec \
+            else None
+
+    def _gather_native(self, context):
+        """The port reads and `fusion_gather` (the kernel's ``raw``
+        layout): every input but the GPS fix each tick (their sources
+        hold their samples: a read is a copy), the fix and its flag when
+        its sample is new (the dropout's ports are computed)."""
+        raw = self._raw
+        raw[0] = t = context.get_time()
+        port = self._thrust_torque
+        if port.HasValue(context):
+            raw[1:5] = port.Eval(context)
+        else:
+            raw[1] = math.nan
+        raw[5:8] = self._rpy.Eval(context)
+        raw[8:11] = self._rates.Eval(context)
+        raw[11:13] = self._flow.Eval(context)
+        raw[13] = self._alt.Eval(context)[0]
+        if self._alt_valid.HasValue(context):
+            raw[14] = self._alt_valid.Eval(context)[0]
+            raw[15] = 1.0
+        else:
+            raw[15] = 0.0
+        if self._baro.HasValue(context):
+            raw[16] = self._baro.Eval(context)[0]
+            raw[17] = 1.0
+        else:
+            raw[17] = 0.0
+        memo = context.get_discrete_state(self._memo).value()
+        if math.floor(t / self._periods[3] + 1e-9) > memo[3]:
+            raw[18:21] = self._gps.Eval(context)
+            raw[21] = self._gps_valid.Eval(context)[0]
+        self._fmemo[:] = memo
+        self._fest[:] = context.get_discrete_state(self._est).value()
+        self._native_gather()
+
+    def _write_native(self, discrete_state):
+        """`fusion_outputs` of the subclass's new estimate into the
+        estimate, covariance, state_std and valid groups."""
+        self._native_outputs(self._native_n)
+        discrete_state.set_value(self._est, self._out_est)
+        discrete_state.set_value(self._cov, self._out_cov)
+        discrete_state.set_value(self._std_out, self._out_std)
+        discrete_state.set_value(self._valid_out, self._out_valid)
 
     # subclass hooks ------------------------------------------------------
 
@@ -348,6 +448,12 @@ class FusionEstimatorSystem(LeafSystem):
             context.get_discrete_state(self._est).value()[0:3])
 
     def _update(self, context, discrete_state):
+        if self._native_gather is not None:
+            self._gather_native(context)
+            if self._native_step(context, discrete_state):
+                discrete_state.set_value(self._memo, self._new_memo)
+                discrete_state.get_mutable_value(self._tick)[0] += 1.0
+                return
         thrust, gamma = self._hover
         port = self._thrust_torque
         if port.HasValue(context):

@@ -900,6 +900,55 @@ class ParticleFilter(FusionEstimatorSystem):
         w = context.get_discrete_state(self._w).value()
         output.SetFromVector(w @ self._particles(context)[:, 12:15])
 
+    def _native_spec(self):
+        core = self.core
+        if core._native_step is None:
+            return None
+        out = core._nout
+        self._nX_flat = core._nX.reshape(-1)
+        # the gather's blocks into the adapter's buffers, packed into the
+        # kernel's input by fusion_pf_input; the outputs read its mean and
+        # covariance (thesis order)
+        return dict(tg=np.zeros(4), codes=np.zeros(8), z=np.zeros(16),
+                    std=np.zeros(16), chi=out[0:12], P=out[12:156], n=12,
+                    pf_in=core._nin)
+
+    def _native_step(self, context, discrete_state) -> bool:
+        """`_step` through `ParticleFilterCore._try_native`'s kernel call
+        on the gathered buffers; False (nothing written) without the IMU
+        attitude (the Python filter runs then)."""
+        flags = self._native_pf_input()
+        if flags < 0:
+            return False
+        core = self.core
+        k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
+        self._nX_flat[:] = context.get_discrete_state(self._X).value()
+        core._nw[:] = context.get_discrete_state(self._w).value()
+        u = core.uniforms.row(k)
+        core._nin[13] = u[1]
+        pool = len(core.pool)
+        off = int(u[0] * (pool - core.window))
+        koff = int(core.kernel_uniforms.row(k)[0]
+                   * (pool - core._nkernel_win))
+        core._native_step(core.n, flags, off, koff)
+        out = core._nout
+        dof = int(out[158])
+        core.last_nis = (float(out[157]), dof) if dof else (math.nan, 0)
+        if not (np.isfinite(out[0:12]).all()
+                and np.isfinite(core._nw).all()):
+            # never poison the state: particles, weights, estimate kept
+            discrete_state.set_value(self._nis, np.array([math.nan, 0.0]))
+            return True
+        discrete_state.set_value(self._X, self._nX_flat)
+        discrete_state.set_value(self._w, core._nw)
+        value, dof = core.last_nis
+        sc = self._scalars
+        sc[0], sc[1], sc[2] = float(out[156]), value, dof
+        discrete_state.set_value(self._neff, sc[0:1])
+        discrete_state.set_value(self._nis, sc[1:3])
+        self._write_native(discrete_state)
+        return True
+
     def _step(self, context, discrete_state, thrust, gamma, meas):
         k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
         X = self._particles(context)
