@@ -16,6 +16,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from pydrake.systems.primitives import Multiplexer
+
 from systems.estimators.bias_ekf import (
     BiasEkfParams,
     BiasExtendedKalmanFilter,
@@ -24,7 +26,7 @@ from systems.estimators.bias_ekf import (
 from systems.estimators.contract import connect_inputs
 from systems.estimators.ekf import ExtendedKalmanFilter
 from systems.estimators.fusion_model import FusionModel, MeasurementNoise
-from systems.estimators.fusion_system import FusionParams
+from systems.estimators.fusion_system import SENSOR_READINGS, FusionParams
 from systems.estimators.particle_filter import (
     ParticleFilter,
     ParticleFilterParams,
@@ -125,6 +127,26 @@ def make_fusion_estimator(kind: str, *, body: RigidBody, sensor_params: dict,
         params=fusion, bias_params=bias_ekf, initial_state=initial_state)
 
 
+def sensor_readings(builder, sources: Block):
+    """The filters' optional ``sensor_readings`` input: `SENSOR_READINGS`
+    of ``sources`` stacked by one C++ Multiplexer, made once and kept in
+    ``sources.outputs`` (so every filter on these sources reads it: one
+    read a tick instead of seven each). None when a source is missing."""
+    port = sources.outputs.get("sensor_readings")
+    if port is None and all(n in sources.outputs for n in SENSOR_READINGS):
+        taken = {s.get_name() for s in builder.GetSystems()}
+        name, i = "sensor_readings", 1
+        while name in taken:
+            i += 1
+            name = f"sensor_readings_{i}"
+        mux = builder.AddNamedSystem(name, Multiplexer(
+            list(SENSOR_READINGS.values())))
+        for i, n in enumerate(SENSOR_READINGS):
+            builder.Connect(sources.outputs[n], mux.get_input_port(i))
+        port = sources.outputs["sensor_readings"] = mux.get_output_port()
+    return port
+
+
 def add_fusion_estimator(builder, kind: str, sources: Block, *,
                          body: RigidBody, initial_state, run_seed: int,
                          fusion: FusionParams = FusionParams(),
@@ -143,6 +165,7 @@ def add_fusion_estimator(builder, kind: str, sources: Block, *,
         kind, body=body, sensor_params=sources.params, fusion=fusion, pf=pf,
         initial_state=initial_state, run_seed=run_seed, instance=instance,
         bias_ekf=bias_ekf))
+    sensor_readings(builder, sources)
     connect_inputs(builder, estimator, sources.outputs)
     return Block(
         systems={"estimator": estimator},

@@ -14,10 +14,11 @@
  * Compiled with -ffp-contract=off -fno-builtin (systems/native.py).
  *
  * raw: t, thrust_torque (4, NaN when unconnected), imu_rpy (3),
- *   imu_euler_rates (3), optic_flow (2), altitude, altitude_valid, 1 if
- *   altitude_valid is connected, barometer, 1 if connected, position_fix
- *   (3), position_fix_valid (the last two read when the GPS's sample is
- *   new, see fusion_system.py).
+ *   imu_euler_rates (3), optic_flow (2), altitude, altitude_valid,
+ *   barometer (1:16: the adapter's ``sensor_readings`` layout),
+ *   position_fix (3), position_fix_valid (read when the GPS's sample is
+ *   new, see fusion_system.py), 1 if altitude_valid is connected, 1 if
+ *   the barometer is.
  * memo (7): the sample index last used of flow, range, baro, GPS; the
  *   (3.15) anchor. est (12): the estimate held (plant order).
  * cfg: periods (flow, range, baro, GPS), the stds of rpy (3), rates (3),
@@ -48,7 +49,7 @@ void fusion_gather(const double *raw, const double *memo, const double *est,
                    double *codes, double *z, double *std, double *info)
 {
     const double t = raw[0], *tt = raw + 1, *rpy = raw + 5,
-                 *rates = raw + 8, *flow = raw + 11, *gps = raw + 18;
+                 *rates = raw + 8, *flow = raw + 11, *gps = raw + 16;
     const double dt = cfg[17];
     int nb = 0, m = 0, fresh = 0, pseudo = 0, i;
     double idx;
@@ -79,21 +80,21 @@ void fusion_gather(const double *raw, const double *memo, const double *est,
     }
     idx = floor(t / cfg[1] + 1e-9);
     if (idx > memo[1]) {
-        int ok = raw[15] == 0.0 || raw[14] > 0.5;
+        int ok = raw[20] == 0.0 || raw[14] > 0.5;
         new_memo[1] = idx;
         if (ok && isfinite(raw[13]))
             add(codes, z, std, &nb, &m, RANGE, raw + 13, cfg + 10, 1);
     }
     idx = floor(t / cfg[2] + 1e-9);
-    if (idx > memo[2] && raw[17] != 0.0) {
+    if (idx > memo[2] && raw[21] != 0.0) {
         new_memo[2] = idx;
-        if (isfinite(raw[16]))
-            add(codes, z, std, &nb, &m, BARO, raw + 16, cfg + 11, 1);
+        if (isfinite(raw[15]))
+            add(codes, z, std, &nb, &m, BARO, raw + 15, cfg + 11, 1);
     }
     idx = floor(t / cfg[3] + 1e-9);
     if (idx > memo[3]) {
         new_memo[3] = idx;
-        fresh = isfinite(gps[0] + gps[1] + gps[2]) && raw[21] > 0.5;
+        fresh = isfinite(gps[0] + gps[1] + gps[2]) && raw[19] > 0.5;
     }
     if (fresh) {
         for (i = 0; i < 3; i++)

@@ -26,6 +26,7 @@ the filter state.
     - barometer (optional)
     - position_fix
     - position_fix_valid
+    - sensor_readings (optional: the first seven inputs stacked)
     output_ports:
     - estimated_state
     - state_std
@@ -128,6 +129,11 @@ class FusionParams:
         )
 
 
+# the optional ``sensor_readings`` input: these inputs, stacked in order
+SENSOR_READINGS = {"thrust_torque": 4, "imu_rpy": 3, "imu_euler_rates": 3,
+                   "optic_flow": 2, "altitude": 1, "altitude_valid": 1,
+                   "barometer": 1}
+
 _ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
 _ONE.flags.writeable = _ZERO.flags.writeable = False
 
@@ -214,6 +220,11 @@ class FusionEstimatorSystem(LeafSystem):
         self._baro = self.DeclareVectorInputPort("barometer", 1)
         self._gps = self.DeclareVectorInputPort("position_fix", 3)
         self._gps_valid = self.DeclareVectorInputPort("position_fix_valid", 1)
+        # optional: `SENSOR_READINGS` stacked (a C++ Multiplexer of the
+        # same sources, `blocks.estimators`): one read instead of seven,
+        # shared by every filter on those sensors (the native path's)
+        self._readings = self.DeclareVectorInputPort(
+            "sensor_readings", sum(SENSOR_READINGS.values()))
         # sample index last used of flow, range, baro, GPS; (3.15) anchor
         self._memo = self.DeclareDiscreteState([-1.0] * 4 + [math.nan] * 3)
         self._periods = (noise.flow_period, noise.range_period,
@@ -303,6 +314,22 @@ class FusionEstimatorSystem(LeafSystem):
         its sample is new (the dropout's ports are computed)."""
         raw = self._raw
         raw[0] = t = context.get_time()
+        if self._readings.HasValue(context):  # the seven inputs, muxed
+            raw[1:16] = self._readings.Eval(context)
+            raw[20] = raw[21] = 1.0
+        else:
+            self._read_inputs(context, raw)
+        memo = context.get_discrete_state(self._memo).value()
+        if math.floor(t / self._periods[3] + 1e-9) > memo[3]:
+            raw[16:19] = self._gps.Eval(context)
+            raw[19] = self._gps_valid.Eval(context)[0]
+        self._fmemo[:] = memo
+        self._fest[:] = context.get_discrete_state(self._est).value()
+        self._native_gather()
+
+    def _read_inputs(self, context, raw):
+        """The ``sensor_readings`` inputs from their own ports (the
+        kernel's ``raw`` layout)."""
         port = self._thrust_torque
         if port.HasValue(context):
             raw[1:5] = port.Eval(context)
@@ -312,23 +339,14 @@ class FusionEstimatorSystem(LeafSystem):
         raw[8:11] = self._rates.Eval(context)
         raw[11:13] = self._flow.Eval(context)
         raw[13] = self._alt.Eval(context)[0]
+        raw[20] = 0.0
         if self._alt_valid.HasValue(context):
             raw[14] = self._alt_valid.Eval(context)[0]
-            raw[15] = 1.0
-        else:
-            raw[15] = 0.0
+            raw[20] = 1.0
+        raw[21] = 0.0
         if self._baro.HasValue(context):
-            raw[16] = self._baro.Eval(context)[0]
-            raw[17] = 1.0
-        else:
-            raw[17] = 0.0
-        memo = context.get_discrete_state(self._memo).value()
-        if math.floor(t / self._periods[3] + 1e-9) > memo[3]:
-            raw[18:21] = self._gps.Eval(context)
-            raw[21] = self._gps_valid.Eval(context)[0]
-        self._fmemo[:] = memo
-        self._fest[:] = context.get_discrete_state(self._est).value()
-        self._native_gather()
+            raw[15] = self._baro.Eval(context)[0]
+            raw[21] = 1.0
 
     def _write_native(self, discrete_state):
         """`fusion_outputs` of the subclass's new estimate into the

@@ -20,7 +20,11 @@ from blocks.estimators import FUSION_ESTIMATORS, RigidBody, \
 from blocks.sensors import add_gps, add_inertial_sensors
 from systems import native
 from systems.estimators.ekf import BLOCK_CODE
-from systems.estimators.fusion_system import KERNEL, FusionParams
+from systems.estimators.fusion_system import (
+    KERNEL,
+    SENSOR_READINGS,
+    FusionParams,
+)
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
 
@@ -69,6 +73,7 @@ def _random_case(f, rng):
               "barometer": [rng.normal(2.0, 1.0)],
               "position_fix": rng.normal(0, 5, 3),
               "position_fix_valid": [float(rng.random() < 0.8)]}
+    fixed = {}
     for name, size in PORTS.items():
         v = np.array(values[name], float)
         if rng.random() < 0.1:
@@ -76,6 +81,11 @@ def _random_case(f, rng):
         if name in OPTIONAL and rng.random() < 0.2:
             continue  # unconnected
         f.GetInputPort(name).FixValue(ctx, v)
+        fixed[name] = v
+    if all(n in fixed for n in SENSOR_READINGS) and rng.random() < 0.5:
+        # the muxed copy of the same inputs (blocks.estimators)
+        f.GetInputPort("sensor_readings").FixValue(ctx, np.concatenate(
+            [fixed[n] for n in SENSOR_READINGS]))
     t = rng.integers(0, 3000) / 50.0 + 0.0025
     ctx.SetTime(t)
     memo = ctx.get_mutable_discrete_state(f._memo).get_mutable_value()
