@@ -19,14 +19,20 @@ forward so that ramps are followed without lag.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.plants.quadrotor import QuadrotorParams
 from systems.validation import require, require_positive
+
+# the native PD (attitude_altitude_pd's operations in the same order)
+KERNEL = Path(__file__).with_name("attitude_kernel.c")
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,15 @@ def attitude_altitude_pd(
     return thrust, tau_phi, tau_theta, tau_psi
 
 
+def gains_array(gains: AttitudeGains, params: QuadrotorParams):
+    """The native kernel's ``g`` (attitude_kernel.c)."""
+    return np.array([gains.k_p_att, gains.k_d_att, gains.k_p_psi,
+                     gains.k_d_psi, gains.k_p_z, gains.k_d_z,
+                     gains.max_tilt_compensation,
+                     gains.max_thrust_to_weight, params.mass,
+                     params.gravity], dtype=float)
+
+
 def _has_nan(values) -> bool:
     """Whether a list of floats holds a NaN (one sum first: only a NaN,
     or inf - inf, makes it NaN)."""
@@ -121,7 +136,9 @@ class AttitudeAltitudeController(LeafSystem):
 
     The output is held in discrete state, refreshed every ``gains.period``
     (one DSP period of delay). A state or set-point with a NaN is rejected
-    and the previous output held.
+    and the previous output held. The update runs the native kernel
+    ``attitude_kernel.c`` (`attitude_altitude_pd`'s arithmetic, which is
+    the fallback without a C compiler: the same bits).
 
     .. pydrake_system::
         name: AttitudeAltitudeController
@@ -142,6 +159,13 @@ class AttitudeAltitudeController(LeafSystem):
         self.params = QuadrotorParams() if params is None else params
         self._state = self.DeclareVectorInputPort("state", 12)
         self._setpoint = self.DeclareVectorInputPort("setpoint", 5)
+        # the native kernel's buffers: state, set-point, gains, output
+        self._x, self._sp, self._out = np.zeros(12), np.zeros(5), np.zeros(4)
+        self._g = gains_array(gains, self.params)
+        lib = native.load(KERNEL)
+        self._native = None if lib is None else native.bind(
+            lib, "attitude_pd", [self._x, self._sp, self._g, self._out],
+            restype=ctypes.c_int)
         held = self.DeclareDiscreteState(4)
         self.DeclarePeriodicDiscreteUpdateEvent(gains.period, 0.0, self._update)
         # the output at t = 0 is the law at the initial state, not a zero
@@ -151,6 +175,12 @@ class AttitudeAltitudeController(LeafSystem):
         self.DeclareStateOutputPort("thrust_torque", held)
 
     def _update(self, context, discrete_state):
+        if self._native is not None:
+            self._x[:] = self._state.Eval(context)
+            self._sp[:] = self._setpoint.Eval(context)
+            if self._native():
+                discrete_state.set_value(self._out)
+            return  # a NaN: hold the previous output
         x = self._state.Eval(context).tolist()
         sp = self._setpoint.Eval(context).tolist()
         if _has_nan(x) or _has_nan(sp):
