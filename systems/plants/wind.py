@@ -18,10 +18,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.sensors.noise import (
     CounterNoise,
     gauss_markov_coefficients,
@@ -29,6 +31,9 @@ from systems.sensors.noise import (
     positive,
 )
 from systems.validation import require
+
+# one tick of GustyWindModel.step, its operations in the same order
+KERNEL = Path(__file__).with_name("wind_kernel.c")
 
 
 @dataclass(frozen=True)
@@ -124,6 +129,14 @@ class GustyWindModel:
         return (fx, fy, fz), new
 
 
+def kernel_coefficients(model: GustyWindModel) -> np.ndarray:
+    """The native kernel's ``c`` (wind_kernel.c)."""
+    p = model.params
+    return np.array([model.dt, model.p_gust, *p.gust_duration_s,
+                     p.gust_amplitude, *model.mean, p.vertical_scale,
+                     p.max_force, model.a, model.s], dtype=float)
+
+
 class GustyWind(LeafSystem):
     """Wind force source at 100 Hz (zero-order hold between ticks).
 
@@ -149,6 +162,15 @@ class GustyWind(LeafSystem):
         # the force of tick 0 from the start, not a placeholder 0 (the
         # model state is left alone: the update at t = 0 draws the same)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        # the native tick (`KERNEL`): state and tick, uniforms, normals,
+        # the coefficients, force and the next state
+        self._s, self._u, self._n = np.zeros(8), np.zeros(4), np.zeros(3)
+        self._out = np.zeros(11)
+        lib = native.load(KERNEL)
+        self._native = None if lib is None else native.bind(
+            lib, "wind_step",
+            [self._s, self._u, self._n, kernel_coefficients(self.model),
+             self._out])
 
     def _initialize(self, context, discrete_state):
         s = context.get_discrete_state(self._model_state).value()
@@ -156,6 +178,15 @@ class GustyWind(LeafSystem):
         discrete_state.set_value(self._force, force)
 
     def _update(self, context, discrete_state):
+        if self._native is not None:
+            self._s[:] = context.get_discrete_state(self._model_state).value()
+            k = int(self._s[7])
+            self._u[:] = self.model.uniforms.row(k)
+            self._n[:] = self.model.normals.row(k)
+            self._native()
+            discrete_state.set_value(self._force, self._out[0:3])
+            discrete_state.set_value(self._model_state, self._out[3:11])
+            return
         s = context.get_discrete_state(self._model_state).value()
         k = int(s[-1])
         force, s_new = self.model.step(s[:-1], k)
