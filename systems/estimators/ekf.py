@@ -225,13 +225,13 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
                     std=core._std, chi=core._chi_out, P=core._P_out,
                     n=self.model.n)
 
-    def _native_step(self, context, discrete_state) -> bool:
+    def _native_step(self, context, discrete_state, state) -> bool:
         """`_step` on the gathered buffers (`EkfCore.tick`'s kernel call);
         False (nothing written) where the kernel passes the tick to the
         numpy reference."""
         core = self.core
-        core._chi[:] = context.get_discrete_state(self._chi).value()
-        core._P[:] = context.get_discrete_state(self._P).value()
+        core._chi[:] = state.value(self._chi)
+        core._P[:] = state.value(self._P)
         core._blocks = None  # the codes buffer holds the gather's blocks
         info = self._info
         rc = core._kernel(self.model.n, int(info[0]), int(info[2]))

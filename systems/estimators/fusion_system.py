@@ -277,7 +277,10 @@ class FusionEstimatorSystem(LeafSystem):
         new estimate, thesis order) and ``n`` (P is n x n)."""
         return None
 
-    def _native_step(self, context, discrete_state) -> bool:
+    def _native_step(self, context, discrete_state, state) -> bool:
+        """The filter's tick on the gathered buffers (``state``: the
+        context's discrete state); False, nothing written, to run the
+        Python tick instead."""
         raise NotImplementedError
 
     def _bind_native(self, lib, spec):
@@ -307,7 +310,7 @@ class FusionEstimatorSystem(LeafSystem):
             spec["pf_in"]], restype=ctypes.c_int) if "pf_in" in spec \
             else None
 
-    def _gather_native(self, context):
+    def _gather_native(self, context, state):
         """The port reads and `fusion_gather` (the kernel's ``raw``
         layout): every input but the GPS fix each tick (their sources
         hold their samples: a read is a copy), the fix and its flag when
@@ -319,12 +322,12 @@ class FusionEstimatorSystem(LeafSystem):
             raw[20] = raw[21] = 1.0
         else:
             self._read_inputs(context, raw)
-        memo = context.get_discrete_state(self._memo).value()
+        memo = state.value(self._memo)
         if math.floor(t / self._periods[3] + 1e-9) > memo[3]:
             raw[16:19] = self._gps.Eval(context)
             raw[19] = self._gps_valid.Eval(context)[0]
         self._fmemo[:] = memo
-        self._fest[:] = context.get_discrete_state(self._est).value()
+        self._fest[:] = state.value(self._est)
         self._native_gather()
 
     def _read_inputs(self, context, raw):
@@ -467,8 +470,9 @@ class FusionEstimatorSystem(LeafSystem):
 
     def _update(self, context, discrete_state):
         if self._native_gather is not None:
-            self._gather_native(context)
-            if self._native_step(context, discrete_state):
+            state = context.get_discrete_state()  # one handle, many reads
+            self._gather_native(context, state)
+            if self._native_step(context, discrete_state, state):
                 discrete_state.set_value(self._memo, self._new_memo)
                 discrete_state.get_mutable_value(self._tick)[0] += 1.0
                 return

@@ -913,7 +913,7 @@ class ParticleFilter(FusionEstimatorSystem):
                     std=np.zeros(16), chi=out[0:12], P=out[12:156], n=12,
                     pf_in=core._nin)
 
-    def _native_step(self, context, discrete_state) -> bool:
+    def _native_step(self, context, discrete_state, state) -> bool:
         """`_step` through `ParticleFilterCore._try_native`'s kernel call
         on the gathered buffers; False (nothing written) without the IMU
         attitude (the Python filter runs then)."""
@@ -921,9 +921,9 @@ class ParticleFilter(FusionEstimatorSystem):
         if flags < 0:
             return False
         core = self.core
-        k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
-        self._nX_flat[:] = context.get_discrete_state(self._X).value()
-        core._nw[:] = context.get_discrete_state(self._w).value()
+        k = int(state.value(self._tick)[0])
+        self._nX_flat[:] = state.value(self._X)
+        core._nw[:] = state.value(self._w)
         u = core.uniforms.row(k)
         core._nin[13] = u[1]
         pool = len(core.pool)

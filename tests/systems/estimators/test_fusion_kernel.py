@@ -133,7 +133,7 @@ def test_native_gather_is_the_python_gather(kind):
         ds = f.AllocateDiscreteVariables()
         ds.SetFrom(ctx.get_discrete_state())
         meas = f.gather(ctx, ds)
-        f._gather_native(ctx)
+        f._gather_native(ctx, ctx.get_discrete_state())
         nb, m, pseudo = (int(v) for v in f._info)
         assert tuple(NAMES[int(c)] for c in f._codes[:nb]) == meas.blocks
         _same_bits(f._z[:m], meas.z)
