@@ -281,6 +281,8 @@ class SlidingModeController(LeafSystem):
         self._xb, self._rb, self._ib = np.zeros(12), np.zeros(9), np.zeros(6)
         self._opt, self._out = np.zeros(4), np.zeros(22)
         self._p, self._p_of = kernel_params(p, self.max_thrust), p
+        self._groups = (self._int, self._att, self._setpoint, self._ardrone,
+                        self._u)
         lib = native.load(KERNEL)
         self._native = None if lib is None else native.bind(
             lib, "smc_step", [self._xb, self._rb, self._ib, self._opt,
@@ -320,11 +322,14 @@ class SlidingModeController(LeafSystem):
                 return
             out = np.array(out)
         # the five state groups from one array; set_value copies its views
-        discrete_state.set_value(self._int, out[0:6])
-        discrete_state.set_value(self._att, out[6:10])
-        discrete_state.set_value(self._setpoint, out[10:15])
-        discrete_state.set_value(self._ardrone, out[15:19])
-        discrete_state.set_value(self._u, out[19:22])
+        for index, part in zip(self._groups, _PARTS):
+            discrete_state.set_value(index, out[part])
+
+
+# the 22 numbers of a tick by state group: int(e) and v, attitude_command,
+# attitude_setpoint, ardrone_command, virtual_control
+_PARTS = (slice(0, 6), slice(6, 10), slice(10, 15), slice(15, 19),
+          slice(19, 22))
 
 
 def kernel_params(p: SlidingModeParams, max_thrust: float) -> np.ndarray:

@@ -934,8 +934,10 @@ class ParticleFilter(FusionEstimatorSystem):
         out = core._nout
         dof = int(out[158])
         core.last_nis = (float(out[157]), dof) if dof else (math.nan, 0)
-        if not (np.isfinite(out[0:12]).all()
-                and np.isfinite(core._nw).all()):
+        # a finite sum: every entry finite (else each is asked)
+        if not (math.isfinite(out[0:12].sum() + core._nw.sum())
+                or (np.isfinite(out[0:12]).all()
+                    and np.isfinite(core._nw).all())):
             # never poison the state: particles, weights, estimate kept
             discrete_state.set_value(self._nis, np.array([math.nan, 0.0]))
             return True

@@ -333,12 +333,14 @@ class QuadrotorPlant(LeafSystem):
     def _read_inputs(self, context):
         """The inputs into the kernels' buffers (unconnected: zero)."""
         self._tt[:] = self._thrust_torque.Eval(context)
-        for port, buffer in ((self._force, self._fe),
-                             (self._torque, self._te)):
-            if port.HasValue(context):
-                buffer[:] = port.Eval(context)
-            else:
-                buffer[:] = 0.0
+        if self._force.HasValue(context):
+            self._fe[:] = self._force.Eval(context)
+        else:
+            self._fe[:] = 0.0
+        if self._torque.HasValue(context):
+            self._te[:] = self._torque.Eval(context)
+        else:
+            self._te[:] = 0.0
 
     def _reference_args(self):
         tt = self._tt.tolist()

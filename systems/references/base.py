@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 
@@ -89,4 +90,5 @@ class ReferenceSource(LeafSystem):
 
     def _calc(self, context, output):
         p, v, a = self.reference.evaluate(context.get_time())
-        output.SetFromVector([*p, *v, *a])
+        # an array: SetFromVector converts a list element by element
+        output.SetFromVector(np.array((*p, *v, *a)))

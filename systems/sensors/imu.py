@@ -311,6 +311,13 @@ class Imu(LeafSystem):
             self._x, self._in = np.zeros(12), np.zeros(13)
             self._n, self._out = np.zeros(18), np.zeros(25)
             self._c = kernel_coefficients(self.model)
+            self._noise = self.model.noise
+            # the state groups and their views of the kernel's output
+            self._out_views = tuple(zip(
+                (self._rpy, self._gyro, self._euler, self._accel,
+                 self._internal),
+                (self._out[0:3], self._out[3:6], self._out[6:9],
+                 self._out[9:12], self._out[12:25])))
             self._native = native.bind(
                 lib, "imu_step",
                 [self._x, self._in, self._n, self._c, self._out])
@@ -324,14 +331,10 @@ class Imu(LeafSystem):
             self._x[:] = self._state.Eval(context)
             internal = context.get_discrete_state(self._internal).value()
             self._in[:] = internal
-            self._n[:] = self.model.noise.row(int(internal[12]))
+            self._n[:] = self._noise.row(int(internal[12]))
             self._native()
-            out = self._out
-            discrete_state.set_value(self._rpy, out[0:3])
-            discrete_state.set_value(self._gyro, out[3:6])
-            discrete_state.set_value(self._euler, out[6:9])
-            discrete_state.set_value(self._accel, out[9:12])
-            discrete_state.set_value(self._internal, out[12:25])
+            for index, view in self._out_views:
+                discrete_state.set_value(index, view)
             return
         # plain floats throughout (12 + 13 numbers: cheaper than numpy)
         x = self._state.Eval(context).tolist()
