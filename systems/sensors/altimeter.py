@@ -207,7 +207,8 @@ class _AltitudeSensor(LeafSystem):
         discrete_state.get_mutable_value(self._altitude)[0] = value
         discrete_state.get_mutable_value(self._valid)[0] = (
             1.0 if valid else 0.0)
-        discrete_state.set_value(self._extra, new_extra)
+        if new_extra is not extra:  # an array: set_value converts a list
+            discrete_state.set_value(self._extra, np.array(new_extra))
         discrete_state.get_mutable_value(self._tick)[0] = k + 1
 
 
