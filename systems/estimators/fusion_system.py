@@ -138,11 +138,6 @@ _ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
 _ONE.flags.writeable = _ZERO.flags.writeable = False
 
 
-def _finite(values) -> bool:
-    """All finite (NaN and inf propagate through the sum)."""
-    return math.isfinite(sum(values))
-
-
 @dataclass
 class Measurements:
     """The blocks available at one tick, stacked: names, values, stds."""
@@ -382,7 +377,7 @@ class FusionEstimatorSystem(LeafSystem):
         new = memo[:]
         blocks, z, s = [], [], []
         # IMU attitude and Euler rates: every tick; a NaN or an inf
-        # propagates through the sum (the `_finite` test, inline)
+        # propagates through the sum
         rpy = self._rpy.Eval(context).tolist()
         if math.isfinite(rpy[0] + rpy[1] + rpy[2]):
             blocks.append("rpy")
