@@ -139,12 +139,14 @@ class EkfCore:
         chi, P = self.predict(chi, P, thrust, gamma)
         return self.update(chi, P, meas)
 
-    def tick(self, chi, P, thrust, gamma, meas: Measurements):
+    def tick(self, chi, P, thrust, gamma, meas: Measurements, copy=True):
         """One filter tick: (chi+, P+, [NIS, dof]), the NIS of the real
         blocks at the prior (`gaussian_nis`); chi+, P+ None when not
         finite (the caller keeps its state). The native kernel when
         loaded, else (and where S is not numerically positive definite)
-        `tick_reference`."""
+        `tick_reference`. ``copy=False``: chi+, P+ may be views of the
+        kernel's buffers, valid until the next call (the adapter copies
+        them into its state at once)."""
         if self._kernel is not None:
             n, m = len(chi), len(meas.z)
             self._chi[:] = chi
@@ -161,6 +163,8 @@ class EkfCore:
             rc = self._kernel(n, len(meas.blocks), int(meas.pseudo_fix))
             nis = [float(self._out[0]), float(self._out[1])]
             if rc == 0:
+                if not copy:
+                    return self._chi_out, self._P_out.reshape(n, n), nis
                 return (self._chi_out.copy(),
                         self._P_out.reshape(n, n).copy(), nis)
             if rc == 1:
@@ -211,12 +215,45 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         self._chi = self.DeclareDiscreteState(chi0)
         self._P = self.DeclareDiscreteState(P0.ravel())
 
+    def _native_spec(self):
+        core = self.core
+        if not core.native:
+            return None
+        # the gather writes T, Gamma_bar and the blocks into the kernel's
+        # own inputs; the outputs read its results
+        return dict(tg=core._p[6:10], codes=core._codes, z=core._z,
+                    std=core._std, chi=core._chi_out, P=core._P_out,
+                    n=self.model.n)
+
+    def _native_step(self, context, discrete_state, state) -> bool:
+        """`_step` on the gathered buffers (`EkfCore.tick`'s kernel call);
+        False (nothing written) where the kernel passes the tick to the
+        numpy reference."""
+        core = self.core
+        core._chi[:] = state.value(self._chi)
+        core._P[:] = state.value(self._P)
+        core._blocks = None  # the codes buffer holds the gather's blocks
+        info = self._info
+        rc = core._kernel(self.model.n, int(info[0]), int(info[2]))
+        if rc == -1:
+            return False
+        discrete_state.set_value(self._nis, core._out[0:2])
+        if rc == 0:
+            discrete_state.set_value(self._chi, core._chi_out)
+            discrete_state.set_value(self._P, core._P_out)
+        else:  # not finite: the state is kept, the outputs of the old one
+            core._chi_out[:] = core._chi
+            core._P_out[:] = core._P
+        self._write_native(discrete_state)
+        return True
+
     def _step(self, context, discrete_state, thrust, gamma, meas):
         n = self.model.n
         chi = context.get_discrete_state(self._chi).value()
         P = context.get_discrete_state(self._P).value().reshape(n, n)
-        chi_new, P_new, nis = self.core.tick(chi, P, thrust, gamma, meas)
-        discrete_state.set_value(self._nis, nis)
+        chi_new, P_new, nis = self.core.tick(chi, P, thrust, gamma, meas,
+                                             copy=False)
+        discrete_state.set_value(self._nis, np.array(nis))
         if chi_new is None:
             chi_new, P_new = chi, P  # never poison the state
         discrete_state.set_value(self._chi, chi_new)

@@ -26,6 +26,7 @@ the filter state.
     - barometer (optional)
     - position_fix
     - position_fix_valid
+    - sensor_readings (optional: the first seven inputs stacked)
     output_ports:
     - estimated_state
     - state_std
@@ -46,13 +47,16 @@ measurements (the (3.15) pseudo-fix excluded) and its degrees of freedom,
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.estimators.fusion_model import (
     PLANT_FROM_THESIS,
     FusionModel,
@@ -61,6 +65,10 @@ from systems.estimators.fusion_model import (
     yaw_rows,
 )
 from systems.sensors.noise import nonnegative, positive
+
+# the native gather and outputs (fusion_kernel.c); the filters' own kernels
+# take the tick in between
+KERNEL = Path(__file__).with_name("fusion_kernel.c")
 
 
 @dataclass(frozen=True)
@@ -121,9 +129,13 @@ class FusionParams:
         )
 
 
-def _finite(values) -> bool:
-    """All finite (NaN and inf propagate through the sum)."""
-    return math.isfinite(sum(values))
+# the optional ``sensor_readings`` input: these inputs, stacked in order
+SENSOR_READINGS = {"thrust_torque": 4, "imu_rpy": 3, "imu_euler_rates": 3,
+                   "optic_flow": 2, "altitude": 1, "altitude_valid": 1,
+                   "barometer": 1}
+
+_ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
+_ONE.flags.writeable = _ZERO.flags.writeable = False
 
 
 @dataclass
@@ -172,7 +184,15 @@ def gaussian_nis(model: FusionModel, prior, meas: Measurements,
 class FusionEstimatorSystem(LeafSystem):
     """Base adapter: subclasses implement ``_filter_state`` declaration and
     ``_step(context, discrete_state, thrust, gamma, meas) -> (chi12, P12)``
-    (thesis order), which also sets the ``_nis`` state."""
+    (thesis order), which also sets the ``_nis`` state.
+
+    With the native kernels, a tick is the port reads, `fusion_gather`
+    (`gather`'s and the (3.14) inputs' arithmetic, bit for bit), the
+    filter's kernel and `fusion_outputs` (fusion_kernel.c), no Python
+    object made per tick: a subclass gives its kernel's buffers
+    (``_native_spec``) and its step on them (``_native_step``, False where
+    the kernel cannot take the tick: the Python tick then runs, as
+    without the kernels)."""
 
     REQUIRED_INPUTS = ("imu_rpy", "imu_euler_rates", "optic_flow",
                        "altitude", "position_fix", "position_fix_valid")
@@ -195,6 +215,11 @@ class FusionEstimatorSystem(LeafSystem):
         self._baro = self.DeclareVectorInputPort("barometer", 1)
         self._gps = self.DeclareVectorInputPort("position_fix", 3)
         self._gps_valid = self.DeclareVectorInputPort("position_fix_valid", 1)
+        # optional: `SENSOR_READINGS` stacked (a C++ Multiplexer of the
+        # same sources, `blocks.estimators`): one read instead of seven,
+        # shared by every filter on those sensors (the native path's)
+        self._readings = self.DeclareVectorInputPort(
+            "sensor_readings", sum(SENSOR_READINGS.values()))
         # sample index last used of flow, range, baro, GPS; (3.15) anchor
         self._memo = self.DeclareDiscreteState([-1.0] * 4 + [math.nan] * 3)
         self._periods = (noise.flow_period, noise.range_period,
@@ -202,6 +227,7 @@ class FusionEstimatorSystem(LeafSystem):
         std = {b: noise.block_std(b, 0.0).tolist()
                for b in ("rpy", "rates", "range", "baro", "gps")}
         self._std = std
+        self._dead_reckoning = params.gps_between_fixes == "dead_reckoning"
         x0_plant = self.chi0[PLANT_FROM_THESIS]
         self._est = self.DeclareDiscreteState(x0_plant)
         P0 = np.diag(params.initial_std() ** 2)
@@ -220,16 +246,114 @@ class FusionEstimatorSystem(LeafSystem):
             "position", 3, self._calc_position,
             prerequisites_of_calc={self.xd_ticket()})
         self.DeclareStateOutputPort("covariance", self._cov)
-        self.DeclareVectorOutputPort(
-            "state_std", 12, self._calc_std,
-            prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort(
-            "valid", 1, self._calc_valid,
-            prerequisites_of_calc={self.xd_ticket()})
+        # state_std and valid: functions of the estimate and covariance,
+        # held beside them (set with them each tick), so that a read (the
+        # logs, the ground station) is C++, not a Python call
+        self._std_out = self.DeclareDiscreteState(self._std_of(P0.ravel()[
+            self._cov_index]))
+        self._valid_out = self.DeclareDiscreteState(self._valid_of(
+            x0_plant, P0))
+        self.DeclareStateOutputPort("state_std", self._std_out)
+        self.DeclareStateOutputPort("valid", self._valid_out)
         self.DeclareStateOutputPort("nis", self._nis)
         self.DeclarePeriodicDiscreteUpdateEvent(
             self.dt, params.phase_s, self._update
         )
+        self._native_gather = None
+        spec = self._native_spec()
+        lib = native.load(KERNEL) if spec is not None else None
+        if lib is not None:
+            self._bind_native(lib, spec)
+
+    def _native_spec(self):
+        """None, or the buffers of the subclass's kernel that the native
+        gather and outputs use: ``tg`` (4: T, Gamma_bar), ``codes``,
+        ``z``, ``std`` (mode of the EKF kernel), ``chi`` and ``P`` (the
+        new estimate, thesis order) and ``n`` (P is n x n)."""
+        return None
+
+    def _native_step(self, context, discrete_state, state) -> bool:
+        """The filter's tick on the gathered buffers (``state``: the
+        context's discrete state); False, nothing written, to run the
+        Python tick instead."""
+        raise NotImplementedError
+
+    def _bind_native(self, lib, spec):
+        noise = self.noise
+        std = self._std
+        self._raw = np.zeros(22)
+        self._fmemo, self._fest = np.zeros(7), np.zeros(12)
+        self._new_memo, self._info = np.zeros(7), np.zeros(3)
+        self._tg, self._codes = spec["tg"], spec["codes"]
+        self._z, self._zstd = spec["z"], spec["std"]
+        self._cfg = np.array([
+            *self._periods, *std["rpy"], *std["rates"], *std["range"],
+            *std["baro"], *std["gps"], noise.flow_base, noise.flow_per_m,
+            self.dt, 1.0 if self._dead_reckoning else 0.0, self._hover[0],
+            *self.model.inv_inertia], dtype=float)
+        self._out_est, self._out_cov = np.zeros(12), np.zeros(144)
+        self._out_std, self._out_valid = np.zeros(12), np.zeros(1)
+        self._native_gather = native.bind(lib, "fusion_gather", [
+            self._raw, self._fmemo, self._fest, self._cfg, self._new_memo,
+            self._tg, self._codes, self._z, self._zstd, self._info])
+        self._native_outputs = native.bind(lib, "fusion_outputs", [
+            spec["chi"], spec["P"], self._out_est, self._out_cov,
+            self._out_std, self._out_valid], [ctypes.c_int])
+        self._native_n = spec["n"]
+        self._native_pf_input = native.bind(lib, "fusion_pf_input", [
+            self._codes, self._z, self._zstd, self._info, self._tg,
+            spec["pf_in"]], restype=ctypes.c_int) if "pf_in" in spec \
+            else None
+
+    def _gather_native(self, context, state):
+        """The port reads and `fusion_gather` (the kernel's ``raw``
+        layout): every input but the GPS fix each tick (their sources
+        hold their samples: a read is a copy), the fix and its flag when
+        its sample is new (the dropout's ports are computed)."""
+        raw = self._raw
+        raw[0] = t = context.get_time()
+        if self._readings.HasValue(context):  # the seven inputs, muxed
+            raw[1:16] = self._readings.Eval(context)
+            raw[20] = raw[21] = 1.0
+        else:
+            self._read_inputs(context, raw)
+        memo = state.value(self._memo)
+        if math.floor(t / self._periods[3] + 1e-9) > memo[3]:
+            raw[16:19] = self._gps.Eval(context)
+            raw[19] = self._gps_valid.Eval(context)[0]
+        self._fmemo[:] = memo
+        self._fest[:] = state.value(self._est)
+        self._native_gather()
+
+    def _read_inputs(self, context, raw):
+        """The ``sensor_readings`` inputs from their own ports (the
+        kernel's ``raw`` layout)."""
+        port = self._thrust_torque
+        if port.HasValue(context):
+            raw[1:5] = port.Eval(context)
+        else:
+            raw[1] = math.nan
+        raw[5:8] = self._rpy.Eval(context)
+        raw[8:11] = self._rates.Eval(context)
+        raw[11:13] = self._flow.Eval(context)
+        raw[13] = self._alt.Eval(context)[0]
+        raw[20] = 0.0
+        if self._alt_valid.HasValue(context):
+            raw[14] = self._alt_valid.Eval(context)[0]
+            raw[20] = 1.0
+        raw[21] = 0.0
+        if self._baro.HasValue(context):
+            raw[15] = self._baro.Eval(context)[0]
+            raw[21] = 1.0
+
+    def _write_native(self, discrete_state):
+        """`fusion_outputs` of the subclass's new estimate into the
+        estimate, covariance, state_std and valid groups."""
+        self._native_outputs(self._native_n)
+        discrete_state.set_value(self._est, self._out_est)
+        discrete_state.set_value(self._cov, self._out_cov)
+        discrete_state.set_value(self._std_out, self._out_std)
+        discrete_state.set_value(self._valid_out, self._out_valid)
 
     # subclass hooks ------------------------------------------------------
 
@@ -244,35 +368,41 @@ class FusionEstimatorSystem(LeafSystem):
     def gather(self, context, discrete_state) -> Measurements:
         """The (3.12) blocks of this tick, with the (3.15) pseudo-fix.
 
-        Plain-float bookkeeping (this runs at 100 Hz in three filters).
+        Plain-float bookkeeping in locals (this runs at the filter rate in
+        every filter of a run, four in gps-fusion): a port is evaluated
+        only when its block can enter the tick (a sensor's sample is new).
         """
         std = self._std
         memo = context.get_discrete_state(self._memo).value().tolist()
-        new = list(memo)
+        new = memo[:]
         blocks, z, s = [], [], []
+        # IMU attitude and Euler rates: every tick; a NaN or an inf
+        # propagates through the sum
         rpy = self._rpy.Eval(context).tolist()
-        if _finite(rpy):
+        if math.isfinite(rpy[0] + rpy[1] + rpy[2]):
             blocks.append("rpy")
             z += rpy
             s += std["rpy"]
         rates = self._rates.Eval(context).tolist()
-        if _finite(rates):
+        if math.isfinite(rates[0] + rates[1] + rates[2]):
             blocks.append("rates")
             z += rates
             s += std["rates"]
         t = context.get_time()
-        idx = [math.floor(t / p + 1e-9) for p in self._periods]
-        if idx[0] > memo[0]:  # a new optic-flow sample since the last tick
-            new[0] = idx[0]
+        p_flow, p_range, p_baro, p_gps = self._periods
+        i = math.floor(t / p_flow + 1e-9)
+        if i > memo[0]:  # a new optic-flow sample since the last tick
+            new[0] = i
             flow = self._flow.Eval(context).tolist()
-            if _finite(flow):
+            if math.isfinite(flow[0] + flow[1]):
                 est = context.get_discrete_state(self._est).value()
                 f = self.noise.flow_std(float(est[2]))
                 blocks.append("flow")
                 z += flow
-                s += [f, f]
-        if idx[1] > memo[1]:
-            new[1] = idx[1]
+                s += (f, f)
+        i = math.floor(t / p_range + 1e-9)
+        if i > memo[1]:
+            new[1] = i
             alt = self._alt.Eval(context)[0]
             ok = (not self._alt_valid.HasValue(context)
                   or self._alt_valid.Eval(context)[0] > 0.5)
@@ -280,25 +410,28 @@ class FusionEstimatorSystem(LeafSystem):
                 blocks.append("range")
                 z.append(alt)
                 s += std["range"]
-        if idx[2] > memo[2] and self._baro.HasValue(context):
-            new[2] = idx[2]
+        i = math.floor(t / p_baro + 1e-9)
+        if i > memo[2] and self._baro.HasValue(context):
+            new[2] = i
             baro = self._baro.Eval(context)[0]
             if math.isfinite(baro):
                 blocks.append("baro")
                 z.append(baro)
                 s += std["baro"]
         fresh = False
-        if idx[3] > memo[3]:
-            new[3] = idx[3]
+        i = math.floor(t / p_gps + 1e-9)
+        if i > memo[3]:
+            new[3] = i
             gps = self._gps.Eval(context).tolist()
-            fresh = _finite(gps) and self._gps_valid.Eval(context)[0] > 0.5
+            fresh = (math.isfinite(gps[0] + gps[1] + gps[2])
+                     and self._gps_valid.Eval(context)[0] > 0.5)
         if fresh:
             new[4:7] = gps
             blocks.append("gps")
             z += gps
             s += std["gps"]
-        elif self.params.gps_between_fixes == "dead_reckoning" and \
-                _finite(memo[4:7]):
+        elif self._dead_reckoning and \
+                math.isfinite(memo[4] + memo[5] + memo[6]):
             est = context.get_discrete_state(self._est).value()
             dt = self.dt
             anchor = [memo[4] + dt * est[6], memo[5] + dt * est[7],
@@ -307,35 +440,50 @@ class FusionEstimatorSystem(LeafSystem):
             blocks.append("gps")
             z += anchor
             s += std["gps"]
-        discrete_state.set_value(self._memo, np.array(new, dtype=float))
+        if new != memo:
+            discrete_state.set_value(self._memo, np.array(new, dtype=float))
         return Measurements(tuple(blocks), np.array(z), np.array(s),
-                            pseudo_fix=("gps" in blocks and not fresh))
+                            pseudo_fix=not fresh and "gps" in blocks)
 
-    def _calc_std(self, context, output):
-        P = context.get_discrete_state(self._cov).value().reshape(12, 12)
-        output.SetFromVector(np.sqrt(np.maximum(np.diag(P), 0.0)))
+    @staticmethod
+    def _std_of(cov):
+        """``state_std``: the square roots of the (plant-order, flat)
+        covariance's diagonal, negative round-off clipped to 0."""
+        return np.sqrt(np.maximum(cov[::13], 0.0))
 
-    def _calc_valid(self, context, output):
-        x = context.get_discrete_state(self._est).value()
-        P = context.get_discrete_state(self._cov).value()
-        output.SetAtIndex(0, 1.0 if np.isfinite(x).all()
-                          and np.isfinite(P).all() else 0.0)
+    @staticmethod
+    def _valid_of(x, cov):
+        """``valid`` (1): 1 when the estimate and covariance are finite
+        (a finite sum says so at once; an overflowing one asks each)."""
+        ok = (math.isfinite(x.sum() + cov.sum())
+              or (np.isfinite(x).all() and np.isfinite(cov).all()))
+        return _ONE if ok else _ZERO
 
     def _calc_position(self, context, output):
         output.SetFromVector(
             context.get_discrete_state(self._est).value()[0:3])
 
     def _update(self, context, discrete_state):
-        tt = (self._thrust_torque.Eval(context).tolist()
-              if self._thrust_torque.HasValue(context) else (math.nan,))
-        if _finite(tt):
-            thrust, gamma = self.model.inputs(tt)
-        else:
-            thrust, gamma = self._hover
+        if self._native_gather is not None:
+            state = context.get_discrete_state()  # one handle, many reads
+            self._gather_native(context, state)
+            if self._native_step(context, discrete_state, state):
+                discrete_state.set_value(self._memo, self._new_memo)
+                discrete_state.get_mutable_value(self._tick)[0] += 1.0
+                return
+        thrust, gamma = self._hover
+        port = self._thrust_torque
+        if port.HasValue(context):
+            tt = port.Eval(context).tolist()
+            if math.isfinite(tt[0] + tt[1] + tt[2] + tt[3]):
+                thrust, gamma = self.model.inputs(tt)
         meas = self.gather(context, discrete_state)
         chi, P = self._step(context, discrete_state, thrust, gamma, meas)
         x = chi[PLANT_FROM_THESIS]
+        cov = P.ravel()[self._cov_index]
         discrete_state.set_value(self._est, x)
-        discrete_state.set_value(self._cov, P.ravel()[self._cov_index])
-        k = context.get_discrete_state(self._tick).GetAtIndex(0)
-        discrete_state.get_mutable_value(self._tick)[0] = k + 1
+        discrete_state.set_value(self._cov, cov)
+        discrete_state.set_value(self._std_out, self._std_of(cov))
+        discrete_state.set_value(self._valid_out, self._valid_of(x, cov))
+        # the update starts from the context's state (Drake copies it in)
+        discrete_state.get_mutable_value(self._tick)[0] += 1.0
