@@ -22,6 +22,16 @@ once) into REC.pkl, then replays them through fresh systems (the carving
 and the unknown voxels; the violations and the braked command). The same
 recording replayed with another checkout on ``PYTHONPATH`` gives its
 before/after figures.
+
+``python bench/vision.py --floor [--duration S] [--set key=value ...]``
+measures where a ``collision-free`` run's simulated second goes, by
+both clocks (CPU: all threads, the renderer's too), beside the C++
+yardstick timed in the same process: the camera's render (on demand,
+inside the SLAM's update), the SLAM's stages (ORB extraction, tracking,
+mapping and, within it, the bundle adjustment) per processed frame, and
+the rest of the simulation; then the real-time factor each floor allows
+(no SLAM and no rest: the render alone; no rest: render + SLAM) and the
+share of the yardstick it would be.
 """
 
 from __future__ import annotations
@@ -253,6 +263,123 @@ def kernel_ms(path: str) -> dict:
             "free_space_sum": sums, "approach_sum": out}
 
 
+class _Clocks:
+    """Wall and CPU seconds accumulated per label."""
+
+    def __init__(self):
+        self.wall: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+        self.count: dict[str, int] = {}
+
+    def wrap(self, owner, name: str, label: str):
+        """Replaces ``owner.name`` by a timed call; returns an undo."""
+        original = getattr(owner, name)
+        clocks = self
+
+        def timed(*args, **kwargs):
+            w, c = time.perf_counter(), time.process_time()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                clocks.add(label, time.perf_counter() - w,
+                           time.process_time() - c)
+
+        setattr(owner, name, timed)
+        return lambda: setattr(owner, name, original)
+
+    def add(self, label: str, wall: float, cpu: float) -> None:
+        self.wall[label] = self.wall.get(label, 0.0) + wall
+        self.cpu[label] = self.cpu.get(label, 0.0) + cpu
+        self.count[label] = self.count.get(label, 0) + 1
+
+
+def floor(duration: float, overrides) -> dict:
+    """Times one collision-free run's render, SLAM stages and the rest
+    (module doc); returns seconds per label and the yardstick."""
+    import speed
+
+    from systems.vision import bundle_adjustment, monocular_slam
+    from uavlab.runner import run_scenario
+
+    clocks = _Clocks()
+    slam_cls = monocular_slam.MonocularSlam
+    undo = [clocks.wrap(slam_cls, "extract", "extract"),
+            clocks.wrap(slam_cls, "track", "track"),
+            clocks.wrap(slam_cls, "update_map", "map"),
+            clocks.wrap(monocular_slam, "bundle_adjust", "bundle adjustment")]
+    system_update = monocular_slam.MonocularSlamSystem._update
+
+    def update(self, context, state):
+        # the camera renders on demand when the SLAM reads its image
+        w, c = time.perf_counter(), time.process_time()
+        self._image.Eval(context)
+        clocks.add("render", time.perf_counter() - w,
+                   time.process_time() - c)
+        return system_update(self, context, state)
+
+    monocular_slam.MonocularSlamSystem._update = update
+    sim = speed._SimulationClock()
+    try:
+        yard = [speed.yardstick_factor(), speed.yardstick_factor(
+            clock=time.process_time)]
+        with tempfile.TemporaryDirectory() as out:
+            start = time.perf_counter()
+            r = run_scenario("collision-free", overrides=list(overrides),
+                             duration=duration, out=f"{out}/run",
+                             plots=False, replay=False, quiet=True)
+            whole = time.perf_counter() - start
+        yard_after = [speed.yardstick_factor(), speed.yardstick_factor(
+            clock=time.process_time)]
+    finally:
+        monocular_slam.MonocularSlamSystem._update = system_update
+        for u in undo:
+            u()
+    return {"clocks": clocks, "sim_wall": r.simulate_time,
+            "sim_cpu": sim.cpu, "whole": whole, "duration": duration,
+            "yardstick": max(yard[0], yard_after[0]),
+            "cpu_yardstick": max(yard[1], yard_after[1])}
+
+
+def print_floor(f: dict) -> None:
+    clocks, d = f["clocks"], f["duration"]
+    frames = clocks.count.get("render", 0)
+    print(f"collision-free {d:g} s: {frames} frames rendered and processed; "
+          f"simulation {f['sim_wall']:.2f} s wall, {f['sim_cpu']:.2f} s "
+          f"CPU; C++ yardstick {f['yardstick']:.0f}x wall, "
+          f"{f['cpu_yardstick']:.0f}x CPU")
+    slam = ("extract", "track", "map")
+    print(f"{'per frame':28s} {'wall ms':>8s} {'CPU ms':>8s}  "
+          f"{'per simulated s (wall)':>22s}")
+    rows = ["render", *slam, "bundle adjustment"]
+    for label in rows:
+        n = max(frames, 1)
+        w, c = clocks.wall.get(label, 0.0), clocks.cpu.get(label, 0.0)
+        name = ("  of which " if label == "bundle adjustment" else
+                "SLAM " if label in slam else "") + label
+        print(f"{name:28s} {1e3 * w / n:8.2f} {1e3 * c / n:8.2f}  "
+              f"{w / d:18.3f} s")
+    render_w = clocks.wall.get("render", 0.0)
+    slam_w = sum(clocks.wall.get(k, 0.0) for k in slam)
+    render_c = clocks.cpu.get("render", 0.0)
+    slam_c = sum(clocks.cpu.get(k, 0.0) for k in slam)
+    rest_w = f["sim_wall"] - render_w - slam_w
+    rest_c = f["sim_cpu"] - render_c - slam_c
+    print(f"{'rest of the simulation':28s} {'':8s} {'':8s}  "
+          f"{rest_w / d:18.3f} s wall, {rest_c / d:.3f} s CPU")
+    print(f"{'whole simulation':28s} {'':8s} {'':8s}  "
+          f"{f['sim_wall'] / d:18.3f} s wall, {f['sim_cpu'] / d:.3f} s CPU"
+          f"  -> {d / f['sim_wall']:.2f}x ({100 * d / f['sim_wall'] / f['yardstick']:.3f} %"
+          " of the yardstick)")
+    for title, wall, cpu in (
+            ("render alone (no SLAM, no rest)", render_w, render_c),
+            ("render + SLAM (no rest)", render_w + slam_w,
+             render_c + slam_c)):
+        rtf, cpu_rtf = d / max(wall, 1e-9), d / max(cpu, 1e-9)
+        print(f"ceiling, {title:34s} {rtf:6.2f}x wall "
+              f"({100 * rtf / f['yardstick']:.3f} %), {cpu_rtf:6.2f}x CPU "
+              f"({100 * cpu_rtf / f['cpu_yardstick']:.3f} %)")
+
+
 def main() -> None:
     import os
 
@@ -260,7 +387,16 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=150)
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--kernels", metavar="REC.pkl", default=None)
+    parser.add_argument("--floor", action="store_true",
+                        help="where collision-free's time goes (module doc)")
+    parser.add_argument("--set", dest="overrides", action="append",
+                        default=[], help="key=value for --floor")
     args = parser.parse_args()
+    if args.floor:
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} "
+              "cores")
+        print_floor(floor(args.duration, args.overrides))
+        return
     if args.kernels:
         if not os.path.exists(args.kernels):
             record_kernel_inputs(args.kernels, args.duration)

@@ -29,12 +29,12 @@ class BundleResult:
 
 
 def _skew(v):
-    z = np.zeros(len(v))
-    return np.stack([
-        np.stack([z, -v[:, 2], v[:, 1]], -1),
-        np.stack([v[:, 2], z, -v[:, 0]], -1),
-        np.stack([-v[:, 1], v[:, 0], z], -1),
-    ], 1)
+    """[v]x (n, 3, 3) of vectors v (n, 3)."""
+    S = np.zeros((len(v), 3, 3))
+    S[:, 0, 1], S[:, 0, 2] = -v[:, 2], v[:, 1]
+    S[:, 1, 0], S[:, 1, 2] = v[:, 2], -v[:, 0]
+    S[:, 2, 0], S[:, 2, 1] = -v[:, 1], v[:, 0]
+    return S
 
 
 def _exp_so3(w):
@@ -134,23 +134,27 @@ def bundle_adjust(
         JpT = Jp.transpose(0, 2, 1)
         V = _accumulate(pt, JpT @ Jp, P)
         gp = _accumulate(pt, (JpT @ rw)[:, :, 0], P)
-        JcT = Jc[obs_free].transpose(0, 2, 1)
-        U = _accumulate(fc, JcT @ Jc[obs_free], F)
+        Jc_free = Jc[obs_free]
+        JcT = Jc_free.transpose(0, 2, 1)
+        U = _accumulate(fc, JcT @ Jc_free, F)
         gc = _accumulate(fc, (JcT @ rw[obs_free])[:, :, 0], F)
         Wn = JcT @ Jp[obs_free]  # (m,6,3)
+        if F:
+            # W = J_c^T J_p as a dense (6F, 3P) table (a camera sees a
+            # point at most once); it does not depend on lambda
+            Wt = np.zeros((F, 6, P, 3))
+            Wt[fc, :, pf, :] = Wn
+            Wt = Wt.reshape(6 * F, 3 * P)
         while True:
             Vd = V + lam * (eye3 * V) + 1e-9 * eye3
             Vinv = np.linalg.inv(Vd)
             Ud = U + lam * (eye6 * U) + 1e-9 * eye6
             if F:
                 # Schur complement S = U - W V^-1 W^T with dense (6F, 3P)
-                # tables (a camera sees a point at most once)
+                # tables, Y = W V^-1 like W
                 Yn = Wn @ Vinv[pf]
-                Wt = np.zeros((F, 6, P, 3))
                 Yt = np.zeros((F, 6, P, 3))
-                Wt[fc, :, pf, :] = Wn
                 Yt[fc, :, pf, :] = Yn
-                Wt = Wt.reshape(6 * F, 3 * P)
                 Yt = Yt.reshape(6 * F, 3 * P)
                 # einsum, not BLAS: a threaded dgemm of this shape costs
                 # several times more CPU on a loaded 2-core machine

@@ -100,6 +100,28 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(gray)
 
 
+def contrast_below(gray: np.ndarray, min_std: float) -> bool:
+    """True when the standard deviation of a uint8 image's grey levels is
+    below ``min_std`` (a textureless frame). Decided exactly in integers,
+    N^2 var = N sum(x^2) - (sum x)^2 against (N min_std)^2, from OpenCV's
+    two sums (~20x cheaper than ``np.std``): ``sumElems`` is exact and
+    ``norm(NORM_L2SQR)`` (the square of a rounded root) comes back within
+    1e-5 of the integer sum of squares, so it is rounded. ``np.std`` <
+    ``min_std`` gives the same answer except where the exact deviation
+    equals ``min_std`` (tested)."""
+    import cv2
+    from fractions import Fraction
+
+    n = gray.size
+    if n == 0:
+        return True
+    if not min_std > 0:
+        return False
+    total = int(cv2.sumElems(gray)[0])
+    squares = round(cv2.norm(gray, cv2.NORM_L2SQR))
+    return n * squares - total * total < (Fraction(min_std) * n) ** 2
+
+
 def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
                 cells: tuple[int, int], per_cell: int, total: int
                 ) -> np.ndarray:
@@ -177,7 +199,7 @@ class OrbExtractor:
         """ORB keypoints of a gray image; empty for a black/flat frame."""
         import cv2
 
-        if gray.size == 0 or float(gray.std()) < self.params.min_contrast:
+        if contrast_below(gray, self.params.min_contrast):
             return FeatureFrame.empty()
         keypoints, descriptors = self._keypoints(gray)
         if descriptors is None or len(keypoints) == 0:

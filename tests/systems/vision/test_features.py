@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from systems.validation import ConfigError
-from systems.vision.features import OrbExtractor, OrbParams, grid_select
+from fractions import Fraction
+
+from systems.vision.features import (
+    OrbExtractor,
+    OrbParams,
+    contrast_below,
+    grid_select,
+)
 
 
 def test_grid_select_keeps_per_cell_then_strongest():
@@ -85,3 +92,33 @@ def test_grid_detection_spreads_keypoints_to_the_weaker_half():
 def test_bad_grid_settings_name_the_field(key, value):
     with pytest.raises(ConfigError, match=f"'{key}'"):
         OrbParams(**{key: value})
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_contrast_below_decides_like_numpy_std(seed):
+    # the exact integer test against np.std < min_std on images of every
+    # contrast, except where the exact deviation equals min_std (a tie
+    # np.std's rounding breaks either way)
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for k in range(400):
+        h, w = rng.integers(1, 70, 2)
+        if k % 3:
+            image = (rng.integers(0, 3, (h, w)) * rng.integers(0, 9)
+                     + rng.integers(0, 250)).astype(np.uint8)
+        else:
+            image = rng.integers(0, 256, (h, w)).astype(np.uint8)
+        x = [int(v) for v in image.ravel()]
+        n2_var = len(x) * sum(v * v for v in x) - sum(x) ** 2
+        for min_std in (0.0, 0.1, 1 / 3, 1.0, 2.0, 4.0, 50.0, 80.0):
+            if n2_var == (Fraction(min_std) * len(x)) ** 2:
+                continue
+            assert contrast_below(image, min_std) == (
+                float(image.std()) < min_std), (h, w, min_std)
+            checked += 1
+    assert checked > 3000
+    assert contrast_below(np.zeros((0, 0), np.uint8), 4.0)
+    assert not contrast_below(np.full((5, 5), 7, np.uint8), 0.0)
+    # a full frame: sums far beyond 2^32
+    frame = rng.integers(0, 256, (360, 640)).astype(np.uint8)
+    assert not contrast_below(frame, 4.0) and contrast_below(frame, 80.0)
