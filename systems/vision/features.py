@@ -155,8 +155,11 @@ def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
 
 def _small(keys: np.ndarray) -> np.ndarray:
     """Non-negative integer sort keys as int16 when they fit (numpy's
-    stable sort of 16-bit integers is a radix sort: linear time)."""
-    return keys.astype(np.int16) if keys.max(initial=0) < 2 ** 15 else keys
+    stable sort of 16-bit integers is a radix sort: linear time); other
+    keys (floats, larger integers) unchanged."""
+    if keys.dtype.kind not in "iu" or keys.max(initial=0) >= 2 ** 15:
+        return keys
+    return keys.astype(np.int16)
 
 
 class OrbExtractor:
@@ -225,11 +228,13 @@ def unique_best(
     used once, keeping the smallest distance (greedy, vectorised)."""
     if dist.size == 0:
         return np.zeros(0, dtype=np.int64)
-    order = np.argsort(dist, kind="stable")
-    _, first_q = np.unique(query[order], return_index=True)
+    # stable sorts of small non-negative integers (Hamming distances,
+    # keypoint indices): as int16, radix sorts, the same permutations
+    order = np.argsort(_small(dist), kind="stable")
+    _, first_q = np.unique(_small(query[order]), return_index=True)
     keep = order[first_q]
-    keep = keep[np.argsort(dist[keep], kind="stable")]
-    _, first_t = np.unique(train[keep], return_index=True)
+    keep = keep[np.argsort(_small(dist[keep]), kind="stable")]
+    _, first_t = np.unique(_small(train[keep]), return_index=True)
     return np.sort(keep[first_t])
 
 
@@ -258,7 +263,7 @@ def match_descriptors(
     ok = (m[:, 2] <= max_distance) & (m[:, 2] < ratio * m[:, 3])
     ia = m[ok, 0].astype(np.int64)
     ib = m[ok, 1].astype(np.int64)
-    keep = unique_best(ia, ib, m[ok, 2])
+    keep = unique_best(ia, ib, m[ok, 2].astype(np.int64))  # Hamming: whole
     return ia[keep], ib[keep]
 
 

@@ -217,6 +217,31 @@ def test_hamming_and_unique_matching():
     assert sorted(zip(q[keep], tr[keep])) == [(0, 6), (1, 5), (2, 7)]
 
 
+def _unique_best_reference(query, train, dist):
+    # the plain form: stable sorts of the keys as given
+    order = np.argsort(dist, kind="stable")
+    _, first_q = np.unique(query[order], return_index=True)
+    keep = order[first_q]
+    keep = keep[np.argsort(dist[keep], kind="stable")]
+    _, first_t = np.unique(train[keep], return_index=True)
+    return np.sort(keep[first_t])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_unique_best_equals_the_plain_sorts(seed):
+    # int16 radix sorts of small keys give the same pairs as the plain
+    # stable sorts (many ties), also for float and large keys
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 3000))
+    q = np.sort(rng.integers(0, 900, n))
+    tr = rng.integers(0, 800, n)
+    d = rng.integers(0, 65, n).astype(np.int32)
+    for args in ((q, tr, d), (q, tr, d.astype(float) + 0.5),
+                 (q + 40000, tr, d), (q, tr + 70000, d * 1000)):
+        assert np.array_equal(unique_best(*args),
+                              _unique_best_reference(*args))
+
+
 def test_match_by_projection_respects_radius():
     rng = np.random.default_rng(2)
     desc = rng.integers(0, 256, (3, 32), dtype=np.uint8)
