@@ -10,8 +10,11 @@ orientation prior (``MonocularSlam.process`` is wrapped for the run) in an
 ``key=value`` overrides of `MonocularSlamParams` (``orb.<key>`` for
 `OrbParams`; the rest the scenario's defaults) and prints the tracking
 quality frame by frame (``G`` good, ``w`` weak, ``.`` lost; 5 s a row),
-the time lost and weak after the first map, the maps started and the
-milliseconds per frame (wall and CPU, and the three stages'). From the
+the time lost and weak after the first map, the maps started, the
+milliseconds per frame (wall and CPU, and the three stages') and a digest
+of every frame's outputs (the same recording replayed through another
+checkout: the same digest means the SLAM's results are bit for bit the
+same). From the
 repository root:
 
     python bench/slam_replay.py record REC.npz [--seed 2] [--set key=value ...]
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import hashlib
 import sys
 import tempfile
 import time
@@ -100,6 +104,7 @@ def replay(path: str, overrides) -> None:
     slam = MonocularSlam(cam.intrinsic_matrix(), (cam.width, cam.height),
                          _params(overrides))
     state = slam.new_state()
+    digest = hashlib.sha1()
     quality, maps = [], []
     stages = {"extract": 0.0, "track": 0.0, "map": 0.0}
     start, cpu = time.perf_counter(), time.process_time()
@@ -108,6 +113,10 @@ def replay(path: str, overrides) -> None:
                          None if np.isnan(prior).any() else prior)
         quality.append(int(r.tracking))
         maps.append(r.map_id)
+        for a in (r.R_MC, r.p_MC, state.points, state.keypoints,
+                  state.point_descriptors):
+            digest.update(np.ascontiguousarray(a).tobytes())
+        digest.update(bytes([int(r.tracking), int(r.new_keyframe)]))
         for name in stages:
             stages[name] += r.timings_ms[name]
     n = max(len(quality), 1)
@@ -127,6 +136,8 @@ def replay(path: str, overrides) -> None:
           f" {ms:.1f} ms/frame ({cpu_ms:.1f} CPU; extract / track / map "
           + " / ".join(f"{v / n:.1f}" for v in stages.values())
           + " ms wall)")
+    print(f"outputs digest {digest.hexdigest()} (poses, map, keypoints, "
+          "tracking, keyframes of every frame)")
 
 
 def main(argv=None) -> int:
