@@ -107,6 +107,17 @@ def replay(path: str, overrides) -> None:
     digest = hashlib.sha1()
     quality, maps = [], []
     stages = {"extract": 0.0, "track": 0.0, "map": 0.0}
+    stage_cpu = dict.fromkeys(stages, 0.0)
+    for name, method in (("extract", "extract"), ("track", "track"),
+                         ("map", "update_map")):
+        def timed(*args, _f=getattr(slam, method), _name=name):
+            c = time.process_time()
+            try:
+                return _f(*args)
+            finally:
+                stage_cpu[_name] += time.process_time() - c
+
+        setattr(slam, method, timed)  # this instance only
     start, cpu = time.perf_counter(), time.process_time()
     for image, t, prior in zip(rec["frames"], rec["times"], rec["priors"]):
         r = slam.process(state, image, float(t),
@@ -135,7 +146,9 @@ def replay(path: str, overrides) -> None:
           f"{np.sum(after == 1) * dt:.1f} s; maps {max(maps, default=0)};"
           f" {ms:.1f} ms/frame ({cpu_ms:.1f} CPU; extract / track / map "
           + " / ".join(f"{v / n:.1f}" for v in stages.values())
-          + " ms wall)")
+          + " ms wall, "
+          + " / ".join(f"{1e3 * v / n:.2f}" for v in stage_cpu.values())
+          + " ms CPU)")
     print(f"outputs digest {digest.hexdigest()} (poses, map, keypoints, "
           "tracking, keyframes of every frame)")
 
