@@ -3,7 +3,9 @@
 Prints milliseconds per frame for
 
 * rendering the 640x360 forward camera in the textured room (VTK, EGL):
-  colour only (``ColorCamera``) and colour + depth (``RgbdSensorDiscrete``);
+  colour only (``ColorCamera``) and colour + depth (``RgbdSensorDiscrete``),
+  and colour with no room (the background alone: the part of every
+  frame's cost that scales with its pixels, not with the scene);
 * the monocular SLAM's stages (ORB extraction, tracking, mapping) on a
   rendered sequence flown along the 3 m lemniscate (true poses);
 
@@ -44,8 +46,9 @@ import time
 import numpy as np
 
 
-def _room_with_drone(camera_kind: str):
-    """A diagram: the room, a drone whose state is an input, one camera."""
+def _room_with_drone(camera_kind: str, room: bool = True):
+    """A diagram: the room (unless not ``room``: the background alone), a
+    drone whose state is an input, one camera."""
     from pydrake.geometry import SceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
@@ -59,7 +62,8 @@ def _room_with_drone(camera_kind: str):
 
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
-    World(WorldParams(wall_yaw=math.pi / 2)).register(scene_graph)
+    if room:
+        World(WorldParams(wall_yaw=math.pi / 2)).register(scene_graph)
     from pydrake.systems.primitives import PassThrough
 
     state = builder.AddSystem(PassThrough(12))
@@ -92,11 +96,11 @@ def _poses(n: int, rate: float = 30.0):
     return states
 
 
-def render_ms(kind: str, n: int) -> tuple[float, list]:
+def render_ms(kind: str, n: int, room: bool = True) -> tuple[float, list]:
     """Mean ms per rendered frame and the frames (RGBA arrays)."""
     from pydrake.systems.analysis import Simulator
 
-    diagram = _room_with_drone(kind)
+    diagram = _room_with_drone(kind, room)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     port = diagram.GetInputPort("state")
@@ -412,8 +416,11 @@ def main() -> None:
           "(a shared machine makes every figure slower)")
     color_ms, frames = render_ms("color", args.frames)
     rgbd_ms, _ = render_ms("rgbd", min(args.frames, 60))
+    empty_ms, _ = render_ms("color", min(args.frames, 60), room=False)
     print(f"render 640x360 colour only (ColorCamera):    {color_ms:6.1f} ms"
           "/frame")
+    print(f"render 640x360 colour, no room (the renderer's fixed cost per "
+          f"pixel): {empty_ms:6.1f} ms/frame")
     print(f"render 640x360 colour+depth (RgbdSensorDiscrete): {rgbd_ms:6.1f}"
           " ms/frame")
     s = slam_ms(frames)
