@@ -117,6 +117,8 @@ def contrast_below(gray: np.ndarray, min_std: float) -> bool:
         return True
     if not min_std > 0:
         return False
+    if min_std == float("inf"):
+        return True
     total = int(cv2.sumElems(gray)[0])
     squares = round(cv2.norm(gray, cv2.NORM_L2SQR))
     return n * squares - total * total < (Fraction(min_std) * n) ** 2
@@ -157,7 +159,8 @@ def _small(keys: np.ndarray) -> np.ndarray:
     """Non-negative integer sort keys as int16 when they fit (numpy's
     stable sort of 16-bit integers is a radix sort: linear time); other
     keys (floats, larger integers) unchanged."""
-    if keys.dtype.kind not in "iu" or keys.max(initial=0) >= 2 ** 15:
+    if keys.dtype.kind not in "iu" or keys.max(initial=0) >= 2 ** 15 \
+            or keys.min(initial=0) < 0:
         return keys
     return keys.astype(np.int16)
 

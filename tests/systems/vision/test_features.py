@@ -119,6 +119,8 @@ def test_contrast_below_decides_like_numpy_std(seed):
     assert checked > 3000
     assert contrast_below(np.zeros((0, 0), np.uint8), 4.0)
     assert not contrast_below(np.full((5, 5), 7, np.uint8), 0.0)
+    assert contrast_below(np.full((5, 5), 7, np.uint8), float("inf"))
+    assert not contrast_below(np.full((5, 5), 7, np.uint8), float("nan"))
     # a full frame: sums far beyond 2^32
     frame = rng.integers(0, 256, (360, 640)).astype(np.uint8)
     assert not contrast_below(frame, 4.0) and contrast_below(frame, 80.0)

@@ -237,7 +237,8 @@ def test_unique_best_equals_the_plain_sorts(seed):
     tr = rng.integers(0, 800, n)
     d = rng.integers(0, 65, n).astype(np.int32)
     for args in ((q, tr, d), (q, tr, d.astype(float) + 0.5),
-                 (q + 40000, tr, d), (q, tr + 70000, d * 1000)):
+                 (q + 40000, tr, d), (q, tr + 70000, d * 1000),
+                 (q - 450, tr, d)):
         assert np.array_equal(unique_best(*args),
                               _unique_best_reference(*args))
 
