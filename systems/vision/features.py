@@ -144,7 +144,7 @@ def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
     # one float sort (strongest first, ties by index); the two orderings
     # below are stable sorts of it by small integers (cell, round), i.e.
     # np.lexsort((-response, cell)) and np.lexsort((-response, round_))
-    strongest = np.argsort(-response, kind="stable")
+    strongest = _strongest_first(response)
     order = strongest[np.argsort(_small(cell[strongest]), kind="stable")]
     counts = np.bincount(cell, minlength=cols * rows)
     rank = np.empty(n, dtype=np.int64)  # rank of each keypoint in its cell
@@ -153,6 +153,24 @@ def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
     keep = strongest[np.argsort(_small(round_[strongest]),
                                 kind="stable")][:total]
     return np.sort(keep)
+
+
+def _strongest_first(values: np.ndarray) -> np.ndarray:
+    """``np.argsort(-values, kind="stable")`` (largest first, ties by
+    index), ~4x cheaper for values that are float32 numbers (ORB's
+    responses): each becomes a unique 64-bit key, the float's bits as an
+    order-preserving unsigned integer (negated) above its index, and one
+    plain sort of the keys gives the permutation. Other values (NaN, not
+    float32, 2^32 or more of them): the argsort."""
+    n = len(values)
+    single = values.astype(np.float32)
+    if n >= 2 ** 32 or not np.array_equal(single, values):
+        return np.argsort(-values, kind="stable")
+    bits = (single + np.float32(0.0)).view(np.uint32)  # -0 as +0: a tie
+    ascending = np.where(bits >> 31, ~bits, bits | np.uint32(0x80000000))
+    key = (~ascending).astype(np.uint64) << np.uint64(32)
+    key |= np.arange(n, dtype=np.uint64)
+    return (np.sort(key) & np.uint64(0xFFFFFFFF)).astype(np.int64)
 
 
 def _small(keys: np.ndarray) -> np.ndarray:

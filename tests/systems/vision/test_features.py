@@ -9,6 +9,7 @@ from fractions import Fraction
 from systems.vision.features import (
     OrbExtractor,
     OrbParams,
+    _strongest_first,
     contrast_below,
     grid_select,
 )
@@ -124,3 +125,25 @@ def test_contrast_below_decides_like_numpy_std(seed):
     # a full frame: sums far beyond 2^32
     frame = rng.integers(0, 256, (360, 640)).astype(np.uint8)
     assert not contrast_below(frame, 4.0) and contrast_below(frame, 80.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_strongest_first_is_the_stable_descending_argsort(seed):
+    # float32 values with many ties, -0.0 beside +0.0, infinities; and
+    # values the keys cannot hold (float64, NaN): the argsort itself
+    rng = np.random.default_rng(seed)
+    for k in range(60):
+        n = int(rng.integers(0, 4000))
+        v = (rng.integers(-6, 6, n) * 0.25).astype(np.float32).astype(float)
+        v[rng.random(n) < 0.1] = -0.0
+        if n > 3:
+            v[:2] = np.inf, -np.inf
+        cases = [v, rng.standard_normal(n).astype(np.float32).astype(float),
+                 rng.standard_normal(n)]
+        if n:
+            w = v.copy()
+            w[0] = np.nan
+            cases.append(w)
+        for values in cases:
+            assert np.array_equal(_strongest_first(values),
+                                  np.argsort(-values, kind="stable"))
