@@ -10,8 +10,11 @@ orientation prior (``MonocularSlam.process`` is wrapped for the run) in an
 ``key=value`` overrides of `MonocularSlamParams` (``orb.<key>`` for
 `OrbParams`; the rest the scenario's defaults) and prints the tracking
 quality frame by frame (``G`` good, ``w`` weak, ``.`` lost; 5 s a row),
-the time lost and weak after the first map, the maps started and the
-milliseconds per frame (wall and CPU, and the three stages'). From the
+the time lost and weak after the first map, the maps started, the
+milliseconds per frame (wall and CPU, and the three stages') and a digest
+of every frame's outputs (the same recording replayed through another
+checkout: the same digest means the SLAM's results are bit for bit the
+same). From the
 repository root:
 
     python bench/slam_replay.py record REC.npz [--seed 2] [--set key=value ...]
@@ -28,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import hashlib
 import sys
 import tempfile
 import time
@@ -100,14 +104,30 @@ def replay(path: str, overrides) -> None:
     slam = MonocularSlam(cam.intrinsic_matrix(), (cam.width, cam.height),
                          _params(overrides))
     state = slam.new_state()
+    digest = hashlib.sha1()
     quality, maps = [], []
     stages = {"extract": 0.0, "track": 0.0, "map": 0.0}
+    stage_cpu = dict.fromkeys(stages, 0.0)
+    for name, method in (("extract", "extract"), ("track", "track"),
+                         ("map", "update_map")):
+        def timed(*args, _f=getattr(slam, method), _name=name):
+            c = time.process_time()
+            try:
+                return _f(*args)
+            finally:
+                stage_cpu[_name] += time.process_time() - c
+
+        setattr(slam, method, timed)  # this instance only
     start, cpu = time.perf_counter(), time.process_time()
     for image, t, prior in zip(rec["frames"], rec["times"], rec["priors"]):
         r = slam.process(state, image, float(t),
                          None if np.isnan(prior).any() else prior)
         quality.append(int(r.tracking))
         maps.append(r.map_id)
+        for a in (r.R_MC, r.p_MC, state.points, state.keypoints,
+                  state.point_descriptors):
+            digest.update(np.ascontiguousarray(a).tobytes())
+        digest.update(bytes([int(r.tracking), int(r.new_keyframe)]))
         for name in stages:
             stages[name] += r.timings_ms[name]
     n = max(len(quality), 1)
@@ -126,7 +146,11 @@ def replay(path: str, overrides) -> None:
           f"{np.sum(after == 1) * dt:.1f} s; maps {max(maps, default=0)};"
           f" {ms:.1f} ms/frame ({cpu_ms:.1f} CPU; extract / track / map "
           + " / ".join(f"{v / n:.1f}" for v in stages.values())
-          + " ms wall)")
+          + " ms wall, "
+          + " / ".join(f"{1e3 * v / n:.2f}" for v in stage_cpu.values())
+          + " ms CPU)")
+    print(f"outputs digest {digest.hexdigest()} (poses, map, keypoints, "
+          "tracking, keyframes of every frame)")
 
 
 def main(argv=None) -> int:

@@ -100,6 +100,30 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(gray)
 
 
+def contrast_below(gray: np.ndarray, min_std: float) -> bool:
+    """True when the standard deviation of a uint8 image's grey levels is
+    below ``min_std`` (a textureless frame). Decided exactly in integers,
+    N^2 var = N sum(x^2) - (sum x)^2 against (N min_std)^2, from OpenCV's
+    two sums (~20x cheaper than ``np.std``): ``sumElems`` is exact and
+    ``norm(NORM_L2SQR)`` (the square of a rounded root) comes back within
+    1e-5 of the integer sum of squares, so it is rounded. ``np.std`` <
+    ``min_std`` gives the same answer except where the exact deviation
+    equals ``min_std`` (tested)."""
+    import cv2
+    from fractions import Fraction
+
+    n = gray.size
+    if n == 0:
+        return True
+    if not min_std > 0:
+        return False
+    if min_std == float("inf"):
+        return True
+    total = int(cv2.sumElems(gray)[0])
+    squares = round(cv2.norm(gray, cv2.NORM_L2SQR))
+    return n * squares - total * total < (Fraction(min_std) * n) ** 2
+
+
 def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
                 cells: tuple[int, int], per_cell: int, total: int
                 ) -> np.ndarray:
@@ -120,7 +144,7 @@ def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
     # one float sort (strongest first, ties by index); the two orderings
     # below are stable sorts of it by small integers (cell, round), i.e.
     # np.lexsort((-response, cell)) and np.lexsort((-response, round_))
-    strongest = np.argsort(-response, kind="stable")
+    strongest = _strongest_first(response)
     order = strongest[np.argsort(_small(cell[strongest]), kind="stable")]
     counts = np.bincount(cell, minlength=cols * rows)
     rank = np.empty(n, dtype=np.int64)  # rank of each keypoint in its cell
@@ -131,10 +155,32 @@ def grid_select(xy: np.ndarray, response: np.ndarray, image_size,
     return np.sort(keep)
 
 
+def _strongest_first(values: np.ndarray) -> np.ndarray:
+    """``np.argsort(-values, kind="stable")`` (largest first, ties by
+    index), ~4x cheaper for values that are float32 numbers (ORB's
+    responses): each becomes a unique 64-bit key, the float's bits as an
+    order-preserving unsigned integer (negated) above its index, and one
+    plain sort of the keys gives the permutation. Other values (NaN, not
+    float32, 2^32 or more of them): the argsort."""
+    n = len(values)
+    single = values.astype(np.float32)
+    if n >= 2 ** 32 or not np.array_equal(single, values):
+        return np.argsort(-values, kind="stable")
+    bits = (single + np.float32(0.0)).view(np.uint32)  # -0 as +0: a tie
+    ascending = np.where(bits >> 31, ~bits, bits | np.uint32(0x80000000))
+    key = (~ascending).astype(np.uint64) << np.uint64(32)
+    key |= np.arange(n, dtype=np.uint64)
+    return (np.sort(key) & np.uint64(0xFFFFFFFF)).astype(np.int64)
+
+
 def _small(keys: np.ndarray) -> np.ndarray:
     """Non-negative integer sort keys as int16 when they fit (numpy's
-    stable sort of 16-bit integers is a radix sort: linear time)."""
-    return keys.astype(np.int16) if keys.max(initial=0) < 2 ** 15 else keys
+    stable sort of 16-bit integers is a radix sort: linear time); other
+    keys (floats, larger integers) unchanged."""
+    if keys.dtype.kind not in "iu" or keys.max(initial=0) >= 2 ** 15 \
+            or keys.min(initial=0) < 0:
+        return keys
+    return keys.astype(np.int16)
 
 
 class OrbExtractor:
@@ -177,7 +223,7 @@ class OrbExtractor:
         """ORB keypoints of a gray image; empty for a black/flat frame."""
         import cv2
 
-        if gray.size == 0 or float(gray.std()) < self.params.min_contrast:
+        if contrast_below(gray, self.params.min_contrast):
             return FeatureFrame.empty()
         keypoints, descriptors = self._keypoints(gray)
         if descriptors is None or len(keypoints) == 0:
@@ -203,11 +249,13 @@ def unique_best(
     used once, keeping the smallest distance (greedy, vectorised)."""
     if dist.size == 0:
         return np.zeros(0, dtype=np.int64)
-    order = np.argsort(dist, kind="stable")
-    _, first_q = np.unique(query[order], return_index=True)
+    # stable sorts of small non-negative integers (Hamming distances,
+    # keypoint indices): as int16, radix sorts, the same permutations
+    order = np.argsort(_small(dist), kind="stable")
+    _, first_q = np.unique(_small(query[order]), return_index=True)
     keep = order[first_q]
-    keep = keep[np.argsort(dist[keep], kind="stable")]
-    _, first_t = np.unique(train[keep], return_index=True)
+    keep = keep[np.argsort(_small(dist[keep]), kind="stable")]
+    _, first_t = np.unique(_small(train[keep]), return_index=True)
     return np.sort(keep[first_t])
 
 
@@ -236,7 +284,7 @@ def match_descriptors(
     ok = (m[:, 2] <= max_distance) & (m[:, 2] < ratio * m[:, 3])
     ia = m[ok, 0].astype(np.int64)
     ib = m[ok, 1].astype(np.int64)
-    keep = unique_best(ia, ib, m[ok, 2])
+    keep = unique_best(ia, ib, m[ok, 2].astype(np.int64))  # Hamming: whole
     return ia[keep], ib[keep]
 
 
