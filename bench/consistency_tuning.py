@@ -3,7 +3,7 @@
     python bench/consistency_tuning.py --seeds 0-9 [--duration 300] \
         [--kinds bias_ekf,pf_bias] [--set bias_ekf.position_noise_std=0.01]
 
-The filters that do not close the loop (with ``feedback=ekf``: the bias
+The filters that do not close the loop (with ``estimator=ekf``: the bias
 EKF, the PFs) do not change the flown path, so their inputs can be recorded
 once per seed and the numpy cores replayed with other parameters in
 seconds. ``record`` builds the gps-fusion diagram with the EKF alone (the
@@ -23,7 +23,7 @@ and the NIS per dof, also per measurement block (``--blocks``).
 Replaying the EKF with the defaults reproduces the in-loop EKF (``--check``
 compares it with the recorded EKF estimate: 0 difference).
 
-Measured (300 s, feedback=ekf, the defaults of this commit; band: the
+Measured (300 s, estimator=ekf, the defaults of this commit; band: the
 20-run Monte-Carlo band chi2(60)/20 = [2.02, 4.16] of the seed-averaged
 time-mean NEES):
 
@@ -120,24 +120,19 @@ class InputTap(LeafSystem):
 def _ekf_only(c):
     """gps-fusion's diagram as `c` builds it with the feedback EKF alone
     (the other filters do not change the flown path)."""
-    saved = dg.ESTIMATORS
-    dg.ESTIMATORS = ("ekf",)
-    try:
-        return dg.build_gps_fusion(
-            reference=c.reference, quadrotor=c.quadrotor,
-            plant_time_step=c.plant_time_step, attitude=c.attitude,
-            controller=c.controller, feedback=c.feedback, wind=c.wind,
-            imu=c.imu, gps=c.gps, dropout=c.dropout,
-            optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-            barometer=c.barometer, fusion=c.fusion, pf=c.pf, seed=c.seed,
-            sensor_profile=c.sensors.profile)
-    finally:
-        dg.ESTIMATORS = saved
+    return dg.build_gps_fusion(
+        reference=c.reference, quadrotor=c.quadrotor,
+        plant_time_step=c.plant_time_step, attitude=c.attitude,
+        controller=c.controller, estimator=c.estimator, wind=c.wind,
+        imu=c.imu, gps=c.gps, dropout=c.dropout,
+        optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
+        barometer=c.barometer, fusion=c.fusion, pf=c.pf, seed=c.seed,
+        sensor_profile=c.sensors.profile, estimators=("ekf",))
 
 
 def record(seed: int, duration: float, cache: Path) -> np.ndarray:
     """The tap's rows (ticks x WIDTH) of gps-fusion seed ``seed``
-    (feedback=ekf, the scenario's defaults), cached."""
+    (estimator=ekf, the scenario's defaults), cached."""
     path = cache / f"{seed}_{duration:g}.npz"
     if path.exists():
         return np.load(path)["rows"]

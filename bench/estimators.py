@@ -15,7 +15,7 @@ ultrasonic, GPS). Also systematic resampling alone (vectorised cumsum +
 searchsorted).
 
 ``--scenarios``: the EKF kernel's effect on whole runs, in one process:
-CPU seconds of 20 s of gps-fusion and of tracking with ``feedback=ekf``
+CPU seconds of 20 s of gps-fusion and of tracking with ``estimator=ekf``
 simulated with the EKFs' kernel and with their numpy reference (the other
 native kernels on in both), alternately, three times each, beside Drake's
 C++ quadrotor under LQR (`bench/realtime.py`'s yardstick).
@@ -111,7 +111,7 @@ def scenarios(duration: float = 20.0) -> None:
     from realtime import drake_lqr_hover
 
     for name, overrides in (("gps-fusion", ()),
-                            ("tracking", ("feedback=ekf",))):
+                            ("tracking", ("estimator=ekf",))):
         for kernel in (False, True):
             scenario_cpu(name, overrides, 1.0, kernel)  # warm up
         best = {False: math.inf, True: math.inf}

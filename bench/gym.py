@@ -5,7 +5,7 @@ Times, for 10 s of simulated time on seed 0:
 - env: ``gymnasium.make("uavlab/Tracking-v0")`` + ``reset(seed=0)`` (the
   diagram's build) + 1000 ``step``s of the thesis's PD as a policy;
 - env, reused: a second ``reset(seed=0)`` (no rebuild) + the 1000 steps;
-- scenario: the tracking scenario with ``feedback=ekf`` (the same sensors
+- scenario: the tracking scenario with ``estimator=ekf`` (the same sensors
   and estimator): its build + simulate + log collection (what the env's
   figure compares with) and the whole ``run_scenario`` (also writing
   log.npz/mat/mcap, diagram.svg, metrics), without plots and replay.
@@ -72,7 +72,7 @@ def scenario_core(duration: float):
     from uavlab.simulate import simulate
 
     scenario = resolve_scenario("tracking")
-    config = resolve_config(scenario, None, ["feedback=ekf"], 0, duration)
+    config = resolve_config(scenario, None, ["estimator=ekf"], 0, duration)
     start = _clocks()
     built = scenario.build(config, Session(quiet=True))
     simulator = simulate(built.diagram, duration, check=built.check)
@@ -87,7 +87,7 @@ def scenario_run(duration: float):
     with tempfile.TemporaryDirectory() as out:
         start = _clocks()
         run_scenario("tracking", duration=duration, out=out,
-                     overrides=["feedback=ekf"], plots=False,
+                     overrides=["estimator=ekf"], plots=False,
                      replay=False, quiet=True)
         return _since(start)
 

@@ -4,11 +4,10 @@ line per seed (the measurements of the PF-consistency work).
     python bench/pf_consistency.py --seeds 0-9 --out /tmp/pf.jsonl \
         [--duration 300] [--set pf.kernel_bandwidth=0.3 ...]
 
-Runs gps-fusion (no plots, no replay, one process) with the GPS-bias PF
-``pf_bias`` and the literal thesis PF ``pf_literal`` added to the
-estimators it builds (the scenario logs each one's ``nis`` as
-``<est>_nis``); the scenario's files are not changed (patched in this
-process only). ``UAVLAB_NATIVE=0`` runs the PFs' numpy references instead
+Runs gps-fusion (no plots, no replay, one process) with the literal thesis
+PF ``pf_literal`` registered beside the built-in estimators
+(`blocks.estimators.register`, in this process only): gps-fusion builds,
+logs (``<est>_nis`` too) and scores every registered estimator. ``UAVLAB_NATIVE=0`` runs the PFs' numpy references instead
 of their C kernels (compare the two ``--out`` files). Then prints Bar-Shalom's Monte-Carlo test
 over the seeds (`uavlab.consistency.monte_carlo_nees`).
 """
@@ -27,29 +26,26 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import blocks.estimators as be  # noqa: E402
-import diagrams.gps_fusion as dg  # noqa: E402
 import scenarios.gps_fusion as sg  # noqa: E402
 from uavlab import consistency as cons  # noqa: E402
 from uavlab.metrics import position_errors, rmse  # noqa: E402
 from uavlab.runner import run_scenario  # noqa: E402
 
-KINDS = be.FUSION_ESTIMATORS + ("pf_literal",)
+KINDS = be.estimator_names() + ("pf_literal",)
 
 
-def _patch():
-    """pf_bias and pf_literal (the thesis PF, ``pf.preset=literal``) join
-    the estimators gps-fusion builds (which logs each one's nis)."""
-    make = be.make_fusion_estimator
+def _pf_literal(request: be.EstimatorRequest):
+    """The thesis PF (``pf.preset=literal``) on pf's stream."""
+    return be.ESTIMATORS["pf"].make(dataclasses.replace(
+        request, pf=dataclasses.replace(request.pf, preset="literal")))
 
-    def make_fusion_estimator(kind, **kw):
-        if kind == "pf_literal":
-            kw["pf"] = dataclasses.replace(kw["pf"], preset="literal")
-            kind = "pf"
-        return make(kind, **kw)
 
-    be.make_fusion_estimator = make_fusion_estimator
-    dg.ESTIMATORS = KINDS
-    sg.ESTIMATORS = KINDS  # the scenario logs each one's nis itself
+def _register():
+    """pf_literal joins the registered estimators gps-fusion builds."""
+    if "pf_literal" not in be.ESTIMATORS:
+        be.register("pf_literal", dataclasses.replace(
+            be.ESTIMATORS["pf"], label="thesis PF", color="tab:olive",
+            make=_pf_literal))
 
 
 def seeds_of(text: str):
@@ -94,7 +90,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    _patch()
+    _register()
     rows = []
     for seed in seeds_of(args.seeds):
         row = one_run(seed, args.duration, args.overrides)

@@ -1,4 +1,13 @@
-"""A 12-state fusion estimator of ch. 3 chosen by name, wired by signal name.
+"""The 12-state estimators of ch. 3, registered once and wired by signal name.
+
+`ESTIMATORS` is the one registry of the estimator choice (the ``estimator``
+key of every scenario that closes a loop on one): name -> `EstimatorEntry`
+(its system class, its own tuning dataclass and config section, the factory
+that makes it from the sensors' declarations, the inputs it needs and the
+feedback it provides). Every built-in scenario and bench reads the choice
+from here: ``estimator_choice("truth")`` is the config field's type (the
+registered names and the scenario's own sources; the config's one-line
+error lists them), `add_fusion_estimator` adds one to a builder.
 
 ``add_fusion_estimator(builder, "pf", sources, ...)`` adds the EKF
 (3.5)-(3.15), the GPS-bias EKF or the bootstrap particle filter (3.16)-(3.23)
@@ -8,6 +17,9 @@ motion capture or the visual chain) and the plant's ``thrust_torque``. The
 measurement noise comes from the sensors' own declarations (the ``params``
 of the blocks that made the sources), so an estimator never assumes a noise
 the sensor does not have.
+
+A new estimator is one class (keeping the contract) and one `register`
+call (see BUILD.md).
 """
 
 from __future__ import annotations
@@ -15,13 +27,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Callable, Literal
 
 from systems.estimators.bias_ekf import (
     BiasEkfParams,
     BiasExtendedKalmanFilter,
     bias_model,
 )
-from systems.estimators.contract import connect_inputs
+from systems.estimators.contract import OUTPUTS, connect_inputs
 from systems.estimators.ekf import ExtendedKalmanFilter
 from systems.estimators.fusion_model import FusionModel, MeasurementNoise
 from systems.estimators.fusion_system import FusionParams
@@ -32,11 +45,6 @@ from systems.estimators.particle_filter import (
 
 from blocks.block import Block
 from blocks.seeding import seeded
-
-# ekf (3.5)-(3.15); bias_ekf (GPS bias as Gauss-Markov states); pf the
-# particle filter (3.16)-(3.23) with a spread it keeps; pf_bias the PF with
-# the GPS bias Rao-Blackwellised (`ParticleFilterParams.gps_bias`)
-FUSION_ESTIMATORS = ("ekf", "bias_ekf", "pf", "pf_bias")
 
 
 @dataclass(frozen=True)
@@ -53,6 +61,94 @@ class RigidBody:
         (`QuadrotorParams`, `ArDroneParams`)."""
         return RigidBody(float(params.mass), float(params.gravity),
                          tuple(float(v) for v in params.inertia))
+
+
+@dataclass(frozen=True)
+class EstimatorRequest:
+    """What a factory gets: the airframe, the sensors' declarations
+    (``sensor_params``: a block's ``params``, see `measurement_noise`), the
+    tuning sections (``fusion`` shared by all; ``pf``, ``bias_ekf`` the
+    estimators' own), the initial state (plant order) and the seeding
+    (``run_seed``, ``instance``: `blocks.seeding`)."""
+
+    body: RigidBody
+    sensor_params: dict
+    initial_state: object
+    run_seed: int = 0
+    instance: int = 0
+    fusion: FusionParams = FusionParams()
+    pf: ParticleFilterParams = ParticleFilterParams()
+    bias_ekf: BiasEkfParams = BiasEkfParams()
+
+    def args(self):
+        """The (3.13) model's arguments: mass, g, inertia, filter period."""
+        b = self.body
+        return (b.mass, b.gravity, b.inertia, self.fusion.period)
+
+
+@dataclass(frozen=True)
+class EstimatorEntry:
+    """One registered estimator.
+
+    label, color: its name and (matplotlib) colour in plots and on the
+        live page.
+    system: its class (keeps the contract; its ``REQUIRED_INPUTS`` are the
+        inputs it needs).
+    make: the factory, `EstimatorRequest` -> the system (not yet added).
+    section: the config section of its own tuning beside ``fusion``
+        (``pf``, ``bias_ekf``; None: ``fusion`` alone), of type ``params``.
+    needs: the sensor declarations (block ``params`` keys) it reads.
+    provides: its outputs: the contract's three, ``covariance`` and its
+        own (``nis``, ``gps_bias``, ...).
+    """
+
+    label: str
+    color: str
+    system: type
+    make: Callable[[EstimatorRequest], object]
+    section: str | None = None
+    params: type = FusionParams
+    needs: tuple[str, ...] = ("imu", "optic_flow", "ultrasonic",
+                              "position_noise")
+    provides: tuple[str, ...] = tuple(OUTPUTS) + ("covariance", "nis")
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The contract inputs it cannot run without."""
+        return tuple(getattr(self.system, "REQUIRED_INPUTS", ()))
+
+
+ESTIMATORS: dict[str, EstimatorEntry] = {}
+
+
+def register(name: str, entry: EstimatorEntry) -> EstimatorEntry:
+    """Adds ``entry`` to `ESTIMATORS` as ``name`` (ValueError when taken)."""
+    if name in ESTIMATORS or not name.isidentifier():
+        raise ValueError(f"estimator name {name!r} is taken or not an "
+                         f"identifier")
+    ESTIMATORS[name] = entry
+    return entry
+
+
+def estimator_names() -> tuple[str, ...]:
+    """The registered names, in registration order."""
+    return tuple(ESTIMATORS)
+
+
+def estimator_choice(*sources: str):
+    """The type of a config's ``estimator`` field: ``sources`` (what the
+    scenario feeds back without a registered estimator, e.g. ``truth``,
+    ``slam``) and every name registered when it is called."""
+    return Literal[tuple(sources) + estimator_names()]
+
+
+def check_estimator(name: str, *sources: str, field: str = "estimator"):
+    """ValueError naming ``field`` and the allowed values unless ``name``
+    is a registered estimator or one of ``sources``."""
+    allowed = tuple(sources) + estimator_names()
+    if name not in allowed:
+        raise ValueError(f"{field} must be one of {'|'.join(allowed)}, "
+                         f"got {name!r}")
 
 
 NOISE_HORIZON_S = 60.0  # slow sensor errors are sized at this age [s]
@@ -89,40 +185,84 @@ def measurement_noise(sensor_params: dict, position_std) -> MeasurementNoise:
     return dataclasses.replace(noise, **changes)
 
 
-def make_fusion_estimator(kind: str, *, body: RigidBody, sensor_params: dict,
-                          fusion: FusionParams, pf: ParticleFilterParams,
-                          initial_state, run_seed: int, instance: int = 0,
-                          bias_ekf: BiasEkfParams = BiasEkfParams()):
-    """The estimator system ``kind`` (one of `FUSION_ESTIMATORS`);
-    ``bias_ekf`` the bias EKF's own process noise."""
-    if kind not in FUSION_ESTIMATORS:
-        raise ValueError(f"estimator must be one of "
-                         f"{'|'.join(FUSION_ESTIMATORS)}, got {kind!r}")
-    pos = sensor_params["position_noise"]
-    args = (body.mass, body.gravity, body.inertia, fusion.period)
-    if kind == "ekf":
-        return ExtendedKalmanFilter(
-            model=FusionModel(*args),
-            noise=measurement_noise(sensor_params, pos.total_std),
-            params=fusion, initial_state=initial_state)
-    if kind == "pf":
-        return ParticleFilter(
-            model=FusionModel(*args),
-            noise=measurement_noise(sensor_params, pos.total_std),
-            params=fusion, pf=seeded(pf, run_seed, instance),
-            initial_state=initial_state)
-    if kind == "pf_bias":
-        return ParticleFilter(
-            model=FusionModel(*args),
-            noise=measurement_noise(sensor_params, pos.white_std),
-            params=fusion, gps=pos, initial_state=initial_state,
-            pf=seeded(dataclasses.replace(  # its own stream: pf's id + 50
-                pf, gps_bias=True, seed=(pf.seed + 50) % 100), run_seed,
-                instance))
+# --- the registered estimators ----------------------------------------------
+
+
+def _ekf(r: EstimatorRequest):
+    """(3.5)-(3.15); the position source as white noise (its total std)."""
+    pos = r.sensor_params["position_noise"]
+    return ExtendedKalmanFilter(
+        model=FusionModel(*r.args()),
+        noise=measurement_noise(r.sensor_params, pos.total_std),
+        params=r.fusion, initial_state=r.initial_state)
+
+
+def _bias_ekf(r: EstimatorRequest):
+    """The EKF with the source's bias as Gauss-Markov states."""
+    pos = r.sensor_params["position_noise"]
     return BiasExtendedKalmanFilter(
-        model=bias_model(*args, pos),
-        noise=measurement_noise(sensor_params, pos.white_std), gps=pos,
-        params=fusion, bias_params=bias_ekf, initial_state=initial_state)
+        model=bias_model(*r.args(), pos),
+        noise=measurement_noise(r.sensor_params, pos.white_std), gps=pos,
+        params=r.fusion, bias_params=r.bias_ekf,
+        initial_state=r.initial_state)
+
+
+def _pf(r: EstimatorRequest):
+    """(3.16)-(3.23) with a spread it keeps."""
+    pos = r.sensor_params["position_noise"]
+    return ParticleFilter(
+        model=FusionModel(*r.args()),
+        noise=measurement_noise(r.sensor_params, pos.total_std),
+        params=r.fusion, pf=seeded(r.pf, r.run_seed, r.instance),
+        initial_state=r.initial_state)
+
+
+def _pf_bias(r: EstimatorRequest):
+    """The PF with the source's bias Rao-Blackwellised
+    (`ParticleFilterParams.gps_bias`), its own stream: pf's id + 50."""
+    pos = r.sensor_params["position_noise"]
+    pf = dataclasses.replace(r.pf, gps_bias=True, seed=(r.pf.seed + 50) % 100)
+    return ParticleFilter(
+        model=FusionModel(*r.args()),
+        noise=measurement_noise(r.sensor_params, pos.white_std),
+        params=r.fusion, gps=pos, initial_state=r.initial_state,
+        pf=seeded(pf, r.run_seed, r.instance))
+
+
+register("ekf", EstimatorEntry("EKF", "tab:red", ExtendedKalmanFilter, _ekf))
+register("bias_ekf", EstimatorEntry(
+    "bias EKF", "tab:purple", BiasExtendedKalmanFilter, _bias_ekf, section="bias_ekf",
+    params=BiasEkfParams,
+    provides=EstimatorEntry.provides + ("gps_bias",)))
+register("pf", EstimatorEntry(
+    "PF", "tab:green", ParticleFilter, _pf, section="pf", params=ParticleFilterParams,
+    provides=EstimatorEntry.provides + ("effective_sample_size",)))
+register("pf_bias", EstimatorEntry(
+    "bias PF", "tab:brown", ParticleFilter, _pf_bias, section="pf",
+    params=ParticleFilterParams,
+    provides=EstimatorEntry.provides + ("effective_sample_size",)))
+
+
+def make_fusion_estimator(kind: str, *, body: RigidBody, sensor_params: dict,
+                          fusion: FusionParams = FusionParams(),
+                          pf: ParticleFilterParams = ParticleFilterParams(),
+                          initial_state, run_seed: int = 0, instance: int = 0,
+                          bias_ekf: BiasEkfParams = BiasEkfParams()):
+    """The system of registered estimator ``kind`` (see `ESTIMATORS`);
+    ``fusion``, ``pf``, ``bias_ekf``: the tuning sections
+    (`EstimatorRequest`)."""
+    check_estimator(kind)
+    missing = [k for k in ESTIMATORS[kind].needs if k not in sensor_params]
+    if missing:
+        raise ValueError(
+            f"estimator {kind} needs the sensor declaration(s) "
+            f"{', '.join(missing)} (a position source: add_gps, "
+            f"add_motion_capture or the visual chain); the sensors declare "
+            f"{', '.join(sorted(sensor_params)) or 'nothing'}")
+    return ESTIMATORS[kind].make(EstimatorRequest(
+        body=body, sensor_params=sensor_params, initial_state=initial_state,
+        run_seed=run_seed, instance=instance, fusion=fusion, pf=pf,
+        bias_ekf=bias_ekf))
 
 
 def add_fusion_estimator(builder, kind: str, sources: Block, *,
@@ -132,9 +272,9 @@ def add_fusion_estimator(builder, kind: str, sources: Block, *,
                          bias_ekf: BiasEkfParams = BiasEkfParams(),
                          name: str | None = None,
                          instance: int = 0) -> Block:
-    """Adds estimator ``kind`` named ``name`` (default: ``kind``) and wires
-    it to ``sources`` (a `Block`, e.g. ``inertial.merged(gps)`` plus
-    ``thrust_torque``).
+    """Adds registered estimator ``kind`` named ``name`` (default:
+    ``kind``) and wires it to ``sources`` (a `Block`, e.g.
+    ``inertial.merged(gps)`` plus ``thrust_torque``).
 
     Signals: ``estimated_state``, ``state_std``, ``valid`` (the contract)
     and ``covariance``.

@@ -27,9 +27,10 @@
         [heading given: lemniscate --> travel heading --yaw_reference-->
         sliding mode: the camera turned toward the direction of travel]
 
-Built from `blocks`. ``localization`` picks the controller's feedback: the
-visual EKF (``slam``), the true state (``truth``) or a chapter-3 fusion
-filter (``ekf``, ``pf``, ``bias_ekf``) fed by the inertial block with the
+Built from `blocks`. ``estimator`` picks the controller's feedback: the
+visual EKF (``slam``), the true state (``truth``) or a registered chapter-3
+fusion filter (`blocks.estimators`: ``ekf``, ``bias_ekf``, ``pf``,
+``pf_bias``) fed by the inertial block with the
 visual chain as its position source. The visual chain runs whenever
 ``visual`` is given (with ``truth`` too, for its log). The obstacle
 distance comes from the sparse map (``avoidance_source="map"``) or from the
@@ -61,9 +62,9 @@ from pydrake.systems.framework import DiagramBuilder
 
 from blocks import Block
 from blocks.estimators import (
-    FUSION_ESTIMATORS,
     RigidBody,
     add_fusion_estimator,
+    check_estimator,
 )
 from blocks.sensors import add_inertial_sensors
 from blocks.visual import (
@@ -89,6 +90,7 @@ from systems.controllers.sliding_mode import (
     SlidingModeController,
     SlidingModeParams,
 )
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDrone, ArDroneParams
@@ -116,7 +118,7 @@ from systems.vision.obstacle_distance import (
     ObstacleDistanceParams,
 )
 
-LOCALIZATIONS = ("slam", "truth") + FUSION_ESTIMATORS
+SOURCES = ("slam", "truth")  # the feedback choices beside the estimators
 AVOIDANCE_SOURCES = ("map", "truth")
 AVOIDANCE_MODES = ("frontal", "3d")
 
@@ -151,7 +153,7 @@ class CollisionFreeHandles:
 def build_collision_free(
         *, reference: ReferenceConfig, world: RoomParams,
         ardrone: ArDroneParams, controller: SlidingModeParams,
-        localization: str, camera: ForwardCameraParams,
+        estimator: str, camera: ForwardCameraParams,
         visual: VisualLocalizationParams | None, imu: ImuParams,
         optic_flow: OpticFlowParams, ultrasonic: UltrasonicParams,
         fusion: FusionParams, pf: ParticleFilterParams,
@@ -167,11 +169,12 @@ def build_collision_free(
         weave: WeaveParams | None = None,
         approach_limit: ApproachLimitParams | None = None,
         free_space: FreeSpaceParams | None = None,
+        bias_ekf: BiasEkfParams = BiasEkfParams(),
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
     ``visual=None`` leaves out the SLAM, the visual EKF and the inertial
-    sensors (then ``localization`` must be ``truth`` and
+    sensors (then ``estimator`` must be ``truth`` and
     ``avoidance_source`` ``truth``); ``camera.render=False`` leaves out the
     camera too. ``frames``: times [s] of the camera frames saved to
     ``frames_dir`` with the tracked features drawn. Every noise source
@@ -195,9 +198,7 @@ def build_collision_free(
     the filter also brakes before the space no line of sight of the SLAM
     has crossed (`FreeSpaceMap` in the room's bounding box).
     """
-    if localization not in LOCALIZATIONS:
-        raise ValueError(f"localization must be one of "
-                         f"{'|'.join(LOCALIZATIONS)}, got {localization!r}")
+    check_estimator(estimator, *SOURCES)
     if avoidance_source not in AVOIDANCE_SOURCES:
         raise ValueError(f"avoidance.source must be one of "
                          f"{'|'.join(AVOIDANCE_SOURCES)}, "
@@ -206,9 +207,9 @@ def build_collision_free(
         raise ValueError(f"avoidance.mode must be one of "
                          f"{'|'.join(AVOIDANCE_MODES)}, "
                          f"got {avoidance_mode!r}")
-    if visual is None and (localization != "truth"
+    if visual is None and (estimator != "truth"
                            or avoidance_source == "map"):
-        raise ValueError("localization and avoidance.source other than "
+        raise ValueError("estimator and avoidance.source other than "
                          "truth need the visual chain (slam.enabled)")
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
@@ -280,17 +281,18 @@ def build_collision_free(
             inertial=h.inertial, initial_state=x0, run_seed=seed,
             visual=visual)
         h.estimators["visual_ekf"] = h.visual
-    if localization in FUSION_ESTIMATORS:
+    if estimator not in SOURCES:
         sources = h.inertial.merged(h.visual)
         sources.outputs["thrust_torque"] = plant.GetOutputPort(
             "thrust_torque")
-        h.estimators[localization] = add_fusion_estimator(
-            builder, localization, sources, body=RigidBody.of(ardrone),
-            initial_state=x0, run_seed=seed, fusion=fusion, pf=pf)
-    if localization == "slam":
+        h.estimators[estimator] = add_fusion_estimator(
+            builder, estimator, sources, body=RigidBody.of(ardrone),
+            initial_state=x0, run_seed=seed, fusion=fusion, pf=pf,
+            bias_ekf=bias_ekf)
+    if estimator == "slam":
         h.feedback = h.visual["estimated_state"]
-    elif localization != "truth":
-        h.feedback = h.estimators[localization]["estimated_state"]
+    elif estimator != "truth":
+        h.feedback = h.estimators[estimator]["estimated_state"]
     builder.Connect(h.feedback, smc.GetInputPort("estimated_state"))
     if heading_system is not None:  # its speed (turn_per_metre)
         builder.Connect(h.feedback,
@@ -308,7 +310,7 @@ def build_collision_free(
                           memory=map_memory, approach_limit=approach_limit,
                           free_space=free_space,
                           feedback_std=(h.visual["position_std"]
-                                        if localization == "slam" else None))
+                                        if estimator == "slam" else None))
     elif avoidance_source == "map":
         h.obstacle = builder.AddNamedSystem(
             "obstacle_distance", ObstacleDistance(replace(

@@ -1,19 +1,20 @@
-"""The `gps-fusion` diagram (ch. 3): spiral under wind, three estimators.
+"""The `gps-fusion` diagram (ch. 3): spiral under wind, every estimator.
 
     reference --> SlidingMode --attitude_setpoint--> AttitudePD --> Quadrotor
-                    ^  (feedback: ekf | pf | bias_ekf | truth)        |  ^
+                    ^  (estimator: ekf | bias_ekf | pf | ... | truth) |  ^
                     |                                                 |  wind
-       EKF, bias EKF, PF <-- inertial block (IMU, flow, sonar, baro) <-+
+  every estimator <-- inertial block (IMU, flow, sonar, baro) <-+
                          <-- GPS block (receiver -> dropout) <---------+
 
-Built from `blocks`: all three estimators read the same sensor outputs, so
-they are compared on identical data; the one named by ``feedback`` closes
+Built from `blocks`: every registered estimator (`blocks.estimators`, or
+those named by ``estimators``) reads the same sensor outputs, so they are
+compared on identical data; the one named by ``estimator`` closes
 the sliding-mode loop. A second, open-loop ("shadow") sliding-mode
 controller with the other law reads the same estimate, so the chattering of
 twisting and super-twisting is measured on the same input. The embedded
 attitude/altitude PD runs on the sensors (`OnboardState`: attitude and
 rates from the IMU, position and velocity from the feedback estimate, whose
-altitude holds the ultrasonic and barometer); only ``feedback="truth"``
+altitude holds the ultrasonic and barometer); only ``estimator="truth"``
 gives it the true state.
 """
 
@@ -27,9 +28,10 @@ from pydrake.systems.framework import DiagramBuilder
 
 from blocks import Block, seeded
 from blocks.estimators import (
-    FUSION_ESTIMATORS,
     RigidBody,
     add_fusion_estimator,
+    check_estimator,
+    estimator_names,
 )
 from blocks.sensors import add_gps, add_inertial_sensors
 from systems.controllers.attitude import (
@@ -53,8 +55,6 @@ from systems.sensors.gps_dropout import GpsDropoutParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 
-ESTIMATORS = FUSION_ESTIMATORS
-
 
 @dataclass
 class GpsFusionHandles:
@@ -71,17 +71,26 @@ class GpsFusionHandles:
 
 def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
                      plant_time_step: float, attitude: AttitudeGains,
-                     controller: SlidingModeParams, feedback: str,
+                     controller: SlidingModeParams, estimator: str,
                      wind: WindParams, imu: ImuParams, gps: GpsParams,
                      dropout: GpsDropoutParams, optic_flow: OpticFlowParams,
                      ultrasonic: UltrasonicParams, barometer: BarometerParams,
                      fusion: FusionParams, pf: ParticleFilterParams,
                      seed: int, sensor_profile: str = "thesis",
-                     bias_ekf: BiasEkfParams = BiasEkfParams()
+                     bias_ekf: BiasEkfParams = BiasEkfParams(),
+                     estimators: tuple[str, ...] | None = None
                      ) -> GpsFusionHandles:
-    """Adds and wires every system; every noise source seeded from ``seed``."""
-    if feedback not in ESTIMATORS + ("truth",):
-        raise ValueError(f"feedback must be one of {ESTIMATORS + ('truth',)}")
+    """Adds and wires every system; every noise source seeded from ``seed``.
+
+    ``estimator``: the one closing the loop (a registered name or
+    ``truth``); ``estimators``: those run side by side (default: every
+    registered one; the feedback estimator is always among them)."""
+    check_estimator(estimator, "truth")
+    names = estimator_names() if estimators is None else tuple(estimators)
+    for name in names:
+        check_estimator(name, field="estimators")
+    if estimator != "truth" and estimator not in names:
+        names += (estimator,)
     b = DiagramBuilder()
     ref = make_reference(reference)
     p0, _, _ = ref.evaluate(0.0)
@@ -108,26 +117,26 @@ def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
                 profile=sensor_profile))
     sensors.outputs["thrust_torque"] = att.GetOutputPort("thrust_torque")
     body = RigidBody.of(quadrotor)
-    estimators = {
+    added = {
         kind: add_fusion_estimator(b, kind, sensors, body=body,
                                    initial_state=x0, run_seed=seed,
                                    fusion=fusion, pf=pf, bias_ekf=bias_ekf)
-        for kind in ESTIMATORS}
+        for kind in names}
 
     smc = b.AddNamedSystem("sliding_mode", SlidingModeController(controller))
     other = ("super_twisting" if controller.law == "twisting"
              else "twisting")
     shadow = b.AddNamedSystem("shadow_sliding_mode", SlidingModeController(
         dataclasses.replace(controller, law=other)))
-    fb = state if feedback == "truth" else \
-        estimators[feedback]["estimated_state"]
+    fb = state if estimator == "truth" else \
+        added[estimator]["estimated_state"]
     for c in (smc, shadow):
         b.Connect(fb, c.GetInputPort("estimated_state"))
         b.Connect(source.GetOutputPort("reference"),
                   c.GetInputPort("reference"))
     b.Connect(smc.GetOutputPort("attitude_setpoint"),
               att.GetInputPort("setpoint"))
-    if feedback == "truth":
+    if estimator == "truth":
         b.Connect(state, att.GetInputPort("state"))
     else:
         onboard = b.AddNamedSystem("onboard_state", OnboardState())
@@ -137,4 +146,4 @@ def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
                   onboard.GetInputPort("imu_euler_rates"))
         b.Connect(onboard.GetOutputPort("state"), att.GetInputPort("state"))
     return GpsFusionHandles(b, plant, source, smc, shadow, att, wind_sys,
-                            sensors, estimators)
+                            sensors, added)

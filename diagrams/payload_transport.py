@@ -10,7 +10,7 @@ The controller sees the quadrotor's state (true or estimated) and the
 reference only; the swing is an output of the plant for the log, never a
 controller input.
 
-``localization`` other than ``truth`` puts the visual chain of ch. 4.3.2
+``estimator`` other than ``truth`` puts the visual chain of ch. 4.3.2
 around the flight, as the thesis flew it (`blocks.visual`): the textured
 room of :mod:`systems.plants.world` around the square, the forward camera
 on the drone, the monocular SLAM and the visual EKF fusing it with the
@@ -31,9 +31,9 @@ from pydrake.systems.framework import DiagramBuilder
 
 from blocks import Block
 from blocks.estimators import (
-    FUSION_ESTIMATORS,
     RigidBody,
     add_fusion_estimator,
+    check_estimator,
 )
 from blocks.sensors import add_inertial_sensors
 from blocks.visual import (
@@ -52,6 +52,7 @@ from systems.controllers.swing_free_3d import (
     SwingFree3dController,
     SwingFree3dParams,
 )
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.cable_payload import (
@@ -66,7 +67,7 @@ from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
 
 CONTROLLERS = ("ida_pbc", "baseline", "swing_free_3d")
-LOCALIZATIONS = ("truth", "slam") + FUSION_ESTIMATORS
+SOURCES = ("truth", "slam")  # the feedback choices beside the estimators
 
 
 @dataclass
@@ -100,7 +101,7 @@ def build_payload_transport(
         *, reference, plant: CablePayloadParams, controller: str,
         ida_pbc: IdaPbcParams, baseline: PayloadBaselineParams,
         swing_free_3d: SwingFree3dParams, time_step: float = 0.0,
-        localization: str = "truth", room: RoomParams = RoomParams(),
+        estimator: str = "truth", room: RoomParams = RoomParams(),
         room_centre=(0.0, 0.0),
         camera: ForwardCameraParams = ForwardCameraParams(),
         visual: VisualLocalizationParams = VisualLocalizationParams(),
@@ -108,23 +109,22 @@ def build_payload_transport(
         optic_flow: OpticFlowParams = OpticFlowParams(),
         ultrasonic: UltrasonicParams = UltrasonicParams(),
         fusion: FusionParams = FusionParams(),
-        pf: ParticleFilterParams = ParticleFilterParams(), seed: int = 0
+        pf: ParticleFilterParams = ParticleFilterParams(),
+        bias_ekf: BiasEkfParams = BiasEkfParams(), seed: int = 0
 ) -> PayloadTransportHandles:
     """``reference``: an object with ``evaluate(t) -> (p, v, a)`` (the
     square of :mod:`systems.references.waypoints`). The drone starts
     hovering at the reference's start with the load hanging at rest.
-    ``localization``: truth | slam | ekf | pf | bias_ekf (see the module
+    ``estimator``: truth | slam | a registered estimator (see the module
     doc); ``room`` (centred on ``room_centre``, front wall along +x),
     ``camera``, ``visual``, ``imu``, ``optic_flow``, ``ultrasonic``,
-    ``fusion`` and ``pf`` are the localization chain's, unused with
+    ``fusion``, ``pf`` and ``bias_ekf`` are the localization chain's, unused with
     ``truth``. Every noise source is seeded from ``seed``."""
-    if localization not in LOCALIZATIONS:
-        raise ValueError(f"localization must be one of "
-                         f"{'|'.join(LOCALIZATIONS)}, got {localization!r}")
+    check_estimator(estimator, *SOURCES)
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("reference", ReferenceSource(reference))
     handles = AddCablePayloadQuadrotor(builder, plant, time_step=time_step,
-                                       visuals=localization == "truth")
+                                       visuals=estimator == "truth")
     law = builder.AddNamedSystem(
         "controller", make_controller(controller, plant=plant,
                                       ida_pbc=ida_pbc, baseline=baseline,
@@ -133,7 +133,7 @@ def build_payload_transport(
     x0[:3] = reference.evaluate(0.0)[0]
     h = PayloadTransportHandles(builder, handles, law, source, x0,
                                 feedback=handles.state_output)
-    if localization != "truth":
+    if estimator != "truth":
         state = handles.state_output
         add_room(handles.scene_graph, room, centre=room_centre)
         drone = add_drone_geometry(builder, handles.scene_graph, state)
@@ -146,15 +146,15 @@ def build_payload_transport(
             camera=camera, visual=visual)
         h.estimators["visual_ekf"] = h.visual
         h.feedback = h.visual["estimated_state"]
-    if localization in FUSION_ESTIMATORS:
+    if estimator not in SOURCES:
         sources = h.inertial.merged(h.visual)
         sources.outputs["thrust_torque"] = law.GetOutputPort("thrust_torque")
         body = RigidBody(mass=plant.total_mass, gravity=plant.gravity,
                          inertia=tuple(plant.inertia))
-        h.estimators[localization] = add_fusion_estimator(
-            builder, localization, sources, body=body, initial_state=x0,
-            run_seed=seed, fusion=fusion, pf=pf)
-        h.feedback = h.estimators[localization]["estimated_state"]
+        h.estimators[estimator] = add_fusion_estimator(
+            builder, estimator, sources, body=body, initial_state=x0,
+            run_seed=seed, fusion=fusion, pf=pf, bias_ekf=bias_ekf)
+        h.feedback = h.estimators[estimator]["estimated_state"]
     builder.Connect(source.GetOutputPort("reference"),
                     law.GetInputPort("reference"))
     builder.Connect(h.feedback, law.GetInputPort("state"))

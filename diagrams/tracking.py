@@ -4,9 +4,10 @@
                                          ^                             |
                                          +--- state or estimate -------+
 
-``feedback="truth"``: the true state closes the loop (5.13)-(5.15), the
-AR.Drone's autopilot inside the plant. Any fusion estimator of
-`blocks.estimators` (``ekf``, ``bias_ekf``, ``pf``) can close it instead,
+``estimator="truth"``: the true state closes the loop (5.13)-(5.15), the
+AR.Drone's autopilot inside the plant. Any registered estimator of
+`blocks.estimators` (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``, ...) can
+close it instead,
 fed by the inertial block (IMU, optic flow, ultrasonic), the motion-capture
 stream of 2.3 as its position fix and the autopilot's ``thrust_torque``.
 """
@@ -20,9 +21,9 @@ from pydrake.systems.framework import DiagramBuilder
 
 from blocks.block import Block
 from blocks.estimators import (
-    FUSION_ESTIMATORS,
     RigidBody,
     add_fusion_estimator,
+    check_estimator,
 )
 from blocks.sensors import add_inertial_sensors, add_motion_capture
 from systems.controllers.pd import PDGains, PDPositionController
@@ -35,9 +36,6 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.mocap import MocapParams
 from systems.sensors.optic_flow import OpticFlowParams
-
-FEEDBACKS = ("truth",) + FUSION_ESTIMATORS
-
 
 @dataclass
 class TrackingHandles:
@@ -59,7 +57,7 @@ def initial_state_at(reference) -> np.ndarray:
 
 
 def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
-                   controller: PDGains, feedback: str = "truth",
+                   controller: PDGains, estimator: str = "truth",
                    seed: int = 0, imu: ImuParams = ImuParams(),
                    optic_flow: OpticFlowParams = OpticFlowParams(),
                    ultrasonic: UltrasonicParams = UltrasonicParams(),
@@ -69,9 +67,9 @@ def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
                    bias_ekf: BiasEkfParams = BiasEkfParams(),
                    sensor_profile: str = "thesis") -> TrackingHandles:
     """Adds the systems to a new builder and wires them; the sensors and the
-    estimator only when ``feedback`` names an estimator."""
-    if feedback not in FEEDBACKS:
-        raise ValueError(f"feedback must be one of {'|'.join(FEEDBACKS)}")
+    estimator only when ``estimator`` names a registered one (not
+    ``truth``)."""
+    check_estimator(estimator, "truth")
     builder = DiagramBuilder()
     ref = make_reference(reference)
     x0 = initial_state_at(ref)
@@ -80,7 +78,7 @@ def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
     pd = builder.AddNamedSystem("pd_controller", PDPositionController(controller))
     h = TrackingHandles(builder, plant, pd, source,
                         feedback=plant.GetOutputPort("state"))
-    if feedback != "truth":
+    if estimator != "truth":
         state = plant.GetOutputPort("state")
         h.sensors = add_inertial_sensors(
             builder, state, run_seed=seed, imu=imu, optic_flow=optic_flow,
@@ -90,7 +88,7 @@ def build_tracking(*, reference: ReferenceConfig, drone: ArDroneParams,
         h.sensors.outputs["thrust_torque"] = plant.GetOutputPort(
             "thrust_torque")
         h.estimator = add_fusion_estimator(
-            builder, feedback, h.sensors, body=RigidBody.of(drone),
+            builder, estimator, h.sensors, body=RigidBody.of(drone),
             initial_state=x0, run_seed=seed, fusion=fusion, pf=pf,
             bias_ekf=bias_ekf)
         h.feedback = h.estimator["estimated_state"]

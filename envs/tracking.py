@@ -1,6 +1,6 @@
 """``uavlab/Tracking-v0``: fly the AR.Drone along the tracking reference.
 
-The diagram of ``diagrams/tracking.py`` with ``feedback`` an estimator,
+The diagram of ``diagrams/tracking.py`` with ``estimator`` a registered one,
 composed here from the same blocks, the policy in the PD's place::
 
     action (4, [-1, 1]) -> Gain (firmware limits) -> ArDrone -+-> inertial
@@ -13,7 +13,7 @@ roll-pitch-yaw, velocity, Euler rates; plant order) and the reference
 (position, velocity, acceleration): what the thesis's PD (5.13)-(5.15)
 reads. Never the true state. Action and reward: `envs.base` (the error is
 true position minus reference position). The sensors and estimator are
-those of ``uavlab run tracking --set feedback=<estimator>`` at their
+those of ``uavlab run tracking --set estimator=<estimator>`` at their
 defaults.
 """
 
@@ -25,7 +25,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Gain, Multiplexer
 
-from blocks.estimators import RigidBody, add_fusion_estimator
+from blocks.estimators import RigidBody, add_fusion_estimator, check_estimator
 from blocks.sensors import add_inertial_sensors, add_motion_capture
 from diagrams.tracking import initial_state_at
 from envs.base import DroneGymEnv, command_limits
@@ -51,7 +51,8 @@ class TrackingEnvParams:
 
     duration: episode length [s] (truncation).
     time_step: simulated seconds per ``step`` [s] (the 100 Hz command rate).
-    estimator: the fusion estimator observed (ekf | bias_ekf | pf).
+    estimator: the fusion estimator observed (a registered one,
+        `blocks.estimators.ESTIMATORS`: ekf | bias_ekf | pf | pf_bias).
     max_error: true position error that ends the episode [m].
     rate_penalty: weight of the squared action change in the reward.
     """
@@ -69,6 +70,9 @@ class TrackingEnvParams:
     mocap: MocapParams = field(default_factory=MocapParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+
+    def __post_init__(self):
+        check_estimator(self.estimator)
 
 
 def build_tracking_env_diagram(params: TrackingEnvParams, run_seed: int):

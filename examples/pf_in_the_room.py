@@ -17,11 +17,7 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
-)
+from blocks.estimators import RigidBody, add_fusion_estimator, estimator_choice
 from blocks.logs import log_estimate, log_reference, log_truth
 from blocks.sensors import add_inertial_sensors
 from blocks.visual import RoomParams, add_room, add_visual_localization
@@ -29,18 +25,19 @@ from systems.controllers.pd import PDGains, PDPositionController
 from systems.plants.ardrone import ArDrone, ArDroneParams
 from systems.plants.drone_geometry import add_drone_geometry
 from systems.references import ReferenceConfig, ReferenceSource, make_reference
-from uavlab.config import require
 from uavlab.metrics import metric, position_errors, rmse
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
+
+Estimator = estimator_choice()  # the registered names
 
 
 @dataclass(frozen=True)
 class PfRoomConfig:
     duration: float = 30.0
     seed: int = 0
-    estimator: str = "pf"
+    estimator: Estimator = "pf"  # any registered one
     reference: ReferenceConfig = field(default_factory=lambda: ReferenceConfig(
         shape="circle", radius=1.0, period=15.0, altitude=1.0, ramp_time=4.0,
         start_time=2.0))
@@ -48,10 +45,6 @@ class PfRoomConfig:
     drone: ArDroneParams = field(default_factory=ArDroneParams)
     controller: PDGains = field(default_factory=PDGains)
     log_period: float = 0.02
-
-    def __post_init__(self):
-        require(self.estimator in FUSION_ESTIMATORS, "estimator",
-                f"must be one of {'|'.join(FUSION_ESTIMATORS)}")
 
 
 def build(config, session):

@@ -14,30 +14,27 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from blocks.estimators import (
-    FUSION_ESTIMATORS,
-    RigidBody,
-    add_fusion_estimator,
-)
+from blocks.estimators import RigidBody, add_fusion_estimator, estimator_choice
 from blocks.logs import ARDRONE_COMMAND, log_command, log_estimate, log_truth
 from blocks.sensors import add_inertial_sensors, add_motion_capture
 from systems.controllers.pd import PDGains, PDPositionController
 from systems.plants.ardrone import ArDrone, ArDroneParams
 from systems.references import ReferenceConfig, ReferenceSource, make_reference
 from systems.references.follow import FollowParams, FollowReference
-from uavlab.config import require
 from uavlab.metrics import metric, rmse
 from uavlab.recording import SignalRecorder
 from uavlab.replay import BLUE, ORANGE
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
 
+Estimator = estimator_choice()  # the registered names
+
 
 @dataclass(frozen=True)
 class TwoDronesConfig:
     duration: float = 40.0
     seed: int = 0
-    estimator: str = "ekf"  # ekf | bias_ekf | pf, for both drones
+    estimator: Estimator = "ekf"  # any registered one
     reference: ReferenceConfig = field(default_factory=lambda: ReferenceConfig(
         shape="lemniscate", size=3.0, period=20.0, altitude=1.0,
         ramp_time=4.0))
@@ -45,10 +42,6 @@ class TwoDronesConfig:
     drone: ArDroneParams = field(default_factory=ArDroneParams)
     controller: PDGains = field(default_factory=PDGains)
     log_period: float = 0.02
-
-    def __post_init__(self):
-        require(self.estimator in FUSION_ESTIMATORS, "estimator",
-                f"must be one of {'|'.join(FUSION_ESTIMATORS)}")
 
 
 def add_drone(b, name, x0, reference_port, config, instance):

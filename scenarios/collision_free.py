@@ -52,10 +52,10 @@ expansion, is seen from both sides and triangulated; the heading follows
 the lemniscate itself); off by default. The heading is logged as
 ``heading/*``.
 
-``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
-feedback: the fused visual-inertial estimate (the visual EKF), the true
-state, or a chapter-3 filter (EKF (3.5)-(3.15), particle filter
-(3.16)-(3.23), GPS-bias EKF) on the IMU, optic flow, ultrasonic and the
+``--set estimator=slam|truth|ekf|bias_ekf|pf|pf_bias`` selects the
+controller's feedback: the fused visual-inertial estimate (the visual EKF),
+the true state, or a registered chapter-3 filter (`blocks.estimators`: EKF
+(3.5)-(3.15), bias EKF, particle filter (3.16)-(3.23), bias PF) on the IMU, optic flow, ultrasonic and the
 AR.Drone's thrust with the visual EKF's metric position as its position
 fix (`blocks.visual`, `blocks.estimators`); ``--set
 avoidance.source=map|truth`` where d comes from (the sparse map, or the
@@ -67,9 +67,9 @@ Log groups: ``truth/*`` (position, rpy, velocity, angular_velocity; 100 Hz),
 theta_d, zdot_d, psidot_d, Fig. 4-8), ``avoidance/repulsive_force``,
 ``obstacle/*`` (distance_estimate, valid, distance_true,
 wall_distance; 30 Hz), ``feedback/*`` (the estimate fed to the controller,
-unless localization=truth), ``<estimator>/*`` for every estimator
+unless estimator=truth), ``<estimator>/*`` for every estimator
 (`blocks.logs.log_estimate`: ``visual_ekf`` with the SLAM, and the fusion
-filter named by ``localization``: position, rpy, velocity, euler_rates,
+filter named by ``estimator``: position, rpy, velocity, euler_rates,
 their std and valid; 100 Hz), and
 with SLAM: ``slam/*`` (30 Hz: ``position`` metric and fused, ``rpy``,
 ``velocity``, ``position_std``, ``tracking`` 0/1, ``scale`` m per map unit,
@@ -100,7 +100,7 @@ from typing import Literal
 
 import numpy as np
 
-from blocks.estimators import FUSION_ESTIMATORS
+from blocks.estimators import estimator_choice, estimator_names
 from blocks.logs import (
     ARDRONE_COMMAND,
     STATE_SIGNALS,
@@ -125,6 +125,7 @@ from systems.controllers.sliding_mode import (
     SlidingModeParams,
     TwistingGains,
 )
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDroneParams
@@ -364,7 +365,7 @@ def _turning_slam() -> MonocularSlamParams:
 class SlamConfig(VisualLocalizationParams):
     """The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and visual
     EKF settings) and whether it runs (``enabled``; with
-    localization=truth and avoidance.source=truth it only feeds the log);
+    estimator=truth and avoidance.source=truth it only feeds the log);
     ``slam``: `_turning_slam`'s settings."""
 
     slam: MonocularSlamParams = field(default_factory=_turning_slam)
@@ -390,17 +391,23 @@ def _ardrone_controller() -> SlidingModeParams:
         mass=ArDroneParams().mass, max_tilt=ArDroneParams().euler_angle_max)
 
 
+# the controller's feedback: the visual EKF, truth or any registered estimator
+EstimatorChoice = estimator_choice("slam", "truth")
+
+
 @dataclass(frozen=True)
 class CollisionFreeConfig:
     """The experiment of 4.5.1.
 
-    localization: the controller's feedback: slam (the visual EKF), truth,
-        or a chapter-3 fusion filter (ekf | pf | bias_ekf) on the IMU,
-        optic flow, ultrasonic, the AR.Drone's thrust and the visual EKF's
-        position as its position fix.
+    estimator: the controller's feedback: slam (the visual EKF), truth,
+        or a registered chapter-3 fusion filter (ekf | bias_ekf | pf |
+        pf_bias, `blocks.estimators`) on the IMU, optic flow, ultrasonic,
+        the AR.Drone's thrust and the visual EKF's position as its
+        position fix.
     imu, optic_flow, ultrasonic: the inertial sensors of the visual EKF
         (and of the fusion filter).
-    fusion, pf: the fusion filter's tuning (localization=ekf|pf|bias_ekf).
+    fusion, pf, bias_ekf: the fusion filter's tuning (estimator other
+        than slam and truth).
     world: the room; ``world.layout=cluttered`` adds seeded boxes and poles
         around and across the lemniscate, placed from the run's seed
         (`blocks.visual.room_clutter_seed`: stream 11 of `blocks.seeding`).
@@ -426,7 +433,7 @@ class CollisionFreeConfig:
 
     duration: float = 45.0
     seed: int = 0
-    localization: Literal["slam", "truth", "ekf", "pf", "bias_ekf"] = "slam"
+    estimator: EstimatorChoice = "slam"
     reference: ReferenceConfig = field(default_factory=_lemniscate)
     world: RoomParams = field(default_factory=RoomParams)
     camera: ForwardCameraParams = field(default_factory=ForwardCameraParams)
@@ -442,6 +449,7 @@ class CollisionFreeConfig:
     ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
     frames: tuple[float, ...] = (4.0, 8.0, 12.0, 20.0)  # saved images [s]
     log_period: float = 0.01  # [s]
     collision_distance: float = 0.3  # target: true distance stays above [m]
@@ -456,9 +464,9 @@ class CollisionFreeConfig:
                 "log_period", "must be > 0 s")
         require(not self.slam.enabled or self.camera.render, "camera.render",
                 "must be true when slam.enabled (the SLAM needs images)")
-        if self.localization != "truth" or self.avoidance.source == "map":
+        if self.estimator != "truth" or self.avoidance.source == "map":
             require(self.slam.enabled and self.camera.render, "slam.enabled",
-                    f"localization={self.localization} and avoidance.source="
+                    f"estimator={self.estimator} and avoidance.source="
                     f"{self.avoidance.source} need the SLAM and the rendered "
                     "camera (slam.enabled=true, camera.render=true)")
         require(self.world.wall_distance > 0.3, "world.wall_distance",
@@ -500,10 +508,11 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
         frames_dir = session.out_dir / "frames"
     h = build_collision_free(
         reference=c.reference, world=c.world, ardrone=c.ardrone,
-        controller=c.controller, localization=c.localization,
+        controller=c.controller, estimator=c.estimator,
         camera=c.camera, visual=c.slam if c.slam.enabled else None,
         imu=c.imu, optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-        fusion=c.fusion, pf=c.pf, avoidance_source=c.avoidance.source,
+        fusion=c.fusion, pf=c.pf, bias_ekf=c.bias_ekf,
+        avoidance_source=c.avoidance.source,
         repulsion=c.avoidance.repulsion, distance=c.avoidance.distance,
         seed=c.seed, frames=c.frames, frames_dir=frames_dir,
         avoidance_mode=c.avoidance_mode, distance3d=c.avoidance.distance_3d,
@@ -560,7 +569,7 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.heading is not None:
         rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
                 {"psi_d": 0, "psidot_d": 1}, period=period)
-    if c.localization != "truth":
+    if c.estimator != "truth":
         rec.add("feedback", h.feedback, STATE_SIGNALS, period=period)
     for name, estimator in h.estimators.items():
         log_estimate(b, rec, name, estimator, period)
@@ -868,7 +877,7 @@ def localization_metrics(config: CollisionFreeConfig, log: dict) -> dict:
             "note": "samples whose estimated scale the visual EKF refused "
                     "(outside scale_range: the map not used)"}
         out["maps"] = {"value": len(lam_true), "unit": ""}
-    for name in ("visual_ekf",) + FUSION_ESTIMATORS:
+    for name in ("visual_ekf",) + estimator_names():
         if f"{name}/t" in log and len(log[f"{name}/t"]):
             out[f"{name}_position_rmse"] = {
                 "value": position_rmse(log, name), "unit": "m"}

@@ -2,35 +2,40 @@
 
 The outdoor quadrotor flies the 3 m spiral (3.2.2) under a gusty wind
 (Fig. 3-3) with the 2-sliding-mode controller (4.4)-(4.21) closing the loop
-on one estimate (``--set feedback=ekf|pf|bias_ekf|truth``). The GPS has an
+on one estimate (``--set estimator=ekf|bias_ekf|pf|pf_bias|truth``). The GPS has an
 urban-canyon error (Fig. 3-1) and loses the signal every 100 s plus random
-outages; IMU, optic flow, ultrasonic and barometer complete (3.12). All three
-estimators run side by side on the same measurements:
+outages; IMU, optic flow, ultrasonic and barometer complete (3.12). Every
+registered estimator (`blocks.estimators.ESTIMATORS`) runs side by side on
+the same measurements:
 
 - ``ekf``: the thesis's EKF (3.5)-(3.15), GPS as white noise;
 - ``pf``: the thesis's bootstrap particle filter (3.16)-(3.23), N_p = 100;
 - ``bias_ekf``: the thesis's proposed future work, GPS error as
-  Gauss-Markov bias states.
+  Gauss-Markov bias states;
+- ``pf_bias``: the PF with the GPS bias Rao-Blackwellised.
 
-    python -m scenarios.gps_fusion --set feedback=bias_ekf --duration 120
+    python -m scenarios.gps_fusion --set estimator=bias_ekf --duration 120
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 from pydrake.systems.primitives import Multiplexer
 
+from blocks.estimators import ESTIMATORS, estimator_choice, estimator_names
 from blocks.logs import log_estimate, log_reference, log_truth
 from blocks.sensors import SensorsConfig
-from diagrams.gps_fusion import ESTIMATORS, build_gps_fusion
+from diagrams.gps_fusion import build_gps_fusion
 from systems.controllers.attitude import AttitudeGains
 from systems.controllers.sliding_mode import SlidingModeParams, TwistingGains
 from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
+from systems.estimators.particle_filter import (
+    ParticleFilter,
+    ParticleFilterParams,
+)
 from systems.plants.quadrotor import QuadrotorParams
 from systems.plants.wind import WindParams
 from systems.references import ReferenceConfig
@@ -57,11 +62,22 @@ from uavlab.replay import BLUE, ORANGE
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
 
-LABELS = {"ekf": "EKF", "pf": "PF", "bias_ekf": "bias EKF",
-          "pf_bias": "bias PF"}
-COLORS = {"ekf": "tab:red", "pf": "tab:green", "bias_ekf": "tab:purple",
-          "pf_bias": "tab:brown",
-          "gps": "0.6", "truth": "tab:orange", "reference": "tab:blue"}
+COLORS = {"gps": "0.6", "truth": "tab:orange", "reference": "tab:blue"}
+# the estimator a run flies on: truth or any registered one
+EstimatorChoice = estimator_choice("truth")
+
+
+def logged_estimators(log) -> list[str]:
+    """The registered estimators the run logged, in registration order."""
+    return [n for n in estimator_names() if f"{n}/position" in log]
+
+
+def _label(name: str) -> str:
+    return ESTIMATORS[name].label
+
+
+def _color(name: str) -> str:
+    return COLORS.get(name) or ESTIMATORS[name].color
 
 
 def _spiral() -> ReferenceConfig:
@@ -100,12 +116,13 @@ class GpsFusionConfig:
 
     duration: simulated seconds (the thesis's runs span ~300 s, Fig. 3-1).
     seed: offsets every sensor's, the wind's and the PF's seed.
-    feedback: the estimate closing the sliding-mode loop.
+    estimator: the estimate closing the sliding-mode loop (truth or a
+        registered estimator; all registered ones run and are logged).
     reference: the spiral (ch. 3.2.2).
     quadrotor, plant_time_step: the outdoor platform (ch. 2.1), RK4 step
         (the attitude PD's 150 Hz, so the plant samples each new torque).
     attitude: its embedded attitude/altitude PD (on the IMU and the
-        feedback estimate; on the true state only with feedback=truth).
+        feedback estimate; on the true state only with estimator=truth).
     controller: sliding-mode law and gains (``controller.law``).
     wind, imu, gps, dropout, optic_flow, ultrasonic, barometer: sensors
         and disturbance; the filters read their declared noise.
@@ -122,7 +139,7 @@ class GpsFusionConfig:
 
     duration: float = 300.0
     seed: int = 0
-    feedback: Literal["ekf", "pf", "bias_ekf", "pf_bias", "truth"] = "ekf"
+    estimator: EstimatorChoice = "ekf"
     reference: ReferenceConfig = field(default_factory=_spiral)
     quadrotor: QuadrotorParams = field(default_factory=QuadrotorParams)
     plant_time_step: float = 1.0 / 150.0  # RK4 at the DSP's 150 Hz
@@ -159,7 +176,7 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
     h = build_gps_fusion(
         reference=c.reference, quadrotor=c.quadrotor,
         plant_time_step=c.plant_time_step, attitude=c.attitude,
-        controller=c.controller, feedback=c.feedback, wind=c.wind,
+        controller=c.controller, estimator=c.estimator, wind=c.wind,
         imu=c.imu, gps=c.gps, dropout=c.dropout, optic_flow=c.optic_flow,
         ultrasonic=c.ultrasonic, barometer=c.barometer, fusion=c.fusion,
         pf=c.pf, bias_ekf=c.bias_ekf, seed=c.seed,
@@ -190,11 +207,14 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
         log_estimate(b, rec, name, est, c.log_period)
         rec.add(f"{name}_nis", est.system("estimator").GetOutputPort("nis"),
                 {"nis": 0, "dof": 1}, period=c.log_period)
-    rec.add("pf_neff", h.estimators["pf"].system("estimator").GetOutputPort(
-        "effective_sample_size"), {"neff": 0}, period=c.log_period)
-    rec.add("bias_ekf_bias", h.estimators["bias_ekf"].system(
-        "estimator").GetOutputPort("gps_bias"), {"gps_bias": slice(0, 3)},
-        period=c.log_period)
+    if "pf" in h.estimators:
+        rec.add("pf_neff", h.estimators["pf"].system(
+            "estimator").GetOutputPort("effective_sample_size"),
+            {"neff": 0}, period=c.log_period)
+    if "bias_ekf" in h.estimators:
+        rec.add("bias_ekf_bias", h.estimators["bias_ekf"].system(
+            "estimator").GetOutputPort("gps_bias"), {"gps_bias": slice(0, 3)},
+            period=c.log_period)
     rec.add("wind", h.wind.GetOutputPort("force"), {"force": slice(0, 3)},
             period=c.log_period)
     rec.add("optic_flow", s["optic_flow"], {"velocity_body": slice(0, 2)},
@@ -256,11 +276,11 @@ def metrics(config: GpsFusionConfig, log) -> dict:
         out["gps_rmse"] = not_reached("m", why)
         out["gps_max_error"] = not_reached("m", why, thesis=20.0)
     best = None
-    for name in ESTIMATORS:
+    for name in logged_estimators(log):
         t, err = position_errors(log, name)
         finite = np.all(np.isfinite(err), axis=1)
         lost = outage_mask(log, t) & finite
-        is_pf = name in ("pf", "pf_bias")
+        is_pf = issubclass(ESTIMATORS[name].system, ParticleFilter)
         thesis = 1.0 if is_pf else None
         if finite.any():
             out[f"{name}_rmse"] = metric(
@@ -300,7 +320,7 @@ def metrics(config: GpsFusionConfig, log) -> dict:
     keep = t >= config.settle_time
     if keep.any():
         out["tracking_rmse"] = metric(rmse(err[keep]), "m",
-                                      note=f"feedback: {config.feedback}")
+                                      note=f"feedback: {config.estimator}")
     else:
         out["tracking_rmse"] = not_reached(
             "m", f"the run ended at {t[-1]:.3g} s, before settle_time "
@@ -389,25 +409,24 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
         f"External perturbation w (|w| <= {config.wind.max_force} N)",
         "[N]", folder, "fig3_3_wind", shade=False))
 
-    names = {"ekf": "fig3_4_ekf_error", "pf": "fig3_11_pf_error",
-             "bias_ekf": "bias_ekf_error", "pf_bias": "pf_bias_error"}
-    for name in ESTIMATORS:
+    names = {"ekf": "fig3_4_ekf_error", "pf": "fig3_11_pf_error"}
+    for name in logged_estimators(log):
         te, err = position_errors(log, name)
         std = log[f"{name}/position_std"]
         tv = log[f"{name}/t"]
         series = {
             "GPS error": (tg, gerr, {"color": COLORS["gps"], "lw": 0.7}),
-            f"{LABELS[name]} error": (te, err, {"color": COLORS[name],
+            f"{_label(name)} error": (te, err, {"color": _color(name),
                                                  **lw}),
-            "+-2 sigma (filter)": (tv, 2 * std, {"color": COLORS[name],
+            "+-2 sigma (filter)": (tv, 2 * std, {"color": _color(name),
                                                  "lw": 0.6, "ls": ":"}),
-            "_nolegend_": (tv, -2 * std, {"color": COLORS[name], "lw": 0.6,
+            "_nolegend_": (tv, -2 * std, {"color": _color(name), "lw": 0.6,
                                           "ls": ":"}),
         }
         path = _three_axes(log, te, series,
-                           f"{LABELS[name]} position estimation error "
+                           f"{_label(name)} position estimation error "
                            f"(RMSE {rmse(err):.2f} m)", "[m]", folder,
-                           names[name])
+                           names.get(name, f"{name}_error"))
         out.append(path)
 
     # comparison of the error norms
@@ -416,10 +435,10 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
     _shade_outages(ax, log)
     ax.plot(tg, np.linalg.norm(gerr, axis=1), color=COLORS["gps"], lw=0.7,
             label=f"GPS ({rmse(gerr[np.all(np.isfinite(gerr), 1)]):.2f} m)")
-    for name in ESTIMATORS:
+    for name in logged_estimators(log):
         te, err = position_errors(log, name)
-        ax.plot(te, np.linalg.norm(err, axis=1), color=COLORS[name], lw=1.0,
-                label=f"{LABELS[name]} ({rmse(err):.2f} m RMSE)")
+        ax.plot(te, np.linalg.norm(err, axis=1), color=_color(name), lw=1.0,
+                label=f"{_label(name)} ({rmse(err):.2f} m RMSE)")
     ax.set_yscale("log")
     ax.set_xlabel("time [s] (grey: GPS lost)")
     ax.set_ylabel("|position error| [m]")
@@ -429,7 +448,7 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
     out.append(save(fig, folder, "estimator_comparison"))
 
     # Fig. 3-5 orientation
-    fb = config.feedback
+    fb = config.estimator
     rpy = np.degrees(log["truth/rpy"])
     tc = log["command/t"]
     fig, axes = figure(3, 1, size=(8.0, 6.0), sharex=True)
@@ -454,9 +473,9 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
                                    "lw": 1.0}),
               "real": (t, log["truth/position"], {"color": COLORS["truth"],
                                                   "lw": 1.2})}
-    for name in ESTIMATORS:
-        series[LABELS[name]] = (log[f"{name}/t"], log[f"{name}/position"],
-                                {"color": COLORS[name], "lw": 0.8})
+    for name in logged_estimators(log):
+        series[_label(name)] = (log[f"{name}/t"], log[f"{name}/position"],
+                                {"color": _color(name), "lw": 0.8})
     out.append(_three_axes(log, t, series, "Position (Figs. 3-6, 3-10)",
                            "[m]", folder, "fig3_6_position"))
 
@@ -474,9 +493,9 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
             label="desired")
     ax.plot(*log["truth/position"][:, :2].T, color=COLORS["truth"],
             label="real")
-    for name in ESTIMATORS:
-        ax.plot(*log[f"{name}/position"][:, :2].T, color=COLORS[name],
-                lw=0.8, label=LABELS[name])
+    for name in logged_estimators(log):
+        ax.plot(*log[f"{name}/position"][:, :2].T, color=_color(name),
+                lw=0.8, label=_label(name))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal", adjustable="datalim")
@@ -491,9 +510,9 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
     ax = fig.add_subplot(projection="3d")
     ax.plot(*ref.T, "--", color=COLORS["reference"], label="desired")
     ax.plot(*log["truth/position"].T, color=COLORS["truth"], label="real")
-    for name in ESTIMATORS:
-        ax.plot(*log[f"{name}/position"].T, color=COLORS[name], lw=0.8,
-                label=LABELS[name])
+    for name in logged_estimators(log):
+        ax.plot(*log[f"{name}/position"].T, color=_color(name), lw=0.8,
+                label=_label(name))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -506,14 +525,17 @@ def plots(config: GpsFusionConfig, log, folder) -> list:
 
 
 def replay(config: GpsFusionConfig, log, rep) -> None:
+    from matplotlib.colors import to_rgba
+
     rep.add_trajectory_line("reference", log["reference/position"], BLUE)
     rep.add_trajectory_line("flown_path", log["truth/position"], ORANGE)
     rgba = {"ekf": (0.85, 0.15, 0.15, 1.0), "pf": (0.15, 0.6, 0.15, 1.0),
             "bias_ekf": (0.55, 0.2, 0.75, 1.0),
             "pf_bias": (0.55, 0.35, 0.15, 1.0)}
-    for name in ESTIMATORS:
+    for name in logged_estimators(log):
         p = log[f"{name}/position"]
-        rep.add_trajectory_line(f"estimates/{name}", p, rgba[name])
+        rep.add_trajectory_line(f"estimates/{name}", p, rgba.get(
+            name, to_rgba(_color(name))))
     g = log["gps/position"]
     ok = np.all(np.isfinite(g), axis=1)
     rep.add_points("gps_fixes", g[ok], (0.5, 0.5, 0.5, 1.0))

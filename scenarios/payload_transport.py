@@ -4,9 +4,10 @@ The AR.Drone-sized quadrotor carries a 0.05 kg load on a rigid rod through
 the corners of a 2 m square at 0.8 m (Fig. 6-4), each corner reached by a
 fast minimum-jerk transfer and then held. The plant is the 3D
 MultibodyPlant of :mod:`systems.plants.cable_payload`; the controller sees
-the quadrotor's true state only (``localization=truth``), never the swing;
-``--set localization=slam|ekf|pf|bias_ekf`` flies it on the visual EKF's
-estimate or on a chapter-3 filter fed by the visual chain instead.
+the quadrotor's true state only (``estimator=truth``), never the swing;
+``--set estimator=slam|ekf|bias_ekf|pf|pf_bias`` flies it on the visual
+EKF's estimate or on a registered chapter-3 filter (`blocks.estimators`)
+fed by the visual chain instead.
 
 ``--set controller=ida_pbc|baseline|swing_free_3d`` picks IDA-PBC (6.5)-(6.6)
 one plane at a time, the load-blind PD (5.13) + autopilot baseline, or the
@@ -31,6 +32,7 @@ from typing import Literal
 
 import numpy as np
 
+from blocks.estimators import estimator_choice
 from blocks.logs import STATE_SIGNALS, log_estimate, log_reference, log_truth
 from blocks.visual import (
     ForwardCameraParams,
@@ -43,6 +45,7 @@ from systems.controllers.ida_pbc import IdaPbcGains, IdaPbcParams
 from systems.controllers.payload_baseline import PayloadBaselineParams
 from systems.controllers.pd import PDGains
 from systems.controllers.swing_free_3d import SwingFree3dParams
+from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
 from systems.plants.ardrone import ArDroneParams
@@ -115,16 +118,20 @@ class PayloadConfig:
         require(1 <= self.links <= 50, "links", "must be in 1..50")
 
 
+# the controller's feedback: truth, the visual EKF or any registered estimator
+EstimatorChoice = estimator_choice("truth", "slam")
+
+
 @dataclass(frozen=True)
 class PayloadTransportConfig:
     """`payload-transport` configuration.
 
     duration: one lap of the square and a final hold [s].
     seed: unused (deterministic), kept for uniformity.
-    localization: feedback: truth; slam (as the thesis flew it, ch.
+    estimator: feedback: truth; slam (as the thesis flew it, ch.
         4.3.2 / 6.3: forward camera in a textured room, monocular SLAM and
-        visual EKF; ~2x real time); or a chapter-3 fusion filter (ekf | pf
-        | bias_ekf) on the IMU, optic flow, ultrasonic, the controller's
+        visual EKF; ~2x real time); or a registered chapter-3 fusion
+        filter (ekf | bias_ekf | pf | pf_bias) on the IMU, optic flow, ultrasonic, the controller's
         thrust and the visual EKF's position as its position fix. The
         visual EKF's prediction integrates the IMU's specific force, which
         senses the load's pull, so it follows the drone's swing-frequency
@@ -150,9 +157,10 @@ class PayloadTransportConfig:
     log_period: logging period [s].
     time_step: MultibodyPlant step (0: continuous, error-controlled).
     slam, world, camera, imu, optic_flow, ultrasonic, fusion, pf: the
-        localization chain for ``localization`` other than truth
+        localization chain for ``estimator`` other than truth
         (`blocks.visual`, `blocks.sensors`, `blocks.estimators`; the room's
         front wall 3 m ahead of the square's centre).
+    bias_ekf: the bias EKF's own process noise (``estimator=bias_ekf``).
     """
 
     # inf allowed here (none); uavlab.config rejects it elsewhere
@@ -160,7 +168,7 @@ class PayloadTransportConfig:
 
     duration: float = 38.0
     seed: int = 0
-    localization: Literal["truth", "slam", "ekf", "pf", "bias_ekf"] = "truth"
+    estimator: EstimatorChoice = "truth"
     controller: Literal["ida_pbc", "baseline", "swing_free_3d"] = "ida_pbc"
     square: SquareConfig = field(default_factory=SquareConfig)
     payload: PayloadConfig = field(default_factory=PayloadConfig)
@@ -185,6 +193,7 @@ class PayloadTransportConfig:
     ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
     fusion: FusionParams = field(default_factory=FusionParams)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
+    bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
 
     def __post_init__(self):
         require(self.ida_pbc_max_position_error > 0,
@@ -227,10 +236,10 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
         reference=square_reference(c.square), plant=plant,
         controller=c.controller, ida_pbc=ida, baseline=baseline,
         swing_free_3d=c.swing_free_3d, time_step=c.time_step,
-        localization=c.localization, room=c.world,
+        estimator=c.estimator, room=c.world,
         room_centre=c.square.center, camera=c.camera, visual=c.slam,
         imu=c.imu, optic_flow=c.optic_flow, ultrasonic=c.ultrasonic,
-        fusion=c.fusion, pf=c.pf, seed=c.seed)
+        fusion=c.fusion, pf=c.pf, bias_ekf=c.bias_ekf, seed=c.seed)
     rec = SignalRecorder(h.builder)
     period = c.log_period
     log_truth(rec, h.plant.state_output, period)
@@ -248,7 +257,7 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
                 period=period)
     log_reference(rec, h.reference.GetOutputPort("reference"), period)
     collect = None
-    if c.localization != "truth":  # what the controller was told
+    if c.estimator != "truth":  # what the controller was told
         rec.add("estimate", h.feedback, STATE_SIGNALS, period=period)
         for name, estimator in h.estimators.items():
             log_estimate(h.builder, rec, name, estimator, period)
@@ -658,7 +667,7 @@ SCENARIO = Scenario(
     thesis_reference="ch. 6, Figs. 6-4 to 6-9",
     min_duration=phases_duration,
     # truth feedback: no sensor noise, no wind; the seed moves nothing
-    randomness=lambda config: config.localization != "truth",
+    randomness=lambda config: config.estimator != "truth",
 )
 main = SCENARIO.main
 

@@ -2,7 +2,7 @@
 
 The drone's internal autopilot tracks ``[phi_d, theta_d, zdot_d, psidot_d]``
 computed at 100 Hz by the PD position loop (5.13)-(5.15) on true state
-feedback; ``--set feedback=ekf|bias_ekf|pf`` closes it on a chapter-3
+feedback; ``--set estimator=ekf|bias_ekf|pf|pf_bias`` closes it on a chapter-3
 fusion estimator instead (IMU, optic flow, ultrasonic and the Optitrack
 stream of 2.3). ``--set reference.shape=circle|lemniscate`` picks the path.
 This module is the template for the other scenarios (see BUILD.md).
@@ -24,8 +24,9 @@ from blocks.logs import (
     log_reference,
     log_truth,
 )
+from blocks.estimators import estimator_choice
 from blocks.sensors import SensorsConfig
-from diagrams.tracking import FEEDBACKS, build_tracking
+from diagrams.tracking import build_tracking
 from systems.controllers.pd import PDGains
 from systems.estimators.bias_ekf import BiasEkfParams
 from systems.estimators.fusion_system import FusionParams
@@ -51,6 +52,10 @@ from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
 
 
+# the estimator the PD flies on: truth or any registered one
+EstimatorChoice = estimator_choice("truth")
+
+
 def _lemniscate() -> ReferenceConfig:
     """Ch. 4.5.1: a lemniscate 3 m long at 1 m height, 20 s a lap."""
     return ReferenceConfig(shape="lemniscate", size=3.0, period=20.0,
@@ -62,10 +67,11 @@ class TrackingConfig:
     """`tracking` configuration.
 
     duration: simulated seconds.
-    seed: seeds the sensors and the estimator (``feedback`` other than
+    seed: seeds the sensors and the estimator (``estimator`` other than
         ``truth``); the truth-feedback run is deterministic.
-    feedback: what closes the PD loop: ``truth`` or a fusion estimator
-        (``ekf``, ``bias_ekf``, ``pf``) on the sensors below.
+    estimator: what closes the PD loop: ``truth`` or a registered
+        estimator (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) on the
+        sensors below.
     reference: the path (``reference.shape=circle|lemniscate``, size,
         radius, period, altitude).
     drone: the AR.Drone's body, firmware limits and autopilot.
@@ -73,14 +79,14 @@ class TrackingConfig:
     imu, optic_flow, ultrasonic, mocap: the sensors an estimator reads;
         ``sensors.profile=realistic`` turns on their realistic errors.
     fusion, pf: the estimator's rate, process noise, particles.
-    bias_ekf: the bias EKF's own process noise (``feedback=bias_ekf``).
+    bias_ekf: the bias EKF's own process noise (``estimator=bias_ekf``).
     log_period: truth/reference logging period [s].
     settle_time: the first seconds excluded from the tracking metrics [s].
     """
 
     duration: float = 60.0
     seed: int = 0
-    feedback: str = "truth"
+    estimator: EstimatorChoice = "truth"
     reference: ReferenceConfig = field(default_factory=_lemniscate)
     drone: ArDroneParams = field(default_factory=ArDroneParams)
     controller: PDGains = field(default_factory=PDGains)
@@ -96,8 +102,6 @@ class TrackingConfig:
     settle_time: float = 5.0
 
     def __post_init__(self):
-        require(self.feedback in FEEDBACKS, "feedback",
-                f"must be one of {'|'.join(FEEDBACKS)}")
         require(self.log_period > 0, "log_period", "must be > 0 s")
         require(self.settle_time >= 0, "settle_time", "must be >= 0 s")
 
@@ -111,7 +115,7 @@ def state_signals() -> dict:
 def build(config: TrackingConfig, session) -> BuiltRun:
     c = config
     h = build_tracking(reference=c.reference, drone=c.drone,
-                       controller=c.controller, feedback=c.feedback,
+                       controller=c.controller, estimator=c.estimator,
                        seed=c.seed, imu=c.imu, optic_flow=c.optic_flow,
                        ultrasonic=c.ultrasonic, mocap=c.mocap,
                        fusion=c.fusion, pf=c.pf, bias_ekf=c.bias_ekf,
@@ -129,7 +133,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
             command_port=h.drone.GetInputPort("command"),
             gains=config.controller, replaces=command_port,
             truth_port=h.drone.GetOutputPort("state"),
-            title=f"tracking: {c.reference.shape}, feedback {c.feedback}",
+            title=f"tracking: {c.reference.shape}, feedback {c.estimator}",
             duration=c.duration, thesis="ch. 4.5.1, 5.4: PD (5.13)-(5.15)")
         reference_port, command_port = (station.reference_port,
                                         station.command_port)
@@ -141,7 +145,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
     log_reference(rec, reference_port, config.log_period)
     log_command(rec, command_port, ARDRONE_COMMAND, config.controller.period)
     if h.estimator is not None:
-        log_estimate(h.builder, rec, config.feedback, h.estimator,
+        log_estimate(h.builder, rec, config.estimator, h.estimator,
                      config.log_period)
     diagram = h.builder.Build()
     return BuiltRun(diagram, rec, check=truth_check(h.drone), handles=h,
@@ -354,7 +358,7 @@ SCENARIO = Scenario(
     thesis_reference="ch. 4.5.1, 5.4",
     min_duration=phases_duration,
     # truth feedback reads no sensor: the seed moves nothing
-    randomness=lambda config: config.feedback != "truth",
+    randomness=lambda config: config.estimator != "truth",
 )
 main = SCENARIO.main
 

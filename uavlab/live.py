@@ -1281,7 +1281,7 @@ def add_gps_ground_station(builder, meshcat, handles, *, config,
     """The live ground station of ``gps-fusion`` (ch. 3, 4.3.1).
 
     `handles`: `diagrams.gps_fusion.GpsFusionHandles`; `config`: the
-    scenario's `GpsFusionConfig` (``controller``, ``feedback``,
+    scenario's `GpsFusionConfig` (``controller``, ``estimator``,
     ``reference``, ``quadrotor``, ``duration``, ``map_origin``).
 
     The scenario's sliding-mode controller is removed and a
@@ -1325,8 +1325,8 @@ def add_gps_ground_station(builder, meshcat, handles, *, config,
     flown = loop.reference.GetOutputPort("reference")
 
     state = h.plant.GetOutputPort("state")
-    feedback = (state if c.feedback == "truth"
-                else h.estimators[c.feedback]["estimated_state"])
+    feedback = (state if c.estimator == "truth"
+                else h.estimators[c.estimator]["estimated_state"])
     builder.RemoveSystem(h.controller)
     controller = builder.AddSystem(TunableSlidingMode(smc))
     controller.set_name("live_sliding_mode")
@@ -1344,7 +1344,7 @@ def add_gps_ground_station(builder, meshcat, handles, *, config,
     if station is False:
         return result
     s = h.sensors
-    fb = ESTIMATOR_LABELS.get(c.feedback, c.feedback)
+    fb = ESTIMATOR_LABELS.get(c.estimator, c.estimator)
     page = open_flight_page(
         builder, meshcat, loop, station,
         title=f"gps-fusion: {smc.law} on {fb} feedback",
@@ -1370,7 +1370,7 @@ def add_gps_ground_station(builder, meshcat, handles, *, config,
         builder.Connect(port, mux.get_input_port(i))
     hover = c.quadrotor.mass * c.quadrotor.gravity
     result.plots = [gs.add_plot(builder, page, mux.get_output_port(0), plot)
-                    for plot in gps_plots(names, c.feedback, hover=hover)]
+                    for plot in gps_plots(names, c.estimator, hover=hover)]
 
     # The map (Fig. 2-5): the GPS fix with its valid flag (4 entries).
     tracks = [gs.MapTrack("reference", "reference", color="#1f77b4"),

@@ -5,7 +5,7 @@
 # collision-free --help` lists them).
 duration: 45.0  # simulated seconds (--duration) [s]
 seed: 0  # the run seed of every noise source (--seed; blocks/seeding.py)
-localization: slam  # the controller's feedback: slam (the visual EKF), truth, or a...
+estimator: slam  # the controller's feedback: slam (the visual EKF), truth, or a...
 reference:  # Which reference to fly and its geometry (`reference.*` keys)
   shape: lemniscate  # hold | circle | lemniscate | spiral | square | waypoints
   center: [0.0, 0.0]  # XY centre of the shape (hold: the held XY position) [m]
@@ -323,7 +323,7 @@ ultrasonic:  # the inertial sensors of the visual EKF (and of the fusion fil...
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
-fusion:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+fusion:  # the fusion filter's tuning (estimator other than slam and truth)
   rate_hz: 100.0  #  [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
   accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
@@ -335,7 +335,7 @@ fusion:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
   initial_velocity_std: 0.2
   initial_angle_std: 0.05
   initial_rate_std: 0.1
-pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+pf:  # the fusion filter's tuning (estimator other than slam and truth)
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th
   gps_likelihood: gaussian
@@ -350,6 +350,11 @@ pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
   position_noise_std: 0.025  # m/sqrt(s)
   accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
   vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
+bias_ekf:  # the fusion filter's tuning (estimator other than slam and truth)
+  position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
+  accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
+  vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
+  angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
 frames: [4.0, 8.0, 12.0, 20.0]  # saved images [s]
 log_period: 0.01  #  [s]
 collision_distance: 0.3  # target: true distance stays above [m]

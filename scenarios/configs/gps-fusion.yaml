@@ -5,7 +5,7 @@
 # gps-fusion --help` lists them).
 duration: 300.0  # simulated seconds (the thesis's runs span ~300 s, Fig. 3-1) [s]
 seed: 0  # offsets every sensor's, the wind's and the PF's seed
-feedback: ekf  # the estimate closing the sliding-mode loop
+estimator: ekf  # the estimate closing the sliding-mode loop (truth or a regist...
 reference:  # the spiral (ch. 3.2.2)
   shape: spiral  # hold | circle | lemniscate | spiral | square | waypoints
   center: [0.0, 0.0]  # XY centre of the shape (hold: the held XY position) [m]

@@ -1,4 +1,7 @@
-"""One estimator contract: every 12-state estimator, the same ports."""
+"""One estimator contract: every 12-state estimator, the same ports; the
+registry of the estimator choice."""
+
+import typing
 
 import numpy as np
 import pytest
@@ -7,10 +10,14 @@ from pydrake.systems.framework import DiagramBuilder
 
 from blocks.block import Block
 from blocks.estimators import (
-    FUSION_ESTIMATORS,
+    ESTIMATORS as REGISTRY,
+    EstimatorEntry,
     RigidBody,
     add_fusion_estimator,
+    estimator_choice,
+    estimator_names,
     make_fusion_estimator,
+    register,
 )
 from blocks.sensors import add_gps, add_inertial_sensors, add_motion_capture
 from systems.estimators.contract import contract_problems
@@ -36,7 +43,7 @@ def _estimators():
     out = {kind: make_fusion_estimator(
         kind, body=BODY, sensor_params=params, fusion=FusionParams(),
         pf=ParticleFilterParams(), initial_state=X0, run_seed=0)
-        for kind in FUSION_ESTIMATORS}
+        for kind in estimator_names()}
     out["visual_ekf"] = VisualEkfSystem()
     return out
 
@@ -80,7 +87,7 @@ def test_unknown_kind_lists_the_known_ones():
                               run_seed=0)
 
 
-@pytest.mark.parametrize("kind", FUSION_ESTIMATORS)
+@pytest.mark.parametrize("kind", estimator_names())
 def test_swapping_the_estimator_is_one_word(kind):
     """The same wiring runs every fusion estimator on a hovering plant."""
     b = DiagramBuilder()
@@ -102,3 +109,87 @@ def test_swapping_the_estimator_is_one_word(kind):
     port = est["estimated_state"]
     x = port.Eval(port.get_system().GetMyContextFromRoot(sim.get_context()))
     assert np.linalg.norm(x[:3] - X0[:3]) < 0.05
+
+
+@pytest.mark.parametrize("kind", estimator_names())
+def test_a_registry_entry_says_what_its_system_has(kind):
+    """The entry's class, inputs and provided outputs are the system's."""
+    entry, system = REGISTRY[kind], ESTIMATORS[kind]
+    assert isinstance(system, entry.system)
+    assert entry.inputs and all(system.HasInputPort(n) for n in entry.inputs)
+    assert all(system.HasOutputPort(n) for n in entry.provides)
+    assert all(n in _sensor_params() for n in entry.needs)
+    if entry.section is not None:
+        assert isinstance(getattr(system, entry.section, None)
+                          or getattr(system, "bias_params", None),
+                          entry.params)
+
+
+def test_every_scenario_taking_an_estimator_accepts_every_registered_one():
+    from scenarios.collision_free import CollisionFreeConfig
+    from scenarios.gps_fusion import GpsFusionConfig
+    from scenarios.payload_transport import PayloadTransportConfig
+    from scenarios.tracking import TrackingConfig
+
+    for config in (GpsFusionConfig, TrackingConfig, CollisionFreeConfig,
+                   PayloadTransportConfig):
+        allowed = typing.get_args(
+            typing.get_type_hints(config)["estimator"])
+        assert set(estimator_names()) <= set(allowed), config
+        assert "truth" in allowed
+
+
+def test_a_new_estimator_is_one_class_and_one_entry():
+    """Registered (as BUILD.md shows), it is a config choice and flies in a
+    diagram."""
+    from blocks.estimators import measurement_noise
+    from diagrams.tracking import build_tracking
+    from systems.controllers.pd import PDGains
+    from systems.estimators.ekf import ExtendedKalmanFilter
+    from systems.estimators.fusion_model import FusionModel
+    from systems.plants.ardrone import ArDroneParams
+    from systems.references import ReferenceConfig
+
+    class GpsTrustingEkf(ExtendedKalmanFilter):
+        """The EKF taking the position source's white noise as its std."""
+
+    def make(r):
+        pos = r.sensor_params["position_noise"]
+        return GpsTrustingEkf(
+            model=FusionModel(*r.args()),
+            noise=measurement_noise(r.sensor_params, pos.white_std),
+            params=r.fusion, initial_state=r.initial_state)
+
+    register("trusting_ekf", EstimatorEntry("trusting EKF", "tab:pink",
+                                            GpsTrustingEkf, make))
+    try:
+        assert "trusting_ekf" in typing.get_args(estimator_choice("truth"))
+        h = build_tracking(reference=ReferenceConfig(shape="hold"),
+                           drone=ArDroneParams(), controller=PDGains(),
+                           estimator="trusting_ekf")
+        assert isinstance(h.estimator.system("estimator"), GpsTrustingEkf)
+        with pytest.raises(ValueError, match="taken"):
+            register("trusting_ekf", REGISTRY["trusting_ekf"])
+    finally:
+        del REGISTRY["trusting_ekf"]
+
+
+def test_an_unknown_estimator_in_a_config_lists_the_registered_ones():
+    from scenarios.tracking import TrackingConfig
+    from uavlab.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError) as e:
+        load_config(TrackingConfig, None, ["estimator=kalman"])
+    assert e.value.field == "estimator"
+    assert "|".join(("truth",) + estimator_names()) in str(e.value)
+
+
+def test_no_position_source_is_one_line_naming_it():
+    b = DiagramBuilder()
+    plant = b.AddSystem(QuadrotorPlant(QuadrotorParams(), initial_state=X0))
+    inertial = add_inertial_sensors(b, plant.GetOutputPort("state"),
+                                    run_seed=0)
+    with pytest.raises(ValueError, match="position_noise") as e:
+        add_fusion_estimator(b, "ekf", inertial, body=BODY,
+                             initial_state=X0, run_seed=0)
+    assert "\n" not in str(e.value)

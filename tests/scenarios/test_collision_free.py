@@ -19,15 +19,15 @@ def test_yaml_defaults_equal_the_dataclass():
 def test_bad_values_name_the_field():
     with pytest.raises(ConfigError, match="world.wall_distance"):
         load_config(dut.CollisionFreeConfig, None, ["world.wall_distance=-1"])
-    with pytest.raises(ConfigError, match="localization"):
-        load_config(dut.CollisionFreeConfig, None, ["localization=gps"])
+    with pytest.raises(ConfigError, match="estimator"):
+        load_config(dut.CollisionFreeConfig, None, ["estimator=gps"])
     with pytest.raises(ConfigError, match="slam.enabled"):
         load_config(dut.CollisionFreeConfig, None,
-                    ["localization=slam", "slam.enabled=false"])
+                    ["estimator=slam", "slam.enabled=false"])
 
 
 def _truth_overrides(*extra):
-    return ["localization=truth", "avoidance.source=truth",
+    return ["estimator=truth", "avoidance.source=truth",
             "slam.enabled=false", "camera.render=false", *extra]
 
 
@@ -119,7 +119,7 @@ def test_cluttered_short_run(tmp_path):
     the 3-D logs, the top view / clearance plots and the obstacles in the
     replay. The seeds' full SLAM runs: ``python bench/cluttered.py``."""
     config = load_config(dut.CollisionFreeConfig, None, [
-        "world.layout=cluttered", "localization=truth", "duration=3",
+        "world.layout=cluttered", "estimator=truth", "duration=3",
         "frames=[]"])
     r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=True,
                      replay=False, quiet=True)
@@ -174,13 +174,13 @@ def test_cluttered_truth_map_passes_the_first_obstacles(tmp_path):
 
 def test_cluttered_approach_limit_can_be_left_out():
     config = load_config(dut.CollisionFreeConfig, None, [
-        "world.layout=cluttered", "localization=truth", "frames=[]",
+        "world.layout=cluttered", "estimator=truth", "frames=[]",
         "avoidance.approach_limit.enabled=false"])
     names = {s.get_name() for s in dut.build(config, None)
              .diagram.GetSystems()}
     assert "approach_limit" not in names and "collision_avoidance_3d" in names
     config = load_config(dut.CollisionFreeConfig, None, [
-        "world.layout=cluttered", "localization=truth", "frames=[]"])
+        "world.layout=cluttered", "estimator=truth", "frames=[]"])
     names = {s.get_name() for s in dut.build(config, None)
              .diagram.GetSystems()}
     assert "approach_limit" in names
@@ -214,7 +214,7 @@ def test_cluttered_map_memory_is_wired(tmp_path):
     EKF's world-frame map and the 3-D distance; a 2 s run completes (the
     memory's behaviour across resets: tests/systems/vision)."""
     config = load_config(dut.CollisionFreeConfig, None, [
-        "world.layout=cluttered", "localization=truth", "duration=2",
+        "world.layout=cluttered", "estimator=truth", "duration=2",
         "frames=[]", "avoidance.memory=true"])
     built = dut.build(config, None)
     names = {s.get_name() for s in built.diagram.GetSystems()}
@@ -231,7 +231,7 @@ def test_cluttered_free_space_is_wired(tmp_path):
     them inside an obstacle, and the unknown space binding (the seeds'
     runs: ``python bench/cluttered.py``)."""
     config = load_config(dut.CollisionFreeConfig, None, [
-        "world.layout=cluttered", "localization=truth", "duration=7",
+        "world.layout=cluttered", "estimator=truth", "duration=7",
         "frames=[]", "yaw.mode=travel", "avoidance.free_space.enabled=true"])
     r = run_scenario(dut.SCENARIO, config=config, out=tmp_path, plots=True,
                      replay=False, quiet=True)

@@ -14,8 +14,8 @@ def test_yaml_defaults_equal_the_dataclass():
 
 
 def test_bad_values_name_the_field():
-    with pytest.raises(ConfigError, match="feedback"):
-        load_config(dut.GpsFusionConfig, None, ["feedback=magic"])
+    with pytest.raises(ConfigError, match="estimator"):
+        load_config(dut.GpsFusionConfig, None, ["estimator=magic"])
     with pytest.raises(ConfigError, match="particles"):
         load_config(dut.GpsFusionConfig, None, ["pf.particles=1"])
     with pytest.raises(ConfigError, match="drift_std"):
@@ -25,7 +25,7 @@ def test_bad_values_name_the_field():
 def test_short_run_logs_metrics_and_plots(tmp_path):
     config = load_config(dut.GpsFusionConfig, None,
                          ["duration=12", "dropout.first_s=6",
-                          "dropout.duration_s=3", "feedback=bias_ekf"])
+                          "dropout.duration_s=3", "estimator=bias_ekf"])
     result = run_scenario(dut.SCENARIO, config=config, out=tmp_path,
                           replay=False, quiet=True)
     log = np.load(tmp_path / "log.npz")

@@ -85,7 +85,7 @@ def test_coupled_3d_controller_beats_plane_at_a_time_on_the_diagonal(
 @pytest.mark.parametrize("key,value,field", [
     ("payload.mass", "0", "payload.mass"),
     ("payload.rod_length", "-0.2", "payload.rod_length"),
-    ("localization", "gps", "localization"),
+    ("estimator", "gps", "estimator"),
     ("controller", "lqr", "controller"),
 ])
 def test_bad_config_names_the_field(key, value, field):
@@ -122,9 +122,9 @@ def test_replay_has_the_drone_rod_and_payload(tmp_path):
 
 
 def test_slam_feedback_is_wired(tmp_path):
-    """localization=slam: the controller reads the visual EKF's estimate
+    """estimator=slam: the controller reads the visual EKF's estimate
     (short form: the chain runs and the estimate follows the truth)."""
-    r = _run(tmp_path, "slam", ["localization=slam"], duration=2.0)
+    r = _run(tmp_path, "slam", ["estimator=slam"], duration=2.0)
     log = r.log
     assert "estimate/position" in log
     err = log["estimate/position"] - log["truth/position"]
@@ -134,13 +134,13 @@ def test_slam_feedback_is_wired(tmp_path):
 
 
 def test_slam_feedback_keeps_the_swing_bounded(tmp_path):
-    """localization=slam as the thesis flew it (ch. 6.3-6.4): two transfers
+    """estimator=slam as the thesis flew it (ch. 6.3-6.4): two transfers
     on visual-inertial feedback (shortened holds; ~7 s of wall time) keep
     the thesis's swing bounds. The EKF's strapdown prediction follows the
     drone's swing-frequency motion: a constant-velocity model saw ~20 % of
     the vertical speed (0.12 m/s RMS error) and the swing grew to 18 deg in
     transfer, 12 deg holding on this run."""
-    r = _run(tmp_path, "slam", ["localization=slam", "square.dwell_time=3.0",
+    r = _run(tmp_path, "slam", ["estimator=slam", "square.dwell_time=3.0",
                                 "transfer_margin=1.0"], duration=13.0)
     log, m = r.log, r.metrics
     # the SLAM initialised and fed the controller for the second transfer

@@ -54,7 +54,7 @@ def test_tracking_run_log_mcap_equals_log_npz(tmp_path):
 
     run_scenario("tracking", duration=1.0, out=tmp_path, plots=False,
                  replay=False, quiet=True,
-                 overrides=["feedback=ekf"])
+                 overrides=["estimator=ekf"])
     path = tmp_path / "log.mcap"
     assert path.is_file()
     log = load_log(tmp_path)

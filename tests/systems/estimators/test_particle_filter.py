@@ -302,7 +302,7 @@ def test_gps_bias_pf_adapter_outputs_nis_and_bias():
 def test_pf_bias_is_built_by_name_and_keeps_the_contract():
     from pydrake.systems.framework import DiagramBuilder
 
-    from blocks.estimators import FUSION_ESTIMATORS, RigidBody, \
+    from blocks.estimators import RigidBody, estimator_names, \
         make_fusion_estimator
     from blocks.sensors import add_gps, add_inertial_sensors
     from systems.estimators.contract import contract_problems
@@ -314,7 +314,7 @@ def test_pf_bias_is_built_by_name_and_keeps_the_contract():
     state = plant.GetOutputPort("state")
     params = add_inertial_sensors(b, state, run_seed=0).merged(
         add_gps(b, state, run_seed=0)).params
-    assert "pf_bias" in FUSION_ESTIMATORS
+    assert "pf_bias" in estimator_names()
     f = make_fusion_estimator(
         "pf_bias", body=RigidBody.of(QuadrotorParams()),
         sensor_params=params, fusion=FusionParams(),
