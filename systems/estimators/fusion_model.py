@@ -21,8 +21,8 @@ Measurements (3.12), by block, as the sensors deliver them:
 
 Both a single-vector form with Jacobians (EKF) and a batch form over
 particle rows (PF) are provided, plus the pure filter steps: ``ekf_predict``
-and ``ekf_update`` (Joseph form, symmetrised, so P stays symmetric positive
-definite), ``systematic_resample`` (Kitagawa), ``effective_sample_size``.
+and ``ekf_update`` (the one Joseph-form update of
+`systems.estimators.kalman_update`), ``systematic_resample`` (Kitagawa), ``effective_sample_size``.
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from systems.estimators.kalman_update import joseph_update
 from systems.sensors.altimeter import BarometerParams, UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.kinematics import rotation_matrix
@@ -390,33 +391,13 @@ def ekf_predict(chi, P, model: FusionModel, thrust, gamma, Q):
 
 
 def ekf_update(chi, P, z, z_pred, H, R_diag, wrap_rows=()):
-    """(3.8)-(3.10) in Joseph form; returns (chi, P, innovation).
-
-    P+ = (I - K G) P (I - K G)^T + K Theta K^T stays symmetric positive
-    definite for any gain; the result is symmetrised against round-off.
-    """
+    """(3.8)-(3.10) in Joseph form (`joseph_update`, G = ``H``, Theta =
+    diag(``R_diag``)); the innovation's ``wrap_rows`` (angles) wrapped to
+    [-pi, pi). Returns (chi, P, innovation)."""
     y = z - z_pred
     for r in wrap_rows:
         y[r] = (y[r] + math.pi) % (2.0 * math.pi) - math.pi
-    PHt = P @ H.T
-    S = H @ PHt
-    m = len(y)
-    S.flat[::m + 1] += R_diag
-    # S is symmetric positive definite: Cholesky solve (LAPACK dposv),
-    # imported here so a run without an EKF does not pay scipy.linalg's
-    # import (~0.25 s)
-    from scipy.linalg.lapack import dposv
-
-    _, Kt, info = dposv(S, PHt.T)
-    if info != 0:  # not positive definite (cannot happen with R > 0)
-        Kt = np.linalg.solve(S, PHt.T)
-    K = Kt.T
-    chi_new = chi + K @ y
-    IKH = -(K @ H)
-    IKH.flat[::P.shape[0] + 1] += 1.0
-    P_new = IKH @ P @ IKH.T + (K * R_diag) @ K.T
-    P_new += P_new.T
-    P_new *= 0.5
+    chi_new, P_new, _ = joseph_update(chi, P, y, H, R_diag)
     return chi_new, P_new, y
 
 

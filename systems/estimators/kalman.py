@@ -30,6 +30,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.estimators.kalman_update import joseph_update
 from systems.validation import ConfigError
 
 # Which case of (5.2) produced the measurement (logged as tracker/case).
@@ -119,12 +120,10 @@ def kf_predict(x, P, F, Q):
 
 
 def kf_update(x, P, z, H, R):
-    """Measurement update with zeta = z: returns (x+, P+) (Joseph form)."""
-    S = H @ P @ H.T + R
-    K = np.linalg.solve(S, H @ P).T
-    x = x + K @ (z - H @ x)
-    IKH = np.eye(len(x)) - K @ H
-    return x, IKH @ P @ IKH.T + K @ R @ K.T
+    """Measurement update with zeta = z: returns (x+, P+) (the one Joseph
+    form, `systems.estimators.kalman_update.joseph_update`)."""
+    x_new, P_new, _ = joseph_update(x, P, z - H @ x, H, R)
+    return x_new, P_new
 
 
 def closest_detection(estimate_xy, detections) -> int:
