@@ -32,6 +32,7 @@ from systems.sensors.cameras import (
     add_color_camera,
     add_windowed_color_camera,
 )
+from systems.state import X, Y, Z
 
 
 def add_drone_camera(builder, scene_graph, state_port, *,
@@ -110,9 +111,9 @@ def drone_state_facing(face_xyz, distance: float,
     front of a face at ``face_xyz`` (the face looks along world -x)."""
     camera = camera or FORWARD_CAMERA
     state = np.zeros(12)
-    state[0] = face_xyz[0] - distance - camera.p_BC[0]
-    state[1] = face_xyz[1] - camera.p_BC[1]
-    state[2] = face_xyz[2] - camera.p_BC[2]
+    state[X] = face_xyz[0] - distance - camera.p_BC[0]
+    state[Y] = face_xyz[1] - camera.p_BC[1]
+    state[Z] = face_xyz[2] - camera.p_BC[2]
     return state
 
 

@@ -45,6 +45,7 @@ from systems.sensors.cameras import (
     CameraParams,
 )
 from systems.sensors.gps import GpsNoise
+from systems.state import POSITION, YAW
 from systems.validation import require
 from systems.vision.monocular_slam import (
     MonocularSlamParams,
@@ -263,8 +264,8 @@ def add_visual_estimator(builder, color_image, camera: CameraParams, *,
         f"{prefix}monocular_slam", MonocularSlamSystem.from_camera(
             camera, params=visual.slam, rate_hz=visual.rate))
     ekf = builder.AddNamedSystem(f"{prefix}visual_ekf", VisualEkfSystem(
-        ekf_params, initial_position=tuple(x0[:3]),
-        initial_yaw=float(x0[5])))
+        ekf_params, initial_position=tuple(x0[POSITION]),
+        initial_yaw=float(x0[YAW])))
     builder.Connect(color_image, slam.GetInputPort("color_image"))
     builder.Connect(inertial["imu_rpy"], slam.GetInputPort("rpy"))
     connect_inputs(builder, ekf, {

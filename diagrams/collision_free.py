@@ -109,6 +109,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import ImageSnapshots
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import POSITION, YAW
 from systems.vision.free_space import FreeSpaceMap, FreeSpaceParams
 from systems.vision.map_memory import MapMemoryParams, SparseMapMemory
 from systems.vision.obstacle_distance import (
@@ -221,8 +222,8 @@ def build_collision_free(
 
     x0 = np.zeros(12)
     path = make_reference(reference)  # evaluate(t) -> (p, v, a), stateless
-    x0[:3] = path.evaluate(0.0)[0]
-    x0[5] = yaw
+    x0[POSITION] = path.evaluate(0.0)[0]
+    x0[YAW] = yaw
     plant = builder.AddNamedSystem("ardrone", ArDrone(ardrone,
                                                       initial_state=x0))
     state = plant.GetOutputPort("state")

@@ -56,6 +56,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import CameraParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import Z
 from systems.vision.face_detection import FaceDetectionParams
 
 
@@ -117,7 +118,7 @@ def build_face_follower(*, walker: WalkerParams, lighting: float,
                                    ultrasonic=ultrasonic)
     altitude = add_altitude_rate_estimators(
         b, sensors["altitude"], luenberger=luenberger, chebyshev=chebyshev,
-        initial_altitude=x0[2], select=altitude_rate)
+        initial_altitude=x0[Z], select=altitude_rate)
 
     controller = b.AddNamedSystem("controller",
                                   FaceFollowingController(control))

@@ -71,6 +71,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import CameraParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import POSITION
 from systems.validation import ConfigError
 from systems.vision.face_detection import FaceDetectionParams
 from systems.vision.relative_position import (
@@ -126,11 +127,11 @@ def formation_initial_states(reference: ReferenceConfig, slots, targets,
     follower i at its slot behind drone ``targets[i-1]`` (the face at the
     slot's set-point in its camera)."""
     x0 = np.zeros(12)
-    x0[:3] = make_reference(reference).evaluate(0.0)[0]
+    x0[POSITION] = make_reference(reference).evaluate(0.0)[0]
     states = [x0]
     for slot, t in zip(slots, targets):
         x = states[t].copy()
-        x[:3] -= link_offset(slot.set_point, np.zeros(3), camera.X_BC,
+        x[POSITION] -= link_offset(slot.set_point, np.zeros(3), camera.X_BC,
                              plate.p_BF)
         x[6:] = 0.0
         states.append(x)

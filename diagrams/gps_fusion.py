@@ -54,6 +54,7 @@ from systems.sensors.gps import GpsParams
 from systems.sensors.gps_dropout import GpsDropoutParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import POSITION, YAW
 
 
 @dataclass
@@ -95,8 +96,8 @@ def build_gps_fusion(*, reference: ReferenceConfig, quadrotor: QuadrotorParams,
     ref = make_reference(reference)
     p0, _, _ = ref.evaluate(0.0)
     x0 = np.zeros(12)
-    x0[0:3] = p0
-    x0[5] = controller.yaw_d
+    x0[POSITION] = p0
+    x0[YAW] = controller.yaw_d
     source = b.AddNamedSystem("reference", ReferenceSource(ref))
     plant = b.AddNamedSystem("quadrotor", QuadrotorPlant(
         quadrotor, time_step=plant_time_step, initial_state=x0))

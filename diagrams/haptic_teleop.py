@@ -45,6 +45,7 @@ from systems.sensors.wall_distance import (
     WallDistance,
     WallDistanceParams,
 )
+from systems.state import POSITION
 from systems.vision.obstacle_distance import (
     ObstacleDistance,
     ObstacleDistanceParams,
@@ -158,7 +159,7 @@ def build_haptic_teleop(*, start, feedback: bool, wall: FrontalWall,
     builder = DiagramBuilder()
     drone_params = ArDroneParams()
     x0 = np.zeros(12)
-    x0[0:3] = start
+    x0[POSITION] = start
     plant = builder.AddNamedSystem("ardrone", ArDrone(drone_params, x0))
     device = builder.AddNamedSystem("falcon", NovintFalcon(device))
     haptic_params = replace(

@@ -65,6 +65,7 @@ from systems.references import ReferenceSource
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import POSITION
 
 CONTROLLERS = ("ida_pbc", "baseline", "swing_free_3d")
 SOURCES = ("truth", "slam")  # the feedback choices beside the estimators
@@ -118,8 +119,8 @@ def build_payload_transport(
     ``estimator``: truth | slam | a registered estimator (see the module
     doc); ``room`` (centred on ``room_centre``, front wall along +x),
     ``camera``, ``visual``, ``imu``, ``optic_flow``, ``ultrasonic``,
-    ``fusion``, ``pf`` and ``bias_ekf`` are the localization chain's, unused with
-    ``truth``. Every noise source is seeded from ``seed``."""
+    ``fusion``, ``pf`` and ``bias_ekf`` are the localization chain's,
+    unused with ``truth``. Every noise source is seeded from ``seed``."""
     check_estimator(estimator, *SOURCES)
     builder = DiagramBuilder()
     source = builder.AddNamedSystem("reference", ReferenceSource(reference))
@@ -130,7 +131,7 @@ def build_payload_transport(
                                       ida_pbc=ida_pbc, baseline=baseline,
                                       swing_free_3d=swing_free_3d))
     x0 = np.zeros(12)
-    x0[:3] = reference.evaluate(0.0)[0]
+    x0[POSITION] = reference.evaluate(0.0)[0]
     h = PayloadTransportHandles(builder, handles, law, source, x0,
                                 feedback=handles.state_output)
     if estimator != "truth":

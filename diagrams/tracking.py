@@ -36,6 +36,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.mocap import MocapParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import POSITION
 
 @dataclass
 class TrackingHandles:
@@ -52,7 +53,7 @@ def initial_state_at(reference) -> np.ndarray:
     """Hovering at the reference's start point, level, at rest."""
     p, _, _ = reference.evaluate(0.0)
     x0 = np.zeros(12)
-    x0[:3] = p
+    x0[POSITION] = p
     return x0
 
 

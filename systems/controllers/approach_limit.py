@@ -77,6 +77,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from systems.state import POSITION, VELOCITY, VX, VY, VZ, X, Y, YAW, Z
 from systems.validation import require
 from systems.vectors import row_norm
 
@@ -442,21 +443,22 @@ class ApproachLimit(LeafSystem):
         clouds = [self._map.Eval(context)] + [
             port.Eval(context) if port.HasValue(context) else None
             for port in (self._unknown, self._unobserved)]
-        inputs = (np.asarray(x, float)[[0, 1, 2, 5, 6, 7, 8]], margin,
+        inputs = (np.asarray(x, float)[[X, Y, Z, YAW, VX, VY, VZ]], margin,
                   blind, clouds)
         if self._last is not None and _same_inputs(inputs, self._last[0]):
             return self._last[1]
         found = [(*c, 1) for c in sector_violations(
-            clouds[0], x[0:3], x[6:9], self._params, margin)]
-        e_view, u_view = unseen_violation(x[6:9], float(x[5]), self._params,
-                                          blind)
+            clouds[0], x[POSITION], x[VELOCITY], self._params, margin)]
+        e_view, u_view = unseen_violation(x[VELOCITY], float(x[YAW]),
+                                          self._params, blind)
         if e_view > 0.0:
             found.append((e_view, u_view, math.nan, 2))
         for cloud, floor in zip(clouds[1:], (
                 0.0, self._params.unobserved_speed)):
             if cloud is not None:
                 found += [(*c, 3) for c in sector_violations(
-                    cloud, x[0:3], x[6:9], self._unknown_params, margin,
+                    cloud, x[POSITION], x[VELOCITY], self._unknown_params,
+                    margin,
                     sectors=self._params.unknown_sectors, speed_floor=floor)]
         found = sorted(found, key=lambda c: -c[0])
         self._last = ((inputs[0], margin, blind, [
@@ -466,7 +468,7 @@ class ApproachLimit(LeafSystem):
 
     def _calc_command(self, context, output):
         u = self._command.Eval(context)
-        yaw = float(self._state.Eval(context)[5])
+        yaw = float(self._state.Eval(context)[YAW])
         found = self._violation_cache.Eval(context)
         output.SetFromVector(brake_command_all(
             u, [(e, direction) for e, direction, _, _ in found], yaw,

@@ -26,6 +26,16 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.plants.quadrotor import QuadrotorParams
+from systems.state import (
+    PITCH,
+    PITCH_RATE,
+    ROLL,
+    ROLL_RATE,
+    VZ,
+    YAW,
+    YAW_RATE,
+    Z,
+)
 from systems.validation import require, require_positive
 
 
@@ -85,13 +95,13 @@ def attitude_altitude_pd(
     setpoint: ``[phi_d, theta_d, psi_d, z_d, zd_d]``.
     """
     g = gains
-    phi, theta, psi = state[3], state[4], state[5]
+    phi, theta, psi = state[ROLL], state[PITCH], state[YAW]
     phi_d, theta_d, psi_d, z_d, zd_d = setpoint
-    tau_phi = g.k_p_att * (phi_d - phi) - g.k_d_att * state[9]
-    tau_theta = g.k_p_att * (theta_d - theta) - g.k_d_att * state[10]
+    tau_phi = g.k_p_att * (phi_d - phi) - g.k_d_att * state[ROLL_RATE]
+    tau_theta = g.k_p_att * (theta_d - theta) - g.k_d_att * state[PITCH_RATE]
     tau_psi = (
         g.k_p_psi * math.remainder(psi_d - psi, 2.0 * math.pi)
-        - g.k_d_psi * state[11]
+        - g.k_d_psi * state[YAW_RATE]
     )
     comp = math.cos(phi) * math.cos(theta)
     comp = (
@@ -101,7 +111,7 @@ def attitude_altitude_pd(
     )
     thrust = (
         mass
-        * (gravity - g.k_p_z * (state[2] - z_d) - g.k_d_z * (state[8] - zd_d))
+        * (gravity - g.k_p_z * (state[Z] - z_d) - g.k_d_z * (state[VZ] - zd_d))
         * comp
     )
     t_max = g.max_thrust_to_weight * mass * gravity

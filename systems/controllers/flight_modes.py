@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems.state import YAW, Z
 from systems.validation import require, require_positive
 
 LANDED, TAKEOFF, MISSION, LANDING = 0, 1, 2, 3
@@ -171,7 +172,7 @@ class FlightModeManager(LeafSystem):
     def _update(self, context, discrete_state):
         mode, z_d, _, psi_hold = context.get_discrete_state_vector().value()
         x = self._state.Eval(context)
-        if math.isnan(x[2]) or math.isnan(x[5]):
+        if math.isnan(x[Z]) or math.isnan(x[YAW]):
             return  # hold: a NaN measurement changes nothing
         if self._mission.HasValue(context):
             mission_z = float(self._mission.Eval(context)[3])
@@ -183,12 +184,12 @@ class FlightModeManager(LeafSystem):
             int(mode),
             float(z_d),
             context.get_time(),
-            float(x[2]),
+            float(x[Z]),
             mission_z,
             self.params,
         )
         if int(mode) == LANDED:
-            psi_hold = float(x[5])
+            psi_hold = float(x[YAW])
         discrete_state.set_value(np.array([new_mode, z_d, zd_d, psi_hold]))
 
     def _calc_setpoint(self, context, output):

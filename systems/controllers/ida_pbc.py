@@ -39,6 +39,23 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.plants.cable_payload import CablePayloadParams
+from systems.state import (
+    PITCH,
+    PITCH_RATE,
+    REF_X,
+    REF_Y,
+    REF_Z,
+    ROLL,
+    ROLL_RATE,
+    VX,
+    VY,
+    VZ,
+    X,
+    Y,
+    YAW,
+    YAW_RATE,
+    Z,
+)
 from systems.validation import require, require_positive
 
 
@@ -127,17 +144,18 @@ def ida_pbc_command(state, reference, params: IdaPbcParams):
     9-reference (only its position, the set-point, is used): (6.5)-(6.6)
     in the longitudinal (x, theta) and transverse (y, -phi) planes."""
     g = params.gains
-    x, y, z, phi, theta, psi = (state[0], state[1], state[2], state[3],
-                                state[4], state[5])
-    xd, yd, zd, phid, thetad, psid = (state[6], state[7], state[8],
-                                      state[9], state[10], state[11])
+    x, y, z, phi, theta, psi = (state[X], state[Y], state[Z], state[ROLL],
+                                state[PITCH], state[YAW])
+    xd, yd, zd, phid, thetad, psid = (
+        state[VX], state[VY], state[VZ], state[ROLL_RATE], state[PITCH_RATE],
+        state[YAW_RATE])
     lim = params.max_position_error
-    ex = min(max(x - reference[0], -lim), lim)
-    ey = min(max(y - reference[1], -lim), lim)
+    ex = min(max(x - reference[REF_X], -lim), lim)
+    ey = min(max(y - reference[REF_Y], -lim), lim)
     tau_theta = plane_torque(ex, xd, zd, theta, thetad, g)
     tau_phi = -plane_torque(ey, yd, zd, -phi, -phid, g,
                             params.transverse_inertia_ratio)
-    f = (params.total_mass * params.gravity - g.k_pz * (z - reference[2])
+    f = (params.total_mass * params.gravity - g.k_pz * (z - reference[REF_Z])
          - g.k_d * zd - g.k_b * (xd + yd) - g.k_e * (thetad - phid))
     f = min(max(f, 0.0), params.max_thrust)
     tau_psi = -params.k_ppsi * math.remainder(psi, 2 * math.pi) \

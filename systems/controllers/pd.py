@@ -38,6 +38,25 @@ from pydrake.systems.framework import LeafSystem
 
 from systems import native
 from systems.sensors.kinematics import wrap_angle
+from systems.state import (
+    REF_AX,
+    REF_AY,
+    REF_AZ,
+    REF_VX,
+    REF_VY,
+    REF_VZ,
+    REF_X,
+    REF_Y,
+    REF_Z,
+    VX,
+    VY,
+    VZ,
+    X,
+    Y,
+    YAW,
+    YAW_RATE,
+    Z,
+)
 from systems.validation import require_nonnegative, require_positive
 
 
@@ -102,19 +121,19 @@ def pd_position_command(state, reference, gains: PDGains):
     Plain floats, (5.13)-(5.15) with feed-forward (module docstring).
     """
     g = gains
-    x, y, z, psi = state[0], state[1], state[2], state[5]
-    xd, yd, zd, psid = state[6], state[7], state[8], state[11]
+    x, y, z, psi = state[X], state[Y], state[Z], state[YAW]
+    xd, yd, zd, psid = state[VX], state[VY], state[VZ], state[YAW_RATE]
     ux = (
-        reference[6]
-        - g.k_px * (x - reference[0])
-        - g.k_dx * (xd - reference[3])
+        reference[REF_AX]
+        - g.k_px * (x - reference[REF_X])
+        - g.k_dx * (xd - reference[REF_VX])
     )
     uy = (
-        reference[7]
-        - g.k_py * (y - reference[1])
-        - g.k_dy * (yd - reference[4])
+        reference[REF_AY]
+        - g.k_py * (y - reference[REF_Y])
+        - g.k_dy * (yd - reference[REF_VY])
     )
-    t_over_m = g.gravity + reference[8]
+    t_over_m = g.gravity + reference[REF_AZ]
     if t_over_m < 0.5 * g.gravity:
         t_over_m = 0.5 * g.gravity
     c, s = math.cos(psi), math.sin(psi)
@@ -124,9 +143,9 @@ def pd_position_command(state, reference, gains: PDGains):
     phi_d = -lim if phi_d < -lim else (lim if phi_d > lim else phi_d)
     theta_d = -lim if theta_d < -lim else (lim if theta_d > lim else theta_d)
     zdot_d = (
-        reference[5]
-        - g.k_pz * (z - reference[2])
-        - g.k_dz * (zd - reference[5])
+        reference[REF_VZ]
+        - g.k_pz * (z - reference[REF_Z])
+        - g.k_dz * (zd - reference[REF_VZ])
     )
     psidot_d = -g.k_ppsi * wrap_angle(psi - g.psi_d) - g.k_dpsi * psid
     return phi_d, theta_d, zdot_d, psidot_d

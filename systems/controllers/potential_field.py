@@ -88,6 +88,7 @@ from typing import Literal
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems.state import YAW
 from systems.validation import require
 
 
@@ -334,7 +335,7 @@ class CollisionAvoidance3d(LeafSystem):
                                 self._params.repulsion)
 
     def _offsets(self, context) -> np.ndarray:
-        yaw = float(self._state.Eval(context)[5])
+        yaw = float(self._state.Eval(context)[YAW])
         if not math.isfinite(yaw):
             return np.zeros(3)
         p = self._params
@@ -367,7 +368,7 @@ class CollisionAvoidance3d(LeafSystem):
             if p.command_offsets == "climb":
                 u[:2] -= off[:2]  # the tracking command alone
             u = yield_command(u, self._direction.Eval(context),
-                              float(self._state.Eval(context)[5]),
+                              float(self._state.Eval(context)[YAW]),
                               p.repulsion.command_unit, p.climb_unit)
             u[:3] += off
         elif p.command_offsets == "all":

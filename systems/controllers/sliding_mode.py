@@ -47,6 +47,22 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from systems.sensors.noise import nonnegative, positive
+from systems.state import (
+    REF_ACCELERATION,
+    REF_VX,
+    REF_VY,
+    REF_VZ,
+    REF_X,
+    REF_Y,
+    REF_Z,
+    VX,
+    VY,
+    VZ,
+    X,
+    Y,
+    YAW,
+    Z,
+)
 from systems.validation import require
 
 
@@ -276,13 +292,13 @@ class SlidingModeController(LeafSystem):
         p = self.params
         x = self._x.Eval(context).tolist()
         ref = self._ref.Eval(context).tolist()
-        e = [x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]]
-        e_dot = [x[6] - ref[3], x[7] - ref[4], x[8] - ref[5]]
+        e = [x[X] - ref[REF_X], x[Y] - ref[REF_Y], x[Z] - ref[REF_Z]]
+        e_dot = [x[VX] - ref[REF_VX], x[VY] - ref[REF_VY], x[VZ] - ref[REF_VZ]]
         if not math.isfinite(sum(e) + sum(e_dot)):
             return  # NaN feedback: hold the last command, state untouched
         if p.vertical == "external":
             e[2] = e_dot[2] = 0.0
-        acc_d = ref[6:9]
+        acc_d = ref[REF_ACCELERATION]
         internal = context.get_discrete_state(self._int).value().tolist()
         e_int, v = internal[0:3], internal[3:6]
         dt = self.dt
@@ -305,20 +321,20 @@ class SlidingModeController(LeafSystem):
             yaw_ref = self._yaw_ref.Eval(context)
             if math.isfinite(yaw_ref[0]) and math.isfinite(yaw_ref[1]):
                 psi_d, psi_d_dot = float(yaw_ref[0]), float(yaw_ref[1])
-                psi_extract = x[5] if math.isfinite(x[5]) else psi_d
+                psi_extract = x[YAW] if math.isfinite(x[YAW]) else psi_d
         t_d, phi, theta = desired_attitude(u, psi_extract, p.max_tilt,
                                            self.max_thrust)
         if self._offset.HasValue(context):
             off = self._offset.Eval(context)
             phi += float(off[0])
             theta += float(off[1])
-        zdot_d = x[8] + p.ardrone_vz_time_constant * (
+        zdot_d = x[VZ] + p.ardrone_vz_time_constant * (
             u[2] / p.mass - p.gravity)
         psidot_d = psi_d_dot - p.yaw_rate_gain * math.remainder(
-            x[5] - psi_d, 2 * math.pi)
+            x[YAW] - psi_d, 2 * math.pi)
         # the four outputs in one array; set_value copies from its views
         out = np.array((t_d, phi, theta, psi_d,
-                        phi, theta, psi_d, ref[2], ref[5],
+                        phi, theta, psi_d, ref[REF_Z], ref[REF_VZ],
                         phi, theta, zdot_d, psidot_d, *u))
         discrete_state.set_value(self._att, out[0:4])
         discrete_state.set_value(self._setpoint, out[4:9])

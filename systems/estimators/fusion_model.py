@@ -33,34 +33,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from systems.estimators.kalman_update import joseph_update
+from systems.state import (  # noqa: F401  (re-exported for the filters)
+    PLANT_FROM_THESIS,
+    THESIS_ANGLES,
+    THESIS_FROM_PLANT,
+    THESIS_POSITION,
+    THESIS_RATES,
+    THESIS_VELOCITY,
+    to_plant_order,
+    to_thesis_order,
+)
 from systems.sensors.altimeter import BarometerParams, UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.kinematics import rotation_matrix
 from systems.sensors.optic_flow import OpticFlowParams
 
-POS = slice(0, 3)
-VEL = slice(3, 6)
-ANG = slice(6, 9)
-RATE = slice(9, 12)
+# the thesis order (3.11) of `systems.state`, and the bias EKF's GPS bias
+POS = THESIS_POSITION
+VEL = THESIS_VELOCITY
+ANG = THESIS_ANGLES
+RATE = THESIS_RATES
 BIAS = slice(12, 15)
 
 BLOCK_SIZE = {"rpy": 3, "rates": 3, "flow": 2, "range": 1, "baro": 1,
               "gps": 3}
-
-# plant order [xi Phi xi_dot Phi_dot] <-> thesis order [xi xi_dot Phi Phi_dot]
-PLANT_FROM_THESIS = np.r_[0:3, 6:9, 3:6, 9:12]
-# the permutation is its own inverse
-THESIS_FROM_PLANT = np.r_[0:3, 6:9, 3:6, 9:12]
-
-
-def to_plant_order(chi: np.ndarray) -> np.ndarray:
-    """The 12-state in the plant's order from the thesis's (3.11) order."""
-    return chi[PLANT_FROM_THESIS]
-
-
-def to_thesis_order(x: np.ndarray) -> np.ndarray:
-    return x[THESIS_FROM_PLANT]
-
 
 @dataclass(frozen=True)
 class MeasurementNoise:
@@ -154,26 +150,26 @@ class FusionModel:
 
     def f(self, chi: np.ndarray, thrust: float, gamma: np.ndarray):
         dt, g = self.dt, self.gravity
-        phi, theta, psi = chi[6], chi[7], chi[8]
+        phi, theta, psi = chi[ANG]
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
         tm = thrust / self.mass
         out = chi.copy()
-        out[0:3] += dt * chi[3:6]
+        out[POS] += dt * chi[VEL]
         out[3] += dt * tm * (cp * st * cf + sp * sf)
         out[4] += dt * tm * (sp * st * cf - cp * sf)
         out[5] += dt * (tm * ct * cf - g)
-        out[6:9] += dt * chi[9:12]
-        out[9:12] += dt * gamma
+        out[ANG] += dt * chi[RATE]
+        out[RATE] += dt * gamma
         if self.has_bias:
-            out[12:15] *= self.bias_decay
+            out[BIAS] *= self.bias_decay
         return out
 
     def F(self, chi: np.ndarray, thrust: float) -> np.ndarray:
         """Jacobian A of (3.13) at ``chi``."""
         dt = self.dt
-        phi, theta, psi = chi[6], chi[7], chi[8]
+        phi, theta, psi = chi[ANG]
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
@@ -269,12 +265,12 @@ class FusionModel:
         H0, rows, m = self._template(tuple(blocks))
         H = H0.copy()
         z = np.empty(m)
-        phi, theta, psi = chi[6], chi[7], chi[8]
+        phi, theta, psi = chi[ANG]
         for b, row in rows.items():
             if b == "rpy":
-                z[row:row + 3] = chi[6:9]
+                z[row:row + 3] = chi[ANG]
             elif b == "rates":
-                z[row:row + 3] = chi[9:12]
+                z[row:row + 3] = chi[RATE]
             elif b == "flow":
                 self._flow(chi, z, H, row, phi, theta, psi)
             elif b == "range":
@@ -289,9 +285,9 @@ class FusionModel:
             elif b == "baro":
                 z[row] = chi[2]
             else:  # gps
-                z[row:row + 3] = chi[0:3]
+                z[row:row + 3] = chi[POS]
                 if self.has_bias:
-                    z[row:row + 3] += chi[12:15]
+                    z[row:row + 3] += chi[BIAS]
         return z, H
 
     @staticmethod
@@ -299,7 +295,7 @@ class FusionModel:
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
-        vx, vy, vz = chi[3], chi[4], chi[5]
+        vx, vy, vz = chi[VEL]
         # rows 0, 1 of R^T: R columns 0 and 1 of (1.5)
         r0 = (cp * ct, sp * ct, -st)
         r1 = (cp * st * sf - sp * cf, sp * st * sf + cp * cf, ct * sf)

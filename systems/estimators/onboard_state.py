@@ -19,6 +19,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems.state import RPY, RPY_RATES
+
 
 def onboard_state(estimate, imu_rpy, imu_euler_rates) -> np.ndarray:
     """The 12-state of the module docstring."""
@@ -26,9 +28,9 @@ def onboard_state(estimate, imu_rpy, imu_euler_rates) -> np.ndarray:
     rpy = np.asarray(imu_rpy, dtype=float)
     rates = np.asarray(imu_euler_rates, dtype=float)
     if np.isfinite(rpy).all():
-        x[3:6] = rpy
+        x[RPY] = rpy
     if np.isfinite(rates).all():
-        x[9:12] = rates
+        x[RPY_RATES] = rates
     return x
 
 
@@ -49,7 +51,7 @@ class OnboardState(LeafSystem):
         x[:] = self._est.Eval(context)
         rpy = self._rpy.Eval(context)
         if math.isfinite(rpy[0] + rpy[1] + rpy[2]):
-            x[3:6] = rpy
+            x[RPY] = rpy
         rates = self._rates.Eval(context)
         if math.isfinite(rates[0] + rates[1] + rates[2]):
-            x[9:12] = rates
+            x[RPY_RATES] = rates
