@@ -14,6 +14,8 @@ from pydrake.geometry import Box, Cylinder, Rgba, Sphere
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import LeafSystem
 
+from systems.state import PITCH, POSITION, ROLL, YAW
+
 
 class LiveDrone(LeafSystem):
     """Shows a primitive quadrotor at a 12-state in the live scene (30 Hz),
@@ -57,4 +59,4 @@ class LiveDrone(LeafSystem):
         x = self._state.Eval(context)
         if np.all(np.isfinite(x[:6])):
             self._meshcat.SetTransform(self.path, RigidTransform(
-                RollPitchYaw(x[3], x[4], x[5]), x[0:3]))
+                RollPitchYaw(x[ROLL], x[PITCH], x[YAW]), x[POSITION]))

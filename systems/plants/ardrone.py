@@ -45,6 +45,7 @@ from systems.plants.quadrotor import (
     body_array,
     rk4_step,
 )
+from systems.state import PITCH, PITCH_RATE, ROLL, ROLL_RATE, VZ, YAW_RATE, Z
 from systems.validation import require, require_positive
 
 
@@ -175,19 +176,20 @@ class ArDroneModel:
 
     def autopilot(self, state, command):
         """Thrust and body torques of the inner loops for a clipped command."""
-        phi, theta = state[3], state[4]
+        phi, theta = state[ROLL], state[PITCH]
         phi_d, theta_d, vz_d, r_d = command
-        ceiling = 2.0 * (self.params.altitude_max - state[2])
+        ceiling = 2.0 * (self.params.altitude_max - state[Z])
         if vz_d > ceiling:
             vz_d = ceiling
-        tau_phi = self._kp[0] * (phi_d - phi) - self._kd[0] * state[9]
-        tau_theta = self._kp[1] * (theta_d - theta) - self._kd[1] * state[10]
-        tau_psi = self._kr * (r_d - state[11])
+        tau_phi = self._kp[0] * (phi_d - phi) - self._kd[0] * state[ROLL_RATE]
+        tau_theta = (self._kp[1] * (theta_d - theta)
+                     - self._kd[1] * state[PITCH_RATE])
+        tau_psi = self._kr * (r_d - state[YAW_RATE])
         tilt = math.cos(phi) * math.cos(theta)
         if tilt < 0.2:
             tilt = 0.2
         p = self.params
-        thrust = p.mass * (p.gravity + self._kvz * (vz_d - state[8])) / tilt
+        thrust = p.mass * (p.gravity + self._kvz * (vz_d - state[VZ])) / tilt
         if thrust < 0.0:
             thrust = 0.0
         elif thrust > self._tmax:

@@ -37,6 +37,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
 
 from systems.plants.visuals import visual_instance
+from systems.state import PITCH, ROLL, X, Y, YAW, Z
 
 STATE_SIZE = 12
 
@@ -79,8 +80,9 @@ class DroneGeometry:
 def pose_from_state(state) -> RigidTransform:
     """X_WB from a 12-vector quadrotor state (position, then roll-pitch-yaw)."""
     return RigidTransform(
-        RollPitchYaw(float(state[3]), float(state[4]), float(state[5])),
-        [float(state[0]), float(state[1]), float(state[2])],
+        RollPitchYaw(float(state[ROLL]), float(state[PITCH]),
+                     float(state[YAW])),
+        [float(state[X]), float(state[Y]), float(state[Z])],
     )
 
 

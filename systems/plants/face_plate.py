@@ -29,6 +29,7 @@ from pydrake.systems.framework import LeafSystem
 
 from systems.plants.visuals import visual_instance
 from systems.plants.walker import FACE_BOX_FRACTION, face_texture
+from systems.state import PITCH, POSITION, ROLL, YAW
 from systems.validation import require
 
 FACE_PLATE_LABEL = 6  # render label of every face plate
@@ -63,8 +64,8 @@ class FacePlateParams:
 def face_plate_position(state, p_BF) -> np.ndarray:
     """p_WF (3) of the face centre for a carrier 12-state, (1.5)."""
     x = np.asarray(state, dtype=float)
-    R = RollPitchYaw(x[3], x[4], x[5]).ToRotationMatrix().matrix()
-    return x[0:3] + R @ np.asarray(p_BF, dtype=float)
+    R = RollPitchYaw(x[ROLL], x[PITCH], x[YAW]).ToRotationMatrix().matrix()
+    return x[POSITION] + R @ np.asarray(p_BF, dtype=float)
 
 
 def face_plate_pose(params: FacePlateParams) -> RigidTransform:

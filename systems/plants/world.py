@@ -50,6 +50,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.plants.visuals import visual_instance, write_png
+from systems.state import POSITION, VELOCITY, YAW
 from systems.validation import require
 
 # The clutter's shapes: 2-12 cm, six times as many per m^2 (about the
@@ -656,7 +657,7 @@ class WorldDistance(LeafSystem):
         held = [50.0, 50.0]  # before the first update (or the initial state)
         if initial_state is not None:
             x = [float(v) for v in initial_state]
-            held = [world.frontal_distance(x, x[5]),
+            held = [world.frontal_distance(x, x[YAW]),
                     world.wall_face_distance(x)]
         self._held = self.DeclareDiscreteState(BasicVector(held))
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
@@ -675,7 +676,7 @@ class WorldDistance(LeafSystem):
     def _update(self, context, discrete_state):
         x = self._state.Eval(context)
         discrete_state.get_mutable_vector(self._held).SetFromVector([
-            self._world.frontal_distance(x, float(x[5])),
+            self._world.frontal_distance(x, float(x[YAW])),
             self._world.wall_face_distance(x)])
 
 
@@ -722,10 +723,10 @@ class WorldClearance(LeafSystem):
         x = np.asarray(self._state.Eval(context), float)
         if not np.all(np.isfinite(x[:9])):
             return
-        all_ = float(self._world.clearance(x[:3], include_walls=True)[0])
-        obs = float(self._world.clearance(x[:3])[0])
-        v = x[6:9]
-        travel = (self._world.ray_distance(x[:3], v, self._max)
+        all_ = float(self._world.clearance(x[POSITION], include_walls=True)[0])
+        obs = float(self._world.clearance(x[POSITION])[0])
+        v = x[VELOCITY]
+        travel = (self._world.ray_distance(x[POSITION], v, self._max)
                   if np.linalg.norm(v) > 0.05 else self._max)
         discrete_state.get_mutable_vector(self._held).SetFromVector(
             [min(all_, self._max), min(obs, self._max), travel])

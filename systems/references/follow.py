@@ -22,6 +22,7 @@ from typing import Literal
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems.state import POSITION, VELOCITY, YAW, YAW_RATE
 from systems.validation import require
 
 
@@ -42,12 +43,12 @@ def follow_reference(leader_state, params: FollowParams) -> np.ndarray:
     """The 9-vector reference (p, v, a) of the follower."""
     x = np.asarray(leader_state, dtype=float)
     d = np.asarray(params.offset, dtype=float)
-    v = x[6:9].copy()
+    v = x[VELOCITY].copy()
     if params.frame == "heading":
-        c, s = math.cos(x[5]), math.sin(x[5])
+        c, s = math.cos(x[YAW]), math.sin(x[YAW])
         d = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]])
-        v += x[11] * np.array([-d[1], d[0], 0.0])  # psi_dot e_z x d
-    return np.concatenate((x[0:3] + d, v, np.zeros(3)))
+        v += x[YAW_RATE] * np.array([-d[1], d[0], 0.0])  # psi_dot e_z x d
+    return np.concatenate((x[POSITION] + d, v, np.zeros(3)))
 
 
 class FollowReference(LeafSystem):

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.state import POSITION, YAW
 from systems.validation import require
 
 
@@ -226,8 +227,8 @@ class ReferenceGovernor(LeafSystem):
         if moving:
             x = np.asarray(self._state.Eval(context), float)
             view = None
-            if math.hypot(v[0], v[1]) > 1e-3 and math.isfinite(x[5]):
-                view = math.remainder(math.atan2(v[1], v[0]) - x[5],
+            if math.hypot(v[0], v[1]) > 1e-3 and math.isfinite(x[YAW]):
+                view = math.remainder(math.atan2(v[1], v[0]) - x[YAW],
                                       2 * math.pi)
             distance = None
             if self._distance.HasValue(context) and (
@@ -235,7 +236,7 @@ class ReferenceGovernor(LeafSystem):
                     or self._valid.Eval(context)[0] > 0.5):
                 distance = float(self._distance.Eval(context)[0])
             p_ref = self._reference.evaluate(float(s))[0]
-            lag = float(np.linalg.norm(np.asarray(p_ref, float) - x[0:3]))
+            lag = float(np.linalg.norm(np.asarray(p_ref, float) - x[POSITION]))
             factors = pace_factors(p, map_ready=self._map_ready(context),
                                    view_angle=view, distance=distance,
                                    lag=lag)

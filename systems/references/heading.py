@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.state import POSITION, VX, VY
 from systems.validation import require
 
 
@@ -203,12 +204,12 @@ class TravelHeading(LeafSystem):
         x = self._state.Eval(context) if self._state.HasValue(context) \
             else None
         if x is not None:
-            speed = math.hypot(float(x[6]), float(x[7]))
+            speed = math.hypot(float(x[VX]), float(x[VY]))
         if context.get_time() >= p.start_time - 1e-9:
             ref = self._ref.Eval(context)
             target = travel_heading(ref, p.lookahead, p.min_speed)
             if x is not None:
-                chase = chase_heading(ref, x[0:3], p.chase_distance)
+                chase = chase_heading(ref, x[POSITION], p.chase_distance)
                 target = target if chase is None else chase
         psi, rate = heading_step(float(psi), float(rate), target, self._dt, p,
                                  rate_limit(p, speed))

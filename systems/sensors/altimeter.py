@@ -55,6 +55,7 @@ from systems.sensors.noise import (
     positive,
     random_walk_step_std,
 )
+from systems.state import PITCH, ROLL, Z
 from systems.validation import require
 
 
@@ -233,12 +234,12 @@ class UltrasonicAltimeter(_AltitudeSensor):
     def _measure(self, x, extra, k):
         if self.params.realistic:
             r, ok, lost = ultrasonic_reading(
-                float(x[2]), float(x[3]), float(x[4]),
+                float(x[Z]), float(x[ROLL]), float(x[PITCH]),
                 float(self.noise.row(k)[0]), self.uniforms.row(k),
                 bool(extra[0] > 0.5), self.params)
             return r, ok, [1.0 if lost else 0.0]
         r, ok = ultrasonic_range(
-            float(x[2]), float(x[3]), float(x[4]),
+            float(x[Z]), float(x[ROLL]), float(x[PITCH]),
             float(self.noise.row(k)[0]), self.params,
         )
         return r, ok, extra
@@ -274,7 +275,7 @@ class Barometer(_AltitudeSensor):
     def _measure(self, x, extra, k):
         n = self.noise.row(k)
         bias = self.bias_a * float(extra[0]) + self.bias_s * float(n[1])
-        z = float(x[2]) + bias + self.params.noise_std * float(n[0])
+        z = float(x[Z]) + bias + self.params.noise_std * float(n[0])
         if self.drift_s > 0.0:
             drift = float(extra[1]) + self.drift_s * float(
                 self.drift_noise.row(k)[0])

@@ -61,6 +61,7 @@ from systems.sensors.noise import (
     nonnegative,
     positive,
 )
+from systems.state import PITCH, ROLL, VELOCITY, X, Y, YAW, Z
 from systems.validation import require
 
 TEXTURE_STREAM = 404
@@ -138,9 +139,9 @@ class OpticFlowParams:
 
 def optic_flow_measurement(x, noise2, params: OpticFlowParams):
     """Body-frame (vx, vy) of the 12-state ``x`` plus ``std * noise2``."""
-    R = rotation_matrix(float(x[3]), float(x[4]), float(x[5]))
-    v_B = R.T @ x[6:9]
-    std = params.std_at(float(x[2]))
+    R = rotation_matrix(float(x[ROLL]), float(x[PITCH]), float(x[YAW]))
+    v_B = R.T @ x[VELOCITY]
+    std = params.std_at(float(x[Z]))
     return (v_B[0] + std * noise2[0], v_B[1] + std * noise2[1])
 
 
@@ -186,10 +187,10 @@ class OpticFlowModel:
     def valid(self, x) -> bool:
         """Whether the flow gives a measurement at state ``x``."""
         p = self.params
-        z = float(x[2])
+        z = float(x[Z])
         if z > p.max_height:
             return False
-        return not low_texture(float(x[0]), float(x[1]), p)
+        return not low_texture(float(x[X]), float(x[Y]), p)
 
     def step(self, x, bias, k):
         p = self.params
@@ -199,9 +200,9 @@ class OpticFlowModel:
         if not self.valid(x):
             return math.nan, math.nan, False, new_bias
         n = self.white.row(k)
-        R = rotation_matrix(float(x[3]), float(x[4]), float(x[5]))
-        v_B = R.T @ x[6:9]
-        z = float(x[2])
+        R = rotation_matrix(float(x[ROLL]), float(x[PITCH]), float(x[YAW]))
+        v_B = R.T @ x[VELOCITY]
+        z = float(x[Z])
         g = self.scale(z)
         std = p.std_at(z)
         return (g * v_B[0] + new_bias[0] + std * n[0],
