@@ -102,12 +102,12 @@ def _outdoor_controller() -> SlidingModeParams:
 
 
 def _fusion() -> FusionParams:
-    """The filters at 50 Hz: a quarter of the IMU's rate, each tick using
-    the latest IMU sample. (The thesis gives no rate; 100 Hz changes the
-    RMSEs by a few per cent and costs ~40 % more time, see the report.)
-    The take-off point is known to 5 cm (the drone starts on its pad): a
-    0.5 m prior made every filter's early NEES far below its band."""
-    return FusionParams(rate_hz=50.0, initial_position_std=0.05)
+    """The filters at 50 Hz (the library's 100 Hz serves the indoor loops,
+    `FusionParams`): a quarter of the IMU's rate, each tick using the
+    latest IMU sample. (The thesis gives no rate; 100 Hz changes the RMSEs
+    by a few per cent and costs ~40 % more time, see the report.) The
+    take-off point known to 5 cm is the library's default."""
+    return FusionParams(rate_hz=50.0)
 
 
 @dataclass(frozen=True)

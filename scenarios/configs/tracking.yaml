@@ -106,17 +106,17 @@ mocap:  # the sensors an estimator reads
 sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
   profile: thesis
 fusion:  # the estimator's rate, process noise, particles
-  rate_hz: 100.0  #  [Hz]
+  rate_hz: 100.0  # filter ticks per second, see the doc [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
-  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
-  position_noise_std: 0.02  # m/sqrt(s)
-  angle_noise_std: 0.02  # rad/sqrt(s)
+  accel_noise_std: 0.5  # the slow wind w/m [m/s^2/sqrt(Hz)]
+  angular_accel_noise_std: 1.6  # see the doc [rad/s^2/sqrt(Hz)]
+  position_noise_std: 0.02  # on the position rows [m/sqrt(s)]
+  angle_noise_std: 0.02  # on the attitude rows [rad/sqrt(s)]
   gps_between_fixes: dead_reckoning
-  initial_position_std: 0.5  # known take-off point
-  initial_velocity_std: 0.2
-  initial_angle_std: 0.05
-  initial_rate_std: 0.1
+  initial_position_std: 0.05  # known take-off point, see the doc [m]
+  initial_velocity_std: 0.2  # starting at rest [m/s]
+  initial_angle_std: 0.05  # level start, IMU attitude [rad]
+  initial_rate_std: 0.1  #  [rad/s]
 pf:  # the estimator's rate, process noise, particles
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th

@@ -65,11 +65,27 @@ from systems.sensors.noise import nonnegative, positive
 
 @dataclass(frozen=True)
 class FusionParams:
-    """Tuning shared by the three filters (process noise, initial spread).
+    """Tuning shared by the fusion filters (rate, process noise, initial
+    spread); every registered estimator of `blocks.estimators` reads it.
 
     Process noise is continuous white noise on the accelerations that the
     model (3.13) misses (the unknown wind w, the attitude loop); the
     measurement noise is not here: it comes from the sensor models.
+
+    ``rate_hz``: the thesis gives no filter rate. 100 Hz is the default
+    because the indoor loops (the PD (5.13) and the sliding mode on the
+    AR.Drone, 100 Hz, ch. 2.2.1) read the estimate at that rate: on
+    tracking (``estimator=ekf``, 60 s, seed 0) 50 Hz raised the RMSE from
+    2.24 to 2.54 cm and the position NEES from 3.61 (inside its band) to
+    4.81 (outside). gps-fusion runs 50 Hz instead (its ``fusion``
+    default, `scenarios.gps_fusion`: the RMSEs within a few per cent at
+    ~40 % less time).
+
+    ``initial_position_std``: 0.05 m, the take-off point known to 5 cm
+    (gps-fusion's pad; indoors the drone starts where the motion capture
+    or the reference puts it): a 0.5 m prior made every gps-fusion filter's
+    early NEES far below its band; on tracking 0.05 and 0.5 gave the same
+    metrics to four digits.
 
     ``angular_accel_noise_std``: Gamma_bar = tau/J (3.14) held over one
     filter step misses the attitude loop's torque changes inside the step
@@ -80,17 +96,18 @@ class FusionParams:
     NIS/dof 3.6); 1.6 brings it to ~1.
     """
 
-    rate_hz: float = 100.0
-    phase_s: float = 0.0025  # half an IMU period after the sensor ticks
-    accel_noise_std: float = 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-    angular_accel_noise_std: float = 1.6  # rad/s^2/sqrt(Hz), see the doc
-    position_noise_std: float = 0.02  # m/sqrt(s)
-    angle_noise_std: float = 0.02  # rad/sqrt(s)
+    rate_hz: float = 100.0  # filter ticks per second, see the doc [Hz]
+    phase_s: float = 0.0025  # half an IMU period after the sensor ticks [s]
+    accel_noise_std: float = 0.5  # the slow wind w/m [m/s^2/sqrt(Hz)]
+    angular_accel_noise_std: float = 1.6  # see the doc [rad/s^2/sqrt(Hz)]
+    position_noise_std: float = 0.02  # on the position rows [m/sqrt(s)]
+    angle_noise_std: float = 0.02  # on the attitude rows [rad/sqrt(s)]
+    # between GPS fixes: the (3.15) dead-reckoned pseudo-fix, or no update
     gps_between_fixes: Literal["dead_reckoning", "skip"] = "dead_reckoning"
-    initial_position_std: float = 0.5  # known take-off point
-    initial_velocity_std: float = 0.2
-    initial_angle_std: float = 0.05
-    initial_rate_std: float = 0.1
+    initial_position_std: float = 0.05  # known take-off point, see the doc [m]
+    initial_velocity_std: float = 0.2  # starting at rest [m/s]
+    initial_angle_std: float = 0.05  # level start, IMU attitude [rad]
+    initial_rate_std: float = 0.1  # [rad/s]
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)

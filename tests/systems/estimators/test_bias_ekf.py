@@ -38,9 +38,11 @@ def test_constant_gps_offset_is_absorbed_by_the_bias():
     bias_filter = dut.BiasExtendedKalmanFilter(
         model=dut.bias_model(MASS, G, J, 0.01, GPS),
         noise=sensor_noise(GPS.white_std), gps=GPS, initial_state=x0)
+    # a 0.5 m prior (the default's 5 cm slows the walk: 4.8 m in 30 s)
     plain = ExtendedKalmanFilter(model=model(),
                                  noise=sensor_noise(GPS.total_std),
-                                 params=FusionParams(), initial_state=x0)
+                                 params=FusionParams(initial_position_std=0.5),
+                                 initial_state=x0)
     out = {}
     for name, f in (("bias", bias_filter), ("plain", plain)):
         assert f.GetOutputPort("covariance").size() == 144  # kinematic
