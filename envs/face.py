@@ -45,6 +45,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.cameras import FORWARD_CAMERA
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import Z
 from systems.vision.face_detection import FaceDetectionParams
 
 
@@ -115,7 +116,7 @@ def build_face_env_diagram(params: FaceEnvParams, run_seed: int):
         luenberger=LuenbergerParams.from_bandwidth(p.altimeter.period,
                                                    p.luenberger_bandwidth),
         chebyshev=ChebyshevParams(rate=p.altimeter.rate_hz),
-        initial_altitude=x0[2], select="luenberger")
+        initial_altitude=x0[Z], select="luenberger")
     yaw = b.AddNamedSystem("imu_yaw", Demultiplexer([2, 1]))
     yaw_rate = b.AddNamedSystem("imu_yaw_rate", Demultiplexer([2, 1]))
     b.Connect(sensors["imu_rpy"], yaw.get_input_port())

@@ -37,6 +37,7 @@ from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.mocap import MocapParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.state import POSITION, REF_POSITION
 
 
 def _lemniscate() -> ReferenceConfig:
@@ -129,4 +130,4 @@ class TrackingEnv(DroneGymEnv):
     def _error(self, diagram, context) -> np.ndarray:
         x = self._output(diagram, "truth_state").Eval(context)
         r = self._output(diagram, "reference").Eval(context)
-        return x[:3] - r[:3]
+        return x[POSITION] - r[REF_POSITION]

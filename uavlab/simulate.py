@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 from pydrake.systems.analysis import Simulator
 
+from systems.state import PITCH, ROLL, X, Y, Z
+
 
 class SimulationStopped(RuntimeError):
     """A run stopped before its end; ``t`` is the last simulated time."""
@@ -95,14 +97,14 @@ def check_state(state, limits: TruthLimits = TruthLimits(),
     for i, v in enumerate(state):
         if not math.isfinite(v):
             return f"{name} {labels[i] if i < 12 else i} is {v}"
-    for i, label in ((3, "roll"), (4, "pitch")):
+    for i, label in ((ROLL, "roll"), (PITCH, "pitch")):
         if abs(state[i]) > limits.max_tilt:
             return (f"{name} {label} = {math.degrees(state[i]):.1f} deg, past "
                     f"{math.degrees(limits.max_tilt):.0f} deg")
-    if state[2] < limits.min_altitude:
-        return (f"{name} z = {state[2]:.3f} m: ground penetration (below "
+    if state[Z] < limits.min_altitude:
+        return (f"{name} z = {state[Z]:.3f} m: ground penetration (below "
                 f"{limits.min_altitude} m)")
-    if max(abs(state[0]), abs(state[1]), abs(state[2])) > limits.max_distance:
+    if max(abs(state[X]), abs(state[Y]), abs(state[Z])) > limits.max_distance:
         return f"{name} position beyond {limits.max_distance} m"
     return None
 
