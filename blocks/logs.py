@@ -16,16 +16,27 @@ from __future__ import annotations
 
 from pydrake.systems.primitives import Multiplexer
 
-STATE_SIGNALS = {"position": slice(0, 3), "rpy": slice(3, 6),
-                 "velocity": slice(6, 9), "angular_velocity": slice(9, 12)}
+from systems.state import (
+    POSITION,
+    REF_ACCELERATION,
+    REF_POSITION,
+    REF_VELOCITY,
+    RPY,
+    RPY_RATES,
+    VELOCITY,
+)
 
-ESTIMATE_SIGNALS = {"position": slice(0, 3), "rpy": slice(3, 6),
-                    "velocity": slice(6, 9), "euler_rates": slice(9, 12),
+STATE_SIGNALS = {"position": POSITION, "rpy": RPY, "velocity": VELOCITY,
+                 "angular_velocity": RPY_RATES}
+
+# the estimate (plant order), its state_std's first 9 entries, valid
+ESTIMATE_SIGNALS = {"position": POSITION, "rpy": RPY, "velocity": VELOCITY,
+                    "euler_rates": RPY_RATES,
                     "position_std": slice(12, 15), "rpy_std": slice(15, 18),
                     "velocity_std": slice(18, 21), "valid": 24}
 
-REFERENCE_SIGNALS = {"position": slice(0, 3), "velocity": slice(3, 6),
-                     "acceleration": slice(6, 9)}
+REFERENCE_SIGNALS = {"position": REF_POSITION, "velocity": REF_VELOCITY,
+                     "acceleration": REF_ACCELERATION}
 
 ARDRONE_COMMAND = ("phi_d", "theta_d", "zdot_d", "psidot_d")
 
