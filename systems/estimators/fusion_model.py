@@ -198,14 +198,14 @@ class FusionModel:
         ct, st = np.cos(theta), np.sin(theta)
         cp, sp = np.cos(psi), np.sin(psi)
         k = dt * thrust / self.mass
-        X[:, 0:3] += dt * X[:, 3:6]
+        X[:, POS] += dt * X[:, VEL]
         X[:, 3] += k * (cp * st * cf + sp * sf)
         X[:, 4] += k * (sp * st * cf - cp * sf)
         X[:, 5] += k * ct * cf - dt * g
-        X[:, 6:9] += dt * X[:, 9:12]
-        X[:, 9:12] += dt * gamma
+        X[:, ANG] += dt * X[:, RATE]
+        X[:, RATE] += dt * gamma
         if self.has_bias:
-            X[:, 12:15] *= self.bias_decay
+            X[:, BIAS] *= self.bias_decay
         return X
 
     def f_translational_batch(self, X: np.ndarray, thrust: float,
@@ -220,13 +220,13 @@ class FusionModel:
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
         k = dt * thrust / self.mass
-        X[:, 0:3] += dt * X[:, 3:6]
-        X[:, 3:6] += (k * (cp * st * cf + sp * sf),
+        X[:, POS] += dt * X[:, VEL]
+        X[:, VEL] += (k * (cp * st * cf + sp * sf),
                       k * (sp * st * cf - cp * sf),
                       k * ct * cf - dt * self.gravity)
-        X[:, 6:12] = attitude
+        X[:, ANG.start:RATE.stop] = attitude  # Phi, Phi_dot
         if self.has_bias:
-            X[:, 12:15] *= self.bias_decay
+            X[:, BIAS] *= self.bias_decay
         return X
 
     # --- measurements ----------------------------------------------------
@@ -245,15 +245,15 @@ class FusionModel:
                     raise ValueError(f"unknown measurement block {b!r}")
                 rows[b] = row
                 if b == "rpy":
-                    H[row:row + 3, 6:9] = np.eye(3)
+                    H[row:row + 3, ANG] = np.eye(3)
                 elif b == "rates":
-                    H[row:row + 3, 9:12] = np.eye(3)
+                    H[row:row + 3, RATE] = np.eye(3)
                 elif b == "baro":
                     H[row, 2] = 1.0
                 elif b == "gps":
-                    H[row:row + 3, 0:3] = np.eye(3)
+                    H[row:row + 3, POS] = np.eye(3)
                     if self.has_bias:
-                        H[row:row + 3, 12:15] = np.eye(3)
+                        H[row:row + 3, BIAS] = np.eye(3)
                 row += BLOCK_SIZE[b]
             H.flags.writeable = False
             t = (H, rows, m)
