@@ -119,13 +119,17 @@ class EstimatorEntry:
 
 
 ESTIMATORS: dict[str, EstimatorEntry] = {}
+# what scenarios feed back without a registered estimator
+RESERVED = ("truth", "slam", "visual_ekf")
 
 
 def register(name: str, entry: EstimatorEntry) -> EstimatorEntry:
-    """Adds ``entry`` to `ESTIMATORS` as ``name`` (ValueError when taken)."""
-    if name in ESTIMATORS or not name.isidentifier():
-        raise ValueError(f"estimator name {name!r} is taken or not an "
-                         f"identifier")
+    """Adds ``entry`` to `ESTIMATORS` as ``name`` (ValueError when taken,
+    `RESERVED` or not an identifier: it names a config value, a system
+    and a log group)."""
+    if name in ESTIMATORS or name in RESERVED or not name.isidentifier():
+        raise ValueError(f"estimator name {name!r} is taken, reserved or "
+                         f"not an identifier")
     ESTIMATORS[name] = entry
     return entry
 

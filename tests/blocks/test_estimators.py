@@ -168,8 +168,9 @@ def test_a_new_estimator_is_one_class_and_one_entry():
                            drone=ArDroneParams(), controller=PDGains(),
                            estimator="trusting_ekf")
         assert isinstance(h.estimator.system("estimator"), GpsTrustingEkf)
-        with pytest.raises(ValueError, match="taken"):
-            register("trusting_ekf", REGISTRY["trusting_ekf"])
+        for taken in ("trusting_ekf", "truth", "bad name"):
+            with pytest.raises(ValueError, match="taken"):
+                register(taken, REGISTRY["trusting_ekf"])
     finally:
         del REGISTRY["trusting_ekf"]
 
