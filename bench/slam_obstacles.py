@@ -4,7 +4,7 @@ open loop, in about a minute per setting.
 The cluttered world's contacts (``bench/cluttered.py``) mix the SLAM's
 mapping, its losses and the closed loop's chaos. This separates the first:
 ``record`` flies one cluttered seed on true feedback and a perfect map
-(``localization=truth``, ``avoidance.source=truth``, the travel heading: the
+(``estimator=truth``, ``avoidance.source=truth``, the travel heading: the
 flight does not depend on the SLAM) and keeps the frames the SLAM
 processed (`bench/slam_replay.py`'s recording) with the run's config and
 log; ``measure`` replays them through `MonocularSlam` with ``key=value``
@@ -46,7 +46,7 @@ from slam_replay import _params, _value  # noqa: E402
 from slam_replay import record as record_frames  # noqa: E402
 
 # the flight that does not depend on the SLAM (see the module doc)
-TRUTH_FLIGHT = ("world.layout=cluttered", "localization=truth",
+TRUTH_FLIGHT = ("world.layout=cluttered", "estimator=truth",
                 "avoidance.source=truth", "yaw.mode=travel")
 PHANTOM_SHORT, PHANTOM_WITHIN = 0.25, 1.5  # [m]
 NEAR, MISS_LONG = 1.2, 0.3  # [m]

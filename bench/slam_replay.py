@@ -18,7 +18,7 @@ repository root:
     python bench/slam_replay.py replay REC.npz [key=value ...]
 
 e.g. ``record /tmp/s2.npz --seed 2 --set world.layout=cluttered --set
-localization=truth --set avoidance.source=truth --set yaw.mode=travel``
+estimator=truth --set avoidance.source=truth --set yaw.mode=travel``
 (true feedback, so that the flight does not depend on the SLAM), then
 ``replay /tmp/s2.npz kf_pairing=nearest orb.detection=response``. A
 recording of 45 s at 15 Hz is ~150 MB.

@@ -290,7 +290,7 @@ def main() -> None:
     rtf = scenario_rtf(args.duration, [])
     print(f"collision-free, rendering + SLAM + EKF: {rtf:5.2f}x real time")
     rtf_truth = scenario_rtf(args.duration, [
-        "localization=truth", "avoidance.source=truth", "slam.enabled=false",
+        "estimator=truth", "avoidance.source=truth", "slam.enabled=false",
         "camera.render=false"])
     print(f"collision-free, true-distance path (no camera): {rtf_truth:5.1f}x"
           " real time")
