@@ -3,7 +3,7 @@
     python bench/consistency_tuning.py --seeds 0-9 [--duration 300] \
         [--kinds bias_ekf,pf_bias] [--set bias_ekf.position_noise_std=0.01]
 
-The filters that do not close the loop (with ``feedback=ekf``: the bias
+The filters that do not close the loop (with ``estimator=ekf``: the bias
 EKF, the PFs) do not change the flown path, so their inputs can be recorded
 once per seed and the numpy cores replayed with other parameters in
 seconds. ``record`` builds the gps-fusion diagram with the EKF alone (the
@@ -23,7 +23,7 @@ and the NIS per dof, also per measurement block (``--blocks``).
 Replaying the EKF with the defaults reproduces the in-loop EKF (``--check``
 compares it with the recorded EKF estimate: 0 difference).
 
-Measured (300 s, feedback=ekf, the defaults of this commit; band: the
+Measured (300 s, estimator=ekf, the defaults of this commit; band: the
 20-run Monte-Carlo band chi2(60)/20 = [2.02, 4.16] of the seed-averaged
 time-mean NEES):
 
@@ -125,7 +125,7 @@ def _ekf_only(c):
 
 def record(seed: int, duration: float, cache: Path) -> np.ndarray:
     """The tap's rows (ticks x WIDTH) of gps-fusion seed ``seed``
-    (feedback=ekf, the scenario's defaults), cached."""
+    (estimator=ekf, the scenario's defaults), cached."""
     path = cache / f"{seed}_{duration:g}.npz"
     if path.exists():
         return np.load(path)["rows"]

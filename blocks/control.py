@@ -18,6 +18,7 @@ from systems.controllers.sliding_mode import (
     SlidingModeParams,
 )
 from systems.references import ReferenceConfig, ReferenceSource, make_reference
+from systems.state import POSITION, YAW
 
 from blocks.block import Block
 
@@ -30,8 +31,8 @@ def add_reference(builder, config: ReferenceConfig, *, yaw: float = 0.0,
     ref = make_reference(config)
     source = builder.AddNamedSystem(name, ReferenceSource(ref))
     x0 = np.zeros(12)
-    x0[0:3] = ref.evaluate(0.0)[0]
-    x0[5] = yaw
+    x0[POSITION] = ref.evaluate(0.0)[0]
+    x0[YAW] = yaw
     return Block(systems={"reference": source},
                  outputs={"reference": source.GetOutputPort("reference")},
                  params={"initial_state": x0, "path": ref})

@@ -2,9 +2,10 @@
 reads, and the estimators added from it, their inputs checked first.
 
 ``apply_fusion_estimators(builder, config, ("ekf", "pf"), sources, ...)``
-adds one estimator per name (`blocks.estimators.add_fusion_estimator`),
-each wired by signal name to ``sources`` (a vehicle `Block` merged with a
-position source). A signal an estimator cannot run without that no block
+adds one registered estimator per name (`blocks.estimators.ESTIMATORS`,
+the one place the names live; `add_fusion_estimator`), each wired by
+signal name to ``sources`` (a vehicle `Block` merged with a position
+source). A signal an estimator cannot run without that no block
 provides is one line naming it and the block that provides it
 (`blocks.wiring.require_signals`), never a ``KeyError`` from deep inside.
 """
@@ -21,11 +22,6 @@ from blocks.block import Block, Section
 from blocks import estimators as _estimators
 from blocks.estimators import RigidBody, add_fusion_estimator
 from blocks.wiring import CompositionError, require_signals
-
-# what every 12-state fusion estimator reads (its REQUIRED_INPUTS) and the
-# prediction's input (3.13)
-ESTIMATOR_INPUTS = ("imu_rpy", "imu_euler_rates", "optic_flow", "altitude",
-                    "position_fix", "position_fix_valid")
 
 
 @dataclass(frozen=True)
@@ -47,24 +43,24 @@ def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
                             Block, *, body: RigidBody, initial_state,
                             run_seed: int, assume_hover_thrust: bool = False
                             ) -> dict[str, Block]:
-    """One estimator per name in ``kinds`` (system and name the same),
-    in that order; returns name -> estimator `Block`. An unknown name is
-    a `CompositionError` naming the known ones.
+    """One registered estimator per name in ``kinds`` (system and name
+    the same), in that order; returns name -> estimator `Block`. An
+    unregistered name is a `CompositionError` naming the registered ones.
 
-    ``sources`` must provide `ESTIMATOR_INPUTS` and ``thrust_torque`` (a
+    ``sources`` must provide the estimator's inputs (its entry's
+    ``inputs``, the class's ``REQUIRED_INPUTS``) and ``thrust_torque`` (a
     vehicle block gives it): the prediction (3.13) integrates the applied
     thrust and torques. ``assume_hover_thrust=True`` leaves it out on
     purpose: the filter then predicts with hover thrust and no torque.
     """
-    needed = ESTIMATOR_INPUTS + (() if assume_hover_thrust
-                                 else ("thrust_torque",))
+    thrust = () if assume_hover_thrust else ("thrust_torque",)
     for kind in kinds:
-        known = _estimators.FUSION_ESTIMATORS  # read now: benches add some
-        if kind not in known:
+        entry = _estimators.ESTIMATORS.get(kind)  # read now: benches add
+        if entry is None:
             raise CompositionError(
-                f"no estimator '{kind}'; the fusion estimators are "
-                f"{'|'.join(known)}")
-        require_signals(sources, needed, f"estimator '{kind}'")
+                f"no estimator '{kind}'; the registered estimators are "
+                f"{'|'.join(_estimators.estimator_names())}")
+        require_signals(sources, entry.inputs + thrust, f"estimator '{kind}'")
     return {kind: add_fusion_estimator(
         builder, kind, sources, body=body, initial_state=initial_state,
         run_seed=run_seed, fusion=config.fusion, pf=config.pf,

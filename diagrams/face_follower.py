@@ -55,6 +55,7 @@ from systems.estimators.luenberger import LuenbergerParams
 from systems.plants.ardrone import ArDrone
 from systems.plants.walker import WalkerParams, add_room_renderer, add_walker
 from systems.sensors.cameras import CameraParams
+from systems.state import Z
 from systems.vision.face_detection import FaceDetectionParams
 
 
@@ -115,7 +116,7 @@ def build_face_follower(*, walker: WalkerParams, lighting: float,
     sensors = drone
     altitude = add_altitude_rate_estimators(
         b, sensors["altitude"], luenberger=luenberger, chebyshev=chebyshev,
-        initial_altitude=x0[2], select=altitude_rate)
+        initial_altitude=x0[Z], select=altitude_rate)
 
     controller = b.AddNamedSystem("controller",
                                   FaceFollowingController(control))

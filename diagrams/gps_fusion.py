@@ -1,20 +1,21 @@
-"""The `gps-fusion` diagram (ch. 3): spiral under wind, three estimators.
+"""The `gps-fusion` diagram (ch. 3): spiral under wind, every estimator.
 
     reference --> SlidingMode --attitude_setpoint--> AttitudePD --> Quadrotor
-                    ^  (feedback: ekf | pf | bias_ekf | truth)        |  ^
+                    ^  (estimator: ekf | bias_ekf | pf | ... | truth) |  ^
                     |                                                 |  wind
-       EKF, bias EKF, PF <-- inertial block (IMU, flow, sonar, baro) <-+
+  every estimator <-- inertial block (IMU, flow, sonar, baro) <-+
                          <-- GPS block (receiver -> dropout) <---------+
 
 Built from `blocks`, each block reading its own section of
-`GpsFusionDiagramConfig`: all the estimators read the same sensor outputs,
-so they are compared on identical data; the one named by ``feedback``
-closes the sliding-mode loop. A second, open-loop ("shadow") sliding-mode
+`GpsFusionDiagramConfig`: every registered estimator (`blocks.estimators`,
+or those named by ``estimators``) reads the same sensor outputs, so they
+are compared on identical data; the one named by ``estimator`` closes
+the sliding-mode loop. A second, open-loop ("shadow") sliding-mode
 controller with the other law reads the same estimate, so the chattering of
 twisting and super-twisting is measured on the same input. The embedded
 attitude/altitude PD runs on the sensors (`OnboardState`: attitude and
 rates from the IMU, position and velocity from the feedback estimate, whose
-altitude holds the ultrasonic and barometer); only ``feedback="truth"``
+altitude holds the ultrasonic and barometer); only ``estimator="truth"``
 gives it the true state.
 """
 
@@ -22,12 +23,11 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Literal
 
 from blocks import Block
 from blocks.block import RunConfig
 from blocks.control import add_reference, add_sliding_mode
-from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.estimators import RigidBody, estimator_choice, estimator_names
 from blocks.fusion import FusionConfig, apply_fusion_estimators
 from blocks.sensors import GpsConfig, InertialSensorsConfig, apply_gps
 from blocks.vehicles import (
@@ -43,8 +43,10 @@ from systems.controllers.sliding_mode import (
 from systems.estimators.fusion_system import FusionParams
 from systems.references import ReferenceConfig, ReferenceSource
 from systems.sensors.altimeter import BarometerParams
+from systems.validation import require
 
-ESTIMATORS = FUSION_ESTIMATORS  # the estimators added, in this order
+# the estimate closing the loop: truth or any registered estimator
+EstimatorChoice = estimator_choice("truth")
 
 
 def _spiral() -> ReferenceConfig:
@@ -54,29 +56,35 @@ def _spiral() -> ReferenceConfig:
 
 
 def _fusion() -> FusionParams:
-    """The filters at 50 Hz: a quarter of the IMU's rate, each tick using
-    the latest IMU sample. (The thesis gives no rate; 100 Hz changes the
-    RMSEs by a few per cent and costs ~40 % more time, see the report.)
-    The take-off point is known to 5 cm (the drone starts on its pad): a
-    0.5 m prior made every filter's early NEES far below its band."""
-    return FusionParams(rate_hz=50.0, initial_position_std=0.05)
+    """The filters at 50 Hz (the library's 100 Hz serves the indoor loops,
+    `FusionParams`): a quarter of the IMU's rate, each tick using the
+    latest IMU sample. (The thesis gives no rate; 100 Hz changes the RMSEs
+    by a few per cent and costs ~40 % more time, see the report.) The
+    take-off point known to 5 cm is the library's default."""
+    return FusionParams(rate_hz=50.0)
 
 
 @dataclass(frozen=True)
 class GpsFusionLoopConfig(RunConfig):
     """The loop's own section.
 
-    feedback: the estimate closing the sliding-mode loop.
+    estimator: the estimate closing the sliding-mode loop: ``truth`` or a
+        registered estimator.
     reference: the spiral (ch. 3.2.2).
     controller: sliding-mode law and gains (``controller.law``);
         `blocks.vehicles.outdoor_sliding_mode` (k2 = 3, the altitude held
         by the embedded PD: ``vertical = "external"``).
     """
 
-    feedback: Literal["ekf", "pf", "bias_ekf", "pf_bias", "truth"] = "ekf"
+    estimator: EstimatorChoice = "ekf"
     reference: ReferenceConfig = field(default_factory=_spiral)
     controller: SlidingModeParams = field(
         default_factory=outdoor_sliding_mode)
+
+    def check(self):
+        allowed = ("truth",) + estimator_names()
+        require(self.estimator in allowed, "estimator",
+                f"must be one of {'|'.join(allowed)}")
 
 
 @dataclass(frozen=True)
@@ -109,9 +117,16 @@ class GpsFusionHandles:
 
 def build_gps_fusion(config: GpsFusionDiagramConfig,
                      estimators=None) -> GpsFusionHandles:
-    """Adds and wires every system (``estimators``: the names to add,
-    default `ESTIMATORS`); every noise source seeded from ``config.seed``."""
+    """Adds and wires every system; every noise source seeded from
+    ``config.seed``.
+
+    ``config.estimator``: the one closing the loop (a registered name or
+    ``truth``); ``estimators``: those run side by side (default: every
+    registered one; the feedback estimator is always among them)."""
     c, b = config, Builder()
+    names = estimator_names() if estimators is None else tuple(estimators)
+    if c.estimator != "truth" and c.estimator not in names:
+        names += (c.estimator,)
     ref = add_reference(b, c.reference, yaw=c.controller.yaw_d)
     x0 = ref.params["initial_state"]
     vehicle = add_outdoor_quadrotor(b, c, initial_state=x0, run_seed=c.seed,
@@ -119,10 +134,10 @@ def build_gps_fusion(config: GpsFusionDiagramConfig,
     sensors = vehicle.merged(apply_gps(b, c, vehicle["state"],
                                        run_seed=c.seed))
     ests = apply_fusion_estimators(
-        b, c, ESTIMATORS if estimators is None else estimators, sensors,
+        b, c, names, sensors,
         body=RigidBody.of(c.quadrotor), initial_state=x0, run_seed=c.seed)
-    fb = (None if c.feedback == "truth"
-          else ests[c.feedback]["estimated_state"])
+    fb = (None if c.estimator == "truth"
+          else ests[c.estimator]["estimated_state"])
     other = "super_twisting" if c.controller.law == "twisting" else "twisting"
     smc, shadow = (add_sliding_mode(
         b, p, feedback=vehicle["state"] if fb is None else fb,

@@ -10,7 +10,7 @@ The controller sees the quadrotor's state (true or estimated) and the
 reference only; the swing is an output of the plant for the log, never a
 controller input.
 
-``localization`` other than ``truth`` puts the visual chain of ch. 4.3.2
+``estimator`` other than ``truth`` puts the visual chain of ch. 4.3.2
 around the flight, as the thesis flew it (`blocks.visual`): the textured
 room of :mod:`systems.plants.world` around the square, the forward camera
 on the drone, the monocular SLAM and the visual EKF fusing it with the
@@ -31,7 +31,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from blocks import Block
 from blocks.wiring import Builder
-from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.estimators import RigidBody, check_estimator
 from blocks.fusion import FusionConfig, apply_fusion_estimators
 from blocks.sensors import InertialSensorsConfig, apply_inertial_sensors
 from blocks.visual import (
@@ -57,9 +57,10 @@ from systems.plants.cable_payload import (
 )
 from systems.plants.drone_geometry import add_drone_geometry
 from systems.references import ReferenceSource
+from systems.state import POSITION
 
 CONTROLLERS = ("ida_pbc", "baseline", "swing_free_3d")
-LOCALIZATIONS = ("truth", "slam") + FUSION_ESTIMATORS
+SOURCES = ("truth", "slam")  # the feedback choices beside the estimators
 
 
 @dataclass
@@ -93,7 +94,7 @@ def build_payload_transport(
         *, reference, plant: CablePayloadParams, controller: str,
         ida_pbc: IdaPbcParams, baseline: PayloadBaselineParams,
         swing_free_3d: SwingFree3dParams, time_step: float = 0.0,
-        localization: str = "truth", room: RoomParams = RoomParams(),
+        estimator: str = "truth", room: RoomParams = RoomParams(),
         room_centre=(0.0, 0.0),
         camera: ForwardCameraParams = ForwardCameraParams(),
         visual: VisualLocalizationParams = VisualLocalizationParams(),
@@ -103,27 +104,26 @@ def build_payload_transport(
     """``reference``: an object with ``evaluate(t) -> (p, v, a)`` (the
     square of :mod:`systems.references.waypoints`). The drone starts
     hovering at the reference's start with the load hanging at rest.
-    ``localization``: truth | slam | ekf | pf | bias_ekf (see the module
+    ``estimator``: truth | slam | a registered estimator (see the module
     doc); ``room`` (centred on ``room_centre``, front wall along +x),
     ``camera``, ``visual``, ``sensors`` (the inertial sensors' section)
     and ``estimators`` (the fusion estimators' section) are the
-    localization chain's, unused with ``truth``. Every noise source is seeded from ``seed``."""
-    if localization not in LOCALIZATIONS:
-        raise ValueError(f"localization must be one of "
-                         f"{'|'.join(LOCALIZATIONS)}, got {localization!r}")
+    localization chain's, unused with ``truth``. Every noise source is
+    seeded from ``seed``."""
+    check_estimator(estimator, *SOURCES)
     builder = Builder()
     source = builder.AddNamedSystem("reference", ReferenceSource(reference))
     handles = AddCablePayloadQuadrotor(builder, plant, time_step=time_step,
-                                       visuals=localization == "truth")
+                                       visuals=estimator == "truth")
     law = builder.AddNamedSystem(
         "controller", make_controller(controller, plant=plant,
                                       ida_pbc=ida_pbc, baseline=baseline,
                                       swing_free_3d=swing_free_3d))
     x0 = np.zeros(12)
-    x0[:3] = reference.evaluate(0.0)[0]
+    x0[POSITION] = reference.evaluate(0.0)[0]
     h = PayloadTransportHandles(builder, handles, law, source, x0,
                                 feedback=handles.state_output)
-    if localization != "truth":
+    if estimator != "truth":
         state = handles.state_output
         add_room(handles.scene_graph, room, centre=room_centre)
         drone = add_drone_geometry(builder, handles.scene_graph, state)
@@ -135,15 +135,15 @@ def build_payload_transport(
             camera=camera, visual=visual)
         h.estimators["visual_ekf"] = h.visual
         h.feedback = h.visual["estimated_state"]
-    if localization in FUSION_ESTIMATORS:
+    if estimator not in SOURCES:
         sources = h.inertial.merged(h.visual)
         sources.outputs["thrust_torque"] = law.GetOutputPort("thrust_torque")
         body = RigidBody(mass=plant.total_mass, gravity=plant.gravity,
                          inertia=tuple(plant.inertia))
         h.estimators.update(apply_fusion_estimators(
-            builder, estimators, (localization,), sources, body=body,
+            builder, estimators, (estimator,), sources, body=body,
             initial_state=x0, run_seed=seed))
-        h.feedback = h.estimators[localization]["estimated_state"]
+        h.feedback = h.estimators[estimator]["estimated_state"]
     builder.Connect(source.GetOutputPort("reference"),
                     law.GetInputPort("reference"))
     builder.Connect(h.feedback, law.GetInputPort("state"))

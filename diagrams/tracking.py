@@ -4,10 +4,10 @@
                                          ^                             |
                                          +--- state or estimate -------+
 
-``feedback="truth"``: the true state closes the loop (5.13)-(5.15), the
-AR.Drone's autopilot inside the plant. Any fusion estimator of
-`blocks.estimators` (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) can close
-it instead, fed by the vehicle's inertial sensors (IMU, optic flow,
+``estimator="truth"``: the true state closes the loop (5.13)-(5.15), the
+AR.Drone's autopilot inside the plant. Any registered estimator of
+`blocks.estimators` (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``, ...) can
+close it instead, fed by the vehicle's inertial sensors (IMU, optic flow,
 ultrasonic), the motion-capture stream of 2.3 as its position fix and the
 autopilot's ``thrust_torque``. Each block reads its own section of
 `TrackingDiagramConfig`.
@@ -21,7 +21,7 @@ import numpy as np
 
 from blocks.block import Block, RunConfig
 from blocks.control import add_pd_position, add_reference
-from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.estimators import RigidBody, estimator_choice, estimator_names
 from blocks.fusion import FusionConfig, apply_fusion_estimators
 from blocks.sensors import (
     InertialSensorsConfig,
@@ -33,9 +33,11 @@ from blocks.wiring import Builder
 from systems.controllers.pd import PDGains, PDPositionController
 from systems.plants.ardrone import ArDrone
 from systems.references import ReferenceConfig, ReferenceSource
+from systems.state import POSITION
 from systems.validation import require
 
-FEEDBACKS = ("truth",) + FUSION_ESTIMATORS
+# the estimator the PD flies on: truth or any registered one
+EstimatorChoice = estimator_choice("truth")
 
 
 def _lemniscate() -> ReferenceConfig:
@@ -48,18 +50,20 @@ def _lemniscate() -> ReferenceConfig:
 class TrackingLoopConfig(RunConfig):
     """The loop's own section.
 
-    feedback: what closes the PD loop: ``truth`` or a fusion estimator.
+    estimator: what closes the PD loop: ``truth`` or a registered
+        estimator.
     reference: the path (``reference.shape=circle|lemniscate``, ...).
     controller: PD gains (5.13)-(5.15) (system ``pd_controller``).
     """
 
-    feedback: str = "truth"
+    estimator: EstimatorChoice = "truth"
     reference: ReferenceConfig = field(default_factory=_lemniscate)
     controller: PDGains = field(default_factory=PDGains)
 
     def check(self):
-        require(self.feedback in FEEDBACKS, "feedback",
-                f"must be one of {'|'.join(FEEDBACKS)}")
+        allowed = ("truth",) + estimator_names()
+        require(self.estimator in allowed, "estimator",
+                f"must be one of {'|'.join(allowed)}")
 
 
 @dataclass(frozen=True)
@@ -85,17 +89,18 @@ def initial_state_at(reference) -> np.ndarray:
     """Hovering at the reference's start point, level, at rest."""
     p, _, _ = reference.evaluate(0.0)
     x0 = np.zeros(12)
-    x0[:3] = p
+    x0[POSITION] = p
     return x0
 
 
 def build_tracking(config: TrackingDiagramConfig) -> TrackingHandles:
     """Adds the systems to a new builder and wires them; the sensors and the
-    estimator only when ``feedback`` names an estimator."""
+    estimator only when ``estimator`` names a registered one (not
+    ``truth``)."""
     c, b = config, Builder()
     ref = add_reference(b, c.reference)
     x0 = ref.params["initial_state"]
-    closed = c.feedback != "truth"
+    closed = c.estimator != "truth"
     drone = add_ardrone(b, c, initial_state=x0, run_seed=c.seed,
                         sensors=c if closed else None)
     h = TrackingHandles(b, drone.system("plant"), None,
@@ -104,8 +109,8 @@ def build_tracking(config: TrackingDiagramConfig) -> TrackingHandles:
         h.sensors = drone.merged(apply_motion_capture(
             b, c, drone["state"], run_seed=c.seed))
         h.estimator = apply_fusion_estimators(
-            b, c, (c.feedback,), h.sensors, body=RigidBody.of(c.ardrone),
-            initial_state=x0, run_seed=c.seed)[c.feedback]
+            b, c, (c.estimator,), h.sensors, body=RigidBody.of(c.ardrone),
+            initial_state=x0, run_seed=c.seed)[c.estimator]
         h.feedback = h.estimator["estimated_state"]
     pd = add_pd_position(b, c.controller, feedback=h.feedback,
                          reference=ref["reference"])

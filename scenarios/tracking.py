@@ -2,7 +2,7 @@
 
 The drone's internal autopilot tracks ``[phi_d, theta_d, zdot_d, psidot_d]``
 computed at 100 Hz by the PD position loop (5.13)-(5.15) on true state
-feedback; ``--set feedback=ekf|bias_ekf|pf`` closes it on a chapter-3
+feedback; ``--set estimator=ekf|bias_ekf|pf|pf_bias`` closes it on a chapter-3
 fusion estimator instead (IMU, optic flow, ultrasonic and the Optitrack
 stream of 2.3). ``--set reference.shape=circle|lemniscate`` picks the path.
 This module is the template for the other scenarios (see BUILD.md).
@@ -45,10 +45,11 @@ class TrackingConfig(TrackingDiagramConfig):
     (`diagrams.tracking.TrackingDiagramConfig`) and the run's own.
 
     duration: simulated seconds.
-    seed: seeds the sensors and the estimator (``feedback`` other than
+    seed: seeds the sensors and the estimator (``estimator`` other than
         ``truth``); the truth-feedback run is deterministic.
-    feedback: what closes the PD loop: ``truth`` or a fusion estimator
-        (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) on the sensors below.
+    estimator: what closes the PD loop: ``truth`` or a registered
+        estimator (``ekf``, ``bias_ekf``, ``pf``, ``pf_bias``) on the
+        sensors below.
     reference: the path (``reference.shape=circle|lemniscate``, size,
         radius, period, altitude).
     ardrone: the AR.Drone's body, firmware limits and autopilot.
@@ -57,7 +58,7 @@ class TrackingConfig(TrackingDiagramConfig):
         estimator reads; ``sensors.profile=realistic`` turns on their
         realistic errors.
     fusion, pf: the estimator's rate, process noise, particles.
-    bias_ekf: the bias EKF's own process noise (``feedback=bias_ekf``).
+    bias_ekf: the bias EKF's own process noise (``estimator=bias_ekf``).
     log_period: truth/reference logging period [s].
     settle_time: the first seconds excluded from the tracking metrics [s].
     """
@@ -94,7 +95,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
             command_port=h.drone.GetInputPort("command"),
             gains=config.controller, replaces=command_port,
             truth_port=h.drone.GetOutputPort("state"),
-            title=f"tracking: {c.reference.shape}, feedback {c.feedback}",
+            title=f"tracking: {c.reference.shape}, feedback {c.estimator}",
             duration=c.duration, thesis="ch. 4.5.1, 5.4: PD (5.13)-(5.15)")
         reference_port, command_port = (station.reference_port,
                                         station.command_port)
@@ -106,7 +107,7 @@ def build(config: TrackingConfig, session) -> BuiltRun:
     log_reference(rec, reference_port, config.log_period)
     log_command(rec, command_port, ARDRONE_COMMAND, config.controller.period)
     if h.estimator is not None:
-        log_estimate(h.builder, rec, config.feedback, h.estimator,
+        log_estimate(h.builder, rec, config.estimator, h.estimator,
                      config.log_period)
     diagram = h.builder.Build()
     return BuiltRun(diagram, rec, check=truth_check(h.drone), handles=h,
@@ -319,7 +320,7 @@ SCENARIO = Scenario(
     thesis_reference="ch. 4.5.1, 5.4",
     min_duration=phases_duration,
     # truth feedback reads no sensor: the seed moves nothing
-    randomness=lambda config: config.feedback != "truth",
+    randomness=lambda config: config.estimator != "truth",
     shared_plots=True,  # figures only: drawn by two processes
 )
 if __name__ == "__main__":  # ``python -m scenarios.<name>``

@@ -52,24 +52,24 @@ expansion, is seen from both sides and triangulated; the heading follows
 the lemniscate itself); off by default. The heading is logged as
 ``heading/*``.
 
-``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
-feedback: the fused visual-inertial estimate (the visual EKF), the true
-state, or a chapter-3 filter (EKF (3.5)-(3.15), particle filter
-(3.16)-(3.23), GPS-bias EKF) on the IMU, optic flow, ultrasonic and the
-AR.Drone's thrust with the visual EKF's metric position as its position
-fix (`blocks.visual`, `blocks.estimators`); ``--set
-avoidance.source=map|truth`` where d comes from (the sparse map, or the
-room's exact geometry); ``--set avoidance.repulsion.enabled=false`` flies
-without avoidance.
+``--set estimator=slam|truth|ekf|bias_ekf|pf|pf_bias`` selects the
+controller's feedback: the fused visual-inertial estimate (the visual EKF),
+the true state, or a registered chapter-3 filter (`blocks.estimators`: EKF
+(3.5)-(3.15), bias EKF, particle filter (3.16)-(3.23), bias PF) on the
+IMU, optic flow, ultrasonic and the AR.Drone's thrust with the visual
+EKF's metric position as its position fix (`blocks.visual`,
+`blocks.estimators`); ``--set avoidance.source=map|truth`` where d comes
+from (the sparse map, or the room's exact geometry); ``--set
+avoidance.repulsion.enabled=false`` flies without avoidance.
 
 Log groups: ``truth/*`` (position, rpy, velocity, angular_velocity; 100 Hz),
 ``reference/*`` (position, velocity, acceleration), ``command/*`` (phi_d,
 theta_d, zdot_d, psidot_d, Fig. 4-8), ``avoidance/repulsive_force``,
 ``obstacle/*`` (distance_estimate, valid, distance_true,
 wall_distance; 30 Hz), ``feedback/*`` (the estimate fed to the controller,
-unless localization=truth), ``<estimator>/*`` for every estimator
+unless estimator=truth), ``<estimator>/*`` for every estimator
 (`blocks.logs.log_estimate`: ``visual_ekf`` with the SLAM, and the fusion
-filter named by ``localization``: position, rpy, velocity, euler_rates,
+filter named by ``estimator``: position, rpy, velocity, euler_rates,
 their std and valid; 100 Hz), and
 with SLAM: ``slam/*`` (30 Hz: ``position`` metric and fused, ``rpy``,
 ``velocity``, ``position_std``, ``tracking`` 0/1, ``scale`` m per map unit,

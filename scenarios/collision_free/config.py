@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from blocks.block import RunConfig
+from blocks.estimators import estimator_choice
 from blocks.fusion import FusionConfig
 from blocks.sensors import InertialSensorsConfig
 from blocks.vehicles import ArDroneConfig
@@ -227,7 +228,7 @@ def _turning_slam() -> MonocularSlamParams:
 class SlamConfig(VisualLocalizationParams):
     """The visual chain of 4.2 (`blocks.visual`: SLAM rate, SLAM and visual
     EKF settings) and whether it runs (``enabled``; with
-    localization=truth and avoidance.source=truth it only feeds the log);
+    estimator=truth and avoidance.source=truth it only feeds the log);
     ``slam``: `_turning_slam`'s settings."""
 
     slam: MonocularSlamParams = field(default_factory=_turning_slam)
@@ -253,6 +254,10 @@ def _ardrone_controller() -> SlidingModeParams:
         mass=ArDroneParams().mass, max_tilt=ArDroneParams().euler_angle_max)
 
 
+# the controller's feedback: the visual EKF, truth or any registered estimator
+EstimatorChoice = estimator_choice("slam", "truth")
+
+
 @dataclass(frozen=True)
 class CollisionFreeConfig(FusionConfig, InertialSensorsConfig, ArDroneConfig,
                           RunConfig):
@@ -260,15 +265,16 @@ class CollisionFreeConfig(FusionConfig, InertialSensorsConfig, ArDroneConfig,
     inertial sensors' and the fusion filters' sections (`blocks.vehicles`,
     `blocks.sensors`, `blocks.fusion`) and the experiment's own fields.
 
-    localization: the controller's feedback: slam (the visual EKF), truth,
-        or a chapter-3 fusion filter (ekf | pf | bias_ekf) on the IMU,
-        optic flow, ultrasonic, the AR.Drone's thrust and the visual EKF's
-        position as its position fix.
+    estimator: the controller's feedback: slam (the visual EKF), truth,
+        or a registered chapter-3 fusion filter (ekf | bias_ekf | pf |
+        pf_bias, `blocks.estimators`) on the IMU, optic flow, ultrasonic,
+        the AR.Drone's thrust and the visual EKF's position as its
+        position fix.
     ardrone: the AR.Drone's body, firmware limits and autopilot.
     imu, optic_flow, ultrasonic, barometer, sensors: the inertial sensors
         of the visual EKF (and of the fusion filter).
-    fusion, pf, bias_ekf: the fusion filter's tuning
-        (localization=ekf|pf|bias_ekf).
+    fusion, pf, bias_ekf: the fusion filter's tuning (estimator other
+        than slam and truth).
     world: the room; ``world.layout=cluttered`` adds seeded boxes and poles
         around and across the lemniscate, placed from the run's seed
         (`blocks.visual.room_clutter_seed`: stream 11 of `blocks.seeding`).
@@ -293,7 +299,7 @@ class CollisionFreeConfig(FusionConfig, InertialSensorsConfig, ArDroneConfig,
     """
 
     duration: float = 45.0
-    localization: Literal["slam", "truth", "ekf", "pf", "bias_ekf"] = "slam"
+    estimator: EstimatorChoice = "slam"
     reference: ReferenceConfig = field(default_factory=_lemniscate)
     world: RoomParams = field(default_factory=RoomParams)
     camera: ForwardCameraParams = field(default_factory=ForwardCameraParams)
@@ -318,9 +324,9 @@ class CollisionFreeConfig(FusionConfig, InertialSensorsConfig, ArDroneConfig,
                 "log_period", "must be > 0 s")
         require(not self.slam.enabled or self.camera.render, "camera.render",
                 "must be true when slam.enabled (the SLAM needs images)")
-        if self.localization != "truth" or self.avoidance.source == "map":
+        if self.estimator != "truth" or self.avoidance.source == "map":
             require(self.slam.enabled and self.camera.render, "slam.enabled",
-                    f"localization={self.localization} and avoidance.source="
+                    f"estimator={self.estimator} and avoidance.source="
                     f"{self.avoidance.source} need the SLAM and the rendered "
                     "camera (slam.enabled=true, camera.render=true)")
         require(self.world.wall_distance > 0.3, "world.wall_distance",

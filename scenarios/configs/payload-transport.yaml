@@ -5,7 +5,7 @@
 # payload-transport --help` lists them).
 duration: 38.0  # one lap of the square and a final hold [s]
 seed: 0  # unused (deterministic), kept for uniformity
-imu:  # Noise of the IMU
+imu:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   rate_hz: 200.0  # issue 3; the 3DM-GX3-45 streams up to 150 Hz [Hz]
   rpy_noise_std: 0.008726646259971648  # attitude white noise
   rpy_bias_std: 0.005235987755982988  # slow attitude bias
@@ -22,7 +22,7 @@ imu:  # Noise of the IMU
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
-optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
+optic_flow:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
   noise_std_per_m: 0.0  # extra std per metre of height [m]
@@ -35,7 +35,7 @@ optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
   max_height: .inf
   low_texture_fraction: 0.0
   texture_cell_m: 2.0  #  [m]
-ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
+ultrasonic:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
   min_range: 0.1524  #  [15.24 cm]
   max_range: 6.45  #  [645 cm]
@@ -47,22 +47,22 @@ ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
-barometer: null
-sensors:  # the localization chain for `localization` other than truth
+barometer: null  # the chain's inertial sensors and fusion filter (`blocks.senso...
+sensors:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   profile: thesis
-fusion:  # the localization chain for `localization` other than truth
-  rate_hz: 100.0  #  [Hz]
+fusion:  # the chain's inertial sensors and fusion filter (`blocks.senso...
+  rate_hz: 100.0  # filter ticks per second, see the doc [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
-  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
-  position_noise_std: 0.02  # m/sqrt(s)
-  angle_noise_std: 0.02  # rad/sqrt(s)
+  accel_noise_std: 0.5  # the slow wind w/m [m/s^2/sqrt(Hz)]
+  angular_accel_noise_std: 1.6  # see the doc [rad/s^2/sqrt(Hz)]
+  position_noise_std: 0.02  # on the position rows [m/sqrt(s)]
+  angle_noise_std: 0.02  # on the attitude rows [rad/sqrt(s)]
   gps_between_fixes: dead_reckoning
-  initial_position_std: 0.5  # known take-off point
-  initial_velocity_std: 0.2
-  initial_angle_std: 0.05
-  initial_rate_std: 0.1
-pf:  # the localization chain for `localization` other than truth
+  initial_position_std: 0.05  # known take-off point, see the doc [m]
+  initial_velocity_std: 0.2  # starting at rest [m/s]
+  initial_angle_std: 0.05  # level start, IMU attitude [rad]
+  initial_rate_std: 0.1  #  [rad/s]
+pf:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th
   gps_likelihood: gaussian
@@ -77,12 +77,12 @@ pf:  # the localization chain for `localization` other than truth
   position_noise_std: 0.025  # m/sqrt(s)
   accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
   vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
-bias_ekf:  # the localization chain for `localization` other than truth
+bias_ekf:  # the bias EKF's own process noise (`estimator=bias_ekf`)
   position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
   accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
   vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
   angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
-localization: truth  # feedback: truth
+estimator: truth  # feedback: truth
 controller: ida_pbc  # ida_pbc (6.5)-(6.6) | baseline (PD (5.13) + autopilot, no ene...
 square:  # path and load
   size: 2.0  # side (2 m). height: flight altitude [m] (0.8 m) [m]
@@ -160,7 +160,7 @@ corner_tolerance: 0.1  # "corner reached" radius (0.1 m) [m]
 compare_controllers: true  # the plots also fly the other two controllers on the same path...
 log_period: 0.01  # logging period [s]
 time_step: 0.0  # MultibodyPlant step (0: continuous, error-controlled)
-slam:  # The monocular SLAM and the visual EKF (`slam.*` keys)
+slam:  # the localization chain for `estimator` other than truth (`blo...
   rate: 15.0  # frames the SLAM processes per second (every other frame of th... [Hz]
   slam:  # the PTAM-like SLAM's settings
     orb:  # ORB detector settings (OpenCV names); defaults tuned for 640x360
@@ -261,7 +261,7 @@ slam:  # The monocular SLAM and the visual EKF (`slam.*` keys)
   fix_white_std: 0.005  # what the visual EKF's metric position is worth as a `position...
   fix_bias_std: 0.03  # what the visual EKF's metric position is worth as a `position...
   fix_bias_tau_s: 2.5  # what the visual EKF's metric position is worth as a `position... [s]
-world:  # The textured room of :mod:`systems.plants.world` as a scenari...
+world:  # the localization chain for `estimator` other than truth (`blo...
   wall_distance: 3.0  # centre -> front wall face [m]
   obstacles: true  # the columns and crates near the side walls
   texture_seed: 7  # the walls' texture
@@ -269,7 +269,7 @@ world:  # The textured room of :mod:`systems.plants.world` as a scenari...
   clutter_count: 10  # obstacles of the cluttered layout
   clutter_crossing: 3  # how many of them stand on the path (0-4)
   start_clearance: 0.8  # no clutter within this of the start (horizontal) [m]
-camera:  # The AR.Drone's forward camera (`FORWARD_CAMERA`: 640x360, ren...
+camera:  # the localization chain for `estimator` other than truth (`blo...
   render: true  # add the camera at all (the visual localization needs it)
   rate: 30.0  # frame rate (the AR.Drone's forward stream: 30 Hz) [Hz]
   on_demand: true  # render only the frames a consumer reads (the SLAM at its rate...

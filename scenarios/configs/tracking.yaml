@@ -4,8 +4,8 @@
 # with --config FILE, or set one key with --set key=value (`uavlab run
 # tracking --help` lists them).
 duration: 60.0  # simulated seconds [s]
-seed: 0  # seeds the sensors and the estimator (`feedback` other than `t...
-feedback: truth  # what closes the PD loop: `truth` or a fusion estimator (`ekf`...
+seed: 0  # seeds the sensors and the estimator (`estimator` other than `...
+estimator: truth  # what closes the PD loop: `truth` or a registered estimator (`...
 reference:  # the path (`reference.shape=circle|lemniscate`, size, radius,...
   shape: lemniscate  # hold | circle | lemniscate | spiral | square | waypoints
   center: [0.0, 0.0]  # XY centre of the shape (hold: the held XY position) [m]
@@ -107,17 +107,17 @@ mocap:  # the sensors an estimator reads
   dropout_mean_s: 0.05  # mean occlusion length [s]
   seed: 9
 fusion:  # the estimator's rate, process noise, particles
-  rate_hz: 100.0  #  [Hz]
+  rate_hz: 100.0  # filter ticks per second, see the doc [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
-  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
-  position_noise_std: 0.02  # m/sqrt(s)
-  angle_noise_std: 0.02  # rad/sqrt(s)
+  accel_noise_std: 0.5  # the slow wind w/m [m/s^2/sqrt(Hz)]
+  angular_accel_noise_std: 1.6  # see the doc [rad/s^2/sqrt(Hz)]
+  position_noise_std: 0.02  # on the position rows [m/sqrt(s)]
+  angle_noise_std: 0.02  # on the attitude rows [rad/sqrt(s)]
   gps_between_fixes: dead_reckoning
-  initial_position_std: 0.5  # known take-off point
-  initial_velocity_std: 0.2
-  initial_angle_std: 0.05
-  initial_rate_std: 0.1
+  initial_position_std: 0.05  # known take-off point, see the doc [m]
+  initial_velocity_std: 0.2  # starting at rest [m/s]
+  initial_angle_std: 0.05  # level start, IMU attitude [rad]
+  initial_rate_std: 0.1  #  [rad/s]
 pf:  # the estimator's rate, process noise, particles
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th
@@ -133,7 +133,7 @@ pf:  # the estimator's rate, process noise, particles
   position_noise_std: 0.025  # m/sqrt(s)
   accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
   vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
-bias_ekf:  # the bias EKF's own process noise (`feedback=bias_ekf`)
+bias_ekf:  # the bias EKF's own process noise (`estimator=bias_ekf`)
   position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
   accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
   vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...

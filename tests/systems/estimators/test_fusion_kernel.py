@@ -15,7 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from blocks.estimators import FUSION_ESTIMATORS, RigidBody, \
+from blocks.estimators import RigidBody, estimator_names, \
     make_fusion_estimator
 from blocks.sensors import add_gps, add_inertial_sensors
 from systems import native
@@ -50,7 +50,7 @@ def _make(kind):
 
 
 def _filters():
-    return {kind: _make(kind) for kind in FUSION_ESTIMATORS}
+    return {kind: _make(kind) for kind in estimator_names()}
 
 
 FILTERS = _filters()
@@ -123,11 +123,11 @@ def _same_bits(a, b):
 
 
 @pytest.mark.skipif(LIB is None, reason="no C compiler")
-@pytest.mark.parametrize("kind", FUSION_ESTIMATORS)
+@pytest.mark.parametrize("kind", estimator_names())
 def test_native_gather_is_the_python_gather(kind):
     f = FILTERS[kind]
     assert f._native_gather is not None
-    rng = np.random.default_rng(FUSION_ESTIMATORS.index(kind))
+    rng = np.random.default_rng(estimator_names().index(kind))
     for _ in range(300):
         ctx = _random_case(f, rng)
         ds = f.AllocateDiscreteVariables()
@@ -143,7 +143,7 @@ def test_native_gather_is_the_python_gather(kind):
 
 
 @pytest.mark.skipif(LIB is None, reason="no C compiler")
-@pytest.mark.parametrize("kind", FUSION_ESTIMATORS)
+@pytest.mark.parametrize("kind", estimator_names())
 def test_native_tick_writes_the_python_ticks_state(kind):
     f = FILTERS[kind]
     rng = np.random.default_rng(7 + len(kind))
