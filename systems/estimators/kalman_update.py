@@ -2,8 +2,11 @@
 
 The fusion EKF (3.8)-(3.10) (`systems.estimators.fusion_model.ekf_update`,
 the reference of its C tick in ``ekf_kernel.c``), the face tracker's Kalman
-filter (5.1) (`systems.estimators.kalman.kf_update`) and the visual EKF
-(`systems.estimators.visual_ekf`) all call `joseph_update`:
+filter (5.1) (`systems.estimators.kalman.kf_update`) call `joseph_update`
+(the visual EKF, `systems.estimators.visual_ekf`, keeps its own gain
+arithmetic, an explicit inverse of S, so the SLAM chain's logs stay
+bit-identical: the Cholesky solve moved collision-free's metrics; it
+moves here with a re-measure of them):
 
     S  = H P H^T + R                                    innovation covariance
     K  = P H^T S^-1                                     gain (3.9)

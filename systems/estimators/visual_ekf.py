@@ -51,7 +51,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from systems.estimators.kalman_update import joseph_update
 from systems.estimators.scale_estimator import (
     ScaleEstimator,
     ScaleEstimatorParams,
@@ -356,11 +355,14 @@ class VisualEkf:
         s.p_dr[:2] += dt * s.dr_velocity[:2]
         s.t = float(t)
 
-    def _update(self, s, y, H, R):
-        """The one Joseph-form update (`joseph_update`) of ``s`` in place;
-        returns S."""
-        x, s.P, S = joseph_update(s.x, s.P, y, H, R)
-        s.x[:] = x
+    def _update(self, s, y, H, R, angle_rows=()):
+        # own gains, not joseph_update: SLAM logs bit-identical (re-measure)
+        S = H @ s.P @ H.T + R
+        K = s.P @ H.T @ np.linalg.inv(S)
+        s.x += K @ y
+        I_KH = np.eye(_N) - K @ H
+        s.P = I_KH @ s.P @ I_KH.T + K @ R @ K.T  # Joseph form
+        s.P = 0.5 * (s.P + s.P.T)
         return S
 
     def update_optic_flow(self, s: VisualEkfState, v_body, rpy_imu):

@@ -78,8 +78,11 @@ def test_a_singular_innovation_covariance_still_solves():
 
 
 def test_every_filter_calls_the_one_kernel():
-    """The fusion EKF, the face tracker's KF and the visual EKF give the
-    kernel's result (no second update formula)."""
+    """The fusion EKF and the face tracker's KF give the kernel's result
+    (no second update formula); the visual EKF keeps its own arithmetic
+    (explicit inverse, bit-identical SLAM logs) and agrees to round-off."""
+    from types import SimpleNamespace
+
     from systems.estimators import fusion_model, kalman, visual_ekf
 
     rng = np.random.default_rng(3)
@@ -92,4 +95,15 @@ def test_every_filter_calls_the_one_kernel():
     kx, kP = kalman.kf_update(x, P, z, H, np.diag(R))
     np.testing.assert_allclose(kx, ref_x, rtol=1e-13, atol=1e-14)
     np.testing.assert_allclose(kP, ref_P, rtol=1e-13, atol=1e-14)
-    assert "joseph_update" in visual_ekf.VisualEkf._update.__code__.co_names
+    assert "joseph_update" not in \
+        visual_ekf.VisualEkf._update.__code__.co_names
+    n = visual_ekf._N
+    x, P = rng.standard_normal(n), _spd(rng, n)
+    H, R = rng.standard_normal((3, n)), np.diag([0.2, 0.3, 0.4])
+    y = rng.standard_normal(3)
+    ref_x, ref_P, ref_S = joseph_update(x, P, y, H, R)
+    s = SimpleNamespace(x=x.copy(), P=P.copy())
+    S = visual_ekf.VisualEkf._update(None, s, y, H, R)
+    np.testing.assert_allclose(S, ref_S, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(s.x, ref_x, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(s.P, ref_P, rtol=1e-10, atol=1e-12)
