@@ -143,11 +143,9 @@ def test_a_new_estimator_is_one_class_and_one_entry():
     """Registered (as BUILD.md shows), it is a config choice and flies in a
     diagram."""
     from blocks.estimators import measurement_noise
-    from diagrams.tracking import build_tracking
-    from systems.controllers.pd import PDGains
+    from diagrams.tracking import TrackingDiagramConfig, build_tracking
     from systems.estimators.ekf import ExtendedKalmanFilter
     from systems.estimators.fusion_model import FusionModel
-    from systems.plants.ardrone import ArDroneParams
     from systems.references import ReferenceConfig
 
     class GpsTrustingEkf(ExtendedKalmanFilter):
@@ -164,9 +162,9 @@ def test_a_new_estimator_is_one_class_and_one_entry():
                                             GpsTrustingEkf, make))
     try:
         assert "trusting_ekf" in typing.get_args(estimator_choice("truth"))
-        h = build_tracking(reference=ReferenceConfig(shape="hold"),
-                           drone=ArDroneParams(), controller=PDGains(),
-                           estimator="trusting_ekf")
+        h = build_tracking(TrackingDiagramConfig(
+            reference=ReferenceConfig(shape="hold"),
+            estimator="trusting_ekf"))
         assert isinstance(h.estimator.system("estimator"), GpsTrustingEkf)
         for taken in ("trusting_ekf", "truth", "bad name"):
             with pytest.raises(ValueError, match="taken"):
