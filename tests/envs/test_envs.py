@@ -81,10 +81,15 @@ def test_a_recorded_episode_is_replayed_exactly():
     (300 steps of the PD plus a wiggle, recorded by the env before its
     step was trimmed): the same actions give the same observations,
     rewards, flags and info. Bit for bit on the recording's machine; the
-    tolerance only allows another BLAS's last bits in the estimator."""
+    tolerance only allows another BLAS's last bits in the estimator. The
+    recording's EKF started from the 0.5 m prior (the default then;
+    `FusionParams` now defaults to 0.05 m)."""
+    from systems.estimators.fusion_system import FusionParams
+
     data = np.load(ROOT / "tests" / "envs" / "data"
                    / "tracking_seed0_episode.npz")
-    env = TrackingEnv(duration=3.0)
+    env = TrackingEnv(duration=3.0,
+                      fusion=FusionParams(initial_position_std=0.5))
     observation, info = env.reset(seed=0)
     rows = {k: [] for k in ("observation", "reward", "terminated",
                             "truncated", "error", "time")}
