@@ -27,9 +27,10 @@
         [heading given: lemniscate --> travel heading --yaw_reference-->
         sliding mode: the camera turned toward the direction of travel]
 
-Built from `blocks`. ``localization`` picks the controller's feedback: the
-visual EKF (``slam``), the true state (``truth``) or a chapter-3 fusion
-filter (``ekf``, ``pf``, ``bias_ekf``) fed by the inertial block with the
+Built from `blocks`. ``estimator`` picks the controller's feedback: the
+visual EKF (``slam``), the true state (``truth``) or a registered chapter-3
+fusion filter (`blocks.estimators`: ``ekf``, ``bias_ekf``, ``pf``,
+``pf_bias``) fed by the inertial block with the
 visual chain as its position source. The visual chain runs whenever
 ``visual`` is given (with ``truth`` too, for its log). The obstacle
 distance comes from the sparse map (``avoidance_source="map"``) or from the
@@ -58,7 +59,7 @@ from typing import Any
 import numpy as np
 from pydrake.geometry import SceneGraph
 from blocks import Block
-from blocks.estimators import FUSION_ESTIMATORS, RigidBody
+from blocks.estimators import RigidBody, check_estimator
 from blocks.fusion import FusionConfig, apply_fusion_estimators
 from blocks.wiring import Builder, CompositionError
 from blocks.visual import (
@@ -97,7 +98,7 @@ from systems.vision.obstacle_distance import (
     ObstacleDistanceParams,
 )
 
-LOCALIZATIONS = ("slam", "truth") + FUSION_ESTIMATORS
+SOURCES = ("slam", "truth")  # the feedback choices beside the estimators
 AVOIDANCE_SOURCES = ("map", "truth")
 AVOIDANCE_MODES = ("frontal", "3d")
 
@@ -191,20 +192,20 @@ def add_travel_heading(builder, params: TravelHeadingParams, *, path,
 def add_localization(builder, h: CollisionFreeHandles, vehicle, *,
                      camera: ForwardCameraParams,
                      visual: VisualLocalizationParams | None,
-                     estimators: FusionConfig, localization: str,
+                     estimators: FusionConfig, estimator: str,
                      seed: int) -> None:
     """The forward camera (when rendered), the visual chain (SLAM + visual
     EKF, when ``visual``) on the vehicle's inertial sensors and, for a
-    fusion ``localization``, that estimator with the visual chain as its
+    registered ``estimator``, that estimator with the visual chain as its
     position source; sets the handles' ``camera``, ``inertial``,
     ``visual``, ``estimators`` and ``feedback`` (the port the controller
     reads: the visual EKF's for ``slam``, the truth for ``truth``)."""
-    if localization not in LOCALIZATIONS:
-        raise CompositionError(f"localization must be one of "
-                               f"{'|'.join(LOCALIZATIONS)}, got "
-                               f"{localization!r}")
-    if visual is None and localization != "truth":
-        raise CompositionError("localization other than truth needs the "
+    try:
+        check_estimator(estimator, *SOURCES)
+    except ValueError as e:
+        raise CompositionError(str(e)) from None
+    if visual is None and estimator != "truth":
+        raise CompositionError("estimator other than truth needs the "
                                "visual chain (slam.enabled)")
     if camera.render:
         h.camera = add_forward_camera(builder, h.scene_graph,
@@ -219,15 +220,15 @@ def add_localization(builder, h: CollisionFreeHandles, vehicle, *,
             inertial=vehicle, initial_state=h.plant_initial_state,
             run_seed=seed, visual=visual)
         h.estimators["visual_ekf"] = h.visual
-    if localization in FUSION_ESTIMATORS:
+    if estimator not in SOURCES:
         h.estimators.update(apply_fusion_estimators(
-            builder, estimators, (localization,), vehicle.merged(h.visual),
+            builder, estimators, (estimator,), vehicle.merged(h.visual),
             body=RigidBody.of(h.plant.params),
             initial_state=h.plant_initial_state, run_seed=seed))
-    if localization == "slam":
+    if estimator == "slam":
         h.feedback = h.visual["estimated_state"]
-    elif localization != "truth":
-        h.feedback = h.estimators[localization]["estimated_state"]
+    elif estimator != "truth":
+        h.feedback = h.estimators[estimator]["estimated_state"]
 
 
 def add_avoidance_frontal(builder, h: CollisionFreeHandles, *,

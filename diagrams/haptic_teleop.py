@@ -47,6 +47,7 @@ from systems.sensors.wall_distance import (
     WallDistance,
     WallDistanceParams,
 )
+from systems.state import POSITION
 from systems.vision.obstacle_distance import (
     ObstacleDistance,
     ObstacleDistanceParams,
@@ -161,7 +162,7 @@ def build_haptic_teleop(*, start, feedback: bool, wall: FrontalWall,
     vehicle = ArDroneConfig()
     drone_params = vehicle.ardrone
     x0 = np.zeros(12)
-    x0[0:3] = start
+    x0[POSITION] = start
     plant = add_ardrone(builder, vehicle, initial_state=x0).system("plant")
     device = builder.AddNamedSystem("falcon", NovintFalcon(device))
     haptic_params = replace(

@@ -4,9 +4,10 @@ The AR.Drone-sized quadrotor carries a 0.05 kg load on a rigid rod through
 the corners of a 2 m square at 0.8 m (Fig. 6-4), each corner reached by a
 fast minimum-jerk transfer and then held. The plant is the 3D
 MultibodyPlant of :mod:`systems.plants.cable_payload`; the controller sees
-the quadrotor's true state only (``localization=truth``), never the swing;
-``--set localization=slam|ekf|pf|bias_ekf`` flies it on the visual EKF's
-estimate or on a chapter-3 filter fed by the visual chain instead.
+the quadrotor's true state only (``estimator=truth``), never the swing;
+``--set estimator=slam|ekf|bias_ekf|pf|pf_bias`` flies it on the visual
+EKF's estimate or on a registered chapter-3 filter (`blocks.estimators`)
+fed by the visual chain instead.
 
 ``--set controller=ida_pbc|baseline|swing_free_3d`` picks IDA-PBC (6.5)-(6.6)
 one plane at a time, the load-blind PD (5.13) + autopilot baseline, or the
@@ -33,6 +34,7 @@ import numpy as np
 
 from blocks.block import RunConfig
 from blocks.fusion import FusionConfig
+from blocks.estimators import estimator_choice
 from blocks.logs import STATE_SIGNALS, log_estimate, log_reference, log_truth
 from blocks.sensors import InertialSensorsConfig
 from blocks.visual import (
@@ -113,6 +115,10 @@ class PayloadConfig:
         require(1 <= self.links <= 50, "links", "must be in 1..50")
 
 
+# the controller's feedback: truth, the visual EKF or any registered estimator
+EstimatorChoice = estimator_choice("truth", "slam")
+
+
 @dataclass(frozen=True)
 class PayloadTransportConfig(FusionConfig, InertialSensorsConfig,
                              RunConfig):
@@ -122,11 +128,12 @@ class PayloadTransportConfig(FusionConfig, InertialSensorsConfig,
 
     duration: one lap of the square and a final hold [s].
     seed: unused (deterministic), kept for uniformity.
-    localization: feedback: truth; slam (as the thesis flew it, ch.
+    estimator: feedback: truth; slam (as the thesis flew it, ch.
         4.3.2 / 6.3: forward camera in a textured room, monocular SLAM and
-        visual EKF; ~2x real time); or a chapter-3 fusion filter (ekf | pf
-        | bias_ekf) on the IMU, optic flow, ultrasonic, the controller's
-        thrust and the visual EKF's position as its position fix. The
+        visual EKF; ~2x real time); or a registered chapter-3 fusion
+        filter (ekf | bias_ekf | pf | pf_bias) on the IMU, optic flow,
+        ultrasonic, the controller's thrust and the visual EKF's position
+        as its position fix. The
         visual EKF's prediction integrates the IMU's specific force, which
         senses the load's pull, so it follows the drone's swing-frequency
         motion (a constant-velocity model did not: the swing grew past the
@@ -150,17 +157,20 @@ class PayloadTransportConfig(FusionConfig, InertialSensorsConfig,
         the same path for ``swing_comparison.png`` (about 1 s each).
     log_period: logging period [s].
     time_step: MultibodyPlant step (0: continuous, error-controlled).
-    slam, world, camera, imu, optic_flow, ultrasonic, barometer,
-        sensors, fusion, pf, bias_ekf: the localization chain for ``localization`` other than truth
-        (`blocks.visual`, `blocks.sensors`, `blocks.estimators`; the room's
-        front wall 3 m ahead of the square's centre).
+    slam, world, camera: the localization chain for ``estimator`` other
+        than truth (`blocks.visual`; the room's front wall 3 m ahead of
+        the square's centre).
+    imu, optic_flow, ultrasonic, barometer, sensors, fusion, pf: the
+        chain's inertial sensors and fusion filter (`blocks.sensors`,
+        `blocks.estimators`), unused with ``estimator=truth``.
+    bias_ekf: the bias EKF's own process noise (``estimator=bias_ekf``).
     """
 
     # inf allowed here (none); uavlab.config rejects it elsewhere
     _ALLOW_INF = ("ida_pbc_max_position_error",)
 
     duration: float = 38.0
-    localization: Literal["truth", "slam", "ekf", "pf", "bias_ekf"] = "truth"
+    estimator: EstimatorChoice = "truth"
     controller: Literal["ida_pbc", "baseline", "swing_free_3d"] = "ida_pbc"
     square: SquareConfig = field(default_factory=SquareConfig)
     payload: PayloadConfig = field(default_factory=PayloadConfig)
@@ -223,7 +233,7 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
         reference=square_reference(c.square), plant=plant,
         controller=c.controller, ida_pbc=ida, baseline=baseline,
         swing_free_3d=c.swing_free_3d, time_step=c.time_step,
-        localization=c.localization, room=c.world,
+        estimator=c.estimator, room=c.world,
         room_centre=c.square.center, camera=c.camera, visual=c.slam,
         sensors=c, estimators=c, seed=c.seed)
     rec = SignalRecorder(h.builder)
@@ -243,7 +253,7 @@ def build(config: PayloadTransportConfig, session=None) -> BuiltRun:
                 period=period)
     log_reference(rec, h.reference.GetOutputPort("reference"), period)
     collect = None
-    if c.localization != "truth":  # what the controller was told
+    if c.estimator != "truth":  # what the controller was told
         rec.add("estimate", h.feedback, STATE_SIGNALS, period=period)
         for name, estimator in h.estimators.items():
             log_estimate(h.builder, rec, name, estimator, period)
@@ -653,7 +663,7 @@ SCENARIO = Scenario(
     thesis_reference="ch. 6, Figs. 6-4 to 6-9",
     min_duration=phases_duration,
     # truth feedback: no sensor noise, no wind; the seed moves nothing
-    randomness=lambda config: config.localization != "truth",
+    randomness=lambda config: config.estimator != "truth",
 )
 if __name__ == "__main__":  # ``python -m scenarios.<name>``
     from uavlab.runner import main

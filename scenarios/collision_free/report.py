@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from blocks.estimators import FUSION_ESTIMATORS
+from blocks.estimators import estimator_names
 from scenarios.collision_free.config import CollisionFreeConfig, world_of
 from uavlab.plotting import interp_rows
 
@@ -246,7 +246,7 @@ def localization_metrics(config: CollisionFreeConfig, log: dict) -> dict:
             "note": "samples whose estimated scale the visual EKF refused "
                     "(outside scale_range: the map not used)"}
         out["maps"] = {"value": len(lam_true), "unit": ""}
-    for name in ("visual_ekf",) + FUSION_ESTIMATORS:
+    for name in ("visual_ekf",) + estimator_names():
         if f"{name}/t" in log and len(log[f"{name}/t"]):
             out[f"{name}_position_rmse"] = {
                 "value": position_rmse(log, name), "unit": "m"}

@@ -74,7 +74,7 @@ def build_diagram(c: CollisionFreeConfig, frames_dir=None) -> CollisionFreeHandl
         feedback=drone["state"], heading=heading,
         reference_port=ref["reference"])
     add_localization(b, h, drone, camera=c.camera, visual=visual,
-                     estimators=c, localization=c.localization, seed=c.seed)
+                     estimators=c, estimator=c.estimator, seed=c.seed)
     b.Connect(h.feedback, smc.GetInputPort("estimated_state"))
     if heading is not None:  # its speed (turn_per_metre)
         b.Connect(h.feedback, heading.GetInputPort("estimated_state"))
@@ -96,7 +96,7 @@ def build_diagram(c: CollisionFreeConfig, frames_dir=None) -> CollisionFreeHandl
             if a.approach_limit.enabled else None,
             free_space=a.free_space if a.free_space.enabled else None,
             feedback_std=(h.visual["position_std"]
-                          if c.localization == "slam" else None))
+                          if c.estimator == "slam" else None))
     else:
         add_avoidance_frontal(b, h, distance=a.distance,
                               repulsion=a.repulsion, rate=c.camera.rate,
@@ -154,7 +154,7 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.heading is not None:
         rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
                 {"psi_d": 0, "psidot_d": 1}, period=period)
-    if c.localization != "truth":
+    if c.estimator != "truth":
         rec.add("feedback", h.feedback, STATE_SIGNALS, period=period)
     for name, estimator in h.estimators.items():
         log_estimate(b, rec, name, estimator, period)

@@ -67,19 +67,19 @@ ultrasonic:  # the inertial sensors of the visual EKF (and of the fusion fil...
 barometer: null  # the inertial sensors of the visual EKF (and of the fusion fil...
 sensors:  # the inertial sensors of the visual EKF (and of the fusion fil...
   profile: thesis
-fusion:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
-  rate_hz: 100.0  #  [Hz]
+fusion:  # the fusion filter's tuning (estimator other than slam and truth)
+  rate_hz: 100.0  # filter ticks per second, see the doc [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
-  accel_noise_std: 0.5  # m/s^2/sqrt(Hz): the slow wind w/m
-  angular_accel_noise_std: 1.6  # rad/s^2/sqrt(Hz), see the doc
-  position_noise_std: 0.02  # m/sqrt(s)
-  angle_noise_std: 0.02  # rad/sqrt(s)
+  accel_noise_std: 0.5  # the slow wind w/m [m/s^2/sqrt(Hz)]
+  angular_accel_noise_std: 1.6  # see the doc [rad/s^2/sqrt(Hz)]
+  position_noise_std: 0.02  # on the position rows [m/sqrt(s)]
+  angle_noise_std: 0.02  # on the attitude rows [rad/sqrt(s)]
   gps_between_fixes: dead_reckoning
-  initial_position_std: 0.5  # known take-off point
-  initial_velocity_std: 0.2
-  initial_angle_std: 0.05
-  initial_rate_std: 0.1
-pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+  initial_position_std: 0.05  # known take-off point, see the doc [m]
+  initial_velocity_std: 0.2  # starting at rest [m/s]
+  initial_angle_std: 0.05  # level start, IMU attitude [rad]
+  initial_rate_std: 0.1  #  [rad/s]
+pf:  # the fusion filter's tuning (estimator other than slam and truth)
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th
   gps_likelihood: gaussian
@@ -94,12 +94,12 @@ pf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
   position_noise_std: 0.025  # m/sqrt(s)
   accel_noise_std: 0.2  # horizontal [m/s^2/sqrt(Hz)]
   vertical_accel_noise_std: 0.08  # vertical [m/s^2/sqrt(Hz)]
-bias_ekf:  # the fusion filter's tuning (localization=ekf|pf|bias_ekf)
+bias_ekf:  # the fusion filter's tuning (estimator other than slam and truth)
   position_noise_std: 0.005  # on the position rows [m/sqrt(s)]
   accel_noise_std: 0.15  # on the horizontal velocity rows [m/s^2/sqrt(Hz)]: the wind w/...
   vertical_accel_noise_std: 0.04  # on the vertical velocity row (None: as `accel_noise_std`): th...
   angular_accel_noise_std: null  # on the Euler-rate rows [rad/s^2/sqrt(Hz)]: what Gamma_bar = t...
-localization: slam  # the controller's feedback: slam (the visual EKF), truth, or a...
+estimator: slam  # the controller's feedback: slam (the visual EKF), truth, or a...
 reference:  # Which reference to fly and its geometry (`reference.*` keys)
   shape: lemniscate  # hold | circle | lemniscate | spiral | square | waypoints
   center: [0.0, 0.0]  # XY centre of the shape (hold: the held XY position) [m]

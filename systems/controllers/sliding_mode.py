@@ -53,6 +53,22 @@ from pydrake.systems.framework import LeafSystem
 
 from systems import native
 from systems.sensors.noise import nonnegative, positive
+from systems.state import (
+    REF_ACCELERATION,
+    REF_VX,
+    REF_VY,
+    REF_VZ,
+    REF_X,
+    REF_Y,
+    REF_Z,
+    VX,
+    VY,
+    VZ,
+    X,
+    Y,
+    YAW,
+    Z,
+)
 from systems.validation import require
 
 # the native tick (sliding_mode_step's operations in the same order)
@@ -370,13 +386,13 @@ def sliding_mode_step(x, ref, internal, yaw_ref, offset,
     attitude_command (4), attitude_setpoint (5), ardrone_command (4),
     virtual_control (3)], or None on NaN feedback (hold the command).
     """
-    e = [x[0] - ref[0], x[1] - ref[1], x[2] - ref[2]]
-    e_dot = [x[6] - ref[3], x[7] - ref[4], x[8] - ref[5]]
+    e = [x[X] - ref[REF_X], x[Y] - ref[REF_Y], x[Z] - ref[REF_Z]]
+    e_dot = [x[VX] - ref[REF_VX], x[VY] - ref[REF_VY], x[VZ] - ref[REF_VZ]]
     if not math.isfinite(sum(e) + sum(e_dot)):
         return None
     if p.vertical == "external":
         e[2] = e_dot[2] = 0.0
-    acc_d = ref[6:9]
+    acc_d = ref[REF_ACCELERATION]
     e_int, v = internal[0:3], internal[3:6]
     dt = p.period
     if p.law == "twisting":
@@ -395,16 +411,16 @@ def sliding_mode_step(x, ref, internal, yaw_ref, offset,
     if yaw_ref is not None:
         if math.isfinite(yaw_ref[0]) and math.isfinite(yaw_ref[1]):
             psi_d, psi_d_dot = float(yaw_ref[0]), float(yaw_ref[1])
-            psi_extract = x[5] if math.isfinite(x[5]) else psi_d
+            psi_extract = x[YAW] if math.isfinite(x[YAW]) else psi_d
     t_d, phi, theta = desired_attitude(u, psi_extract, p.max_tilt,
                                        max_thrust)
     if offset is not None:
         phi += float(offset[0])
         theta += float(offset[1])
-    zdot_d = x[8] + p.ardrone_vz_time_constant * (
+    zdot_d = x[VZ] + p.ardrone_vz_time_constant * (
         u[2] / p.mass - p.gravity)
     psidot_d = psi_d_dot - p.yaw_rate_gain * math.remainder(
-        x[5] - psi_d, 2 * math.pi)
+        x[YAW] - psi_d, 2 * math.pi)
     return [*e_int, *v, t_d, phi, theta, psi_d,
-            phi, theta, psi_d, ref[2], ref[5],
+            phi, theta, psi_d, ref[REF_Z], ref[REF_VZ],
             phi, theta, zdot_d, psidot_d, *u]

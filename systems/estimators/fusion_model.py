@@ -21,8 +21,8 @@ Measurements (3.12), by block, as the sensors deliver them:
 
 Both a single-vector form with Jacobians (EKF) and a batch form over
 particle rows (PF) are provided, plus the pure filter steps: ``ekf_predict``
-and ``ekf_update`` (Joseph form, symmetrised, so P stays symmetric positive
-definite), ``systematic_resample`` (Kitagawa), ``effective_sample_size``.
+and ``ekf_update`` (the one Joseph-form update of
+`systems.estimators.kalman_update`), ``systematic_resample`` (Kitagawa), ``effective_sample_size``.
 """
 
 from __future__ import annotations
@@ -32,34 +32,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from systems.estimators.kalman_update import joseph_update
+from systems.state import (  # noqa: F401  (re-exported for the filters)
+    PLANT_FROM_THESIS,
+    THESIS_ANGLES,
+    THESIS_FROM_PLANT,
+    THESIS_POSITION,
+    THESIS_RATES,
+    THESIS_VELOCITY,
+    to_plant_order,
+    to_thesis_order,
+)
 from systems.sensors.altimeter import BarometerParams, UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.kinematics import rotation_matrix
 from systems.sensors.optic_flow import OpticFlowParams
 
-POS = slice(0, 3)
-VEL = slice(3, 6)
-ANG = slice(6, 9)
-RATE = slice(9, 12)
+# the thesis order (3.11) of `systems.state`, and the bias EKF's GPS bias
+POS = THESIS_POSITION
+VEL = THESIS_VELOCITY
+ANG = THESIS_ANGLES
+RATE = THESIS_RATES
 BIAS = slice(12, 15)
 
 BLOCK_SIZE = {"rpy": 3, "rates": 3, "flow": 2, "range": 1, "baro": 1,
               "gps": 3}
-
-# plant order [xi Phi xi_dot Phi_dot] <-> thesis order [xi xi_dot Phi Phi_dot]
-PLANT_FROM_THESIS = np.r_[0:3, 6:9, 3:6, 9:12]
-# the permutation is its own inverse
-THESIS_FROM_PLANT = np.r_[0:3, 6:9, 3:6, 9:12]
-
-
-def to_plant_order(chi: np.ndarray) -> np.ndarray:
-    """The 12-state in the plant's order from the thesis's (3.11) order."""
-    return chi[PLANT_FROM_THESIS]
-
-
-def to_thesis_order(x: np.ndarray) -> np.ndarray:
-    return x[THESIS_FROM_PLANT]
-
 
 @dataclass(frozen=True)
 class MeasurementNoise:
@@ -153,26 +150,26 @@ class FusionModel:
 
     def f(self, chi: np.ndarray, thrust: float, gamma: np.ndarray):
         dt, g = self.dt, self.gravity
-        phi, theta, psi = chi[6], chi[7], chi[8]
+        phi, theta, psi = chi[ANG]
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
         tm = thrust / self.mass
         out = chi.copy()
-        out[0:3] += dt * chi[3:6]
+        out[POS] += dt * chi[VEL]
         out[3] += dt * tm * (cp * st * cf + sp * sf)
         out[4] += dt * tm * (sp * st * cf - cp * sf)
         out[5] += dt * (tm * ct * cf - g)
-        out[6:9] += dt * chi[9:12]
-        out[9:12] += dt * gamma
+        out[ANG] += dt * chi[RATE]
+        out[RATE] += dt * gamma
         if self.has_bias:
-            out[12:15] *= self.bias_decay
+            out[BIAS] *= self.bias_decay
         return out
 
     def F(self, chi: np.ndarray, thrust: float) -> np.ndarray:
         """Jacobian A of (3.13) at ``chi``."""
         dt = self.dt
-        phi, theta, psi = chi[6], chi[7], chi[8]
+        phi, theta, psi = chi[ANG]
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
@@ -201,14 +198,14 @@ class FusionModel:
         ct, st = np.cos(theta), np.sin(theta)
         cp, sp = np.cos(psi), np.sin(psi)
         k = dt * thrust / self.mass
-        X[:, 0:3] += dt * X[:, 3:6]
+        X[:, POS] += dt * X[:, VEL]
         X[:, 3] += k * (cp * st * cf + sp * sf)
         X[:, 4] += k * (sp * st * cf - cp * sf)
         X[:, 5] += k * ct * cf - dt * g
-        X[:, 6:9] += dt * X[:, 9:12]
-        X[:, 9:12] += dt * gamma
+        X[:, ANG] += dt * X[:, RATE]
+        X[:, RATE] += dt * gamma
         if self.has_bias:
-            X[:, 12:15] *= self.bias_decay
+            X[:, BIAS] *= self.bias_decay
         return X
 
     def f_translational_batch(self, X: np.ndarray, thrust: float,
@@ -223,13 +220,13 @@ class FusionModel:
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
         k = dt * thrust / self.mass
-        X[:, 0:3] += dt * X[:, 3:6]
-        X[:, 3:6] += (k * (cp * st * cf + sp * sf),
+        X[:, POS] += dt * X[:, VEL]
+        X[:, VEL] += (k * (cp * st * cf + sp * sf),
                       k * (sp * st * cf - cp * sf),
                       k * ct * cf - dt * self.gravity)
-        X[:, 6:12] = attitude
+        X[:, ANG.start:RATE.stop] = attitude  # Phi, Phi_dot
         if self.has_bias:
-            X[:, 12:15] *= self.bias_decay
+            X[:, BIAS] *= self.bias_decay
         return X
 
     # --- measurements ----------------------------------------------------
@@ -248,15 +245,15 @@ class FusionModel:
                     raise ValueError(f"unknown measurement block {b!r}")
                 rows[b] = row
                 if b == "rpy":
-                    H[row:row + 3, 6:9] = np.eye(3)
+                    H[row:row + 3, ANG] = np.eye(3)
                 elif b == "rates":
-                    H[row:row + 3, 9:12] = np.eye(3)
+                    H[row:row + 3, RATE] = np.eye(3)
                 elif b == "baro":
                     H[row, 2] = 1.0
                 elif b == "gps":
-                    H[row:row + 3, 0:3] = np.eye(3)
+                    H[row:row + 3, POS] = np.eye(3)
                     if self.has_bias:
-                        H[row:row + 3, 12:15] = np.eye(3)
+                        H[row:row + 3, BIAS] = np.eye(3)
                 row += BLOCK_SIZE[b]
             H.flags.writeable = False
             t = (H, rows, m)
@@ -268,12 +265,12 @@ class FusionModel:
         H0, rows, m = self._template(tuple(blocks))
         H = H0.copy()
         z = np.empty(m)
-        phi, theta, psi = chi[6], chi[7], chi[8]
+        phi, theta, psi = chi[ANG]
         for b, row in rows.items():
             if b == "rpy":
-                z[row:row + 3] = chi[6:9]
+                z[row:row + 3] = chi[ANG]
             elif b == "rates":
-                z[row:row + 3] = chi[9:12]
+                z[row:row + 3] = chi[RATE]
             elif b == "flow":
                 self._flow(chi, z, H, row, phi, theta, psi)
             elif b == "range":
@@ -288,9 +285,9 @@ class FusionModel:
             elif b == "baro":
                 z[row] = chi[2]
             else:  # gps
-                z[row:row + 3] = chi[0:3]
+                z[row:row + 3] = chi[POS]
                 if self.has_bias:
-                    z[row:row + 3] += chi[12:15]
+                    z[row:row + 3] += chi[BIAS]
         return z, H
 
     @staticmethod
@@ -298,7 +295,7 @@ class FusionModel:
         cf, sf = math.cos(phi), math.sin(phi)
         ct, st = math.cos(theta), math.sin(theta)
         cp, sp = math.cos(psi), math.sin(psi)
-        vx, vy, vz = chi[3], chi[4], chi[5]
+        vx, vy, vz = chi[VEL]
         # rows 0, 1 of R^T: R columns 0 and 1 of (1.5)
         r0 = (cp * ct, sp * ct, -st)
         r1 = (cp * st * sf - sp * cf, sp * st * sf + cp * cf, ct * sf)
@@ -390,33 +387,13 @@ def ekf_predict(chi, P, model: FusionModel, thrust, gamma, Q):
 
 
 def ekf_update(chi, P, z, z_pred, H, R_diag, wrap_rows=()):
-    """(3.8)-(3.10) in Joseph form; returns (chi, P, innovation).
-
-    P+ = (I - K G) P (I - K G)^T + K Theta K^T stays symmetric positive
-    definite for any gain; the result is symmetrised against round-off.
-    """
+    """(3.8)-(3.10) in Joseph form (`joseph_update`, G = ``H``, Theta =
+    diag(``R_diag``)); the innovation's ``wrap_rows`` (angles) wrapped to
+    [-pi, pi). Returns (chi, P, innovation)."""
     y = z - z_pred
     for r in wrap_rows:
         y[r] = (y[r] + math.pi) % (2.0 * math.pi) - math.pi
-    PHt = P @ H.T
-    S = H @ PHt
-    m = len(y)
-    S.flat[::m + 1] += R_diag
-    # S is symmetric positive definite: Cholesky solve (LAPACK dposv),
-    # imported here so a run without an EKF does not pay scipy.linalg's
-    # import (~0.25 s)
-    from scipy.linalg.lapack import dposv
-
-    _, Kt, info = dposv(S, PHt.T)
-    if info != 0:  # not positive definite (cannot happen with R > 0)
-        Kt = np.linalg.solve(S, PHt.T)
-    K = Kt.T
-    chi_new = chi + K @ y
-    IKH = -(K @ H)
-    IKH.flat[::P.shape[0] + 1] += 1.0
-    P_new = IKH @ P @ IKH.T + (K * R_diag) @ K.T
-    P_new += P_new.T
-    P_new *= 0.5
+    chi_new, P_new, _ = joseph_update(chi, P, y, H, R_diag)
     return chi_new, P_new, y
 
 

@@ -356,6 +356,7 @@ class VisualEkf:
         s.t = float(t)
 
     def _update(self, s, y, H, R, angle_rows=()):
+        # own gains, not joseph_update: SLAM logs bit-identical (re-measure)
         S = H @ s.P @ H.T + R
         K = s.P @ H.T @ np.linalg.inv(S)
         s.x += K @ y
