@@ -25,14 +25,19 @@ occluded samples is ``dropout_rate_hz * dropout_mean_s``.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.sensors.noise import CounterNoise, nonnegative, positive
 from systems.validation import require
+
+KERNEL = Path(__file__).with_name("mocap_kernel.c")
 
 _SLOT = 7  # one buffered sample: position (3), rpy (3), valid (1)
 _NO_POSE = (math.nan,) * 6  # before the first valid sample
@@ -189,6 +194,15 @@ class MocapModel:
         return tuple(buffer[:_SLOT]), [*buffer[_SLOT:], *m], occluded
 
 
+def kernel_coefficients(model: MocapModel) -> np.ndarray:
+    """The native kernel's ``c`` (mocap_kernel.c): the two noise stds,
+    the tracking volume's corners and the occlusion chain's p_start,
+    p_end."""
+    p = model.params
+    return np.array([p.position_noise_std, p.rpy_noise_std, *model.lo,
+                     *model.hi, model.p_start, model.p_end], dtype=float)
+
+
 class Mocap(LeafSystem):
     """Optitrack ground truth streamed at ``rate_hz`` (120 Hz), section 2.3.
 
@@ -205,6 +219,8 @@ class Mocap(LeafSystem):
     ``rpy`` (3, rad) hold the sample delivered at the last tick, which was
     measured ``latency_samples`` ticks earlier; ``valid`` (1) is 1 when
     that sample was tracked, else 0 with the last valid pose held.
+    A tick runs the native kernel ``mocap_kernel.c`` (the operations of
+    `MocapModel.step`, its fallback without a C compiler: the same bits).
     """
 
     def __init__(self, params: MocapParams = MocapParams()):
@@ -228,8 +244,23 @@ class Mocap(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             params.period, 0.0, self._update
         )
+        # the native tick (`KERNEL`): true pose, samples in flight (or the
+        # held output), counters, normals, uniform, coefficients, and out:
+        # the delivered sample, the next buffer, the next counters
+        d = self.model.delay
+        self._pose, self._buf = np.zeros(6), np.zeros(max(6, _SLOT * d))
+        self._ctr, self._n, self._u = np.zeros(2), np.zeros(6), np.zeros(1)
+        self._out = np.zeros(_SLOT * (d + 1) + 2)
+        lib = native.load(KERNEL)
+        self._native = None if lib is None else native.bind(
+            lib, "mocap_step",
+            [self._pose, self._buf, self._ctr, self._n, self._u,
+             kernel_coefficients(self.model), self._out], [ctypes.c_int])
 
     def _update(self, context, discrete_state):
+        if self._native is not None:
+            self._native_update(context, discrete_state)
+            return
         pose = self._state.Eval(context)[0:6].tolist()
         k, occluded = context.get_discrete_state(self._counters).value()
         if self._buffer is None:
@@ -254,3 +285,26 @@ class Mocap(LeafSystem):
         discrete_state.set_value(
             self._counters, np.array((k + 1.0, 1.0 if occluded else 0.0))
         )
+
+    def _native_update(self, context, discrete_state):
+        model, out, d = self.model, self._out, self.model.delay
+        self._pose[:] = self._state.Eval(context)[0:6]
+        ctr = context.get_discrete_state(self._counters).value()
+        self._ctr[:] = ctr
+        k = int(ctr[0])
+        if d:
+            self._buf[:] = context.get_discrete_state(self._buffer).value()
+        else:
+            self._buf[0:3] = context.get_discrete_state(
+                self._position).value()
+            self._buf[3:6] = context.get_discrete_state(self._rpy).value()
+        self._n[:] = model.normals.row(k)
+        if model.p_start > 0.0:
+            self._u[0] = model.uniforms.row(k)[0]
+        self._native(d)
+        discrete_state.set_value(self._position, out[0:3])
+        discrete_state.set_value(self._rpy, out[3:6])
+        discrete_state.set_value(self._valid, out[6:7])
+        if d:
+            discrete_state.set_value(self._buffer, out[_SLOT:_SLOT * (d + 1)])
+        discrete_state.set_value(self._counters, out[_SLOT * (d + 1):])
