@@ -16,7 +16,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from pydrake.systems.primitives import Multiplexer
+import numpy as np
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from systems.estimators.bias_ekf import (
     BiasEkfParams,
@@ -26,7 +27,11 @@ from systems.estimators.bias_ekf import (
 from systems.estimators.contract import connect_inputs
 from systems.estimators.ekf import ExtendedKalmanFilter
 from systems.estimators.fusion_model import FusionModel, MeasurementNoise
-from systems.estimators.fusion_system import SENSOR_READINGS, FusionParams
+from systems.estimators.fusion_system import (
+    READINGS_OPTIONAL,
+    SENSOR_READINGS,
+    FusionParams,
+)
 from systems.estimators.particle_filter import (
     ParticleFilter,
     ParticleFilterParams,
@@ -131,18 +136,31 @@ def sensor_readings(builder, sources: Block):
     """The filters' optional ``sensor_readings`` input: `SENSOR_READINGS`
     of ``sources`` stacked by one C++ Multiplexer, made once and kept in
     ``sources.outputs`` (so every filter on these sources reads it: one
-    read a tick instead of seven each). None when a source is missing."""
+    read a tick instead of seven each), then the flags of the
+    `READINGS_OPTIONAL` sources (a missing one reads NaN, flagged 0).
+    None when a required source is missing."""
     port = sources.outputs.get("sensor_readings")
-    if port is None and all(n in sources.outputs for n in SENSOR_READINGS):
+    if port is None and all(n in sources.outputs for n in SENSOR_READINGS
+                            if n not in READINGS_OPTIONAL):
         taken = {s.get_name() for s in builder.GetSystems()}
         name, i = "sensor_readings", 1
         while name in taken:
             i += 1
             name = f"sensor_readings_{i}"
+        present = [float(n in sources.outputs) for n in READINGS_OPTIONAL]
         mux = builder.AddNamedSystem(name, Multiplexer(
-            list(SENSOR_READINGS.values())))
+            [*SENSOR_READINGS.values(), len(present)]))
         for i, n in enumerate(SENSOR_READINGS):
-            builder.Connect(sources.outputs[n], mux.get_input_port(i))
+            source = sources.outputs.get(n)
+            if source is None:
+                source = builder.AddNamedSystem(
+                    f"{name}_no_{n}", ConstantVectorSource(
+                        np.full(SENSOR_READINGS[n], np.nan))).get_output_port()
+            builder.Connect(source, mux.get_input_port(i))
+        flags = builder.AddNamedSystem(f"{name}_present",
+                                       ConstantVectorSource(present))
+        builder.Connect(flags.get_output_port(),
+                        mux.get_input_port(len(SENSOR_READINGS)))
         port = sources.outputs["sensor_readings"] = mux.get_output_port()
     return port
 

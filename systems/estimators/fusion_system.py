@@ -26,7 +26,8 @@ the filter state.
     - barometer (optional)
     - position_fix
     - position_fix_valid
-    - sensor_readings (optional: the first seven inputs stacked)
+    - sensor_readings (optional: the first seven inputs stacked, then
+      whether altitude_valid and barometer exist)
     output_ports:
     - estimated_state
     - state_std
@@ -129,10 +130,14 @@ class FusionParams:
         )
 
 
-# the optional ``sensor_readings`` input: these inputs, stacked in order
+# the optional ``sensor_readings`` input: these inputs, stacked in order,
+# then one flag (1/0) per `READINGS_OPTIONAL` input saying whether its
+# source exists (a missing one's slot is NaN)
 SENSOR_READINGS = {"thrust_torque": 4, "imu_rpy": 3, "imu_euler_rates": 3,
                    "optic_flow": 2, "altitude": 1, "altitude_valid": 1,
                    "barometer": 1}
+READINGS_OPTIONAL = ("altitude_valid", "barometer")
+READINGS_SIZE = sum(SENSOR_READINGS.values()) + len(READINGS_OPTIONAL)
 
 _ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
 _ONE.flags.writeable = _ZERO.flags.writeable = False
@@ -219,7 +224,7 @@ class FusionEstimatorSystem(LeafSystem):
         # same sources, `blocks.estimators`): one read instead of seven,
         # shared by every filter on those sensors (the native path's)
         self._readings = self.DeclareVectorInputPort(
-            "sensor_readings", sum(SENSOR_READINGS.values()))
+            "sensor_readings", READINGS_SIZE)
         # sample index last used of flow, range, baro, GPS; (3.15) anchor
         self._memo = self.DeclareDiscreteState([-1.0] * 4 + [math.nan] * 3)
         self._periods = (noise.flow_period, noise.range_period,
@@ -313,8 +318,9 @@ class FusionEstimatorSystem(LeafSystem):
         raw = self._raw
         raw[0] = t = context.get_time()
         if self._readings.HasValue(context):  # the seven inputs, muxed
-            raw[1:16] = self._readings.Eval(context)
-            raw[20] = raw[21] = 1.0
+            readings = self._readings.Eval(context)
+            raw[1:16] = readings[0:15]
+            raw[20:22] = readings[15:17]  # altitude_valid, baro connected
         else:
             self._read_inputs(context, raw)
         memo = state.value(self._memo)

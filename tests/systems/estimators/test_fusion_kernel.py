@@ -22,6 +22,7 @@ from systems import native
 from systems.estimators.ekf import BLOCK_CODE
 from systems.estimators.fusion_system import (
     KERNEL,
+    READINGS_OPTIONAL,
     SENSOR_READINGS,
     FusionParams,
 )
@@ -82,10 +83,13 @@ def _random_case(f, rng):
             continue  # unconnected
         f.GetInputPort(name).FixValue(ctx, v)
         fixed[name] = v
-    if all(n in fixed for n in SENSOR_READINGS) and rng.random() < 0.5:
-        # the muxed copy of the same inputs (blocks.estimators)
+    if "thrust_torque" in fixed and rng.random() < 0.5:
+        # the muxed copy of the same inputs (blocks.estimators): a missing
+        # optional source reads NaN, its flag 0
         f.GetInputPort("sensor_readings").FixValue(ctx, np.concatenate(
-            [fixed[n] for n in SENSOR_READINGS]))
+            [fixed.get(n, np.full(size, np.nan))
+             for n, size in SENSOR_READINGS.items()]
+            + [[float(n in fixed) for n in READINGS_OPTIONAL]]))
     t = rng.integers(0, 3000) / 50.0 + 0.0025
     ctx.SetTime(t)
     memo = ctx.get_mutable_discrete_state(f._memo).get_mutable_value()
