@@ -639,9 +639,20 @@ class StopRequest:
         self._previous = {}
         self._held = False
         self._pending: int | None = None
+        self._wakers: list = []
 
     def __call__(self) -> bool:
         return self.signum is not None
+
+    def on_request(self, callback):
+        """Calls ``callback()`` when a stop is requested (in the signal
+        handler; at once when one already was) and returns the function
+        that takes it back: `simulate` installs its per-step stop check
+        only then, so that a run not stopped pays nothing per step."""
+        if self.signum is not None:
+            callback()
+        self._wakers.append(callback)
+        return lambda: self._wakers.remove(callback)
 
     @contextlib.contextmanager
     def held(self):
@@ -665,6 +676,8 @@ class StopRequest:
             self.signum = signum
             raise StopNow(signum, self.building)
         self.signum = signum
+        for wake in tuple(self._wakers):
+            wake()
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():

@@ -12,7 +12,10 @@ Three ways a run stops early, told apart:
   input): it names the system and keeps the original exception;
 - `SimulationInterrupted`: ``should_stop()`` became true (SIGINT/SIGTERM/
   SIGHUP), checked before the first chunk, after each one and by a
-  simulator monitor after every step (`_stop_monitor`).
+  simulator monitor after every step (`_stop_monitor`; installed only
+  once a stop is requested when ``should_stop`` offers ``on_request``,
+  as `uavlab.runner.StopRequest` does: a Python call per step is ~2 % of
+  a fast scenario).
 
 Each carries ``t``, the simulated time the root context holds.
 """
@@ -211,16 +214,23 @@ def simulate(diagram, duration: float, *, context=None, check=None,
     `SimulationDiverged` when the check then rejects the state (or Drake's
     integrator gave up on its step size), else a `SimulationFailed` naming
     the system. `should_stop()` true before a chunk or after any step (a
-    monitor) stops the run with `SimulationInterrupted`. `realtime_rate` > 0 paces the run (live mode);
+    monitor; with ``should_stop.on_request(callback)``, installed by the
+    callback) stops the run with `SimulationInterrupted`. `realtime_rate` > 0 paces the run (live mode);
     `on_chunk(t)` is called after each chunk (live mode's polling of user
     input).
     """
     simulator = Simulator(diagram, context)
     if realtime_rate > 0:
         simulator.set_target_realtime_rate(realtime_rate)
-    if should_stop is not None:
-        simulator.set_monitor(_stop_monitor(diagram, should_stop))
     simulator.Initialize()
+    release = None
+    if should_stop is not None:
+        monitor = _stop_monitor(diagram, should_stop)
+        on_request = getattr(should_stop, "on_request", None)
+        if on_request is None:
+            simulator.set_monitor(monitor)  # asked after every step
+        else:  # installed by the request (a signal handler), mid-step too
+            release = on_request(lambda: simulator.set_monitor(monitor))
     root = simulator.get_context()
     progress = _Progress(progress_label, duration)
     t = root.get_time()
@@ -256,4 +266,6 @@ def simulate(diagram, duration: float, *, context=None, check=None,
             progress.update(t)
     finally:
         progress.close()
+        if release is not None:
+            release()
     return simulator
