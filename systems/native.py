@@ -28,6 +28,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 FLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-builtin",
          "-fno-fast-math")
 _LOADED: dict[str, ctypes.CDLL | None] = {}
@@ -108,3 +110,51 @@ def bind(lib: ctypes.CDLL, name: str, buffers, scalars=(),
     call = functools.partial(fn, *(b.ctypes.data for b in buffers))
     call.buffers = tuple(buffers)
     return call
+
+
+COPY_KERNEL = Path(__file__).with_name("native_copy.c")
+
+
+class GroupWriter:
+    """All the discrete-state groups of a LeafSystem written in one Drake
+    call: ``write(discrete_state)`` copies each group's source array
+    (``sources``, one per group in declaration order, arrays the caller
+    keeps and fills before each call) into a staging `DiscreteValues`
+    made once here (one native call, `native_copy.c`; numpy copies
+    without it), then ``discrete_state.SetFrom(staging)``: ~1.5 us for
+    every group against ~1.3 us per group with ``set_value``. The values
+    are the sources' exactly (a copy), so the results keep their bits."""
+
+    def __init__(self, system, sources):
+        n = system.num_discrete_state_groups()
+        if len(sources) != n:
+            raise ValueError(f"{system.get_name() or type(system).__name__}:"
+                             f" {len(sources)} sources for {n} groups")
+        self.staging = system.AllocateDiscreteVariables()
+        self._pairs = []
+        for i, src in enumerate(sources):
+            view = self.staging.get_mutable_vector(i).get_mutable_value()
+            if (src.dtype != "float64" or not src.flags.c_contiguous
+                    or src.size != view.size):
+                raise ValueError(f"group {i}: the source must be a "
+                                 f"contiguous float64 array of {view.size}")
+            self._pairs.append((src, view))
+        self.sources = tuple(sources)
+        self._copy = None
+        lib = load(COPY_KERNEL)
+        if lib is not None:
+            self._spec = np.array([v for src, view in self._pairs for v in (
+                src.ctypes.data, view.ctypes.data, src.size)],
+                dtype=np.int64)
+            fn = lib.copy_blocks
+            fn.argtypes, fn.restype = [ctypes.c_void_p, ctypes.c_int], None
+            self._copy = functools.partial(fn, self._spec.ctypes.data,
+                                           len(self._pairs))
+
+    def write(self, discrete_state) -> None:
+        if self._copy is not None:
+            self._copy()
+        else:
+            for src, view in self._pairs:
+                view[:] = src
+        discrete_state.SetFrom(self.staging)

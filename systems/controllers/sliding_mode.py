@@ -304,6 +304,10 @@ class SlidingModeController(LeafSystem):
             lib, "smc_step", [self._xb, self._rb, self._ib, self._opt,
                               self._p, self._out],
             [ctypes.c_int], restype=ctypes.c_int)
+        # the five groups from their views of the kernel's output, in one
+        # Drake call
+        self._writer = None if lib is None else native.GroupWriter(
+            self, [self._out[part] for part in _PARTS])
 
     def integral(self, context) -> np.ndarray:
         """int(e) dt (3) held in ``context``."""
@@ -327,7 +331,8 @@ class SlidingModeController(LeafSystem):
                 self._p_of = self.params
             if not self._native(flags):
                 return  # NaN feedback: hold the last command
-            out = self._out
+            self._writer.write(discrete_state)
+            return
         else:
             out = sliding_mode_step(
                 x.tolist(), r.tolist(), self._ib.tolist(),

@@ -223,7 +223,9 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         # own inputs; the outputs read its results
         return dict(tg=core._p[6:10], codes=core._codes, z=core._z,
                     std=core._std, chi=core._chi_out, P=core._P_out,
-                    n=self.model.n)
+                    n=self.model.n,
+                    groups={self._nis: core._out[0:2],
+                            self._chi: core._chi_out, self._P: core._P_out})
 
     def _native_step(self, context, discrete_state, state) -> bool:
         """`_step` on the gathered buffers (`EkfCore.tick`'s kernel call);
@@ -237,6 +239,12 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         rc = core._kernel(self.model.n, int(info[0]), int(info[2]))
         if rc == -1:
             return False
+        if self._writer is not None:  # the sources: nis, chi_out, P_out
+            if rc != 0:  # not finite: the state kept, its outputs
+                core._chi_out[:] = core._chi
+                core._P_out[:] = core._P
+            self._write_native(discrete_state)
+            return True
         discrete_state.set_value(self._nis, core._out[0:2])
         if rc == 0:
             discrete_state.set_value(self._chi, core._chi_out)

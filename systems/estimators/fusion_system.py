@@ -274,7 +274,10 @@ class FusionEstimatorSystem(LeafSystem):
         """None, or the buffers of the subclass's kernel that the native
         gather and outputs use: ``tg`` (4: T, Gamma_bar), ``codes``,
         ``z``, ``std`` (mode of the EKF kernel), ``chi`` and ``P`` (the
-        new estimate, thesis order) and ``n`` (P is n x n)."""
+        new estimate, thesis order) and ``n`` (P is n x n); optionally
+        ``groups`` (index -> array: the sources of the subclass's own
+        groups, which `_native_step` then fills instead of writing them):
+        every group written in one call (`native.GroupWriter`)."""
         return None
 
     def _native_step(self, context, discrete_state, state) -> bool:
@@ -309,6 +312,18 @@ class FusionEstimatorSystem(LeafSystem):
             self._codes, self._z, self._zstd, self._info, self._tg,
             spec["pf_in"]], restype=ctypes.c_int) if "pf_in" in spec \
             else None
+        # with the subclass's sources of its own groups (``groups``: index
+        # -> array), every group of a tick written in one Drake call
+        self._writer = None
+        if "groups" in spec:
+            self._tick_next = np.zeros(1)
+            sources = {self._memo: self._new_memo, self._est: self._out_est,
+                       self._cov: self._out_cov, self._tick: self._tick_next,
+                       self._std_out: self._out_std,
+                       self._valid_out: self._out_valid, **spec["groups"]}
+            sources = {int(i): a for i, a in sources.items()}
+            self._writer = native.GroupWriter(
+                self, [sources[i] for i in range(len(sources))])
 
     def _gather_native(self, context, state):
         """The port reads and `fusion_gather` (the kernel's ``raw``
@@ -354,8 +369,11 @@ class FusionEstimatorSystem(LeafSystem):
 
     def _write_native(self, discrete_state):
         """`fusion_outputs` of the subclass's new estimate into the
-        estimate, covariance, state_std and valid groups."""
+        estimate, covariance, state_std and valid groups (with a
+        ``_writer``: into their sources, `_update` writes them)."""
         self._native_outputs(self._native_n)
+        if self._writer is not None:
+            return
         discrete_state.set_value(self._est, self._out_est)
         discrete_state.set_value(self._cov, self._out_cov)
         discrete_state.set_value(self._std_out, self._out_std)
@@ -474,6 +492,10 @@ class FusionEstimatorSystem(LeafSystem):
             state = context.get_discrete_state()  # one handle, many reads
             self._gather_native(context, state)
             if self._native_step(context, discrete_state, state):
+                if self._writer is not None:  # every group in one call
+                    self._tick_next[0] = state.value(self._tick)[0] + 1.0
+                    self._writer.write(discrete_state)
+                    return
                 discrete_state.set_value(self._memo, self._new_memo)
                 discrete_state.get_mutable_value(self._tick)[0] += 1.0
                 return

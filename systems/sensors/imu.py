@@ -294,7 +294,8 @@ class Imu(LeafSystem):
         self._internal = self.DeclareDiscreteState(
             np.concatenate([self.model.initial_bias(), np.zeros(4)]))
         # random-walk biases [gyro, accel], from 0 (realistic model only)
-        self._drift = self.DeclareDiscreteState(6)
+        self._drift = (self.DeclareDiscreteState(6) if self.model.realistic
+                       else None)
         self.DeclareStateOutputPort("rpy", self._rpy)
         self.DeclareStateOutputPort("angular_velocity", self._gyro)
         self.DeclareStateOutputPort("euler_rates", self._euler)
@@ -312,12 +313,11 @@ class Imu(LeafSystem):
             self._n, self._out = np.zeros(18), np.zeros(25)
             self._c = kernel_coefficients(self.model)
             self._noise = self.model.noise
-            # the state groups and their views of the kernel's output
-            self._out_views = tuple(zip(
-                (self._rpy, self._gyro, self._euler, self._accel,
-                 self._internal),
-                (self._out[0:3], self._out[3:6], self._out[6:9],
-                 self._out[9:12], self._out[12:25])))
+            # the state groups from their views of the kernel's output,
+            # in one Drake call
+            self._writer = native.GroupWriter(self, (
+                self._out[0:3], self._out[3:6], self._out[6:9],
+                self._out[9:12], self._out[12:25]))
             self._native = native.bind(
                 lib, "imu_step",
                 [self._x, self._in, self._n, self._c, self._out])
@@ -333,8 +333,7 @@ class Imu(LeafSystem):
             self._in[:] = internal
             self._n[:] = self._noise.row(int(internal[12]))
             self._native()
-            for index, view in self._out_views:
-                discrete_state.set_value(index, view)
+            self._writer.write(discrete_state)
             return
         # plain floats throughout (12 + 13 numbers: cheaper than numpy)
         x = self._state.Eval(context).tolist()

@@ -256,6 +256,13 @@ class Mocap(LeafSystem):
             lib, "mocap_step",
             [self._pose, self._buf, self._ctr, self._n, self._u,
              kernel_coefficients(self.model), self._out], [ctypes.c_int])
+        # the groups (position, rpy, valid, buffer, counters) from their
+        # views of the kernel's output, in one Drake call
+        parts = [slice(0, 3), slice(3, 6), slice(6, 7)]
+        parts += [slice(_SLOT, _SLOT * (d + 1))] if d else []
+        parts += [slice(_SLOT * (d + 1), None)]
+        self._writer = None if lib is None else native.GroupWriter(
+            self, [self._out[part] for part in parts])
 
     def _update(self, context, discrete_state):
         if self._native is not None:
@@ -287,7 +294,7 @@ class Mocap(LeafSystem):
         )
 
     def _native_update(self, context, discrete_state):
-        model, out, d = self.model, self._out, self.model.delay
+        model, d = self.model, self.model.delay
         self._pose[:] = self._state.Eval(context)[0:6]
         ctr = context.get_discrete_state(self._counters).value()
         self._ctr[:] = ctr
@@ -302,9 +309,4 @@ class Mocap(LeafSystem):
         if model.p_start > 0.0:
             self._u[0] = model.uniforms.row(k)[0]
         self._native(d)
-        discrete_state.set_value(self._position, out[0:3])
-        discrete_state.set_value(self._rpy, out[3:6])
-        discrete_state.set_value(self._valid, out[6:7])
-        if d:
-            discrete_state.set_value(self._buffer, out[_SLOT:_SLOT * (d + 1)])
-        discrete_state.set_value(self._counters, out[_SLOT * (d + 1):])
+        self._writer.write(discrete_state)
