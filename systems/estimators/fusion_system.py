@@ -139,6 +139,8 @@ SENSOR_READINGS = {"thrust_torque": 4, "imu_rpy": 3, "imu_euler_rates": 3,
 READINGS_OPTIONAL = ("altitude_valid", "barometer")
 READINGS_SIZE = sum(SENSOR_READINGS.values()) + len(READINGS_OPTIONAL)
 
+# `_native_step`'s answer for a tick that kept the filter's state
+HELD = "held"
 _ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
 _ONE.flags.writeable = _ZERO.flags.writeable = False
 
@@ -280,10 +282,11 @@ class FusionEstimatorSystem(LeafSystem):
         every group written in one call (`native.GroupWriter`)."""
         return None
 
-    def _native_step(self, context, discrete_state, state) -> bool:
+    def _native_step(self, context, discrete_state, state):
         """The filter's tick on the gathered buffers (``state``: the
         context's discrete state); False, nothing written, to run the
-        Python tick instead."""
+        Python tick instead; `HELD` when it kept its state and wrote only
+        what changed (the memo and tick are then set one by one)."""
         raise NotImplementedError
 
     def _bind_native(self, lib, spec):
@@ -491,8 +494,10 @@ class FusionEstimatorSystem(LeafSystem):
         if self._native_gather is not None:
             state = context.get_discrete_state()  # one handle, many reads
             self._gather_native(context, state)
-            if self._native_step(context, discrete_state, state):
-                if self._writer is not None:  # every group in one call
+            done = self._native_step(context, discrete_state, state)
+            if done:
+                if self._writer is not None and done is not HELD:
+                    # every group in one call
                     self._tick_next[0] = state.value(self._tick)[0] + 1.0
                     self._writer.write(discrete_state)
                     return

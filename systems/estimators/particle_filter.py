@@ -91,6 +91,7 @@ from systems.estimators.fusion_model import (
     yaw_rows,
 )
 from systems.estimators.fusion_system import (
+    HELD,
     FusionEstimatorSystem,
     FusionParams,
     Measurements,
@@ -911,7 +912,10 @@ class ParticleFilter(FusionEstimatorSystem):
         # covariance (thesis order)
         return dict(tg=np.zeros(4), codes=np.zeros(8), z=np.zeros(16),
                     std=np.zeros(16), chi=out[0:12], P=out[12:156], n=12,
-                    pf_in=core._nin)
+                    pf_in=core._nin,
+                    groups={self._X: self._nX_flat, self._w: core._nw,
+                            self._neff: self._scalars[0:1],
+                            self._nis: self._scalars[1:3]})
 
     def _native_step(self, context, discrete_state, state) -> bool:
         """`_step` through `ParticleFilterCore._try_native`'s kernel call
@@ -940,15 +944,16 @@ class ParticleFilter(FusionEstimatorSystem):
                     and np.isfinite(core._nw).all())):
             # never poison the state: particles, weights, estimate kept
             discrete_state.set_value(self._nis, np.array([math.nan, 0.0]))
-            return True
-        discrete_state.set_value(self._X, self._nX_flat)
-        discrete_state.set_value(self._w, core._nw)
+            return HELD
         value, dof = core.last_nis
         sc = self._scalars
         sc[0], sc[1], sc[2] = float(out[156]), value, dof
-        discrete_state.set_value(self._neff, sc[0:1])
-        discrete_state.set_value(self._nis, sc[1:3])
-        self._write_native(discrete_state)
+        if self._writer is None:
+            discrete_state.set_value(self._X, self._nX_flat)
+            discrete_state.set_value(self._w, core._nw)
+            discrete_state.set_value(self._neff, sc[0:1])
+            discrete_state.set_value(self._nis, sc[1:3])
+        self._write_native(discrete_state)  # the writer: `_update`
         return True
 
     def _step(self, context, discrete_state, thrust, gamma, meas):
