@@ -53,7 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from systems.sensors.kinematics import rotation_matrix
+from systems.sensors.kinematics import rotation_columns, rotation_matrix
 from systems.sensors.noise import (
     CounterNoise,
     gauss_markov_coefficients,
@@ -137,11 +137,18 @@ class OpticFlowParams:
 
 
 def optic_flow_measurement(x, noise2, params: OpticFlowParams):
-    """Body-frame (vx, vy) of the 12-state ``x`` plus ``std * noise2``."""
-    R = rotation_matrix(float(x[3]), float(x[4]), float(x[5]))
-    v_B = R.T @ x[6:9]
-    std = params.std_at(float(x[2]))
-    return (v_B[0] + std * noise2[0], v_B[1] + std * noise2[1])
+    """Body-frame (vx, vy) of the 12-state ``x`` plus ``std * noise2``.
+
+    v_B = R^T v_W on plain floats: entry i is column i of R (1.5) dotted
+    with v_W, summed left to right (the bits numpy's ``R.T @ v`` gives
+    here, tests/systems/sensors/test_optic_flow.py; without an array made
+    per sample)."""
+    x = x.tolist() if isinstance(x, np.ndarray) else list(x)
+    c0, c1, _ = rotation_columns(x[3], x[4], x[5])
+    vx, vy, vz = x[6], x[7], x[8]
+    std = params.std_at(x[2])
+    return (c0[0] * vx + c0[1] * vy + c0[2] * vz + std * float(noise2[0]),
+            c1[0] * vx + c1[1] * vy + c1[2] * vz + std * float(noise2[1]))
 
 
 def low_texture(x: float, y: float, params: OpticFlowParams) -> bool:

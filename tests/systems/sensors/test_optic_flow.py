@@ -35,3 +35,29 @@ def test_noise_statistics_and_height_scaling():
     assert np.allclose(samples.mean(axis=0), [0.0, 0.5], atol=0.02)
     assert np.allclose(samples.std(axis=0), p.std_at(4.0), rtol=0.06)
     assert abs(p.std_at(4.0) - 0.3) < 1e-12
+
+
+def test_plain_float_flow_gives_the_bits_of_the_matrix_product():
+    """`optic_flow_measurement`'s plain-float R^T v equals numpy's
+    ``rotation_matrix(...).T @ v`` bit for bit (tolerance 0) on random
+    states (the same sums as this machine's matmul, left to right)."""
+    import numpy as np
+
+    from systems.sensors.kinematics import rotation_matrix
+    from systems.sensors.optic_flow import (
+        OpticFlowParams,
+        optic_flow_measurement,
+    )
+
+    params = OpticFlowParams()
+    rng = np.random.default_rng(11)
+    for _ in range(20000):
+        x = rng.normal(0.0, 2.0, 12)
+        noise = rng.normal(0.0, 1.0, 2)
+        v_B = rotation_matrix(float(x[3]), float(x[4]), float(x[5])).T \
+            @ x[6:9]
+        std = params.std_at(float(x[2]))
+        want = (v_B[0] + std * noise[0], v_B[1] + std * noise[1])
+        got = optic_flow_measurement(x, noise, params)
+        assert np.array(got).view(np.uint64).tolist() == \
+            np.array(want).view(np.uint64).tolist()
