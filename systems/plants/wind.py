@@ -171,6 +171,9 @@ class GustyWind(LeafSystem):
             lib, "wind_step",
             [self._s, self._u, self._n, kernel_coefficients(self.model),
              self._out])
+        # force and the next state from the kernel's output, in one call
+        self._writer = native.GroupWriter(self, (self._out[0:3],
+                                                 self._out[3:11]))
 
     def _initialize(self, context, discrete_state):
         s = context.get_discrete_state(self._model_state).value()
@@ -184,8 +187,7 @@ class GustyWind(LeafSystem):
             self._u[:] = self.model.uniforms.row(k)
             self._n[:] = self.model.normals.row(k)
             self._native()
-            discrete_state.set_value(self._force, self._out[0:3])
-            discrete_state.set_value(self._model_state, self._out[3:11])
+            self._writer.write(discrete_state)
             return
         s = context.get_discrete_state(self._model_state).value()
         k = int(s[-1])

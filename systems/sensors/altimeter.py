@@ -47,6 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.sensors.noise import (
     CounterNoise,
     gauss_markov_coefficients,
@@ -194,6 +195,10 @@ class _AltitudeSensor(LeafSystem):
         self.DeclareStateOutputPort("altitude", self._altitude)
         self.DeclareStateOutputPort("valid", self._valid)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        # a tick's four groups, filled here and written in one Drake call
+        self._next = (np.zeros(1), np.zeros(1), np.zeros(len(extra_state)),
+                      np.zeros(1))
+        self._writer = native.GroupWriter(self, self._next)
 
     def _measure(self, x, extra, k):
         raise NotImplementedError
@@ -203,13 +208,12 @@ class _AltitudeSensor(LeafSystem):
         x = self._state.Eval(context)
         extra = context.get_discrete_state(self._extra).value()
         value, valid, new_extra = self._measure(x, extra, k)
-        # one-entry groups written in place (cheaper than set_value)
-        discrete_state.get_mutable_value(self._altitude)[0] = value
-        discrete_state.get_mutable_value(self._valid)[0] = (
-            1.0 if valid else 0.0)
-        if new_extra is not extra:  # an array: set_value converts a list
-            discrete_state.set_value(self._extra, np.array(new_extra))
-        discrete_state.get_mutable_value(self._tick)[0] = k + 1
+        altitude, ok, extra_next, tick = self._next
+        altitude[0] = value
+        ok[0] = 1.0 if valid else 0.0
+        extra_next[:] = new_extra
+        tick[0] = k + 1
+        self._writer.write(discrete_state)
 
 
 class UltrasonicAltimeter(_AltitudeSensor):

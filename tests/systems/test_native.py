@@ -4,6 +4,7 @@ source), loads it, binds buffers; without a compiler it returns None."""
 import ctypes
 
 import numpy as np
+import pytest
 
 from systems import native
 
@@ -83,3 +84,50 @@ def test_disabling_after_a_load_is_honoured_and_bind_keeps_its_buffers(
     gc.collect()
     call(4)
     assert call.buffers[1].tolist() == [0.0, 2.0, 4.0, 6.0]
+
+
+class _ThreeGroups:
+    """A LeafSystem with groups of 2, 3 and 1 entries."""
+
+    @staticmethod
+    def make():
+        from pydrake.systems.framework import LeafSystem
+
+        system = LeafSystem()
+        for n in (2, 3, 1):
+            system.DeclareDiscreteState(n)
+        return system
+
+
+
+@pytest.mark.parametrize("use_native", ["1", "0"])
+def test_group_writer_copies_every_group_exactly(monkeypatch, use_native):
+    """`GroupWriter.write` leaves every group of the target equal to its
+    source, bit for bit (NaN, -0.0, subnormals too), with the native copy
+    and with the numpy fallback, and again after the sources change."""
+    monkeypatch.setattr(native, "_LOADED", {})
+    monkeypatch.setenv("UAVLAB_NATIVE", use_native)
+    system = _ThreeGroups.make()
+    sources = (np.zeros(2), np.zeros(3), np.zeros(1))
+    writer = native.GroupWriter(system, sources)
+    assert (writer._copy is not None) == (use_native == "1" and
+                                          native._compiler() is not None)
+    target = system.AllocateDiscreteVariables()
+    rng = np.random.default_rng(2)
+    for values in ([np.nan, -0.0], [5e-324, -np.inf, 1.5], [7.0]), None:
+        for src, v in zip(sources, values or [rng.normal(size=s.size)
+                                              for s in sources]):
+            src[:] = v
+        writer.write(target)
+        for i, src in enumerate(sources):
+            got = target.get_vector(i).CopyToVector()
+            assert got.view(np.uint64).tolist() == \
+                src.view(np.uint64).tolist()
+
+
+def test_group_writer_refuses_a_wrong_layout():
+    system = _ThreeGroups.make()
+    with pytest.raises(ValueError, match="2 sources for 3 groups"):
+        native.GroupWriter(system, (np.zeros(2), np.zeros(3)))
+    with pytest.raises(ValueError, match="group 1"):
+        native.GroupWriter(system, (np.zeros(2), np.zeros(4), np.zeros(1)))
