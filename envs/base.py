@@ -33,6 +33,7 @@ passed as 0.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import OrderedDict
 
@@ -53,10 +54,19 @@ def command_limits(drone: ArDroneParams) -> np.ndarray:
                      drone.control_vz_max, drone.control_yaw])
 
 
+@functools.lru_cache(maxsize=8)
+def _limits(drone: ArDroneParams) -> np.ndarray:
+    limits = command_limits(drone)
+    limits.flags.writeable = False
+    return limits
+
+
 def normalise_command(command, drone: ArDroneParams) -> np.ndarray:
-    """A physical command as an action (clipped to [-1, 1])."""
-    a = np.asarray(command, float) / command_limits(drone)
-    return np.clip(a, -1.0, 1.0).astype(np.float32)
+    """A physical command as an action (clipped to [-1, 1]; a policy's
+    per-step call: the limits made once, np.clip's two ufuncs without
+    its wrapper, NaN kept alike)."""
+    a = np.asarray(command, float) / _limits(drone)
+    return np.minimum(np.maximum(a, -1.0), 1.0).astype(np.float32)
 
 
 class DroneGymEnv(DrakeGymEnv):
