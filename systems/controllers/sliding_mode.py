@@ -324,7 +324,8 @@ class SlidingModeController(LeafSystem):
         if self._offset.HasValue(context):
             opt[2:4] = self._offset.Eval(context)
             flags |= 2
-        self._ib[:] = context.get_discrete_state(self._int).value()
+        # (the update's buffer holds the context's state: one call)
+        self._ib[:] = discrete_state.value(self._int)
         if self._native is not None:
             if self.params is not self._p_of:  # replaced (live tuning)
                 self._p[:] = kernel_params(self.params, self.max_thrust)

@@ -492,7 +492,10 @@ class FusionEstimatorSystem(LeafSystem):
 
     def _update(self, context, discrete_state):
         if self._native_gather is not None:
-            state = context.get_discrete_state()  # one handle, many reads
+            # the reads from the update's buffer: Drake fills it with the
+            # context's state before the handler (and it is written only
+            # after them)
+            state = discrete_state
             self._gather_native(context, state)
             done = self._native_step(context, discrete_state, state)
             if done:

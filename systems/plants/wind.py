@@ -182,7 +182,8 @@ class GustyWind(LeafSystem):
 
     def _update(self, context, discrete_state):
         if self._native is not None:
-            self._s[:] = context.get_discrete_state(self._model_state).value()
+            # (the update's buffer holds the context's state: one call)
+            self._s[:] = discrete_state.value(self._model_state)
             k = int(self._s[7])
             self._u[:] = self.model.uniforms.row(k)
             self._n[:] = self.model.normals.row(k)

@@ -329,7 +329,9 @@ class Imu(LeafSystem):
     def _update(self, context, discrete_state):
         if self._native is not None:  # the thesis's model, in C
             self._x[:] = self._state.Eval(context)
-            internal = context.get_discrete_state(self._internal).value()
+            # own state from the update's buffer: Drake fills it with the
+            # context's state before the handler (one call, not two)
+            internal = discrete_state.value(self._internal)
             self._in[:] = internal
             self._n[:] = self._noise.row(int(internal[12]))
             self._native()

@@ -296,15 +296,16 @@ class Mocap(LeafSystem):
     def _native_update(self, context, discrete_state):
         model, d = self.model, self.model.delay
         self._pose[:] = self._state.Eval(context)[0:6]
-        ctr = context.get_discrete_state(self._counters).value()
+        # own state from the update's buffer (Drake fills it with the
+        # context's state before the handler: one call, not two)
+        ctr = discrete_state.value(self._counters)
         self._ctr[:] = ctr
         k = int(ctr[0])
         if d:
-            self._buf[:] = context.get_discrete_state(self._buffer).value()
+            self._buf[:] = discrete_state.value(self._buffer)
         else:
-            self._buf[0:3] = context.get_discrete_state(
-                self._position).value()
-            self._buf[3:6] = context.get_discrete_state(self._rpy).value()
+            self._buf[0:3] = discrete_state.value(self._position)
+            self._buf[3:6] = discrete_state.value(self._rpy)
         self._n[:] = model.normals.row(k)
         if model.p_start > 0.0:
             self._u[0] = model.uniforms.row(k)[0]
