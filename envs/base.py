@@ -41,6 +41,7 @@ import gymnasium as gym
 import numpy as np
 from pydrake.gym import DrakeGymEnv
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector
 
 from systems.plants.ardrone import ArDroneParams
 
@@ -85,6 +86,8 @@ class DroneGymEnv(DrakeGymEnv):
         self._run_seed: int | None = None
         self._action = np.zeros(4)
         self._previous_action = np.zeros(4)
+        self._action_vector = BasicVector(4)  # `step`'s copy of the action
+        self._action_view = self._action_vector.get_mutable_value()
         self._steps = 0
         self._observation = np.zeros(self.observation_size)
         self._ports = (None, {})  # (diagram, its output ports by name)
@@ -145,7 +148,8 @@ class DroneGymEnv(DrakeGymEnv):
     def _on_reset(self, simulator, context, *args):
         self._action = np.zeros(4)
         self._previous_action = np.zeros(4)
-        # fixed once per episode; `step` rewrites its value in place
+        # fixed once per episode; `step` rewrites its value (a copy of
+        # `_action_vector`, whose numpy view it fills: 2 calls, not 3)
         self._fixed_action = self.action_port.FixValue(context, self._action)
 
     # --- gymnasium API
@@ -172,8 +176,8 @@ class DroneGymEnv(DrakeGymEnv):
         self._action = a
         simulator = self.simulator
         context = simulator.get_mutable_context()
-        self._fixed_action.GetMutableData().get_mutable_value() \
-            .SetFromVector(a)
+        self._action_view[:] = a
+        self._fixed_action.GetMutableData().set_value(self._action_vector)
         self._steps += 1
         try:
             simulator.AdvanceTo(self._steps * self.time_step)
