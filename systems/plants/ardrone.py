@@ -286,7 +286,10 @@ class ArDrone(LeafSystem):
         u[:] = self._command.Eval(context)
 
     def _update(self, context, discrete_state):
-        self._read(context, self._x, self._u)
+        # the state from the update's buffer (Drake fills it with the
+        # context's state before the handler): one call, not two
+        self._x[:] = discrete_state.value(0)
+        self._u[:] = self._command.Eval(context)
         if self._force.HasValue(context):
             self._fe[:] = self._force.Eval(context)
         else:

@@ -357,7 +357,8 @@ class QuadrotorPlant(LeafSystem):
         derivatives.get_mutable_vector().SetFromVector(self._out)
 
     def _discrete_update(self, context, discrete_state):
-        self._x[:] = context.get_discrete_state_vector().value()
+        # (the update's buffer holds the context's state: one call)
+        self._x[:] = discrete_state.value(0)
         self._read_inputs(context)
         if self._native_rk4 is not None:
             self._native_rk4(self.time_step)
