@@ -215,9 +215,9 @@ def simulate(diagram, duration: float, *, context=None, check=None,
     integrator gave up on its step size), else a `SimulationFailed` naming
     the system. `should_stop()` true before a chunk or after any step (a
     monitor; with ``should_stop.on_request(callback)``, installed by the
-    callback) stops the run with `SimulationInterrupted`. `realtime_rate` > 0 paces the run (live mode);
-    `on_chunk(t)` is called after each chunk (live mode's polling of user
-    input).
+    callback) stops the run with `SimulationInterrupted`.
+    `realtime_rate` > 0 paces the run (live mode); `on_chunk(t)` is called
+    after each chunk (live mode's polling of user input).
     """
     simulator = Simulator(diagram, context)
     if realtime_rate > 0:

@@ -80,7 +80,8 @@ def _ticks(use_native, monkeypatch, params, n=400):
         mocap._update(ctx, ds)
         ctx.SetDiscreteState(ds)
         rows.append(_bits(np.concatenate(
-            [ds.get_vector(i).CopyToVector() for i in range(ds.num_groups())])))
+            [ds.get_vector(i).CopyToVector()
+             for i in range(ds.num_groups())])))
     return rows
 
 
