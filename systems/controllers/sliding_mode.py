@@ -320,6 +320,10 @@ class SlidingModeController(LeafSystem):
             lib, "smc_step", [self._xb, self._rb, self._ib, self._opt,
                               self._p, self._out],
             [ctypes.c_int], restype=ctypes.c_int)
+        # the five groups from their views of the kernel's output, in one
+        # Drake call
+        self._writer = None if lib is None else native.GroupWriter(
+            self, [self._out[part] for part in _PARTS])
 
     def integral(self, context) -> np.ndarray:
         """int(e) dt (3) held in ``context``."""
@@ -336,14 +340,16 @@ class SlidingModeController(LeafSystem):
         if self._offset.HasValue(context):
             opt[2:4] = self._offset.Eval(context)
             flags |= 2
-        self._ib[:] = context.get_discrete_state(self._int).value()
+        # (the update's buffer holds the context's state: one call)
+        self._ib[:] = discrete_state.value(self._int)
         if self._native is not None:
             if self.params is not self._p_of:  # replaced (live tuning)
                 self._p[:] = kernel_params(self.params, self.max_thrust)
                 self._p_of = self.params
             if not self._native(flags):
                 return  # NaN feedback: hold the last command
-            out = self._out
+            self._writer.write(discrete_state)
+            return
         else:
             out = sliding_mode_step(
                 x.tolist(), r.tolist(), self._ib.tolist(),

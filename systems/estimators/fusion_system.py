@@ -26,7 +26,8 @@ the filter state.
     - barometer (optional)
     - position_fix
     - position_fix_valid
-    - sensor_readings (optional: the first seven inputs stacked)
+    - sensor_readings (optional: the first seven inputs stacked, then
+      whether altitude_valid and barometer exist)
     output_ports:
     - estimated_state
     - state_std
@@ -146,11 +147,17 @@ class FusionParams:
         )
 
 
-# the optional ``sensor_readings`` input: these inputs, stacked in order
+# the optional ``sensor_readings`` input: these inputs, stacked in order,
+# then one flag (1/0) per `READINGS_OPTIONAL` input saying whether its
+# source exists (a missing one's slot is NaN)
 SENSOR_READINGS = {"thrust_torque": 4, "imu_rpy": 3, "imu_euler_rates": 3,
                    "optic_flow": 2, "altitude": 1, "altitude_valid": 1,
                    "barometer": 1}
+READINGS_OPTIONAL = ("altitude_valid", "barometer")
+READINGS_SIZE = sum(SENSOR_READINGS.values()) + len(READINGS_OPTIONAL)
 
+# `_native_step`'s answer for a tick that kept the filter's state
+HELD = "held"
 _ONE, _ZERO = np.ones(1), np.zeros(1)  # `valid`'s values (set_value copies)
 _ONE.flags.writeable = _ZERO.flags.writeable = False
 
@@ -236,7 +243,7 @@ class FusionEstimatorSystem(LeafSystem):
         # same sources, `blocks.estimators`): one read instead of seven,
         # shared by every filter on those sensors (the native path's)
         self._readings = self.DeclareVectorInputPort(
-            "sensor_readings", sum(SENSOR_READINGS.values()))
+            "sensor_readings", READINGS_SIZE)
         # sample index last used of flow, range, baro, GPS; (3.15) anchor
         self._memo = self.DeclareDiscreteState([-1.0] * 4 + [math.nan] * 3)
         self._periods = (noise.flow_period, noise.range_period,
@@ -286,13 +293,17 @@ class FusionEstimatorSystem(LeafSystem):
         """None, or the buffers of the subclass's kernel that the native
         gather and outputs use: ``tg`` (4: T, Gamma_bar), ``codes``,
         ``z``, ``std`` (mode of the EKF kernel), ``chi`` and ``P`` (the
-        new estimate, thesis order) and ``n`` (P is n x n)."""
+        new estimate, thesis order) and ``n`` (P is n x n); optionally
+        ``groups`` (index -> array: the sources of the subclass's own
+        groups, which `_native_step` then fills instead of writing them):
+        every group written in one call (`native.GroupWriter`)."""
         return None
 
-    def _native_step(self, context, discrete_state, state) -> bool:
+    def _native_step(self, context, discrete_state, state):
         """The filter's tick on the gathered buffers (``state``: the
         context's discrete state); False, nothing written, to run the
-        Python tick instead."""
+        Python tick instead; `HELD` when it kept its state and wrote only
+        what changed (the memo and tick are then set one by one)."""
         raise NotImplementedError
 
     def _bind_native(self, lib, spec):
@@ -321,6 +332,18 @@ class FusionEstimatorSystem(LeafSystem):
             self._codes, self._z, self._zstd, self._info, self._tg,
             spec["pf_in"]], restype=ctypes.c_int) if "pf_in" in spec \
             else None
+        # with the subclass's sources of its own groups (``groups``: index
+        # -> array), every group of a tick written in one Drake call
+        self._writer = None
+        if "groups" in spec:
+            self._tick_next = np.zeros(1)
+            sources = {self._memo: self._new_memo, self._est: self._out_est,
+                       self._cov: self._out_cov, self._tick: self._tick_next,
+                       self._std_out: self._out_std,
+                       self._valid_out: self._out_valid, **spec["groups"]}
+            sources = {int(i): a for i, a in sources.items()}
+            self._writer = native.GroupWriter(
+                self, [sources[i] for i in range(len(sources))])
 
     def _gather_native(self, context, state):
         """The port reads and `fusion_gather` (the kernel's ``raw``
@@ -330,8 +353,9 @@ class FusionEstimatorSystem(LeafSystem):
         raw = self._raw
         raw[0] = t = context.get_time()
         if self._readings.HasValue(context):  # the seven inputs, muxed
-            raw[1:16] = self._readings.Eval(context)
-            raw[20] = raw[21] = 1.0
+            readings = self._readings.Eval(context)
+            raw[1:16] = readings[0:15]
+            raw[20:22] = readings[15:17]  # altitude_valid, baro connected
         else:
             self._read_inputs(context, raw)
         memo = state.value(self._memo)
@@ -365,8 +389,11 @@ class FusionEstimatorSystem(LeafSystem):
 
     def _write_native(self, discrete_state):
         """`fusion_outputs` of the subclass's new estimate into the
-        estimate, covariance, state_std and valid groups."""
+        estimate, covariance, state_std and valid groups (with a
+        ``_writer``: into their sources, `_update` writes them)."""
         self._native_outputs(self._native_n)
+        if self._writer is not None:
+            return
         discrete_state.set_value(self._est, self._out_est)
         discrete_state.set_value(self._cov, self._out_cov)
         discrete_state.set_value(self._std_out, self._out_std)
@@ -482,9 +509,18 @@ class FusionEstimatorSystem(LeafSystem):
 
     def _update(self, context, discrete_state):
         if self._native_gather is not None:
-            state = context.get_discrete_state()  # one handle, many reads
+            # the reads from the update's buffer: Drake fills it with the
+            # context's state before the handler (and it is written only
+            # after them)
+            state = discrete_state
             self._gather_native(context, state)
-            if self._native_step(context, discrete_state, state):
+            done = self._native_step(context, discrete_state, state)
+            if done:
+                if self._writer is not None and done is not HELD:
+                    # every group in one call
+                    self._tick_next[0] = state.value(self._tick)[0] + 1.0
+                    self._writer.write(discrete_state)
+                    return
                 discrete_state.set_value(self._memo, self._new_memo)
                 discrete_state.get_mutable_value(self._tick)[0] += 1.0
                 return

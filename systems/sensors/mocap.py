@@ -25,14 +25,19 @@ occluded samples is ``dropout_rate_hz * dropout_mean_s``.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from systems import native
 from systems.sensors.noise import CounterNoise, nonnegative, positive
 from systems.validation import require
+
+KERNEL = Path(__file__).with_name("mocap_kernel.c")
 
 _SLOT = 7  # one buffered sample: position (3), rpy (3), valid (1)
 _NO_POSE = (math.nan,) * 6  # before the first valid sample
@@ -189,6 +194,15 @@ class MocapModel:
         return tuple(buffer[:_SLOT]), [*buffer[_SLOT:], *m], occluded
 
 
+def kernel_coefficients(model: MocapModel) -> np.ndarray:
+    """The native kernel's ``c`` (mocap_kernel.c): the two noise stds,
+    the tracking volume's corners and the occlusion chain's p_start,
+    p_end."""
+    p = model.params
+    return np.array([p.position_noise_std, p.rpy_noise_std, *model.lo,
+                     *model.hi, model.p_start, model.p_end], dtype=float)
+
+
 class Mocap(LeafSystem):
     """Optitrack ground truth streamed at ``rate_hz`` (120 Hz), section 2.3.
 
@@ -205,6 +219,8 @@ class Mocap(LeafSystem):
     ``rpy`` (3, rad) hold the sample delivered at the last tick, which was
     measured ``latency_samples`` ticks earlier; ``valid`` (1) is 1 when
     that sample was tracked, else 0 with the last valid pose held.
+    A tick runs the native kernel ``mocap_kernel.c`` (the operations of
+    `MocapModel.step`, its fallback without a C compiler: the same bits).
     """
 
     def __init__(self, params: MocapParams = MocapParams()):
@@ -228,8 +244,30 @@ class Mocap(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(
             params.period, 0.0, self._update
         )
+        # the native tick (`KERNEL`): true pose, samples in flight (or the
+        # held output), counters, normals, uniform, coefficients, and out:
+        # the delivered sample, the next buffer, the next counters
+        d = self.model.delay
+        self._pose, self._buf = np.zeros(6), np.zeros(max(6, _SLOT * d))
+        self._ctr, self._n, self._u = np.zeros(2), np.zeros(6), np.zeros(1)
+        self._out = np.zeros(_SLOT * (d + 1) + 2)
+        lib = native.load(KERNEL)
+        self._native = None if lib is None else native.bind(
+            lib, "mocap_step",
+            [self._pose, self._buf, self._ctr, self._n, self._u,
+             kernel_coefficients(self.model), self._out], [ctypes.c_int])
+        # the groups (position, rpy, valid, buffer, counters) from their
+        # views of the kernel's output, in one Drake call
+        parts = [slice(0, 3), slice(3, 6), slice(6, 7)]
+        parts += [slice(_SLOT, _SLOT * (d + 1))] if d else []
+        parts += [slice(_SLOT * (d + 1), None)]
+        self._writer = None if lib is None else native.GroupWriter(
+            self, [self._out[part] for part in parts])
 
     def _update(self, context, discrete_state):
+        if self._native is not None:
+            self._native_update(context, discrete_state)
+            return
         pose = self._state.Eval(context)[0:6].tolist()
         k, occluded = context.get_discrete_state(self._counters).value()
         if self._buffer is None:
@@ -254,3 +292,22 @@ class Mocap(LeafSystem):
         discrete_state.set_value(
             self._counters, np.array((k + 1.0, 1.0 if occluded else 0.0))
         )
+
+    def _native_update(self, context, discrete_state):
+        model, d = self.model, self.model.delay
+        self._pose[:] = self._state.Eval(context)[0:6]
+        # own state from the update's buffer (Drake fills it with the
+        # context's state before the handler: one call, not two)
+        ctr = discrete_state.value(self._counters)
+        self._ctr[:] = ctr
+        k = int(ctr[0])
+        if d:
+            self._buf[:] = discrete_state.value(self._buffer)
+        else:
+            self._buf[0:3] = discrete_state.value(self._position)
+            self._buf[3:6] = discrete_state.value(self._rpy)
+        self._n[:] = model.normals.row(k)
+        if model.p_start > 0.0:
+            self._u[0] = model.uniforms.row(k)[0]
+        self._native(d)
+        self._writer.write(discrete_state)
