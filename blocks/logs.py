@@ -10,7 +10,9 @@ plots, the GPS map and the consistency checks read any run alike:
   contract's ``state_std`` and ``valid``, ``<estimator>/{position_std,
   rpy_std, velocity_std, valid}``;
 - ``gps/{position, valid, error}``: the GPS chain's fix after the
-  outages (NaN when lost), its valid flag and the receiver's error;
+  outages (NaN when lost), its valid flag and the receiver's error; with
+  glitches on (``gps.glitch_rate_hz`` > 0) also ``gps/{glitch,
+  glitch_count}``, the injected glitches;
 - ``command/<names>``: a controller's command vector, one name per entry
   (the names of each controller's command port below).
 """
@@ -31,6 +33,7 @@ REFERENCE_SIGNALS = {"position": slice(0, 3), "velocity": slice(3, 6),
                      "acceleration": slice(6, 9)}
 
 GPS_SIGNALS = {"position": slice(0, 3), "valid": 3, "error": slice(4, 7)}
+GPS_GLITCH_SIGNALS = {"glitch": 7, "glitch_count": 8}
 
 # the entries of every controller's command port, in port order
 # the AR.Drone's command: `PDPositionController`, `FaceFollowingController`,
@@ -81,9 +84,16 @@ def log_command(recorder, command_port, names, period: float,
 def log_gps(builder, recorder, gps, period: float, group: str = "gps"):
     """``gps/*`` (`GPS_SIGNALS`) of a GPS `Block` (`blocks.sensors.add_gps`):
     the fix after the outages, the valid flag and the receiver's error side
-    by side (one C++ Multiplexer, one clock)."""
-    mux = builder.AddNamedSystem(f"{group}_log_mux", Multiplexer([3, 1, 3]))
-    for i, name in enumerate(("position_fix", "position_fix_valid",
-                              "gps_error")):
+    by side (one C++ Multiplexer, one clock); with the receiver's glitches
+    on, their flag and count too (`GPS_GLITCH_SIGNALS`)."""
+    names = ["position_fix", "position_fix_valid", "gps_error"]
+    sizes, signals = [3, 1, 3], dict(GPS_SIGNALS)
+    params = gps.params.get("gps") if hasattr(gps, "params") else None
+    if params is not None and params.glitch_rate_hz > 0:
+        names += ["gps_glitch", "gps_glitch_count"]
+        sizes += [1, 1]
+        signals.update(GPS_GLITCH_SIGNALS)
+    mux = builder.AddNamedSystem(f"{group}_log_mux", Multiplexer(sizes))
+    for i, name in enumerate(names):
         builder.Connect(gps[name], mux.get_input_port(i))
-    recorder.add(group, mux.get_output_port(), GPS_SIGNALS, period=period)
+    recorder.add(group, mux.get_output_port(), signals, period=period)

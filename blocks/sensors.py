@@ -80,9 +80,11 @@ class MocapConfig(Section):
     ``mocap``).
 
     mocap: the Optitrack stream of 2.3 (rate, noise, latency).
+    sensors: the error profile (``realistic``: latency and jitter).
     """
 
     mocap: MocapParams = field(default_factory=MocapParams)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
 
 
 def _prepared(params, profile: str, run_seed: int, instance: int):
@@ -167,7 +169,8 @@ def apply_motion_capture(builder, config: MocapConfig, state_port, *,
                          instance: int = 0) -> Block:
     """`add_motion_capture` with the fields of ``config``."""
     return add_motion_capture(builder, state_port, run_seed=run_seed,
-                              mocap=config.mocap, prefix=prefix,
+                              mocap=config.mocap,
+                              profile=config.sensors.profile, prefix=prefix,
                               instance=instance)
 
 
@@ -183,7 +186,8 @@ def add_gps(builder, state_port, *, run_seed: int,
     Signals: ``position_fix``, ``position_fix_valid`` (after the outages),
     ``gps_position`` (every fix), ``gps_error`` (the fix's error: for plots,
     never for an estimator), ``gps_hdop``, ``gps_satellites``,
-    ``gps_reported_accuracy`` (fix quality). ``params``: ``gps``, ``dropout`` and
+    ``gps_reported_accuracy`` (fix quality), ``gps_glitch`` and
+    ``gps_glitch_count`` (the injected glitches). ``params``: ``gps``, ``dropout`` and
     ``position_noise`` (the receiver's declared `GpsNoise`) and
     ``position_period`` [s].
     """
@@ -196,7 +200,9 @@ def add_gps(builder, state_port, *, run_seed: int,
         gps_error=receiver.GetOutputPort("error"),
         gps_hdop=receiver.GetOutputPort("hdop"),
         gps_satellites=receiver.GetOutputPort("satellites"),
-        gps_reported_accuracy=receiver.GetOutputPort("reported_accuracy"))
+        gps_reported_accuracy=receiver.GetOutputPort("reported_accuracy"),
+        gps_glitch=receiver.GetOutputPort("glitch"),
+        gps_glitch_count=receiver.GetOutputPort("glitch_count"))
     block.params.update(gps=gps, position_noise=receiver.noise,
                         position_period=gps.period)
     if dropout is None:
@@ -213,13 +219,15 @@ def add_gps(builder, state_port, *, run_seed: int,
 
 
 def add_motion_capture(builder, state_port, *, run_seed: int,
-                       mocap: MocapParams = MocapParams(), prefix: str = "",
+                       mocap: MocapParams = MocapParams(),
+                       profile: str = "thesis", prefix: str = "",
                        instance: int = 0) -> Block:
     """The Optitrack stream of 2.3 as a position source: ``position_fix``,
-    ``position_fix_valid`` and ``mocap_rpy``; ``params['position_noise']``
+    ``position_fix_valid`` and ``mocap_rpy`` (``profile``: `SensorsConfig`);
+    ``params['position_noise']``
     says its error: the white noise and the latency (a filter fusing the
     fix as current sees the drone where it was one sample ago)."""
-    mocap = seeded(mocap, run_seed, instance)
+    mocap = _prepared(mocap, profile, run_seed, instance)
     block = Block()
     s = _add(builder, block, f"{prefix}mocap", "mocap", Mocap(mocap),
              state_port)

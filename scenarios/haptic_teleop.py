@@ -36,6 +36,8 @@ from diagrams.haptic_teleop import (
     VisionSourceParams,
     build_haptic_teleop,
 )
+from blocks.seeding import seeded
+from blocks.sensors import SensorsConfig
 from systems.controllers.haptic import HapticTeleopParams
 from systems.operators.haptic_device import FalconParams
 from systems.operators.pilot import PilotParams
@@ -43,6 +45,7 @@ from systems.plants.wall_contact import WallContactParams
 from systems.sensors.altimeter import UltrasonicParams
 from systems.sensors.imu import ImuParams
 from systems.sensors.optic_flow import OpticFlowParams
+from systems.sensors.profiles import profile_params
 from systems.sensors.wall_distance import FrontalWall
 from systems.vision.obstacle_distance import ObstacleDistanceParams
 from uavlab.config import require
@@ -96,6 +99,8 @@ class HapticTeleopConfig:
     imu: ImuParams = field(default_factory=ImuParams)
     optic_flow: OpticFlowParams = field(default_factory=OpticFlowParams)
     ultrasonic: UltrasonicParams = field(default_factory=UltrasonicParams)
+    # the error profile of the device's encoders and the vision's sensors
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
     log_period: float = 0.01  # [s]
     min_distance_target: float = 0.2  # the issue's target, for metrics [m]
 
@@ -117,16 +122,21 @@ def build(config: HapticTeleopConfig, session) -> BuiltRun:
         live = add_live_handle(config, session.meshcat)
         operator = live.handle
     c, o = config, config.obstacle
+    profile = c.sensors.profile
     vision = None
     if o.source == "vision":
         vision = VisionSourceParams(
             camera=ForwardCameraParams(rate=o.rate,
                                        on_demand=o.camera_on_demand),
-            visual=o.slam, distance=o.distance, imu=c.imu,
-            optic_flow=c.optic_flow, ultrasonic=c.ultrasonic)
+            visual=o.slam, distance=o.distance,
+            imu=profile_params(profile, params=c.imu),
+            optic_flow=profile_params(profile, params=c.optic_flow),
+            ultrasonic=profile_params(profile, params=c.ultrasonic))
+    # the encoders' noise (realistic profile), seeded by the run
+    device = seeded(profile_params(profile, params=c.device), c.seed)
     h = build_haptic_teleop(
         start=c.start, feedback=c.feedback, wall=c.wall, contact=c.contact,
-        device=c.device, haptic=c.haptic, pilot=c.pilot,
+        device=device, haptic=c.haptic, pilot=c.pilot,
         obstacle_source=o.source, obstacle_rate=o.rate, vision=vision,
         seed=c.seed, operator=operator)
     page = None

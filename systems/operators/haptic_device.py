@@ -20,6 +20,16 @@ integrated by semi-implicit Euler at the servo rate; an end stop is
 inelastic: the handle stops at the wall of the workspace and keeps only the
 velocity component pointing back inside. The encoders quantise the position
 to ``0.0254 / dpi`` metres.
+
+Encoder noise (``encoder_noise_counts``, off by default; the realistic
+sensor profile turns it on): white noise of that many counts (1-sigma) is
+added to the handle position before the quantiser, so a handle held near a
+count's edge flickers by one count, as an incremental encoder's reading
+does (edge jitter, a loose linkage). Novint publishes only the ">400 dpi"
+resolution (thesis 2.2.3): the profile's 0.5 count is an assumption,
+stated as such (it keeps the reading within about one count of the true
+position). The noise of servo tick k is drawn from stream 1301 of ``seed``
+(the run's seed by `blocks.seeding`).
 """
 
 from __future__ import annotations
@@ -30,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.sensors.noise import CounterNoise
 from systems.validation import (
     ConfigError,
     require_nonnegative,
@@ -48,11 +59,14 @@ class FalconParams:
     damping: float = 0.5  # viscous friction of the linkage [N s/m] (assumed)
     servo_rate: float = 1000.0  # device servo loop [Hz] (Falcon: 1 kHz)
     initial_position: tuple[float, float, float] = (0.0, 0.0, 0.0)  # [m]
+    encoder_noise_counts: float = 0.0  # 1-sigma, before the quantiser
+    seed: int = 13  # noise stream id (blocks.seeding)
 
     def __post_init__(self):
         require_positive(self, ("workspace", "max_force", "resolution_dpi",
                                 "mass", "servo_rate"), finite=True)
-        require_nonnegative(self, ("damping",), finite=True)
+        require_nonnegative(self, ("damping", "encoder_noise_counts"),
+                            finite=True)
         half = 0.5 * self.workspace
         for i, p in enumerate(self.initial_position):
             if not (math.isfinite(p) and abs(p) <= half):
@@ -144,6 +158,10 @@ class NovintFalcon(LeafSystem):
         self._params = params
         self._dynamics = FalconDynamics(params)
         self._resolution = params.resolution
+        self._noise = None
+        if params.encoder_noise_counts > 0:
+            self._noise = CounterNoise(params.seed, 1301, 3)
+            self._noise_std = params.encoder_noise_counts * params.resolution
         self._force_command = self.DeclareVectorInputPort("force_command", 3)
         self._hand_force = self.DeclareVectorInputPort("hand_force", 3)
         x0 = np.zeros(9)
@@ -180,7 +198,11 @@ class NovintFalcon(LeafSystem):
 
     def _calc_position(self, context, output: BasicVector):
         x = context.get_discrete_state(self._state).get_value()
-        output.SetFromVector(quantize(x[0:3], self._resolution))
+        p = x[0:3]
+        if self._noise is not None:  # the servo tick's encoder noise
+            k = round(context.get_time() * self._params.servo_rate)
+            p = p + self._noise_std * self._noise.row(k)
+        output.SetFromVector(quantize(p, self._resolution))
 
     def _calc_handle_state(self, context, output: BasicVector):
         output.SetFromVector(

@@ -24,6 +24,13 @@ turns them on together):
   (least clutter, most sensitive to the ground's orientation); it states
   no outlier rate: the profile's 1 % is an engineering figure for a sonar
   under propeller noise.
+- **Ultrasonic multipath** (``multipath_prob`` per reading): the reading
+  is the second echo, the ping's return off the ground, the airframe and
+  the ground again -- twice the slant range, flagged valid (when within
+  ``max_range``; beyond it the reading is lost). MaxBotix's application
+  notes on the LV-MaxSonar ("multiple reflections" off the mounting and
+  close parallel surfaces) describe it and give no rate: the profile's
+  0.5 % is an assumption, stated as such.
 - **Ultrasonic dropouts** over soft or slanted ground: a two-state
   (Gilbert) chain loses ``dropout_fraction`` of the readings in bursts of
   ``dropout_mean_length`` readings on average (grass, sand or snow absorb
@@ -74,6 +81,7 @@ class UltrasonicParams:
     dropout_fraction: float = 0.0  # readings lost at level (soft ground)
     dropout_mean_length: float = 1.0  # mean burst of lost readings
     slant_dropout_gain: float = 0.0  # extra loss towards max_tilt, in [0, 1]
+    multipath_prob: float = 0.0  # per reading: the second echo (2 r)
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)
@@ -88,6 +96,8 @@ class UltrasonicParams:
                 "must be in [0, 1]")
         require(0.0 <= self.dropout_fraction < 1.0, "dropout_fraction",
                 "must be in [0, 1)")
+        require(0.0 <= self.multipath_prob <= 1.0, "multipath_prob",
+                "must be in [0, 1]")
         require(0.0 <= self.slant_dropout_gain <= 1.0, "slant_dropout_gain",
                 "must be in [0, 1]")
         require(self.dropout_mean_length >= 1.0
@@ -98,7 +108,7 @@ class UltrasonicParams:
     def realistic(self) -> bool:
         """Whether spikes or dropouts are on."""
         return (self.spike_prob > 0 or self.dropout_fraction > 0
-                or self.slant_dropout_gain > 0)
+                or self.slant_dropout_gain > 0 or self.multipath_prob > 0)
 
     def dropout_fraction_at(self, tilt: float) -> float:
         """Stationary lost fraction at a beam incidence ``tilt`` [rad]."""
@@ -129,12 +139,13 @@ def ultrasonic_range(z, phi, theta, noise, params: UltrasonicParams):
 
 
 def ultrasonic_reading(z, phi, theta, noise, u3, lost,
-                       params: UltrasonicParams):
+                       params: UltrasonicParams, u_echo: float = 1.0):
     """One realistic reading -> (range, valid, lost).
 
     ``noise`` the standard normal of the range noise, ``u3`` three uniforms
     [spike?, spike value, burst transition], ``lost`` whether the previous
-    reading was in a dropout burst (the chain's state).
+    reading was in a dropout burst (the chain's state), ``u_echo`` a
+    uniform for the second echo (multipath: below ``multipath_prob``).
     """
     tilt = math.acos(max(-1.0, min(1.0, math.cos(phi) * math.cos(theta))))
     fraction = params.dropout_fraction_at(tilt)
@@ -149,6 +160,10 @@ def ultrasonic_reading(z, phi, theta, noise, u3, lost,
         r = params.min_range + u3[1] * (params.max_range - params.min_range)
         if params.resolution > 0:
             r = round(r / params.resolution) * params.resolution
+    elif ok and u_echo < params.multipath_prob:
+        r = 2.0 * r  # the second echo: twice the (quantised) range
+        if r > params.max_range:
+            return math.nan, False, False
     return r, ok, False
 
 
@@ -229,6 +244,8 @@ class UltrasonicAltimeter(_AltitudeSensor):
         self.noise = CounterNoise(params.seed, 501, 1)
         # spikes and dropouts: own stream; extra[0] = in a dropout burst
         self.uniforms = CounterNoise(params.seed, 502, 3, kind="uniform")
+        # the second echo: own stream (the spikes' draws unchanged)
+        self.echoes = CounterNoise(params.seed, 503, 1, kind="uniform")
         super().__init__(params.period, np.zeros(1))
 
     def _measure(self, x, extra, k):
@@ -236,7 +253,9 @@ class UltrasonicAltimeter(_AltitudeSensor):
             r, ok, lost = ultrasonic_reading(
                 float(x[2]), float(x[3]), float(x[4]),
                 float(self.noise.row(k)[0]), self.uniforms.row(k),
-                bool(extra[0] > 0.5), self.params)
+                bool(extra[0] > 0.5), self.params,
+                float(self.echoes.row(k)[0]) if self.params.multipath_prob
+                else 1.0)
             return r, ok, [1.0 if lost else 0.0]
         r, ok = ultrasonic_range(
             float(x[2]), float(x[3]), float(x[4]),

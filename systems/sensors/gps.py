@@ -84,6 +84,25 @@ Fix quality (outputs ``hdop``, ``satellites``, ``reported_accuracy``):
   satellites and HDOP and, when it has them, its GST std (else the rule
   above).
 
+Glitches (``glitch_rate_hz`` > 0; off by default): a fix jumps by metres
+for a few fixes and comes back -- a wrong solution after a satellite is
+reacquired or a non-line-of-sight signal enters the solution, the event
+flight stacks gate against (PX4 EKF2's GPS innovation gate, ArduPilot's
+"GPS glitch" check). Arrivals are a Poisson process of rate
+``glitch_rate_hz`` (per fix: p = 1 - exp(-rate dt), only while no glitch
+is on), the jump is a Gaussian offset per axis of std ``glitch_std``
+(times ``vertical_scale`` on z), held for a geometric number of fixes of
+mean ``glitch_mean_fixes``. Sources: NLOS/multipath errors of "tens of
+metres" in urban canyons (P. D. Groves, Principles of GNSS, Inertial, and
+Multisensor Integrated Navigation Systems, 2nd ed., Artech House 2013,
+sec. 10.4); no receiver datasheet states a glitch rate, so the realistic
+profile's 1 per 60 s, 5 m per axis and 3 fixes (0.6 s at 5 Hz) are
+stated assumptions, not measurements. The receiver counts them: outputs
+``glitch`` (1 while a glitch is on) and ``glitch_count`` (glitches so far),
+logged in the ``gps`` group when glitches are on
+(``gps/glitch``, ``gps/glitch_count``) so a metric compares what an
+estimator rejected with what was injected.
+
 The real captures on fix quality (measured with :func:`parse_nmea_quality`
 and :func:`parse_nmea_gst`; real error = fix minus the capture's mean, so
 a lower bound: a minute cannot show the slow bias):
@@ -175,6 +194,10 @@ class GpsParams:
     hdop_scales_error: bool = False  # error x HDOP(t) / HDOP(mean)
     reported_uere: float = 0.0  # receiver's assumed UERE [m]; 0: declared
     vdop_ratio: float = 1.6  # VDOP / HDOP of the reported vertical
+    # glitches (module docstring): Poisson arrivals, metres, a few fixes
+    glitch_rate_hz: float = 0.0  # 0: none
+    glitch_std: float = 5.0  # per-axis std of a jump [m] (z x vertical_scale)
+    glitch_mean_fixes: float = 3.0  # mean length, fixes (geometric)
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)
@@ -196,6 +219,11 @@ class GpsParams:
             positive(name, getattr(self, name))
         nonnegative("satellites_std", self.satellites_std)
         nonnegative("reported_uere", self.reported_uere)
+        nonnegative("glitch_rate_hz", self.glitch_rate_hz)
+        nonnegative("glitch_std", self.glitch_std)
+        require(self.glitch_mean_fixes >= 1.0
+                and math.isfinite(self.glitch_mean_fixes),
+                "glitch_mean_fixes", "must be >= 1 fix")
         require(
             len(self.nmea_origin) in (0, 3),
             "nmea_origin",
@@ -699,6 +727,49 @@ class GpsErrorModel:
         return error, np.concatenate([g_new, v_new, j_new])
 
 
+class GlitchModel:
+    """Numerical core of the glitches; ``step(state, k)`` -> (offset, state).
+
+    ``state`` (6) is [offset (3), fixes left, count, active]; at tick ``k``
+    a glitch starts with probability ``p_start`` if none is on, drawing its
+    offset and its length (geometric, mean ``glitch_mean_fixes``).
+    """
+
+    STATE_SIZE = 6
+
+    def __init__(self, params: GpsParams):
+        self.params = params
+        self.on = params.glitch_rate_hz > 0.0
+        self.p_start = 1.0 - math.exp(-params.glitch_rate_hz * params.period)
+        self.scale = params.glitch_std * np.array(
+            [1.0, 1.0, params.vertical_scale])
+        m = params.glitch_mean_fixes
+        self.log_stay = math.log(1.0 - 1.0 / m) if m > 1.0 else -math.inf
+        # own streams: the error model's draws are untouched
+        self.uniforms = CounterNoise(params.seed, 206, 2, kind="uniform")
+        self.normals = CounterNoise(params.seed, 207, 3)
+
+    def length(self, u: float) -> int:
+        """Fixes of a glitch from a uniform ``u`` (geometric, >= 1)."""
+        if self.log_stay == -math.inf:
+            return 1
+        return 1 + int(math.floor(math.log(1.0 - u) / self.log_stay))
+
+    def step(self, state, k):
+        offset, left, count = state[0:3], float(state[3]), float(state[4])
+        if left <= 0.0:
+            u = self.uniforms.row(k)
+            if u[0] < self.p_start:
+                offset = self.scale * self.normals.row(k)
+                left, count = float(self.length(float(u[1]))), count + 1.0
+            else:
+                offset = np.zeros(3)
+        active = left > 0.0
+        out = offset if active else np.zeros(3)
+        return out, np.array([*out, left - 1.0 if active else 0.0, count,
+                              1.0 if active else 0.0])
+
+
 class Gps(LeafSystem):
     """GPS receiver: position = true position + error, sampled at 5 Hz.
 
@@ -715,6 +786,8 @@ class Gps(LeafSystem):
     fix's error (for plots; an estimator must not read it). Fix quality:
     ``hdop`` (1), ``satellites`` (1) and ``reported_accuracy`` (3, the
     receiver's own per-axis 1-sigma E/N/U [m]; an estimator may read it).
+    Glitches (`GlitchModel`): ``glitch`` (1, 1 while one is on; the fix
+    and ``error`` include its jump) and ``glitch_count`` (1, so far).
     """
 
     def __init__(self, params: GpsParams = GpsParams()):
@@ -743,6 +816,16 @@ class Gps(LeafSystem):
         self.DeclareStateOutputPort("hdop", self._hdop)
         self.DeclareStateOutputPort("satellites", self._satellites)
         self.DeclareStateOutputPort("reported_accuracy", self._accuracy)
+        self.glitches = GlitchModel(params)
+        self._glitch = self.DeclareDiscreteState(GlitchModel.STATE_SIZE)
+        self.DeclareVectorOutputPort(
+            "glitch", 1, lambda c, o: o.SetAtIndex(
+                0, c.get_discrete_state(self._glitch).GetAtIndex(5)),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "glitch_count", 1, lambda c, o: o.SetAtIndex(
+                0, c.get_discrete_state(self._glitch).GetAtIndex(4)),
+            prerequisites_of_calc={self.xd_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(
             params.period, 0.0, self._update
         )
@@ -763,6 +846,11 @@ class Gps(LeafSystem):
                 self._latent, [self.model.quality_step(latent, k)])
             if self.model.recorded is None:
                 error = error * self.model.error_scale(h)
+        if self.glitches.on:
+            jump, g = self.glitches.step(
+                context.get_discrete_state(self._glitch).value(), k)
+            discrete_state.set_value(self._glitch, g)
+            error = error + jump
         discrete_state.set_value(self._position, x[0:3] + error)
         discrete_state.set_value(self._error, error)
         discrete_state.set_value(self._model_state, s_new)

@@ -43,6 +43,19 @@ the AR.Drone 2.0's navigation board and BMI088-class parts:
 - **Scale-factor error**, constant per run, per axis: ``gyro_scale_std``
   and ``accel_scale_std`` (relative, 1-sigma). The profile uses 1 %, the
   MPU-6050's +-3 % tolerance read as 3 sigma (BMI088: +-1 %).
+- **Turn-on bias**, constant per run, per axis (``gyro_turn_on_std``
+  rad/s, ``accel_turn_on_std`` m/s^2): what is left of the power-up offset
+  after the AR.Drone's start-up calibration ("flat trim" on level
+  ground). The profile takes the BMI088's zero-rate offset +-1 deg/s and
+  zero-g offset +-20 mg (x, y), each read as 3 sigma: 0.0058 rad/s and
+  0.065 m/s^2 (the MPU-6050's +-20 deg/s, +-50 mg initial tolerances are
+  what the flat trim removes; the BMI088's are a calibrated part's).
+- **Axis misalignment / cross-axis sensitivity**, constant per run: each
+  off-diagonal entry of the sensor's axes matrix M (measured = (I + S +
+  M) true, S the scale errors) drawn with std ``gyro_misalignment_std``
+  and ``accel_misalignment_std`` (rad, small angles). The profile uses
+  the MPU-6050's cross-axis sensitivity +-2 % (gyro and accelerometer,
+  PS-MPU-6000A-00 tables 6.1/6.2) read as 3 sigma: 0.0067.
 
 The attitude output keeps its own white noise + Gauss-Markov bias (the
 unit's attitude filter); the random walk and scale error act on the gyro,
@@ -104,6 +117,10 @@ class ImuParams:
     accel_bias_rw_std: float = 0.0  # m/s^2/sqrt(s)
     gyro_scale_std: float = 0.0  # relative, constant per run
     accel_scale_std: float = 0.0  # relative, constant per run
+    gyro_turn_on_std: float = 0.0  # rad/s, constant per run
+    accel_turn_on_std: float = 0.0  # m/s^2, constant per run
+    gyro_misalignment_std: float = 0.0  # rad, off-diagonal, per run
+    accel_misalignment_std: float = 0.0  # rad, off-diagonal, per run
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)
@@ -118,6 +135,10 @@ class ImuParams:
             "accel_bias_rw_std",
             "gyro_scale_std",
             "accel_scale_std",
+            "gyro_turn_on_std",
+            "accel_turn_on_std",
+            "gyro_misalignment_std",
+            "accel_misalignment_std",
         ):
             nonnegative(name, getattr(self, name))
         for name in ("rpy_bias_tau_s", "gyro_bias_tau_s", "accel_bias_tau_s"):
@@ -138,18 +159,22 @@ class ImuParams:
 
     @property
     def realistic(self) -> bool:
-        """Whether a random walk or scale error is on."""
+        """Whether a random walk, scale, turn-on or axis error is on."""
         return (self.gyro_bias_rw_std > 0 or self.accel_bias_rw_std > 0
-                or self.gyro_scale_std > 0 or self.accel_scale_std > 0)
+                or self.gyro_scale_std > 0 or self.accel_scale_std > 0
+                or self.gyro_turn_on_std > 0 or self.accel_turn_on_std > 0
+                or self.gyro_misalignment_std > 0
+                or self.accel_misalignment_std > 0)
 
     def gyro_bias_total_std(self, t: float) -> float:
-        """Std of the gyro bias after ``t`` s (Gauss-Markov + random walk)."""
-        return math.sqrt(self.gyro_bias_std**2
+        """Std of the gyro bias after ``t`` s (Gauss-Markov + random walk
+        + turn-on)."""
+        return math.sqrt(self.gyro_bias_std**2 + self.gyro_turn_on_std**2
                          + self.gyro_bias_rw_std**2 * max(t, 0.0))
 
     def accel_bias_total_std(self, t: float) -> float:
         """Std of the accelerometer bias after ``t`` s."""
-        return math.sqrt(self.accel_bias_std**2
+        return math.sqrt(self.accel_bias_std**2 + self.accel_turn_on_std**2
                          + self.accel_bias_rw_std**2 * max(t, 0.0))
 
 
@@ -160,7 +185,9 @@ class ImuModel:
     accel, new_bias)``; ``bias`` is the 9-vector [rpy, gyro, accel] biases.
     With the realistic errors, ``drift_step(drift, k)`` advances the
     6-vector random walk [gyro, accel] and ``step(..., drift=d)`` adds it
-    (and the constant scale errors ``gyro_scale``, ``accel_scale``).
+    (and the constant scale errors ``gyro_scale``, ``accel_scale``, the
+    turn-on biases ``turn_on`` [gyro (3), accel (3)] and the off-diagonal
+    axis matrices ``gyro_axes``, ``accel_axes``, 3x3 with a zero diagonal).
     """
 
     def __init__(self, params: ImuParams):
@@ -195,6 +222,18 @@ class ImuModel:
         draws = np.random.default_rng([params.seed, 104]).standard_normal(6)
         self.gyro_scale = params.gyro_scale_std * draws[0:3]
         self.accel_scale = params.accel_scale_std * draws[3:6]
+        # turn-on biases and misalignment: own draws (the above unchanged)
+        more = np.random.default_rng([params.seed, 105]).standard_normal(18)
+        self.turn_on = np.concatenate([params.gyro_turn_on_std * more[0:3],
+                                       params.accel_turn_on_std * more[3:6]])
+        off = ~np.eye(3, dtype=bool)
+        self.gyro_axes = np.zeros((3, 3))
+        self.gyro_axes[off] = params.gyro_misalignment_std * more[6:12]
+        self.accel_axes = np.zeros((3, 3))
+        self.accel_axes[off] = params.accel_misalignment_std * more[12:18]
+        self._turn_on = self.turn_on.tolist()
+        self._gm = self.gyro_axes.tolist()
+        self._am = self.accel_axes.tolist()
 
     def drift_step(self, drift, k):
         """The random-walk biases [gyro (3), accel (3)] after tick ``k``."""
@@ -225,7 +264,8 @@ class ImuModel:
         e = [b + w * m for b, (_, _, w), m in zip(new_bias, self._coef, n)]
         if drift is not None:
             d = drift.tolist()
-            e[3:9] = [v + dv for v, dv in zip(e[3:9], d)]
+            e[3:9] = [v + dv + b0 for v, dv, b0
+                      in zip(e[3:9], d, self._turn_on)]
         if isinstance(x, np.ndarray):
             x = x.tolist()
         phi, theta, psi = x[3], x[4], x[5]
@@ -233,7 +273,10 @@ class ImuModel:
         rpy = (phi + e[0], theta + e[1], psi + e[2])
         if drift is not None:
             sg = self.gyro_scale
-            p, q, r = (1.0 + sg[0]) * p, (1.0 + sg[1]) * q, (1.0 + sg[2]) * r
+            m = self._gm
+            p, q, r = ((1.0 + sg[0]) * p + m[0][1] * q + m[0][2] * r,
+                       m[1][0] * p + (1.0 + sg[1]) * q + m[1][2] * r,
+                       m[2][0] * p + m[2][1] * q + (1.0 + sg[2]) * r)
         gyro = (p + e[3], q + e[4], r + e[5])
         euler_rates = body_rates_to_euler_rates(rpy[0], rpy[1], *gyro)
         inv_dt = 1.0 / self.dt
@@ -248,9 +291,11 @@ class ImuModel:
         if drift is None:
             accel = (f[0] + e[6], f[1] + e[7], f[2] + e[8])
         else:
-            sa = self.accel_scale
-            accel = ((1.0 + sa[0]) * f[0] + e[6], (1.0 + sa[1]) * f[1] + e[7],
-                     (1.0 + sa[2]) * f[2] + e[8])
+            sa, m = self.accel_scale, self._am
+            accel = (
+                (1.0 + sa[0]) * f[0] + m[0][1] * f[1] + m[0][2] * f[2] + e[6],
+                m[1][0] * f[0] + (1.0 + sa[1]) * f[1] + m[1][2] * f[2] + e[7],
+                m[2][0] * f[0] + m[2][1] * f[1] + (1.0 + sa[2]) * f[2] + e[8])
         return rpy, gyro, euler_rates, accel, new_bias
 
 

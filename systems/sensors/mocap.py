@@ -17,6 +17,18 @@ Model, per 120 Hz sample:
 - the stream arrives ``latency_samples`` samples late: a sample-and-delay
   buffer in the discrete state.
 
+Realistic stream timing (off by default; ``systems.sensors.profiles``):
+``jitter_prob`` is the probability that a sample arrives one tick late
+(network and VRPN scheduling), so the receiver holds the previous pose
+for that tick and the late sample is superseded by the next one. The
+stream's latency stays ``latency_samples``: the thesis's one 120 Hz
+sample (8.3 ms) is of the order OptiTrack publishes for Prime 13 cameras
+plus Motive's processing (camera latency 4.2 ms, Prime 13 spec sheet);
+no source gives the lab's network jitter, so the profile's 5 % late
+samples is an assumption, stated as such, and the profile adds one
+sample of latency (``latency_samples`` 2: 16.7 ms, for the VRPN hop over
+the lab's network, again an assumption).
+
 Occlusions are a two-state Markov chain per sample: an occlusion lasts a
 geometric number of samples of mean ``dropout_mean_s``, and occlusions start
 at ``dropout_rate_hz`` per second on average, so the stationary fraction of
@@ -53,6 +65,7 @@ class MocapParams:
     dropout_rate_hz: float = 0.0  # occlusions per second (0: none)
     dropout_mean_s: float = 0.05  # mean occlusion length [s]
     seed: int = 9
+    jitter_prob: float = 0.0  # per sample: arrives a tick late (held)
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)
@@ -77,6 +90,8 @@ class MocapParams:
             "must exceed volume_min on every axis",
         )
         nonnegative("dropout_rate_hz", self.dropout_rate_hz)
+        require(0.0 <= self.jitter_prob < 1.0, "jitter_prob",
+                "must be in [0, 1)")
         require(
             math.isfinite(self.dropout_mean_s)
             and self.dropout_mean_s >= self.period - 1e-12,
@@ -162,12 +177,18 @@ class MocapModel:
         self.p_start, self.p_end = occlusion_probabilities(params)
         self.normals = CounterNoise(params.seed, 901, 6)
         self.uniforms = CounterNoise(params.seed, 902, 1, kind="uniform")
+        self.jitter = CounterNoise(params.seed, 903, 1, kind="uniform")
 
     def initial_output(self) -> tuple:
         return (*_NO_POSE, 0.0)
 
     def initial_buffer(self) -> list:
         return list(self.initial_output()) * self.delay
+
+    def late(self, k) -> bool:
+        """Whether tick ``k``'s sample arrives late (jitter)."""
+        return (self.params.jitter_prob > 0.0
+                and float(self.jitter.row(k)[0]) < self.params.jitter_prob)
 
     def step(self, pose, output, buffer, occluded, k):
         if self.p_start > 0.0:
@@ -232,6 +253,7 @@ class Mocap(LeafSystem):
     def _update(self, context, discrete_state):
         pose = self._state.Eval(context)[0:6].tolist()
         k, occluded = context.get_discrete_state(self._counters).value()
+        late = self.model.late(int(k))
         if self._buffer is None:
             buffer = ()
             output = (
@@ -246,9 +268,10 @@ class Mocap(LeafSystem):
         )
         # set_value copies an array (or a view of one) faster than a tuple
         out = np.array(out)
-        discrete_state.set_value(self._position, out[0:3])
-        discrete_state.set_value(self._rpy, out[3:6])
-        discrete_state.set_value(self._valid, out[6:7])
+        if not late:  # a late sample: the previous one is held this tick
+            discrete_state.set_value(self._position, out[0:3])
+            discrete_state.set_value(self._rpy, out[3:6])
+            discrete_state.set_value(self._valid, out[6:7])
         if self._buffer is not None:
             discrete_state.set_value(self._buffer, np.array(buffer))
         discrete_state.set_value(

@@ -40,6 +40,14 @@ turns them on together):
   multi-resolution flow because textureless scenes starve the tracker).
   Hovering over a featureless cell is a long outage; crossing the field,
   the lost fraction of ticks is ``low_texture_fraction``.
+- **Low-light dropout.** The downward camera needs light for contrast
+  (Parrot's AR.Drone 2.0 user guide: the vertical camera's stabilisation
+  degrades in low light and over uniform ground; Bristeau et al. 2011,
+  sec. 4, on the corner tracker's need for contrast): time is cut in
+  spells of ``low_light_spell_s`` and a fraction ``low_light_fraction``
+  of them (seeded, fixed for the run) are too dark for the flow -- a
+  shadow, a cloud, a dim corridor. No source gives a rate: the profile's
+  2 % of 2 s spells is an assumption, stated as such.
 
 The ``valid`` output is 1 whenever a measurement was produced (always, with
 the defaults).
@@ -64,6 +72,7 @@ from systems.sensors.noise import (
 from systems.validation import require
 
 TEXTURE_STREAM = 404
+LIGHT_STREAM = 405
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,9 @@ class OpticFlowParams:
     # fraction of featureless ground cells, and the cells' size [m]
     low_texture_fraction: float = 0.0
     texture_cell_m: float = 2.0
+    # fraction of low-light spells, and the spells' length [s]
+    low_light_fraction: float = 0.0
+    low_light_spell_s: float = 2.0
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)
@@ -107,6 +119,9 @@ class OpticFlowParams:
         require(self.max_height > 0, "max_height", "must be > 0 (inf: none)")
         require(0.0 <= self.low_texture_fraction <= 1.0,
                 "low_texture_fraction", "must be in [0, 1]")
+        require(0.0 <= self.low_light_fraction <= 1.0,
+                "low_light_fraction", "must be in [0, 1]")
+        positive("low_light_spell_s", self.low_light_spell_s)
 
     @property
     def period(self) -> float:
@@ -121,7 +136,8 @@ class OpticFlowParams:
         """Whether any error model beyond the thesis's white noise is on."""
         return (self.scale_error_std > 0 or self.height_offset_std > 0
                 or self.bias_std > 0 or math.isfinite(self.max_height)
-                or self.low_texture_fraction > 0)
+                or self.low_texture_fraction > 0
+                or self.low_light_fraction > 0)
 
     def scale_std_at(self, height: float) -> float:
         """Std of the relative scale error at ``height`` (both draws)."""
@@ -154,6 +170,15 @@ def low_texture(x: float, y: float, params: OpticFlowParams) -> bool:
                         math.floor(y / c)) < f
 
 
+def low_light(t: float, params: OpticFlowParams) -> bool:
+    """Whether time ``t`` [s] falls in a spell too dark for the flow."""
+    f = params.low_light_fraction
+    if f <= 0.0:
+        return False
+    return hash_uniform(params.seed, LIGHT_STREAM,
+                        math.floor(t / params.low_light_spell_s), 0) < f
+
+
 class OpticFlowModel:
     """Numerical core of the realistic model (the thesis's one is
     :func:`optic_flow_measurement`).
@@ -183,11 +208,13 @@ class OpticFlowModel:
         h = max(height, self.params.min_scale_height)
         return 1.0 + self.scale_error + self.height_offset / h
 
-    def valid(self, x) -> bool:
-        """Whether the flow gives a measurement at state ``x``."""
+    def valid(self, x, k: int = 0) -> bool:
+        """Whether the flow gives a measurement at state ``x``, tick ``k``."""
         p = self.params
         z = float(x[2])
         if z > p.max_height:
+            return False
+        if low_light(k * p.period, p):
             return False
         return not low_texture(float(x[0]), float(x[1]), p)
 
@@ -196,7 +223,7 @@ class OpticFlowModel:
         nb = self.bias_noise.row(k)
         new_bias = (self.bias_a * bias[0] + self.bias_s * nb[0],
                     self.bias_a * bias[1] + self.bias_s * nb[1])
-        if not self.valid(x):
+        if not self.valid(x, k):
             return math.nan, math.nan, False, new_bias
         n = self.white.row(k)
         R = rotation_matrix(float(x[3]), float(x[4]), float(x[5]))
