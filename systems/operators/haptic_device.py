@@ -170,9 +170,11 @@ class NovintFalcon(LeafSystem):
         self._state = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(
             self._dynamics.dt, 0.0, self._update)
+        # the encoder noise of a servo tick depends on the time too
         self.DeclareVectorOutputPort(
             "position", 3, self._calc_position,
-            prerequisites_of_calc={self.xd_ticket()})
+            prerequisites_of_calc={self.xd_ticket()} if self._noise is None
+            else {self.xd_ticket(), self.time_ticket()})
         self.DeclareVectorOutputPort(
             "handle_state", 6, self._calc_handle_state,
             prerequisites_of_calc={self.xd_ticket()})
