@@ -171,6 +171,22 @@ def chattering(log, group: str) -> float:
     return total_variation(u) / span
 
 
+def glitch_metrics(log) -> dict:
+    """``gps_glitches_injected``: the receiver's glitches (``gps/
+    glitch_count``; 0 with glitches off), with how many had a fix that
+    reached the filters (not hidden by an outage)."""
+    if "gps/glitch_count" not in log:
+        return {"gps_glitches_injected": metric(
+            0, "", note="glitches off (gps.glitch_rate_hz = 0)")}
+    count = log["gps/glitch_count"]
+    n = int(count[-1]) if len(count) else 0
+    # a glitch's id on each fix (0: none), then those with a valid fix
+    ids = np.where(log["gps/glitch"] > 0.5, count, 0)
+    seen = np.unique(ids[(ids > 0) & (log["gps/valid"] > 0.5)])
+    return {"gps_glitches_injected": metric(
+        n, "", note=f"{len(seen)} with a fix the filters received")}
+
+
 def metrics(config: GpsFusionConfig, log) -> dict:
     """Every metric; one whose phase the run did not reach (no valid fix,
     no outage, shorter than settle_time) is null with a note
@@ -228,6 +244,7 @@ def metrics(config: GpsFusionConfig, log) -> dict:
     else:
         out["gps_outage_fraction"] = not_reached(
             "", "no valid GPS fix in the run")
+    out.update(glitch_metrics(log))
     t, err = position_errors(log, "truth", "reference")
     keep = t >= config.settle_time
     if keep.any():

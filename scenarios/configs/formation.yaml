@@ -39,6 +39,10 @@ imu:  # Noise of the IMU
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
+  gyro_turn_on_std: 0.0  # rad/s, constant per run
+  accel_turn_on_std: 0.0  # m/s^2, constant per run
+  gyro_misalignment_std: 0.0  # rad, off-diagonal, per run
+  accel_misalignment_std: 0.0  # rad, off-diagonal, per run
 optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
@@ -52,6 +56,8 @@ optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
   max_height: .inf
   low_texture_fraction: 0.0
   texture_cell_m: 2.0  #  [m]
+  low_light_fraction: 0.0
+  low_light_spell_s: 2.0  #  [s]
 ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
   rate_hz: 75.0  # LV-EZ4 reading rate [Hz]
   min_range: 0.1524  #  [15.24 cm]
@@ -64,6 +70,7 @@ ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+  multipath_prob: 0.0  # per reading: the second echo (2 r)
 barometer: null
 sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
   profile: thesis

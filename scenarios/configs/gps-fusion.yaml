@@ -95,6 +95,10 @@ imu:  # sensors and disturbance; the filters read their declared noise
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
+  gyro_turn_on_std: 0.0  # rad/s, constant per run
+  accel_turn_on_std: 0.0  # m/s^2, constant per run
+  gyro_misalignment_std: 0.0  # rad, off-diagonal, per run
+  accel_misalignment_std: 0.0  # rad, off-diagonal, per run
 optic_flow:  # sensors and disturbance; the filters read their declared noise
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
@@ -108,6 +112,8 @@ optic_flow:  # sensors and disturbance; the filters read their declared noise
   max_height: .inf
   low_texture_fraction: 0.0
   texture_cell_m: 2.0  #  [m]
+  low_light_fraction: 0.0
+  low_light_spell_s: 2.0  #  [s]
 ultrasonic:  # sensors and disturbance; the filters read their declared noise
   rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
   min_range: 0.1524  #  [15.24 cm]
@@ -120,6 +126,7 @@ ultrasonic:  # sensors and disturbance; the filters read their declared noise
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+  multipath_prob: 0.0  # per reading: the second echo (2 r)
 barometer:  # sensors and disturbance; the filters read their declared noise
   rate_hz: 50.0  #  [Hz]
   noise_std: 0.3  #  [m]
@@ -152,6 +159,9 @@ gps:  # sensors and disturbance; the filters read their declared noise
   hdop_scales_error: false  # error x HDOP(t) / HDOP(mean)
   reported_uere: 0.0  # receiver's assumed UERE; 0: declared [m]
   vdop_ratio: 1.6  # VDOP / HDOP of the reported vertical
+  glitch_rate_hz: 0.0  # 0: none [Hz]
+  glitch_std: 5.0  # per-axis std of a jump (z x vertical_scale) [m]
+  glitch_mean_fixes: 3.0  # mean length, fixes (geometric)
 dropout:  # sensors and disturbance; the filters read their declared noise
   period_s: 100.0  # "zero values every 100 seconds", 3.2.2 [s]
   duration_s: 5.0  #  [s]

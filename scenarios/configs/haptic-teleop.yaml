@@ -25,6 +25,8 @@ device:  # Novint Falcon figures; thesis values from ch. 2.2.3
   damping: 0.5  # viscous friction of the linkage (assumed) [N s/m]
   servo_rate: 1000.0  # device servo loop (Falcon: 1 kHz) [Hz]
   initial_position: [0.0, 0.0, 0.0]  #  [m]
+  encoder_noise_counts: 0.0  # 1-sigma, before the quantiser
+  seed: 13  # noise stream id (blocks.seeding)
 haptic:  # Gains of (4.26)-(4.27); defaults from Table 4.1 (see module doc)
   k_pitch: 14.3  # x_h -> θ_d, the thesis's k_hy [rad/m]
   k_roll: 12.7  # y_h -> φ_d, the thesis's k_hx [rad/m]
@@ -186,6 +188,10 @@ imu:  # Noise of the IMU
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
+  gyro_turn_on_std: 0.0  # rad/s, constant per run
+  accel_turn_on_std: 0.0  # m/s^2, constant per run
+  gyro_misalignment_std: 0.0  # rad, off-diagonal, per run
+  accel_misalignment_std: 0.0  # rad, off-diagonal, per run
 optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
@@ -199,6 +205,8 @@ optic_flow:  # Downward-camera velocity sensor; noise 1-sigma per axis [m/s]
   max_height: .inf
   low_texture_fraction: 0.0
   texture_cell_m: 2.0  #  [m]
+  low_light_fraction: 0.0
+  low_light_spell_s: 2.0  #  [s]
 ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
   rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
   min_range: 0.1524  #  [15.24 cm]
@@ -211,5 +219,8 @@ ultrasonic:  # Maxbotix LV-EZ4 (section 2.1.1)
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+  multipath_prob: 0.0  # per reading: the second echo (2 r)
+sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
+  profile: thesis
 log_period: 0.01  #  [s]
 min_distance_target: 0.2  # the issue's target, for metrics [m]

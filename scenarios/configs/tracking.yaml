@@ -68,6 +68,10 @@ imu:  # the sensors an estimator reads
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
+  gyro_turn_on_std: 0.0  # rad/s, constant per run
+  accel_turn_on_std: 0.0  # m/s^2, constant per run
+  gyro_misalignment_std: 0.0  # rad, off-diagonal, per run
+  accel_misalignment_std: 0.0  # rad, off-diagonal, per run
 optic_flow:  # the sensors an estimator reads
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
@@ -81,6 +85,8 @@ optic_flow:  # the sensors an estimator reads
   max_height: .inf
   low_texture_fraction: 0.0
   texture_cell_m: 2.0  #  [m]
+  low_light_fraction: 0.0
+  low_light_spell_s: 2.0  #  [s]
 ultrasonic:  # the sensors an estimator reads
   rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
   min_range: 0.1524  #  [15.24 cm]
@@ -93,6 +99,7 @@ ultrasonic:  # the sensors an estimator reads
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+  multipath_prob: 0.0  # per reading: the second echo (2 r)
 barometer: null  # the sensors an estimator reads
 sensors:  # The sensor-error profile of a run (`--set sensors.profile=...`)
   profile: thesis
@@ -106,6 +113,7 @@ mocap:  # the sensors an estimator reads
   dropout_rate_hz: 0.0  # occlusions per second (0: none) [Hz]
   dropout_mean_s: 0.05  # mean occlusion length [s]
   seed: 9
+  jitter_prob: 0.0  # per sample: arrives a tick late (held)
 fusion:  # the estimator's rate, process noise, particles
   rate_hz: 100.0  #  [Hz]
   phase_s: 0.0025  # half an IMU period after the sensor ticks [s]
