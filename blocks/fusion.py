@@ -11,6 +11,7 @@ provides is one line naming it and the block that provides it
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from systems.estimators.bias_ekf import BiasEkfParams
@@ -20,6 +21,7 @@ from systems.estimators.particle_filter import ParticleFilterParams
 from blocks.block import Block, Section
 from blocks import estimators as _estimators
 from blocks.estimators import RigidBody, add_fusion_estimator
+from blocks.sensors import SensorsConfig
 from blocks.wiring import CompositionError, require_signals
 
 # what every 12-state fusion estimator reads (its REQUIRED_INPUTS) and the
@@ -36,11 +38,24 @@ class FusionConfig(Section):
         the estimators.
     pf: particle count N_p, threshold N_th, likelihood, process noise.
     bias_ekf: the bias EKF's own process noise.
+    sensors: the error profile (``fusion.gps_gate=profile``: the GPS gate
+        on with ``realistic``, off with ``thesis``).
     """
 
     fusion: FusionParams = field(default_factory=FusionParams)
     pf: ParticleFilterParams = field(default_factory=ParticleFilterParams)
     bias_ekf: BiasEkfParams = field(default_factory=BiasEkfParams)
+    sensors: SensorsConfig = field(default_factory=SensorsConfig)
+
+
+def resolved_fusion(config: FusionConfig) -> FusionParams:
+    """``config.fusion`` with ``gps_gate=profile`` resolved by
+    ``config.sensors.profile`` (on with ``realistic``)."""
+    f = config.fusion
+    if f.gps_gate != "profile":
+        return f
+    on = config.sensors.profile == "realistic"
+    return dataclasses.replace(f, gps_gate="on" if on else "off")
 
 
 def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
@@ -67,5 +82,5 @@ def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:
         require_signals(sources, needed, f"estimator '{kind}'")
     return {kind: add_fusion_estimator(
         builder, kind, sources, body=body, initial_state=initial_state,
-        run_seed=run_seed, fusion=config.fusion, pf=config.pf,
+        run_seed=run_seed, fusion=resolved_fusion(config), pf=config.pf,
         bias_ekf=config.bias_ekf) for kind in kinds}

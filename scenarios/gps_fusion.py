@@ -123,6 +123,10 @@ def build(config: GpsFusionConfig, session) -> BuiltRun:
         log_estimate(b, rec, name, est, c.log_period)
         rec.add(f"{name}_nis", est.system("estimator").GetOutputPort("nis"),
                 {"nis": 0, "dof": 1}, period=c.log_period)
+        if est.system("estimator").HasOutputPort("gps_gate"):
+            rec.add(f"{name}_gps_gate",
+                    est.system("estimator").GetOutputPort("gps_gate"),
+                    GPS_GATE_SIGNALS, period=c.log_period)
     rec.add("pf_neff", h.estimators["pf"].system("estimator").GetOutputPort(
         "effective_sample_size"), {"neff": 0}, period=c.log_period)
     rec.add("bias_ekf_bias", h.estimators["bias_ekf"].system(
@@ -171,20 +175,55 @@ def chattering(log, group: str) -> float:
     return total_variation(u) / span
 
 
+GPS_GATE_SIGNALS = {"test_ratio": 0, "rejected": 1, "rejected_count": 2}
+
+
 def glitch_metrics(log) -> dict:
     """``gps_glitches_injected``: the receiver's glitches (``gps/
     glitch_count``; 0 with glitches off), with how many had a fix that
-    reached the filters (not hidden by an outage)."""
+    reached the filters (not hidden by an outage);
+    ``gps_glitches_rejected_<estimator>``: the glitches of which the
+    estimator's GPS gate (``<estimator>_gps_gate``) rejected a fix, with
+    its rejections of clean fixes in the note; ``gps_glitches_rejected``:
+    the best of them."""
+    out = {}
+    ids = None
     if "gps/glitch_count" not in log:
-        return {"gps_glitches_injected": metric(
-            0, "", note="glitches off (gps.glitch_rate_hz = 0)")}
-    count = log["gps/glitch_count"]
-    n = int(count[-1]) if len(count) else 0
-    # a glitch's id on each fix (0: none), then those with a valid fix
-    ids = np.where(log["gps/glitch"] > 0.5, count, 0)
-    seen = np.unique(ids[(ids > 0) & (log["gps/valid"] > 0.5)])
-    return {"gps_glitches_injected": metric(
-        n, "", note=f"{len(seen)} with a fix the filters received")}
+        out["gps_glitches_injected"] = metric(
+            0, "", note="glitches off (gps.glitch_rate_hz = 0)")
+    else:
+        count = log["gps/glitch_count"]
+        n = int(count[-1]) if len(count) else 0
+        # a glitch's id on each fix (0: none), then those with a valid fix
+        ids = np.where(log["gps/glitch"] > 0.5, count, 0)
+        seen = np.unique(ids[(ids > 0) & (log["gps/valid"] > 0.5)])
+        out["gps_glitches_injected"] = metric(
+            n, "", note=f"{len(seen)} with a fix the filters received")
+    best = None
+    for name in ESTIMATORS:
+        key = f"{name}_gps_gate/rejected_count"
+        if key not in log:
+            continue
+        t, total = log[f"{name}_gps_gate/t"], log[key]
+        # the rejections, at the log's samples (one per GPS fix at most)
+        new = np.diff(np.nan_to_num(total), prepend=0.0) > 0
+        glitch_id = np.zeros(len(t))
+        if ids is not None:
+            i = np.clip(np.searchsorted(log["gps/t"], t, side="right") - 1,
+                        0, len(ids) - 1)
+            glitch_id = ids[i]
+        caught = len(np.unique(glitch_id[new & (glitch_id > 0)]))
+        clean = int(np.sum(new & (glitch_id == 0)))
+        out[f"gps_glitches_rejected_{name}"] = metric(
+            caught, "", note=f"{int(np.nan_to_num(total[-1]))} fixes "
+            f"rejected, {clean} of them outside a glitch")
+        if best is None or caught > best[1]:
+            best = (name, caught)
+    if best is not None:
+        out["gps_glitches_rejected"] = metric(
+            best[1], "", note=f"most: {best[0]}; a glitch counts once "
+            "its gate rejected one of its fixes")
+    return out
 
 
 def metrics(config: GpsFusionConfig, log) -> dict:

@@ -182,6 +182,8 @@ fusion:  # filter rate and process noise shared by the estimators
   initial_velocity_std: 0.2
   initial_angle_std: 0.05
   initial_rate_std: 0.1
+  gps_gate: profile
+  gps_gate_sigma: 5.0  # GPS innovation gate [sigma]
 pf:  # particle count N_p, threshold N_th, likelihood, process noise
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th

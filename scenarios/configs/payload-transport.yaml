@@ -69,6 +69,8 @@ fusion:  # the localization chain for `localization` other than truth
   initial_velocity_std: 0.2
   initial_angle_std: 0.05
   initial_rate_std: 0.1
+  gps_gate: profile
+  gps_gate_sigma: 5.0  # GPS innovation gate [sigma]
 pf:  # the localization chain for `localization` other than truth
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th

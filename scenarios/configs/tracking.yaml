@@ -126,6 +126,8 @@ fusion:  # the estimator's rate, process noise, particles
   initial_velocity_std: 0.2
   initial_angle_std: 0.05
   initial_rate_std: 0.1
+  gps_gate: profile
+  gps_gate_sigma: 5.0  # GPS innovation gate [sigma]
 pf:  # the estimator's rate, process noise, particles
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th

@@ -14,6 +14,13 @@ reference's algorithm, its sums in a fixed order instead of BLAS's, so the
 same result to round-off (~1e-14 relative on random inputs, tests bound it
 at 1e-12; gps-fusion's metrics move by < 1e-5 relative), not the same bits;
 ``UAVLAB_NATIVE=0`` or no compiler runs the reference.
+
+Gating (issue 26): before the update a GPS fix (not the (3.15)
+pseudo-fix) passes an innovation test, `gps_test_ratio` (in C:
+``gps_test_ratio`` of ekf_kernel.c, the same formula), and is left out of
+the update when its test ratio exceeds 1. The filters output the last
+fix's test ratio, whether it was rejected and the rejections so far
+(``gps_gate``).
 """
 
 from __future__ import annotations
@@ -41,6 +48,43 @@ from systems.estimators.fusion_system import (
 )
 
 KERNEL_MAX_STATES = 15  # ekf_kernel.c's NMAX
+
+
+def gps_test_ratio(model: FusionModel, prior, z_gps, std_gps,
+                   gate_sigma: float) -> float:
+    """The GPS fix's test ratio at the prior (chi-, P-): NIS / gate^2 with
+    NIS = y^T S^-1 y, y = z - h_gps(chi-), S = H P- H^T + R of the GPS
+    block alone (PX4 EKF2's innovation test ratio; reject when > 1). NaN
+    when S is singular (the fix is then kept)."""
+    chi_p, P_p = prior
+    z_pred, H = model.h(chi_p, ("gps",))
+    y = np.asarray(z_gps, float) - z_pred
+    S = H @ P_p @ H.T
+    S.flat[::4] += np.asarray(std_gps, float) ** 2
+    try:
+        nis = float(y @ np.linalg.solve(S, y))
+    except np.linalg.LinAlgError:
+        return math.nan
+    return nis / (gate_sigma * gate_sigma)
+
+
+def gate_gps(model: FusionModel, prior, meas: Measurements,
+             gate_sigma: float):
+    """(meas, test ratio, rejected): ``meas`` without its GPS fix when the
+    fix fails `gps_test_ratio`; the ratio NaN without a fix (or the
+    pseudo-fix) or with the gate off (``gate_sigma`` 0)."""
+    if gate_sigma <= 0 or "gps" not in meas.blocks or meas.pseudo_fix:
+        return meas, math.nan, False
+    i = meas.blocks.index("gps")
+    row = sum(BLOCK_SIZE[b] for b in meas.blocks[:i])
+    ratio = gps_test_ratio(model, prior, meas.z[row:row + 3],
+                           meas.std[row:row + 3], gate_sigma)
+    if not ratio > 1.0:
+        return meas, ratio, False
+    keep = np.r_[0:row, row + 3:len(meas.z)]
+    return (Measurements(meas.blocks[:i] + meas.blocks[i + 1:],
+                         meas.z[keep], meas.std[keep], meas.pseudo_fix),
+            ratio, True)
 KERNEL = Path(__file__).with_name("ekf_kernel.c")
 BLOCK_CODE = {"rpy": 0, "rates": 1, "flow": 2, "range": 3, "baro": 4,
               "gps": 5}
@@ -66,8 +110,12 @@ class EkfCore:
 
     def __init__(self, model: FusionModel, Q_diag: np.ndarray,
                  range_max_tilt: float = math.radians(40.0),
-                 range_max: float = 6.45, use_native: bool = True):
+                 range_max: float = 6.45, use_native: bool = True,
+                 gps_gate_sigma: float = 0.0):
         self.model = model
+        self.gps_gate_sigma = float(gps_gate_sigma)
+        # the last tick's GPS test: (test ratio, 1 if rejected)
+        self.gate = (math.nan, 0.0)
         self.Q = np.diag(Q_diag)
         self._range_cos = math.cos(range_max_tilt)
         self._range_reach = 2.0 * range_max
@@ -81,16 +129,17 @@ class EkfCore:
     def _bind(self, lib, q_diag):
         """`tick`'s kernel on preallocated buffers (ekf_kernel.c)."""
         n, m = self.model.n, self.model
-        # mass, gravity, dt, bias_decay, range_cos, range_reach, T, gamma
+        # mass, gravity, dt, bias_decay, range_cos, range_reach, T, gamma,
+        # the GPS gate
         self._p = np.array([m.mass, m.gravity, m.dt, m.bias_decay,
                             self._range_cos, self._range_reach,
-                            0.0, 0.0, 0.0, 0.0])
+                            0.0, 0.0, 0.0, 0.0, self.gps_gate_sigma])
         self._q = q_diag.copy()
         self._codes = np.zeros(8)
         self._z, self._std = np.zeros(16), np.zeros(16)
         self._chi, self._P = np.zeros(n), np.zeros(n * n)
         self._chi_out, self._P_out = np.zeros(n), np.zeros(n * n)
-        self._out = np.zeros(3)
+        self._out = np.zeros(5)
         self._blocks = ()
         self._kernel = native.bind(
             lib, "ekf_tick",
@@ -162,6 +211,8 @@ class EkfCore:
             p[7:10] = gamma
             rc = self._kernel(n, len(meas.blocks), int(meas.pseudo_fix))
             nis = [float(self._out[0]), float(self._out[1])]
+            if rc != -1:
+                self.gate = (float(self._out[3]), float(self._out[4]))
             if rc == 0:
                 if not copy:
                     return self._chi_out, self._P_out.reshape(n, n), nis
@@ -175,6 +226,9 @@ class EkfCore:
         """`tick` in numpy (the kernel's reference)."""
         prior = self.predict(chi, P, thrust, gamma)
         meas = self.usable(prior[0], meas)
+        meas, ratio, rejected = gate_gps(self.model, prior, meas,
+                                         self.gps_gate_sigma)
+        self.gate = (ratio, 1.0 if rejected else 0.0)
         # one h(chi-) serves the NIS and the update when no pseudo-fix
         predicted = (self.model.h(prior[0], meas.blocks)
                      if meas.blocks and not meas.pseudo_fix else None)
@@ -199,7 +253,8 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
     def __init__(self, *, model: FusionModel, noise: MeasurementNoise,
                  params: FusionParams = FusionParams(), initial_state):
         self.core = EkfCore(model, self._q_diag(model, params),
-                            noise.range_max_tilt, noise.range_max)
+                            noise.range_max_tilt, noise.range_max,
+                            gps_gate_sigma=params.gate_sigma)
         super().__init__(model=model, noise=noise, params=params,
                          initial_state=initial_state)
 
@@ -214,6 +269,18 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         chi0, P0 = self._initial_filter()
         self._chi = self.DeclareDiscreteState(chi0)
         self._P = self.DeclareDiscreteState(P0.ravel())
+        # the last GPS fix's test ratio, 1 if it was rejected, rejections
+        self._gate = self.DeclareDiscreteState(np.array([math.nan, 0., 0.]))
+        self.DeclareStateOutputPort("gps_gate", self._gate)
+
+    def _write_gate(self, discrete_state, state):
+        """The gate's output after a tick that tested a GPS fix."""
+        ratio, rejected = self.core.gate
+        if math.isnan(ratio):
+            return
+        count = state.value(self._gate)[2] + rejected
+        discrete_state.set_value(self._gate,
+                                 np.array([ratio, rejected, count]))
 
     def _native_spec(self):
         core = self.core
@@ -238,6 +305,8 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         if rc == -1:
             return False
         discrete_state.set_value(self._nis, core._out[0:2])
+        core.gate = (float(core._out[3]), float(core._out[4]))
+        self._write_gate(discrete_state, state)
         if rc == 0:
             discrete_state.set_value(self._chi, core._chi_out)
             discrete_state.set_value(self._P, core._P_out)
@@ -254,6 +323,7 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         chi_new, P_new, nis = self.core.tick(chi, P, thrust, gamma, meas,
                                              copy=False)
         discrete_state.set_value(self._nis, np.array(nis))
+        self._write_gate(discrete_state, context.get_discrete_state())
         if chi_new is None:
             chi_new, P_new = chi, P  # never poison the state
         discrete_state.set_value(self._chi, chi_new)

@@ -19,13 +19,15 @@
  * still sums over k in ascending order.
  *
  * p: mass, gravity, dt, bias_decay, range_cos, range_reach, thrust,
- *    gamma[3].
+ *    gamma[3], gps_gate (the GPS fix's innovation gate in sigma; 0: off).
  * q: Q's diagonal (n). codes: block codes (0 rpy, 1 rates, 2 flow,
  *    3 range, 4 baro, 5 gps), nblocks of them, as doubles.
  * z, rstd: the stacked measurement and its 1-sigma (rows of the blocks).
  * chi (n), P (n*n, row-major): the posterior at the last tick, in;
  * chi_out, P_out: the new posterior (written only when 0 is returned).
- * out: NIS, its dof, 1 if the range block was left out.
+ * out: NIS, its dof, 1 if the range block was left out, the GPS fix's
+ *    test ratio (gps_test_ratio; NaN without a real fix or a gate) and
+ *    1 if the gate rejected it (the block then left out, as the range).
  * Returns 0; 1 when the result is not finite (nothing written but out);
  * -1 when an input (chi, P, thrust, gamma) is not finite or S is not
  * numerically positive definite: nothing written, the caller runs the
@@ -194,6 +196,45 @@ static int cholesky(double S[MMAX][MMAX], int m)
     return 0;
 }
 
+/* The innovation test of a GPS fix (its python twin: ekf.py's
+ * gps_test_ratio): NIS = y^T S^-1 y of the GPS block alone at the
+ * prior (x, Pp), S = H Pp H^T + R, over its gate: NIS / gate^2, as PX4
+ * EKF2 reports a test ratio (reject when > 1). NaN when S is not
+ * positive definite (the fix is then kept). */
+static double gps_test_ratio(const double *x, double Pp[NMAX][NMAX], int n,
+                             const double *z, const double *rstd,
+                             double gate)
+{
+    double zp[MMAX], H[MMAX][NMAX], S[MMAX][MMAX], w[3], nis = 0.0;
+    int i, j, k, l;
+    for (i = 0; i < 3; i++)
+        for (j = 0; j < n; j++)
+            H[i][j] = 0.0;
+    measure(GPS, x, n, 0, zp, H);
+    for (i = 0; i < 3; i++) {
+        for (j = 0; j < 3; j++) {
+            double s = 0.0;
+            for (k = 0; k < n; k++)
+                if (H[i][k] != 0.0)
+                    for (l = 0; l < n; l++)
+                        if (H[j][l] != 0.0)
+                            s += H[i][k] * Pp[k][l] * H[j][l];
+            S[i][j] = s;
+        }
+        S[i][i] += rstd[i] * rstd[i];
+    }
+    if (cholesky(S, 3) != 0)
+        return NAN;
+    for (i = 0; i < 3; i++) {
+        double s = z[i] - zp[i];
+        for (k = 0; k < i; k++)
+            s -= S[i][k] * w[k];
+        w[i] = s / S[i][i];
+        nis += w[i] * w[i];
+    }
+    return nis / (gate * gate);
+}
+
 /* the column indices of the nonzeros of each row of M (rows x cols) */
 static void nonzeros(double M[][NMAX], int rows, int cols, int nnz[],
                      int idx[][NMAX])
@@ -259,11 +300,23 @@ int ekf_tick(const double *p, const double *q, const double *codes,
     for (i = 0; i < n; i++)
         Pp[i][i] += q[i];
 
-    /* the blocks the prior can use (EkfCore.usable) */
+    /* the blocks the prior can use (EkfCore.usable), the GPS fix gated */
     out[2] = 0.0;
+    out[3] = NAN;
+    out[4] = 0.0;
     zrow = 0;
     for (b = 0; b < nblocks; b++) {
         int c = (int)codes[b];
+        if (c == GPS && p[10] > 0.0 && !(pseudo_fix && b == nblocks - 1)) {
+            double ratio = gps_test_ratio(x, Pp, n, z + zrow, rstd + zrow,
+                                          p[10]);
+            out[3] = ratio;
+            if (ratio > 1.0) {
+                out[4] = 1.0;
+                zrow += 3;
+                continue;
+            }
+        }
         if (c == RANGE) {
             double cc = cos(x[6]) * cos(x[7]);
             if (!(0.0 < x[2] && x[2] <= p[5] * cc && cc >= p[4])) {

@@ -86,6 +86,15 @@ class FusionParams:
     (``bench/consistency_tuning.py``): with 0.5 the Euler-rate innovations
     were ~3x their predicted std (that block's NIS/dof ~10, the EKFs' whole
     NIS/dof 3.6); 1.6 brings it to ~1.
+
+    ``gps_gate``: the innovation gate of a GPS fix in the EKFs and the
+    PF, ``on``, ``off`` or ``profile`` (the blocks resolve it: on with
+    ``sensors.profile=realistic``, off with the thesis's, where it would
+    change the bias EKF's log: it rejects 2 multipath fixes in gps-fusion's
+    first 20 s; a system left with ``profile`` has it off).
+    ``gps_gate_sigma``: its size [sigma] (PX4 EKF2's EKF2_GPS_P_GATE
+    default, 5); a fix whose test ratio NIS / gate^2 exceeds 1 is rejected
+    (`ekf.gps_test_ratio`).
     """
 
     rate_hz: float = 100.0
@@ -99,9 +108,12 @@ class FusionParams:
     initial_velocity_std: float = 0.2
     initial_angle_std: float = 0.05
     initial_rate_std: float = 0.1
+    gps_gate: Literal["profile", "on", "off"] = "profile"
+    gps_gate_sigma: float = 5.0  # GPS innovation gate [sigma]
 
     def __post_init__(self):
         positive("rate_hz", self.rate_hz)
+        positive("gps_gate_sigma", self.gps_gate_sigma)
         nonnegative("phase_s", self.phase_s)
         for name in ("accel_noise_std", "angular_accel_noise_std",
                      "position_noise_std", "angle_noise_std"):
@@ -113,6 +125,11 @@ class FusionParams:
     @property
     def period(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def gate_sigma(self) -> float:
+        """The GPS gate's size when on, else 0."""
+        return self.gps_gate_sigma if self.gps_gate == "on" else 0.0
 
     def process_noise_std(self) -> np.ndarray:
         """Per-step std of the 12 states, thesis order (3.11)."""
