@@ -46,6 +46,13 @@ from systems.estimators.fusion_system import (
     Measurements,
     gaussian_nis,
 )
+from systems.estimators.gating import (
+    declare_gps_gate,
+    gps_rows,
+    test_ratio,
+    without_gps,
+    write_gps_gate,
+)
 
 KERNEL_MAX_STATES = 15  # ekf_kernel.c's NMAX
 
@@ -58,14 +65,9 @@ def gps_test_ratio(model: FusionModel, prior, z_gps, std_gps,
     when S is singular (the fix is then kept)."""
     chi_p, P_p = prior
     z_pred, H = model.h(chi_p, ("gps",))
-    y = np.asarray(z_gps, float) - z_pred
     S = H @ P_p @ H.T
     S.flat[::4] += np.asarray(std_gps, float) ** 2
-    try:
-        nis = float(y @ np.linalg.solve(S, y))
-    except np.linalg.LinAlgError:
-        return math.nan
-    return nis / (gate_sigma * gate_sigma)
+    return test_ratio(np.asarray(z_gps, float) - z_pred, S, gate_sigma)
 
 
 def gate_gps(model: FusionModel, prior, meas: Measurements,
@@ -73,18 +75,14 @@ def gate_gps(model: FusionModel, prior, meas: Measurements,
     """(meas, test ratio, rejected): ``meas`` without its GPS fix when the
     fix fails `gps_test_ratio`; the ratio NaN without a fix (or the
     pseudo-fix) or with the gate off (``gate_sigma`` 0)."""
-    if gate_sigma <= 0 or "gps" not in meas.blocks or meas.pseudo_fix:
+    rows = gps_rows(meas) if gate_sigma > 0 else None
+    if rows is None:
         return meas, math.nan, False
-    i = meas.blocks.index("gps")
-    row = sum(BLOCK_SIZE[b] for b in meas.blocks[:i])
-    ratio = gps_test_ratio(model, prior, meas.z[row:row + 3],
-                           meas.std[row:row + 3], gate_sigma)
+    ratio = gps_test_ratio(model, prior, meas.z[rows], meas.std[rows],
+                           gate_sigma)
     if not ratio > 1.0:
         return meas, ratio, False
-    keep = np.r_[0:row, row + 3:len(meas.z)]
-    return (Measurements(meas.blocks[:i] + meas.blocks[i + 1:],
-                         meas.z[keep], meas.std[keep], meas.pseudo_fix),
-            ratio, True)
+    return without_gps(meas), ratio, True
 KERNEL = Path(__file__).with_name("ekf_kernel.c")
 BLOCK_CODE = {"rpy": 0, "rates": 1, "flow": 2, "range": 3, "baro": 4,
               "gps": 5}
@@ -269,18 +267,10 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         chi0, P0 = self._initial_filter()
         self._chi = self.DeclareDiscreteState(chi0)
         self._P = self.DeclareDiscreteState(P0.ravel())
-        # the last GPS fix's test ratio, 1 if it was rejected, rejections
-        self._gate = self.DeclareDiscreteState(np.array([math.nan, 0., 0.]))
-        self.DeclareStateOutputPort("gps_gate", self._gate)
+        self._gate = declare_gps_gate(self)  # systems.estimators.gating
 
     def _write_gate(self, discrete_state, state):
-        """The gate's output after a tick that tested a GPS fix."""
-        ratio, rejected = self.core.gate
-        if math.isnan(ratio):
-            return
-        count = state.value(self._gate)[2] + rejected
-        discrete_state.set_value(self._gate,
-                                 np.array([ratio, rejected, count]))
+        write_gps_gate(discrete_state, state, self._gate, *self.core.gate)
 
     def _native_spec(self):
         core = self.core

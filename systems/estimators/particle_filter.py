@@ -95,6 +95,13 @@ from systems.estimators.fusion_system import (
     FusionParams,
     Measurements,
 )
+from systems.estimators.gating import (
+    declare_gps_gate,
+    gps_rows,
+    test_ratio,
+    without_gps,
+    write_gps_gate,
+)
 from systems.sensors.gps import GpsNoise
 from systems.sensors.kinematics import rotation_matrix
 from systems.sensors.noise import (
@@ -425,6 +432,25 @@ class ParticleFilterCore:
         except np.linalg.LinAlgError:
             return math.nan, 0
         return v, len(z)
+
+    def gps_test_ratio(self, X, w, z, std, gate_sigma: float) -> float:
+        """The GPS fix's test ratio against the cloud (`gating`): y = z -
+        sum w h_gps(X), S = the weighted spread of h_gps(X) + R (+ the
+        bias variance with ``gps_bias``), as `innovation_nis` for the GPS
+        block alone. The filter tests the cloud it holds, one step
+        (10 ms) before the tick's prediction: the C kernel predicts and
+        updates in one call."""
+        zp = self.model.h_batch(X, ("gps",), None)
+        extra = 0.0
+        if self.gps_bias:
+            zp = zp + X[:, 12:15]
+            extra = w @ X[:, 15:18]
+        zbar = w @ zp
+        D = zp - zbar
+        S = (D.T * w) @ D
+        S.flat[::4] += (np.asarray(std) * self.params.likelihood_inflation
+                        ) ** 2 + extra
+        return test_ratio(np.asarray(z, float) - zbar, S, gate_sigma)
 
     def _gps_bias_update(self, X, meas: Measurements):
         """The GPS block through each particle's bias Kalman filter: its
@@ -888,6 +914,17 @@ class ParticleFilter(FusionEstimatorSystem):
         self._neff = self.DeclareDiscreteState([float(self.pf.particles)])
         self._scalars = np.zeros(3)  # n_eff, NIS, dof: set_value's source
         self.DeclareStateOutputPort("effective_sample_size", self._neff)
+        self._gate = declare_gps_gate(self)  # systems.estimators.gating
+
+    def _gate_gps(self, discrete_state, state, X, w, z, std) -> bool:
+        """Whether the fix (z, std) passes the gate; the gate's state
+        written (`gating`)."""
+        ratio = self.core.gps_test_ratio(X, w, z, std,
+                                         self.params.gate_sigma)
+        rejected = ratio > 1.0
+        write_gps_gate(discrete_state, state, self._gate, ratio,
+                       1.0 if rejected else 0.0)
+        return not rejected
 
     def _particles(self, context):
         return context.get_discrete_state(self._X).value().reshape(
@@ -924,6 +961,12 @@ class ParticleFilter(FusionEstimatorSystem):
         k = int(state.value(self._tick)[0])
         self._nX_flat[:] = state.value(self._X)
         core._nw[:] = state.value(self._w)
+        if flags & 8 and not flags & 16 and self.params.gate_sigma > 0:
+            # the fix: the last 3 of the in's z (from 14) and std (from 21)
+            m, inp = int(self._info[1]), core._nin
+            if not self._gate_gps(discrete_state, state, core._nX, core._nw,
+                                  inp[5 + m:8 + m], inp[12 + m:15 + m]):
+                flags &= ~8
         u = core.uniforms.row(k)
         core._nin[13] = u[1]
         pool = len(core.pool)
@@ -955,6 +998,11 @@ class ParticleFilter(FusionEstimatorSystem):
         k = int(context.get_discrete_state(self._tick).GetAtIndex(0))
         X = self._particles(context)
         w = context.get_discrete_state(self._w).value()
+        rows = gps_rows(meas) if self.params.gate_sigma > 0 else None
+        if rows is not None and not self._gate_gps(
+                discrete_state, context.get_discrete_state(), X, w,
+                meas.z[rows], meas.std[rows]):
+            meas = without_gps(meas)
         # copy=False: X is left alone, the results are copied into the
         # state below (no array allocated for them)
         X_new, w_new, mean, cov, n_eff = self.core.step(

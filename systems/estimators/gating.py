@@ -1,0 +1,68 @@
+"""Innovation gating of a GPS fix (issue 26, item 3), shared by the EKFs
+and the particle filter.
+
+A flight stack tests each measurement before it fuses it: PX4's EKF2
+reports a *test ratio* = innovation^2 / (gate^2 x innovation variance)
+and rejects the measurement when it exceeds 1 (EKF2_GPS_P_GATE, default
+5 sigma). For the 3-vector GPS position the squared innovation over its
+variance is the block's NIS = y^T S^-1 y (S = H P- H^T + R, or the
+particle cloud's spread plus R), so the test ratio is NIS / gate^2.
+
+Each filter holds, as state and output ``gps_gate`` (3): the last real
+fix's test ratio, 1 if it was rejected, and the rejections so far (NaN,
+0, 0 until a fix is tested; the (3.15) pseudo-fix is never tested).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from systems.estimators.fusion_model import BLOCK_SIZE
+
+
+def test_ratio(y, S, gate_sigma: float) -> float:
+    """NIS / gate^2 of innovation ``y`` with covariance ``S``; NaN when S
+    is singular (the measurement is then kept)."""
+    try:
+        nis = float(y @ np.linalg.solve(S, y))
+    except np.linalg.LinAlgError:
+        return math.nan
+    return nis / (gate_sigma * gate_sigma)
+
+
+def gps_rows(meas) -> slice | None:
+    """The rows of the real GPS fix in ``meas`` (None without one, or
+    when the GPS block is the (3.15) pseudo-fix)."""
+    if "gps" not in meas.blocks or meas.pseudo_fix:
+        return None
+    i = meas.blocks.index("gps")
+    row = sum(BLOCK_SIZE[b] for b in meas.blocks[:i])
+    return slice(row, row + 3)
+
+
+def without_gps(meas):
+    """``meas`` with its GPS block left out."""
+    rows = gps_rows(meas)
+    keep = np.r_[0:rows.start, rows.stop:len(meas.z)]
+    i = meas.blocks.index("gps")
+    return type(meas)(meas.blocks[:i] + meas.blocks[i + 1:], meas.z[keep],
+                      meas.std[keep], meas.pseudo_fix)
+
+
+def declare_gps_gate(system):
+    """The ``gps_gate`` state (3) and output port of ``system``."""
+    index = system.DeclareDiscreteState(np.array([math.nan, 0.0, 0.0]))
+    system.DeclareStateOutputPort("gps_gate", index)
+    return index
+
+
+def write_gps_gate(discrete_state, state, index, ratio: float,
+                   rejected: float) -> None:
+    """The gate's state after a tick that tested a fix (``ratio`` not
+    NaN); ``state`` the tick's discrete state (its count so far)."""
+    if math.isnan(ratio):
+        return
+    count = state.value(index)[2] + rejected
+    discrete_state.set_value(index, np.array([ratio, rejected, count]))
