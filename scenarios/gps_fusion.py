@@ -175,7 +175,8 @@ def chattering(log, group: str) -> float:
     return total_variation(u) / span
 
 
-GPS_GATE_SIGNALS = {"test_ratio": 0, "rejected": 1, "rejected_count": 2}
+GPS_GATE_SIGNALS = {"test_ratio": 0, "rejected": 1, "rejected_count": 2,
+                    "rejected_in_a_row": 3}
 
 
 def glitch_metrics(log) -> dict:

@@ -19,8 +19,8 @@ Gating (issue 26): before the update a GPS fix (not the (3.15)
 pseudo-fix) passes an innovation test, `gps_test_ratio` (in C:
 ``gps_test_ratio`` of ekf_kernel.c, the same formula), and is left out of
 the update when its test ratio exceeds 1. The filters output the last
-fix's test ratio, whether it was rejected and the rejections so far
-(``gps_gate``).
+fix's test ratio, whether it was rejected, the rejections so far and in a
+row (``gps_gate``, `systems.estimators.gating`).
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ from systems.estimators.fusion_system import (
 )
 from systems.estimators.gating import (
     declare_gps_gate,
+    gate_may_reject,
     gps_rows,
     test_ratio,
     without_gps,
@@ -71,16 +72,17 @@ def gps_test_ratio(model: FusionModel, prior, z_gps, std_gps,
 
 
 def gate_gps(model: FusionModel, prior, meas: Measurements,
-             gate_sigma: float):
+             gate_sigma: float, may_reject: bool = True):
     """(meas, test ratio, rejected): ``meas`` without its GPS fix when the
-    fix fails `gps_test_ratio`; the ratio NaN without a fix (or the
+    fix fails `gps_test_ratio` (and ``may_reject``: `gating`'s
+    rejections-in-a-row rule); the ratio NaN without a fix (or the
     pseudo-fix) or with the gate off (``gate_sigma`` 0)."""
     rows = gps_rows(meas) if gate_sigma > 0 else None
     if rows is None:
         return meas, math.nan, False
     ratio = gps_test_ratio(model, prior, meas.z[rows], meas.std[rows],
                            gate_sigma)
-    if not ratio > 1.0:
+    if not (ratio > 1.0 and may_reject):
         return meas, ratio, False
     return without_gps(meas), ratio, True
 KERNEL = Path(__file__).with_name("ekf_kernel.c")
@@ -112,8 +114,10 @@ class EkfCore:
                  gps_gate_sigma: float = 0.0):
         self.model = model
         self.gps_gate_sigma = float(gps_gate_sigma)
-        # the last tick's GPS test: (test ratio, 1 if rejected)
+        # the last tick's GPS test: (test ratio, 1 if rejected); whether
+        # this tick's may reject (the adapter's rejections-in-a-row rule)
         self.gate = (math.nan, 0.0)
+        self.gate_may_reject = True
         self.Q = np.diag(Q_diag)
         self._range_cos = math.cos(range_max_tilt)
         self._range_reach = 2.0 * range_max
@@ -131,7 +135,7 @@ class EkfCore:
         # the GPS gate
         self._p = np.array([m.mass, m.gravity, m.dt, m.bias_decay,
                             self._range_cos, self._range_reach,
-                            0.0, 0.0, 0.0, 0.0, self.gps_gate_sigma])
+                            0.0, 0.0, 0.0, 0.0, self.gps_gate_sigma, 0.0])
         self._q = q_diag.copy()
         self._codes = np.zeros(8)
         self._z, self._std = np.zeros(16), np.zeros(16)
@@ -207,6 +211,7 @@ class EkfCore:
             p = self._p
             p[6] = thrust
             p[7:10] = gamma
+            p[11] = 0.0 if self.gate_may_reject else 1.0
             rc = self._kernel(n, len(meas.blocks), int(meas.pseudo_fix))
             nis = [float(self._out[0]), float(self._out[1])]
             if rc != -1:
@@ -225,7 +230,8 @@ class EkfCore:
         prior = self.predict(chi, P, thrust, gamma)
         meas = self.usable(prior[0], meas)
         meas, ratio, rejected = gate_gps(self.model, prior, meas,
-                                         self.gps_gate_sigma)
+                                         self.gps_gate_sigma,
+                                         self.gate_may_reject)
         self.gate = (ratio, 1.0 if rejected else 0.0)
         # one h(chi-) serves the NIS and the update when no pseudo-fix
         predicted = (self.model.h(prior[0], meas.blocks)
@@ -290,6 +296,7 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         core._chi[:] = state.value(self._chi)
         core._P[:] = state.value(self._P)
         core._blocks = None  # the codes buffer holds the gather's blocks
+        core._p[11] = 0.0 if gate_may_reject(state, self._gate) else 1.0
         info = self._info
         rc = core._kernel(self.model.n, int(info[0]), int(info[2]))
         if rc == -1:
@@ -310,6 +317,8 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         n = self.model.n
         chi = context.get_discrete_state(self._chi).value()
         P = context.get_discrete_state(self._P).value().reshape(n, n)
+        self.core.gate_may_reject = gate_may_reject(
+            context.get_discrete_state(), self._gate)
         chi_new, P_new, nis = self.core.tick(chi, P, thrust, gamma, meas,
                                              copy=False)
         discrete_state.set_value(self._nis, np.array(nis))

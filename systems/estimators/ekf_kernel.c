@@ -19,7 +19,9 @@
  * still sums over k in ascending order.
  *
  * p: mass, gravity, dt, bias_decay, range_cos, range_reach, thrust,
- *    gamma[3], gps_gate (the GPS fix's innovation gate in sigma; 0: off).
+ *    gamma[3], gps_gate (the GPS fix's innovation gate in sigma; 0: off),
+ *    gps_accept (1: the fix is fused whatever its ratio, gating.py's
+ *    rejections-in-a-row rule).
  * q: Q's diagonal (n). codes: block codes (0 rpy, 1 rates, 2 flow,
  *    3 range, 4 baro, 5 gps), nblocks of them, as doubles.
  * z, rstd: the stacked measurement and its 1-sigma (rows of the blocks).
@@ -311,7 +313,7 @@ int ekf_tick(const double *p, const double *q, const double *codes,
             double ratio = gps_test_ratio(x, Pp, n, z + zrow, rstd + zrow,
                                           p[10]);
             out[3] = ratio;
-            if (ratio > 1.0) {
+            if (ratio > 1.0 && p[11] == 0.0) {
                 out[4] = 1.0;
                 zrow += 3;
                 continue;

@@ -8,9 +8,20 @@ and rejects the measurement when it exceeds 1 (EKF2_GPS_P_GATE, default
 variance is the block's NIS = y^T S^-1 y (S = H P- H^T + R, or the
 particle cloud's spread plus R), so the test ratio is NIS / gate^2.
 
-Each filter holds, as state and output ``gps_gate`` (3): the last real
-fix's test ratio, 1 if it was rejected, and the rejections so far (NaN,
-0, 0 until a fix is tested; the (3.15) pseudo-fix is never tested).
+Each filter holds, as state and output ``gps_gate`` (4): the last real
+fix's test ratio, 1 if it was rejected, the rejections so far and the
+rejections in a row (NaN, 0, 0, 0 until a fix is tested; the (3.15)
+pseudo-fix is never tested).
+
+A gate alone can lock a filter out: once its estimate has drifted past
+the gate, every later fix fails and nothing brings it back (pf_bias
+rejected 1118 of 1500 fixes of gps-fusion's realistic seed 707 that
+way). As PX4's EKF2 stops rejecting GPS after a timeout
+(EKF2_GPS_P_GATE's fallback: the position is reset to the GPS when it
+has been rejected for longer than its "no aiding" time, 5 s by default),
+a fix is fused whatever its ratio after `MAX_REJECTED_IN_A_ROW`
+rejections in a row (1 s at 5 Hz, longer than a glitch: 3 fixes on
+average): the filter takes the fix, not a reset.
 """
 
 from __future__ import annotations
@@ -20,6 +31,8 @@ import math
 import numpy as np
 
 from systems.estimators.fusion_model import BLOCK_SIZE
+
+MAX_REJECTED_IN_A_ROW = 5
 
 
 def test_ratio(y, S, gate_sigma: float) -> float:
@@ -51,9 +64,15 @@ def without_gps(meas):
                       meas.std[keep], meas.pseudo_fix)
 
 
+def gate_may_reject(state, index) -> bool:
+    """Whether the gate may reject this tick's fix (fewer than
+    `MAX_REJECTED_IN_A_ROW` rejections in a row so far)."""
+    return state.value(index)[3] < MAX_REJECTED_IN_A_ROW
+
+
 def declare_gps_gate(system):
-    """The ``gps_gate`` state (3) and output port of ``system``."""
-    index = system.DeclareDiscreteState(np.array([math.nan, 0.0, 0.0]))
+    """The ``gps_gate`` state (4) and output port of ``system``."""
+    index = system.DeclareDiscreteState(np.array([math.nan, 0.0, 0.0, 0.0]))
     system.DeclareStateOutputPort("gps_gate", index)
     return index
 
@@ -64,5 +83,6 @@ def write_gps_gate(discrete_state, state, index, ratio: float,
     NaN); ``state`` the tick's discrete state (its count so far)."""
     if math.isnan(ratio):
         return
-    count = state.value(index)[2] + rejected
-    discrete_state.set_value(index, np.array([ratio, rejected, count]))
+    _, _, count, row = state.value(index)
+    discrete_state.set_value(index, np.array(
+        [ratio, rejected, count + rejected, row + 1.0 if rejected else 0.0]))

@@ -97,6 +97,7 @@ from systems.estimators.fusion_system import (
 )
 from systems.estimators.gating import (
     declare_gps_gate,
+    gate_may_reject,
     gps_rows,
     test_ratio,
     without_gps,
@@ -921,7 +922,7 @@ class ParticleFilter(FusionEstimatorSystem):
         written (`gating`)."""
         ratio = self.core.gps_test_ratio(X, w, z, std,
                                          self.params.gate_sigma)
-        rejected = ratio > 1.0
+        rejected = ratio > 1.0 and gate_may_reject(state, self._gate)
         write_gps_gate(discrete_state, state, self._gate, ratio,
                        1.0 if rejected else 0.0)
         return not rejected

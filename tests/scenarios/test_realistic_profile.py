@@ -23,20 +23,22 @@ def test_realistic_profile_runs(name, tmp_path):
     scenario = SCENARIOS[name]
     assert scenario.config_type().sensors.profile == "thesis"
     config = load_config(scenario.config_type, None,
-                         ["sensors.profile=realistic"])
+                         ["sensors.profile=realistic", "duration=2"])
     assert config.sensors.profile == "realistic"
-    result = run_scenario(scenario, config=config, duration=2.0,
+    result = run_scenario(scenario, config=config,
                           out=tmp_path / name, plots=False, replay=False,
                           quiet=True)
     assert result.diverged is None
     assert result.status == "complete"
+    assert result.log["truth/t"][-1] <= 2.0 + 1e-9
     assert math.isfinite(float(result.log["truth/position"][-1][0]))
 
 
 def test_gps_fusion_realistic_logs_glitches(tmp_path):
     config = load_config(SCENARIOS["gps-fusion"].config_type, None,
-                         ["sensors.profile=realistic", "seed=707"])
-    result = run_scenario("gps-fusion", config=config, duration=3.0,
+                         ["sensors.profile=realistic", "seed=707",
+                          "duration=3"])
+    result = run_scenario("gps-fusion", config=config,
                           out=tmp_path, plots=False, replay=False,
                           quiet=True)
     assert "gps/glitch_count" in result.log

@@ -90,3 +90,49 @@ def test_gate_setting():
     assert resolved_fusion(FusionConfig(
         fusion=FusionParams(gps_gate="off"),
         sensors=SensorsConfig("realistic"))).gps_gate == "off"
+
+
+def test_pf_test_ratio_is_the_cloud_moment_nis():
+    from systems.estimators import particle_filter as pfm
+
+    model = FusionModel(1.38, 9.81, (0.016, 0.016, 0.03), 0.01)
+    params = pfm.ParticleFilterParams(particles=200)
+    core = pfm.make_core(model, params.process_std(FusionParams()), params,
+                         None)
+    rng = np.random.default_rng(2)
+    X = rng.normal(0.0, 0.5, (200, core.columns))
+    w = rng.uniform(0.5, 1.0, 200)
+    w /= w.sum()
+    std = np.array([2.0, 2.0, 4.0])
+    mean = w @ X[:, 0:3]
+    C = ((X[:, 0:3] - mean).T * w) @ (X[:, 0:3] - mean)
+    S = C + np.diag((std * params.likelihood_inflation) ** 2)
+    for jump in (0.0, 3.0, 40.0):
+        z = mean + jump
+        y = z - mean
+        expected = float(y @ np.linalg.solve(S, y)) / 25.0
+        got = core.gps_test_ratio(X, w, z, std, 5.0)
+        assert got == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        assert (got > 1.0) == (jump == 40.0)
+
+
+def test_gps_fusion_gates_count_big_glitches(tmp_path):
+    """Realistic profile with frequent 30 m glitches: every filter's gate
+    rejects some, and the metrics count them beside the injected ones."""
+    from uavlab.config import load_config
+    from uavlab.runner import discover, run_scenario
+
+    scenario = discover()["gps-fusion"]
+    config = load_config(scenario.config_type, None, [
+        "sensors.profile=realistic", "gps.glitch_rate_hz=0.3",
+        "gps.glitch_std=30.0", "dropout.period_s=0", "duration=12"])
+    result = run_scenario(scenario, config=config,
+                          out=tmp_path, plots=False, replay=False,
+                          quiet=True)
+    m, log = result.metrics, result.log
+    injected = m["gps_glitches_injected"]["value"]
+    assert injected >= 2
+    for name in ("ekf", "bias_ekf", "pf", "pf_bias"):
+        assert log[f"{name}_gps_gate/rejected_count"][-1] > 0, name
+        assert 1 <= m[f"gps_glitches_rejected_{name}"]["value"] <= injected
+    assert m["gps_glitches_rejected"]["value"] >= injected - 1
