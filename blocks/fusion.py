@@ -55,7 +55,7 @@ def resolved_fusion(config: FusionConfig) -> FusionParams:
     if f.gps_gate != "profile":
         return f
     on = config.sensors.profile == "realistic"
-    return dataclasses.replace(f, gps_gate="on" if on else "off")
+    return dataclasses.replace(f, gps_gate="always" if on else "never")
 
 
 def apply_fusion_estimators(builder, config: FusionConfig, kinds, sources:

@@ -88,7 +88,7 @@ class FusionParams:
     NIS/dof 3.6); 1.6 brings it to ~1.
 
     ``gps_gate``: the innovation gate of a GPS fix in the EKFs and the
-    PF, ``on``, ``off`` or ``profile`` (the blocks resolve it: on with
+    PF, ``always``, ``never`` or ``profile`` (the blocks resolve it: on with
     ``sensors.profile=realistic``, off with the thesis's, where it would
     change the bias EKF's log: it rejects 2 multipath fixes in gps-fusion's
     first 20 s; a system left with ``profile`` has it off).
@@ -108,7 +108,7 @@ class FusionParams:
     initial_velocity_std: float = 0.2
     initial_angle_std: float = 0.05
     initial_rate_std: float = 0.1
-    gps_gate: Literal["profile", "on", "off"] = "profile"
+    gps_gate: Literal["profile", "always", "never"] = "profile"
     gps_gate_sigma: float = 5.0  # GPS innovation gate [sigma]
 
     def __post_init__(self):
@@ -129,7 +129,7 @@ class FusionParams:
     @property
     def gate_sigma(self) -> float:
         """The GPS gate's size when on, else 0."""
-        return self.gps_gate_sigma if self.gps_gate == "on" else 0.0
+        return self.gps_gate_sigma if self.gps_gate == "always" else 0.0
 
     def process_noise_std(self) -> np.ndarray:
         """Per-step std of the 12 states, thesis order (3.11)."""

@@ -80,16 +80,16 @@ def test_pseudo_fix_is_not_gated():
 
 def test_gate_setting():
     assert FusionParams().gate_sigma == 0.0  # "profile" unresolved: off
-    assert FusionParams(gps_gate="on").gate_sigma == 5.0
+    assert FusionParams(gps_gate="always").gate_sigma == 5.0
     from blocks.fusion import FusionConfig, resolved_fusion
     from blocks.sensors import SensorsConfig
 
-    assert resolved_fusion(FusionConfig()).gps_gate == "off"
+    assert resolved_fusion(FusionConfig()).gps_gate == "never"
     assert resolved_fusion(FusionConfig(
-        sensors=SensorsConfig("realistic"))).gps_gate == "on"
+        sensors=SensorsConfig("realistic"))).gps_gate == "always"
     assert resolved_fusion(FusionConfig(
-        fusion=FusionParams(gps_gate="off"),
-        sensors=SensorsConfig("realistic"))).gps_gate == "off"
+        fusion=FusionParams(gps_gate="never"),
+        sensors=SensorsConfig("realistic"))).gps_gate == "never"
 
 
 def test_pf_test_ratio_is_the_cloud_moment_nis():
