@@ -221,9 +221,9 @@ def glitch_metrics(log) -> dict:
         if best is None or caught > best[1]:
             best = (name, caught)
     if best is not None:
-        out["gps_glitches_rejected"] = metric(
-            best[1], "", note=f"most: {best[0]}; a glitch counts once "
-            "its gate rejected one of its fixes")
+        note = (f"most: {best[0]}; a glitch counts once its gate rejected "
+                "one of its fixes") if best[1] else "no gate rejected a glitch"
+        out["gps_glitches_rejected"] = metric(best[1], "", note=note)
     return out
 
 
