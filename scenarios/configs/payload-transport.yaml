@@ -22,6 +22,10 @@ imu:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   accel_bias_rw_std: 0.0  # m/s^2/sqrt(s)
   gyro_scale_std: 0.0  # relative, constant per run
   accel_scale_std: 0.0  # relative, constant per run
+  gyro_turn_on_std: 0.0  # rad/s, constant per run
+  accel_turn_on_std: 0.0  # m/s^2, constant per run
+  gyro_misalignment_std: 0.0  # rad, off-diagonal, per run
+  accel_misalignment_std: 0.0  # rad, off-diagonal, per run
 optic_flow:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   rate_hz: 60.0  # AR.Drone downward camera (ch. 2.2.1) [Hz]
   noise_std: 0.1  # white noise of Fig. 3-2
@@ -35,6 +39,8 @@ optic_flow:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   max_height: .inf
   low_texture_fraction: 0.0
   texture_cell_m: 2.0  #  [m]
+  low_light_fraction: 0.0
+  low_light_spell_s: 2.0  #  [s]
 ultrasonic:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   rate_hz: 20.0  # LV-EZ4 reading rate [Hz]
   min_range: 0.1524  #  [15.24 cm]
@@ -47,6 +53,7 @@ ultrasonic:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   dropout_fraction: 0.0  # readings lost at level (soft ground)
   dropout_mean_length: 1.0  # mean burst of lost readings
   slant_dropout_gain: 0.0  # extra loss towards max_tilt, in [0, 1]
+  multipath_prob: 0.0  # per reading: the second echo (2 r)
 barometer: null  # the chain's inertial sensors and fusion filter (`blocks.senso...
 sensors:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   profile: thesis
@@ -62,6 +69,8 @@ fusion:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   initial_velocity_std: 0.2  # starting at rest [m/s]
   initial_angle_std: 0.05  # level start, IMU attitude [rad]
   initial_rate_std: 0.1  #  [rad/s]
+  gps_gate: profile
+  gps_gate_sigma: 5.0  # GPS innovation gate [sigma]
 pf:  # the chain's inertial sensors and fusion filter (`blocks.senso...
   particles: 100  # N_p
   resample_threshold: 10.0  # N_th
