@@ -48,6 +48,7 @@ from systems.estimators.fusion_system import (
 )
 from systems.estimators.gating import (
     declare_gps_gate,
+    next_gps_gate,
     gate_may_reject,
     gps_rows,
     test_ratio,
@@ -274,6 +275,7 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         self._chi = self.DeclareDiscreteState(chi0)
         self._P = self.DeclareDiscreteState(P0.ravel())
         self._gate = declare_gps_gate(self)  # systems.estimators.gating
+        self._gate_next = np.zeros(4)  # its GroupWriter source
 
     def _write_gate(self, discrete_state, state):
         write_gps_gate(discrete_state, state, self._gate, *self.core.gate)
@@ -288,7 +290,8 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
                     std=core._std, chi=core._chi_out, P=core._P_out,
                     n=self.model.n,
                     groups={self._nis: core._out[0:2],
-                            self._chi: core._chi_out, self._P: core._P_out})
+                            self._chi: core._chi_out, self._P: core._P_out,
+                            self._gate: self._gate_next})
 
     def _native_step(self, context, discrete_state, state) -> bool:
         """`_step` on the gathered buffers (`EkfCore.tick`'s kernel call);
@@ -303,14 +306,16 @@ class ExtendedKalmanFilter(FusionEstimatorSystem):
         rc = core._kernel(self.model.n, int(info[0]), int(info[2]))
         if rc == -1:
             return False
-        if self._writer is not None:  # the sources: nis, chi_out, P_out
+        core.gate = (float(core._out[3]), float(core._out[4]))
+        if self._writer is not None:  # the sources: nis, chi/P_out, gate
             if rc != 0:  # not finite: the state kept, its outputs
                 core._chi_out[:] = core._chi
                 core._P_out[:] = core._P
+            next_gps_gate(state.value(self._gate), *core.gate,
+                          self._gate_next)
             self._write_native(discrete_state)
             return True
         discrete_state.set_value(self._nis, core._out[0:2])
-        core.gate = (float(core._out[3]), float(core._out[4]))
         self._write_gate(discrete_state, state)
         if rc == 0:
             discrete_state.set_value(self._chi, core._chi_out)

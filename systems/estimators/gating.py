@@ -77,12 +77,24 @@ def declare_gps_gate(system):
     return index
 
 
+def next_gps_gate(old, ratio: float, rejected: float, out) -> None:
+    """Fills ``out`` (4) with the gate's state after a tick: ``old`` (the
+    tick's, with its count so far) kept when no fix was tested (``ratio``
+    NaN). ``out`` may be a `native.GroupWriter` source."""
+    if math.isnan(ratio):
+        out[:] = old
+        return
+    _, _, count, row = old
+    out[0], out[1] = ratio, rejected
+    out[2], out[3] = count + rejected, row + 1.0 if rejected else 0.0
+
+
 def write_gps_gate(discrete_state, state, index, ratio: float,
                    rejected: float) -> None:
     """The gate's state after a tick that tested a fix (``ratio`` not
     NaN); ``state`` the tick's discrete state (its count so far)."""
     if math.isnan(ratio):
         return
-    _, _, count, row = state.value(index)
-    discrete_state.set_value(index, np.array(
-        [ratio, rejected, count + rejected, row + 1.0 if rejected else 0.0]))
+    new = np.empty(4)
+    next_gps_gate(state.value(index), ratio, rejected, new)
+    discrete_state.set_value(index, new)

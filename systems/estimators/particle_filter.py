@@ -98,6 +98,7 @@ from systems.estimators.fusion_system import (
 )
 from systems.estimators.gating import (
     declare_gps_gate,
+    next_gps_gate,
     gate_may_reject,
     gps_rows,
     test_ratio,
@@ -917,15 +918,23 @@ class ParticleFilter(FusionEstimatorSystem):
         self._scalars = np.zeros(3)  # n_eff, NIS, dof: set_value's source
         self.DeclareStateOutputPort("effective_sample_size", self._neff)
         self._gate = declare_gps_gate(self)  # systems.estimators.gating
+        self._gate_next = np.zeros(4)  # its GroupWriter source
 
-    def _gate_gps(self, discrete_state, state, X, w, z, std) -> bool:
+    def _gate_gps(self, discrete_state, state, X, w, z, std, *,
+                  staged: bool = False) -> bool:
         """Whether the fix (z, std) passes the gate; the gate's state
-        written (`gating`)."""
+        written (`gating`), or with ``staged`` put in its GroupWriter
+        source."""
         ratio = self.core.gps_test_ratio(X, w, z, std,
                                          self.params.gate_sigma)
-        rejected = ratio > 1.0 and gate_may_reject(state, self._gate)
-        write_gps_gate(discrete_state, state, self._gate, ratio,
-                       1.0 if rejected else 0.0)
+        rejected = 1.0 if (ratio > 1.0
+                           and gate_may_reject(state, self._gate)) else 0.0
+        if staged:
+            next_gps_gate(state.value(self._gate), ratio, rejected,
+                          self._gate_next)
+        else:
+            write_gps_gate(discrete_state, state, self._gate, ratio,
+                           rejected)
         return not rejected
 
     def _particles(self, context):
@@ -953,7 +962,8 @@ class ParticleFilter(FusionEstimatorSystem):
                     pf_in=core._nin,
                     groups={self._X: self._nX_flat, self._w: core._nw,
                             self._neff: self._scalars[0:1],
-                            self._nis: self._scalars[1:3]})
+                            self._nis: self._scalars[1:3],
+                            self._gate: self._gate_next})
 
     def _native_step(self, context, discrete_state, state) -> bool:
         """`_step` through `ParticleFilterCore._try_native`'s kernel call
@@ -966,11 +976,15 @@ class ParticleFilter(FusionEstimatorSystem):
         k = int(state.value(self._tick)[0])
         self._nX_flat[:] = state.value(self._X)
         core._nw[:] = state.value(self._w)
+        staged = self._writer is not None
+        if staged:  # the gate as it was, unless a fix is tested below
+            self._gate_next[:] = state.value(self._gate)
         if flags & 8 and not flags & 16 and self.params.gate_sigma > 0:
             # the fix: the last 3 of the in's z (from 14) and std (from 21)
             m, inp = int(self._info[1]), core._nin
             if not self._gate_gps(discrete_state, state, core._nX, core._nw,
-                                  inp[5 + m:8 + m], inp[12 + m:15 + m]):
+                                  inp[5 + m:8 + m], inp[12 + m:15 + m],
+                                  staged=staged):
                 flags &= ~8
         u = core.uniforms.row(k)
         core._nin[13] = u[1]
@@ -988,6 +1002,8 @@ class ParticleFilter(FusionEstimatorSystem):
                     and np.isfinite(core._nw).all())):
             # never poison the state: particles, weights, estimate kept
             discrete_state.set_value(self._nis, np.array([math.nan, 0.0]))
+            if staged:
+                discrete_state.set_value(self._gate, self._gate_next)
             return HELD
         value, dof = core.last_nis
         sc = self._scalars
