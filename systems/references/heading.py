@@ -42,6 +42,19 @@ drone to the reference while the drone is farther than that from it:
 
     psi_t = atan2(r_y - p_y, r_x - p_x)   if |r_xy - p_xy| > chase_distance.
 
+Look before you go (perception-aware yaw, as in Falanga et al.'s PAMPC,
+IROS 2018): with the optional ``look_target`` input (x, y, z, mode) from
+a planner (`systems.planning.local_planner.LocalPlanner`: the unknown
+space the drone is about to enter), the target is the heading from the
+drone to that point while it is farther than ``look_min_distance``
+horizontally (mode 1), with a sweep about it when the way ahead is
+unknown (mode 2, a short scan):
+
+    psi_t = atan2(l_y - p_y, l_x - p_x) + A sin(2 pi t / T_scan) [mode 2],
+
+and the speed-scaled rate limit's floor is ``look_min_rate`` meanwhile
+(a drone stopped before space it has not seen turns to see it).
+
 The output ``yaw_reference`` (2) = (psi_d, psi_d_dot) feeds the sliding
 mode's yaw channel (`systems.controllers.sliding_mode`: psidot_d = psi_d_dot
 - k (psi - psi_d)).
@@ -77,6 +90,11 @@ class TravelHeadingParams:
     chase_distance: farther than this from the reference, the target is
         the heading toward it [m] (module doc; 0: off).
     rate: update rate [Hz] (the sliding mode's 100 Hz).
+    look_min_distance: the look target counts when farther than this [m]
+        (module doc; only with the ``look_target`` input connected).
+    look_min_rate: the rate limit's floor while looking [rad/s].
+    scan_amplitude: A, the scan's half sweep [rad].
+    scan_period: T_scan, the scan's period [s].
     """
 
     lookahead: float = 0.5
@@ -89,14 +107,20 @@ class TravelHeadingParams:
     min_rate: float = 0.0
     chase_distance: float = 0.0
     rate: float = 100.0
+    look_min_distance: float = 0.3
+    look_min_rate: float = 0.2
+    scan_amplitude: float = 0.5
+    scan_period: float = 4.0
 
     def __post_init__(self):
         for name in ("lookahead", "min_speed", "start_time",
-                     "turn_per_metre", "min_rate", "chase_distance"):
+                     "turn_per_metre", "min_rate", "chase_distance",
+                     "look_min_distance", "look_min_rate",
+                     "scan_amplitude"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name, "must be >= 0")
         for name in ("time_constant", "max_rate", "max_acceleration",
-                     "rate"):
+                     "rate", "scan_period"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, "must be > 0")
 
@@ -142,6 +166,25 @@ def chase_heading(reference, position, chase_distance: float
     return math.atan2(dy, dx)
 
 
+def look_heading(look, position, t: float, params: TravelHeadingParams
+                 ) -> float | None:
+    """The heading [rad] toward the look target (x, y, z, mode) from
+    ``position``, swept by the scan in mode 2 (module doc); None in mode
+    0, or when the target is not finite or within look_min_distance."""
+    q = np.asarray(look, float).reshape(4)
+    p = np.asarray(position, float)
+    mode = int(round(q[3])) if math.isfinite(q[3]) else 0
+    dx, dy = float(q[0] - p[0]), float(q[1] - p[1])
+    if mode <= 0 or not (math.isfinite(dx) and math.isfinite(dy)) \
+            or math.hypot(dx, dy) <= params.look_min_distance:
+        return None
+    psi = math.atan2(dy, dx)
+    if mode >= 2:
+        psi += params.scan_amplitude * math.sin(
+            2.0 * math.pi * t / params.scan_period)
+    return psi
+
+
 def heading_step(psi: float, rate: float, target: float | None, dt: float,
                  params: TravelHeadingParams,
                  max_rate: float | None = None) -> tuple[float, float]:
@@ -168,13 +211,16 @@ class TravelHeading(LeafSystem):
         input_ports:
         - reference
         - estimated_state (optional)
+        - look_target (optional)
         output_ports:
         - yaw_reference
 
     ``reference`` (9): position, velocity, acceleration (a
     `ReferenceSource`); ``estimated_state`` (12, optional): its horizontal
     velocity sets the ``turn_per_metre`` limit, its position the
-    ``chase_distance`` target; ``yaw_reference`` (2):
+    ``chase_distance`` target; ``look_target`` (4, optional, with
+    ``estimated_state``): (x, y, z, mode) where to look (module doc);
+    ``yaw_reference`` (2):
     (psi_d [rad], psi_d_dot
     [rad/s]), held in discrete state, updated every ``1/rate`` s, starting
     at ``initial_yaw`` at rest (held until ``start_time``).
@@ -187,6 +233,7 @@ class TravelHeading(LeafSystem):
         self._dt = 1.0 / params.rate
         self._ref = self.DeclareVectorInputPort("reference", 9)
         self._state = self.DeclareVectorInputPort("estimated_state", 12)
+        self._look = self.DeclareVectorInputPort("look_target", 4)
         self._held = self.DeclareDiscreteState(
             BasicVector([float(initial_yaw), 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
@@ -210,7 +257,15 @@ class TravelHeading(LeafSystem):
             if x is not None:
                 chase = chase_heading(ref, x[0:3], p.chase_distance)
                 target = target if chase is None else chase
+        limit = rate_limit(p, speed)
+        if x is not None and self._look.HasValue(context) \
+                and context.get_time() >= p.start_time - 1e-9:
+            look = look_heading(self._look.Eval(context), x[0:3],
+                                context.get_time(), p)
+            if look is not None:
+                target = look
+                limit = max(limit, min(p.max_rate, p.look_min_rate))
         psi, rate = heading_step(float(psi), float(rate), target, self._dt, p,
-                                 rate_limit(p, speed))
+                                 limit)
         discrete_state.get_mutable_vector(self._held).SetFromVector(
             [psi, rate])

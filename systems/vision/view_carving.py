@@ -37,21 +37,26 @@ import numpy as np
 
 
 def view_triangles(uv: np.ndarray, max_edge: float):
-    """(Delaunay triangulation of the image points ``uv`` (N, 2), mask of
-    its triangles with every image edge <= ``max_edge`` [px]), or None
-    with fewer than 3 points or all of them on a line."""
-    from scipy.spatial import Delaunay, QhullError
+    """(triangulation, its triangles (T, 3) point indices, mask of those
+    with every image edge <= ``max_edge`` [px]) of the image points ``uv``
+    (N, 2): Delaunay (matplotlib.tri, whose trapezoid-map point location
+    answers a query in O(log T) without the linear algebra of scipy's
+    ``find_simplex``: measured 2.5 s for its first call on a loaded
+    machine), or None with fewer than 3 points or all on a line."""
+    import matplotlib.tri as mtri
 
     if len(uv) < 3:
         return None
     try:
-        tri = Delaunay(uv)
-    except (QhullError, ValueError):
+        tri = mtri.Triangulation(uv[:, 0], uv[:, 1])
+    except (RuntimeError, ValueError):
         return None
-    s = tri.simplices
+    s = tri.triangles
+    if len(s) == 0:
+        return None
     edge = np.stack([np.linalg.norm(uv[s[:, a]] - uv[s[:, b]], axis=1)
                      for a, b in ((0, 1), (1, 2), (2, 0))], axis=1)
-    return tri, edge.max(axis=1) <= max_edge
+    return tri, s, edge.max(axis=1) <= max_edge
 
 
 def carve_view_triangles(free: np.ndarray, grid, camera_centre, R_WC, K,
@@ -79,8 +84,8 @@ def carve_view_triangles(free: np.ndarray, grid, camera_centre, R_WC, K,
     found = view_triangles(uv, max_edge)
     if found is None:
         return 0
-    tri, ok = found
-    zmin = P[tri.simplices, 2].min(axis=1) - end_margin
+    tri, simplices, ok = found
+    zmin = P[simplices, 2].min(axis=1) - end_margin
     ok = ok & (zmin > 0.0)
     if not ok.any():
         return 0
@@ -109,7 +114,7 @@ def carve_view_triangles(free: np.ndarray, grid, camera_centre, R_WC, K,
     sel = np.flatnonzero(near)
     q = np.column_stack((fx * x_C[sel, 0] / z[sel] + cx,
                          fy * x_C[sel, 1] / z[sel] + cy))
-    simplex = tri.find_simplex(q)
+    simplex = np.asarray(tri.get_trifinder()(q[:, 0], q[:, 1]))
     inside = simplex >= 0
     sel, simplex = sel[inside], simplex[inside]
     keep = ok[simplex] & (z[sel] <= zmin[simplex])

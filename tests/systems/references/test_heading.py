@@ -125,3 +125,46 @@ def test_chase_heading_toward_a_reference_left_behind():
     assert dut.chase_heading(ref, [1.8, 2.0, 1.0], 0.5) is None  # near
     assert dut.chase_heading(ref, [0.0, 0.0, 1.0], 0.0) is None  # off
     assert dut.chase_heading(ref, [np.nan, 0.0, 1.0], 0.5) is None
+
+
+def test_look_heading_toward_the_target_and_its_scan():
+    p = dut.TravelHeadingParams(scan_amplitude=0.5, scan_period=4.0)
+    at = [0.0, 0.0, 1.0]
+    assert dut.look_heading([0.0, 2.0, 1.0, 1.0], at, 0.0, p) == \
+        pytest.approx(math.pi / 2)
+    # mode 2 sweeps about it: +A a quarter period in, -A at three
+    assert dut.look_heading([0.0, 2.0, 1.0, 2.0], at, 1.0, p) == \
+        pytest.approx(math.pi / 2 + 0.5)
+    assert dut.look_heading([0.0, 2.0, 1.0, 2.0], at, 3.0, p) == \
+        pytest.approx(math.pi / 2 - 0.5)
+    assert dut.look_heading([0.0, 2.0, 1.0, 0.0], at, 0.0, p) is None
+    assert dut.look_heading([0.1, 0.1, 1.0, 1.0], at, 0.0, p) is None  # near
+    assert dut.look_heading([np.nan, 2.0, 1.0, 1.0], at, 0.0, p) is None
+
+
+def test_a_held_drone_turns_toward_its_look_target():
+    # turn_per_metre alone: a drone at rest does not turn; with a look
+    # target 90 deg off it turns at look_min_rate toward it, and the
+    # target overrides the reference's travel heading
+    p = dut.TravelHeadingParams(turn_per_metre=1.5, look_min_rate=0.2)
+    heading = dut.TravelHeading(p, initial_yaw=0.0)
+    ctx = heading.CreateDefaultContext()
+    ref = np.zeros(9)
+    ref[3] = 0.5  # reference velocity along +x: travel target 0 rad
+    heading.GetInputPort("reference").FixValue(ctx, ref)
+    heading.GetInputPort("estimated_state").FixValue(ctx, np.zeros(12))
+    heading.GetInputPort("look_target").FixValue(ctx, [0.0, 2.0, 1.0, 1.0])
+    for _ in range(300):  # 3 s
+        ctx.SetDiscreteState(heading.EvalUniquePeriodicDiscreteUpdate(ctx)
+                             .get_vector().CopyToVector())
+    psi, rate = ctx.get_discrete_state_vector().CopyToVector()
+    assert 0.2 * 3.0 - 0.1 < psi <= 0.2 * 3.0 + 1e-9
+    assert 0.0 < rate <= 0.2 + 1e-12
+    heading.GetInputPort("look_target").FixValue(ctx, [0.0, 2.0, 1.0, 0.0])
+    x = np.zeros(12)
+    x[6] = 0.3  # moving: the speed-scaled limit lets it turn
+    heading.GetInputPort("estimated_state").FixValue(ctx, x)
+    for _ in range(300):  # mode 0: back toward the travel heading
+        ctx.SetDiscreteState(heading.EvalUniquePeriodicDiscreteUpdate(ctx)
+                             .get_vector().CopyToVector())
+    assert ctx.get_discrete_state_vector()[0] < psi
