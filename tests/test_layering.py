@@ -8,8 +8,9 @@ functions), so a lazy import counts as much as a top-level one:
   ``scenarios``;
 - ``uavlab/`` imports ``scenarios``/``diagrams`` only in
   `uavlab.discovery`, inside functions; nothing imports `uavlab.cli`;
-- a scenario imports no other scenario (its own private helpers
-  ``scenarios/_<name>_*.py`` excepted);
+- a scenario imports no other scenario (a scenario's own modules import
+  each other: a package's ``scenarios/<name>/*.py`` and its private helpers
+  ``scenarios/_<name>_*.py``);
 - no two modules import each other.
 """
 
@@ -168,11 +169,25 @@ def test_no_two_modules_import_each_other():
     assert not cycles, "\n".join(cycles)
 
 
+def scenario_of(name: str) -> str:
+    """The scenario a module belongs to: ``scenarios.collision_free.report``
+    and ``scenarios._tracking_station`` (a private helper) belong to
+    ``scenarios.collision_free`` and ``scenarios.tracking``."""
+    own = ".".join(name.split(".")[:2])
+    if own.startswith("scenarios._"):
+        helper = own.removeprefix("scenarios._")
+        for scenario in sorted(MODULES, key=len, reverse=True):
+            if scenario.count(".") == 1 and helper.startswith(
+                    scenario.removeprefix("scenarios.") + "_"):
+                return scenario
+    return own
+
+
 def test_no_scenario_imports_another_scenario():
     bad = sorted({f"{where(name, line)} imports {target}"
                   for name, found in IMPORTS.items()
                   if top(name) == "scenarios"
                   for target, line, _ in found
                   if top(target) == "scenarios" and target != "scenarios"
-                  and target != name})
+                  and scenario_of(target) != scenario_of(name)})
     assert not bad, "\n".join(bad)
