@@ -26,6 +26,10 @@
             voxels--> ApproachLimit (brakes before unseen space too)]
         [heading given: lemniscate --> travel heading --yaw_reference-->
         sliding mode: the camera turned toward the direction of travel]
+        [planner given, with the free space: FreeSpaceMap --free_voxels-->
+            LocalPlanner --reference (the lemniscate, or a detour through
+            known free space)--> sliding mode and travel heading;
+            --look_target--> travel heading (look before you go)]
 
 Built from `blocks`. ``localization`` picks the controller's feedback: the
 visual EKF (``slam``), the true state (``truth``) or a chapter-3 fusion
@@ -91,6 +95,7 @@ from systems.controllers.sliding_mode import (
 )
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
+from systems.planning.local_planner import LocalPlanner, LocalPlannerParams
 from systems.plants.ardrone import ArDrone, ArDroneParams
 from systems.plants.drone_geometry import add_drone_geometry
 from systems.plants.world import World, WorldClearance, WorldDistance
@@ -146,6 +151,7 @@ class CollisionFreeHandles:
     reference_port: Any = None  # the flown (p, v, a): source or governor
     approach_limit: Any = None  # ApproachLimit, when given (3-D mode)
     free_space: Any = None  # FreeSpaceMap, when given (3-D mode, SLAM map)
+    planner: Any = None  # LocalPlanner, when given (with the free space)
 
 
 def build_collision_free(
@@ -167,6 +173,7 @@ def build_collision_free(
         weave: WeaveParams | None = None,
         approach_limit: ApproachLimitParams | None = None,
         free_space: FreeSpaceParams | None = None,
+        planner: LocalPlannerParams | None = None,
 ) -> CollisionFreeHandles:
     """Builds the diagram (unbuilt ``builder`` returned in the handles).
 
@@ -193,7 +200,11 @@ def build_collision_free(
     braking-distance filter (`ApproachLimit`, on the same map) before the
     AR.Drone. ``free_space`` (with ``approach_limit`` on the SLAM's map):
     the filter also brakes before the space no line of sight of the SLAM
-    has crossed (`FreeSpaceMap` in the room's bounding box).
+    has crossed (`FreeSpaceMap` in the room's bounding box). ``planner``
+    (with ``free_space``, the nominal pace, no weave): the sliding mode
+    and the travel heading fly the `LocalPlanner`'s reference (the
+    lemniscate, or a detour through the known free space) and the heading
+    looks at its ``look_target``.
     """
     if localization not in LOCALIZATIONS:
         raise ValueError(f"localization must be one of "
@@ -244,11 +255,19 @@ def build_collision_free(
     smc = builder.AddNamedSystem("sliding_mode", SlidingModeController(
         replace(controller, mass=ardrone.mass, yaw_d=yaw,
                 max_tilt=min(controller.max_tilt, ardrone.euler_angle_max))))
-    builder.Connect(reference_port, smc.GetInputPort("reference"))
+    planned = (planner is not None and free_space is not None
+               and avoidance_mode == "3d" and avoidance_source == "map"
+               and approach_limit is not None)
+    if planned and (governor is not None or weaving):
+        raise ValueError("the local planner needs the nominal pace "
+                         "(governor.mode=nominal) and no weave")
+    if not planned:  # else the planner's reference, once it is built
+        builder.Connect(reference_port, smc.GetInputPort("reference"))
     heading_system = None
     if heading is not None:
         heading_system = builder.AddNamedSystem(
             "travel_heading", TravelHeading(heading, initial_yaw=yaw))
+    if heading is not None and not planned:
         builder.Connect(path_port, heading_system.GetInputPort("reference"))
         builder.Connect(heading_system.GetOutputPort("yaw_reference"),
                         smc.GetInputPort("yaw_reference"))
@@ -309,6 +328,8 @@ def build_collision_free(
                           free_space=free_space,
                           feedback_std=(h.visual["position_std"]
                                         if localization == "slam" else None))
+        if planned:
+            _add_planner(builder, h, path, planner)
     elif avoidance_source == "map":
         h.obstacle = builder.AddNamedSystem(
             "obstacle_distance", ObstacleDistance(replace(
@@ -436,6 +457,25 @@ def _add_avoidance_3d(builder, h: CollisionFreeHandles,
                                 h.approach_limit.GetInputPort(name))
         h.drone_command = h.approach_limit.GetOutputPort("command")
     builder.Connect(h.drone_command, plant.GetInputPort("command"))
+
+
+def _add_planner(builder, h: CollisionFreeHandles, path,
+                 params: LocalPlannerParams) -> None:
+    """The `LocalPlanner` on the free-space map's carved voxels and the
+    feedback; its reference into the sliding mode (and the travel
+    heading), its look target into the travel heading."""
+    h.planner = builder.AddNamedSystem(
+        "local_planner", LocalPlanner(path, h.free_space.grid, params))
+    builder.Connect(h.free_space.GetOutputPort("free_voxels"),
+                    h.planner.GetInputPort("free_voxels"))
+    builder.Connect(h.feedback, h.planner.GetInputPort("estimated_state"))
+    builder.Connect(h.planner.GetOutputPort("reference"),
+                    h.controller.GetInputPort("reference"))
+    if h.heading is not None:
+        builder.Connect(h.planner.GetOutputPort("reference"),
+                        h.heading.GetInputPort("reference"))
+        builder.Connect(h.planner.GetOutputPort("look_target"),
+                        h.heading.GetInputPort("look_target"))
 
 
 def surface_points(world: World, obstacle_spacing: float = 0.05,

@@ -20,6 +20,7 @@ from systems.controllers.sliding_mode import (
 )
 from systems.estimators.fusion_system import FusionParams
 from systems.estimators.particle_filter import ParticleFilterParams
+from systems.planning.local_planner import LocalPlannerParams
 from systems.plants.ardrone import ArDroneParams
 from systems.references import ReferenceConfig, long_axis_yaw
 from systems.references.governor import GovernorParams
@@ -127,6 +128,16 @@ class AvoidanceConfig:
         (creeping into never-observed space, 0 by default): 49-83 % of the
         path flown, but 3 contacts on seeds 0-11 (seeds 7, 8, 10; measured
         with the sectors braked one after another).
+        ``free_space.mesh_max_edge`` > 0: each view also carves the space
+        in front of its features' image mesh
+        (`systems.vision.view_carving`).
+    planner: the local planner in the carved map
+        (`systems.planning.local_planner.LocalPlanner`: a detour through
+        known free space where the lemniscate runs through unknown or
+        occupied space, to its next reachable point; the travel heading
+        looks at the unknown space ahead); with the free space on the
+        SLAM's map only, and off with the governed pace or the weave;
+        logged as ``planner/*``.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -147,6 +158,7 @@ class AvoidanceConfig:
         default_factory=lambda: ApproachLimitParams(intrusion_gain=1.0,
                                                     std_margin=2.0))
     free_space: FreeSpaceParams = field(default_factory=FreeSpaceParams)
+    planner: LocalPlannerParams = field(default_factory=LocalPlannerParams)
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,

@@ -57,7 +57,10 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
                                gravity=c.ardrone.gravity)
         if c.avoidance.approach_limit.enabled else None,
         free_space=c.avoidance.free_space
-        if c.avoidance.free_space.enabled else None)
+        if c.avoidance.free_space.enabled else None,
+        planner=c.avoidance.planner if (
+            c.avoidance.planner.enabled and not c.governed
+            and c.weave.amplitude == 0) else None)
     b = h.builder
     three_d = c.avoidance_mode == "3d"
     rec = SignalRecorder(b)
@@ -91,6 +94,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.free_space is not None:
         rec.add("free_space", h.free_space.GetOutputPort("free_space"),
                 {"free_fraction": 0, "unknown_near": 1}, period=period)
+    if h.planner is not None:
+        log_planner(b, rec, h.planner, period)
     if h.heading is not None:
         rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
                 {"psi_d": 0, "psidot_d": 1}, period=period)
@@ -138,6 +143,28 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
                     check=truth_check(h.plant), collect=collect, handles=h)
 
 
+
+
+def log_planner(b, rec, planner, period: float) -> None:
+    """``planner/*``: detour (0/1), status (0 the reference, 1 a detour
+    to a reference point, 2 to the edge of the known space, 3 holding),
+    goal (3), path_length, carrot [m], the flown reference (position,
+    velocity), look_target (x, y, z, mode) and path (1 + 3
+    `MAX_VERTICES`: the active path's vertex count, then its vertices)."""
+    from pydrake.systems.primitives import Multiplexer
+
+    from systems.planning.local_planner import MAX_VERTICES
+
+    n_path = 1 + 3 * MAX_VERTICES
+    mux = b.AddNamedSystem("planner_log", Multiplexer([7, 9, 4, n_path]))
+    for i, name in enumerate(("status", "reference", "look_target",
+                              "path")):
+        b.Connect(planner.GetOutputPort(name), mux.get_input_port(i))
+    rec.add("planner", mux.get_output_port(),
+            {"detour": 0, "status": 1, "goal": slice(2, 5),
+             "path_length": 5, "carrot": 6, "position": slice(7, 10),
+             "velocity": slice(10, 13), "look_target": slice(16, 20),
+             "path": slice(20, 20 + n_path)}, period=period)
 
 
 def _with_free_voxels(collect, free_space):

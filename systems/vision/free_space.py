@@ -332,6 +332,7 @@ class FreeSpaceMap(LeafSystem):
         - unknown_points
         - unobserved_points
         - free_space
+        - free_voxels
 
     ``view_points``: abstract (1 + N, 3) world, the camera centre then the
     points seen in the last frame (the visual EKF's ``view_points_world``);
@@ -348,8 +349,10 @@ class FreeSpaceMap(LeafSystem):
     the never observed ones (never looked at: beside, above, below and
     behind the drone); without it every unknown voxel is in
     ``unknown_points``. ``free_space`` (2): the free share of the flight
-    volume and the number of unknown voxels output (both kinds). All are
-    held between updates (the state's).
+    volume and the number of unknown voxels output (both kinds).
+    ``free_voxels``: abstract bool array of the grid's shape, True where
+    carved free (the planner's map, `systems.planning.local_planner`;
+    read only). All are held between updates (the state's).
     """
 
     def __init__(self, params: FreeSpaceParams, lower, upper, camera=None):
@@ -387,6 +390,11 @@ class FreeSpaceMap(LeafSystem):
             prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("free_space", 2, self._calc_summary,
                                      prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "free_voxels", lambda: AbstractValue.Make(
+                np.zeros(self.grid.shape, bool)),
+            lambda c, o: o.set_value(self.space(c).free),
+            prerequisites_of_calc=deps)
 
     @property
     def params(self) -> FreeSpaceParams:
