@@ -224,6 +224,40 @@ def obstacle_footprints(world) -> list:
     return out
 
 
+def detour_paths(log: dict, every: float = 1.0) -> list:
+    """The local planner's active paths (K, 3) while on a detour, one per
+    ``every`` seconds at most (``planner/path``: the vertex count, then the
+    vertices)."""
+    if "planner/t" not in log or not len(log["planner/t"]):
+        return []
+    t = np.asarray(log["planner/t"])
+    rows = np.asarray(log["planner/path"])
+    on = np.asarray(log["planner/detour"]) > 0.5
+    out, last = [], -math.inf
+    for k in np.flatnonzero(on):
+        if t[k] - last < every:
+            continue
+        n = int(min(rows[k, 0], (rows.shape[1] - 1) // 3))
+        if n >= 2:
+            out.append(rows[k, 1:1 + 3 * n].reshape(n, 3))
+            last = t[k]
+    return out
+
+
+def planner_paths(ax, log: dict) -> None:
+    """Top view: the planner's detour paths (orange, one a second) and the
+    flown reference while on a detour."""
+    paths = detour_paths(log)
+    for i, path in enumerate(paths):
+        ax.plot(path[:, 0], path[:, 1], color="tab:orange", lw=0.7,
+                alpha=0.6, label="planned detours" if i == 0 else None)
+    if paths:
+        q = np.asarray(log["planner/position"])
+        on = np.asarray(log["planner/detour"]) > 0.5
+        ax.scatter(q[on, 0], q[on, 1], s=1, color="tab:red", lw=0,
+                   label="reference flown on a detour")
+
+
 def clutter_plots(config: CollisionFreeConfig, log: dict, folder) -> list:
     """The cluttered world's top view (obstacles' footprints, labelled
     with their height span) and body clearance vs time."""
@@ -252,6 +286,7 @@ def clutter_plots(config: CollisionFreeConfig, log: dict, folder) -> list:
                    color="0.75", alpha=0.5, lw=0,
                    label="carved free (flight level +-0.3 m)")
     ax.plot(r[:, 0], r[:, 1], "k--", lw=1, label="reference")
+    planner_paths(ax, log)
     sc = ax.scatter(p[::5, 0], p[::5, 1], c=p[::5, 2], s=3, cmap="viridis",
                     label="UAV (colour: z)")
     fig.colorbar(sc, ax=ax, label="z [m]", shrink=0.7)
@@ -345,6 +380,16 @@ def replay(config: CollisionFreeConfig, log: dict, rep) -> None:
     if "map/points" in log and len(log["map/points"]):
         rep.add_points("sparse_map", log["map/points"],
                        (0.1, 0.7, 0.2, 1.0), 0.03)
+    if "planner/t" in log and len(log["planner/t"]):
+        from pydrake.geometry import Sphere
+
+        q = np.asarray(log["planner/position"], float).copy()
+        q[np.asarray(log["planner/detour"]) < 0.5] = np.nan
+        rep.add_trajectory_line("planner/detours", q,
+                                (0.95, 0.5, 0.1, 1.0), 2.0)
+        rep.add_moving("planner/flown_reference", Sphere(0.05),
+                       log["planner/t"], log["planner/position"],
+                       rgba=(0.95, 0.5, 0.1, 1.0))
     rep.add_drone("drone", log["truth/t"], log["truth/position"],
                   log["truth/rpy"], arm_length=0.18)
     c = np.array([*config.reference.center, 1.0])

@@ -130,6 +130,29 @@ def clutter_metrics(config: CollisionFreeConfig, log: dict) -> dict:
         "value": flown / asked if asked > 0 else math.nan, "unit": "",
         "note": f"horizontal path flown {flown:.1f} m / the reference's "
                 f"{asked:.1f} m (a drone held back flies less)"}
+    route_end = c.reference.start_time + c.reference.ramp_time \
+        + c.reference.period
+    progress, finish = route_progress(t, p, ref, route_end,
+                                      c.give_up_error)
+    out["route_progress"] = {
+        "value": progress, "unit": "",
+        "note": f"share of the route (the reference's first "
+                f"{route_end:g} s: the ramp and one lap) followed in "
+                f"order within give_up_error {c.give_up_error:g} m"}
+    out["route_finish_time"] = {
+        "value": finish, "unit": "s",
+        "note": "when the route's end was reached (NaN: not by the end; "
+                f"the reference itself: {route_end:g} s)"}
+    if "planner/t" in log and len(log["planner/t"]):
+        tp = np.asarray(log["planner/t"])
+        dtp = np.diff(tp, append=tp[-1])
+        status = np.asarray(log["planner/status"])
+        out["detour_time"] = {
+            "value": float(np.sum(dtp[status > 0.5])), "unit": "s",
+            "note": "the local planner's reference off the lemniscate"}
+        out["planner_hold_time"] = {
+            "value": float(np.sum(dtp[status > 2.5])), "unit": "s",
+            "note": "no free path: the planner held the drone"}
     est = np.asarray(log["obstacle/distance_estimate"])
     d_true = np.asarray(log["obstacle/distance_true"])
     valid = np.asarray(log["obstacle/valid"]) > 0.5
@@ -153,6 +176,42 @@ def clutter_metrics(config: CollisionFreeConfig, log: dict) -> dict:
         out["free_space_voxels"] = {"value": int(len(voxels)), "unit": "",
                                     "note": "voxels carved free by the end"}
     return out
+
+
+def route_progress(t, position, reference, route_end: float,
+                   tolerance: float, skip: float = 1.5
+                   ) -> tuple[float, float]:
+    """(progress, finish time): how much of the route (the reference
+    positions (N, 3) at times ``t`` up to ``route_end``) the drone
+    (``position`` (N, 3) at the same times) followed in order, and when it
+    reached the route's end (NaN: not reached). The progress index k moves
+    to the farthest route sample j <= the current sample, at most ``skip``
+    metres of arc past k, within ``tolerance`` of the drone (a detour
+    round an obstacle on the route skips the part inside it)."""
+    t = np.asarray(t, float)
+    p = np.asarray(position, float)
+    r = np.asarray(reference, float)
+    n = int(np.searchsorted(t, route_end, side="right"))
+    if n < 2:
+        return math.nan, math.nan
+    s = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(
+        r[:n, :2], axis=0), axis=1))))
+    if s[-1] <= 0.0:
+        return math.nan, math.nan
+    k, finish = 0, math.nan
+    for i in range(len(t)):
+        hi = min(i, n - 1, int(np.searchsorted(s, s[k] + skip,
+                                               side="right")) - 1)
+        if hi <= k:
+            continue
+        near = np.flatnonzero(np.linalg.norm(r[k + 1:hi + 1] - p[i], axis=1)
+                              < tolerance)
+        if len(near):
+            k = k + 1 + int(near[-1])
+            if k >= n - 1:
+                finish = float(t[i])
+                break
+    return float(s[k] / s[-1]), finish
 
 
 def wall_metrics(config: CollisionFreeConfig, log: dict) -> dict:

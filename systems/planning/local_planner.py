@@ -15,7 +15,9 @@ free and ``clearance`` from every non-free voxel):
   reference rejoined);
 - otherwise a path is planned (`voxel_search.plan_path`: Dijkstra on the
   26-connected passable voxels) from the drone to the earliest passable
-  and reachable S_k, "the next reachable point of the reference"; when
+  and reachable S_k past the first blocked one (past S_0 when only the
+  segment to it is blocked), "the next reachable point of the
+  reference"; when
   none is, to the reachable voxel nearest the first blocked S_k (the
   edge of the known space toward it: go as far as is known and look),
   and when not even that, the drone holds where it is (the safe stop).
@@ -162,7 +164,11 @@ def plan_step(state: PlannerState, params: LocalPlannerParams, free, grid,
         s.look = np.array([*samples[min(kb, look_index, len(samples) - 1)],
                            1.0])
         return s
+    # past the blocked stretch (the samples before it lead into it); from
+    # the first when only the segment to it is blocked
     allowed = np.flatnonzero(in_mask(samples, mask, grid))
+    if kb <= steps_clear:
+        allowed = allowed[allowed > kb]
     found = plan_path(free, grid, p, samples[allowed], params.clearance,
                       params.start_radius, fallback=True, mask=mask,
                       toward=samples[min(kb, len(samples) - 1)])
@@ -252,6 +258,7 @@ class LocalPlanner(LeafSystem):
         if params.enabled:
             self.DeclarePeriodicUnrestrictedUpdateEvent(self._dt, 0.0,
                                                         self._update)
+            self.DeclareForcedUnrestrictedUpdateEvent(self._update)
         deps = {self.abstract_state_ticket(self._held)}
         self.DeclareVectorOutputPort("reference", 9, self._calc_reference,
                                      prerequisites_of_calc={
