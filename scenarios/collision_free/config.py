@@ -128,9 +128,6 @@ class AvoidanceConfig:
         (creeping into never-observed space, 0 by default): 49-83 % of the
         path flown, but 3 contacts on seeds 0-11 (seeds 7, 8, 10; measured
         with the sectors braked one after another).
-        ``free_space.mesh_max_edge`` > 0: each view also carves the space
-        in front of its features' image mesh
-        (`systems.vision.view_carving`).
     planner: the local planner in the carved map
         (`systems.planning.local_planner.LocalPlanner`: a detour through
         known free space where the lemniscate runs through unknown or

@@ -65,7 +65,6 @@ from pydrake.systems.framework import LeafSystem
 
 from systems.validation import require
 from systems.vectors import row_norm
-from systems.vision.view_carving import carve_view_triangles
 
 
 @dataclass(frozen=True)
@@ -85,10 +84,6 @@ class FreeSpaceParams:
     min_rays: a view with fewer points is not carved.
     rate: carving rate [Hz].
     enabled: False: nothing carved, nothing output.
-    mesh_max_edge: > 0 (with the camera's model): each view also carves
-        the space in front of its features' image mesh, triangles with
-        image edges up to this [px] (`systems.vision.view_carving`; 0:
-        the lines of sight alone).
     """
 
     voxel: float = 0.15
@@ -101,14 +96,12 @@ class FreeSpaceParams:
     min_rays: int = 20
     rate: float = 10.0
     enabled: bool = True
-    mesh_max_edge: float = 0.0
 
     def __post_init__(self):
         for name in ("voxel", "max_length", "range", "rate"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, "must be > 0")
-        for name in ("end_margin", "start_radius", "dense_radius",
-                     "mesh_max_edge"):
+        for name in ("end_margin", "start_radius", "dense_radius"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name,
                     "must be >= 0 m")
@@ -421,11 +414,6 @@ class FreeSpaceMap(LeafSystem):
                     view[1:] - view[0]))))
                 mark_observed(s.observed, self.grid, view[0], R_WC, self._K,
                               self._size, depth)
-                if p.mesh_max_edge > 0:
-                    carve_view_triangles(s.free, self.grid, view[0], R_WC,
-                                         self._K, self._size, view[1:],
-                                         p.end_margin, p.max_length,
-                                         p.mesh_max_edge)
         position = x[0:3]
         if not s.started and np.all(np.isfinite(position)):
             mark_ball(s.free, self.grid, position, self._start)

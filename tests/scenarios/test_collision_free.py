@@ -244,6 +244,20 @@ def test_cluttered_free_space_is_wired(tmp_path):
     assert np.asarray(log["free_space/unknown_near"]).max() > 0
     assert {"flown_command/theta_d", "free_space/free_fraction"} <= set(log)
     assert (tmp_path / "plots" / "clutter_top.png").exists()
+    # the local planner (on by default with the free space): its log, a
+    # status code per sample, the flown reference on the lemniscate while
+    # it is not on a detour; the route metrics
+    n = len(log["planner/t"])
+    assert log["planner/path"].shape == (n, 37)
+    assert log["planner/look_target"].shape == (n, 4)
+    status = np.asarray(log["planner/status"])
+    assert set(np.unique(status)) <= {0.0, 1.0, 2.0, 3.0}
+    nominal = status == 0
+    ref = np.asarray(log["reference/position"])
+    assert np.allclose(np.asarray(log["planner/position"])[nominal],
+                       ref[nominal])
+    assert 0.0 <= m["route_progress"]["value"] <= 1.0
+    assert "detour_time" in m
 
 
 def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
