@@ -267,10 +267,10 @@ def build_collision_free(
     if heading is not None:
         heading_system = builder.AddNamedSystem(
             "travel_heading", TravelHeading(heading, initial_yaw=yaw))
-    if heading is not None and not planned:
-        builder.Connect(path_port, heading_system.GetInputPort("reference"))
         builder.Connect(heading_system.GetOutputPort("yaw_reference"),
                         smc.GetInputPort("yaw_reference"))
+    if heading is not None and not planned:
+        builder.Connect(path_port, heading_system.GetInputPort("reference"))
 
     drone = add_drone_geometry(builder, scene_graph, state)
     true_distance = builder.AddNamedSystem(
