@@ -51,6 +51,19 @@ logged as ``governor/*``, metrics ``reference_slowed_time`` and
 expansion, is seen from both sides and triangulated; the heading follows
 the lemniscate itself); off by default. The heading is logged as
 ``heading/*``.
+With the free space on the SLAM's map, a local planner flies the
+lemniscate (``avoidance.planner``,
+`systems.planning.local_planner.LocalPlanner`): where the lemniscate
+ahead runs through space that is not known free (unknown, or within
+``clearance`` of it), it plans a path through the carved free voxels
+(`systems.planning.voxel_search`: Dijkstra on the 26-connected grid) to
+the lemniscate's next reachable point, or as far toward it as is known,
+and the sliding mode tracks a carrot along it; the travel heading looks
+at the unknown space the drone is about to enter and scans when nothing
+ahead is reachable (``look_target``). Logged as ``planner/*`` (detour,
+status, goal, path, look_target, the flown reference), drawn in the top
+view (orange) and the replay; metrics ``route_progress`` (the share of
+the first lap followed in order), ``route_finish_time``, ``detour_time``.
 
 ``--set localization=slam|truth|ekf|pf|bias_ekf`` selects the controller's
 feedback: the fused visual-inertial estimate (the visual EKF), the true

@@ -134,7 +134,12 @@ class AvoidanceConfig:
         occupied space, to its next reachable point; the travel heading
         looks at the unknown space ahead); with the free space on the
         SLAM's map only, and off with the governed pace or the weave;
-        logged as ``planner/*``.
+        logged as ``planner/*``. Its passable voxels keep 0.45 m from
+        every voxel not known free, 0.3 m up and down (the hull is flat;
+        measured on seed 0's carving after 20 s: 17 passable voxels with
+        0.5 m all round, 296 with 0.45/0.3 m), and the braking filter's
+        ``unknown_vertical_scale`` 1.5 counts the unknown space the same
+        way.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -152,10 +157,12 @@ class AvoidanceConfig:
     yield_distance: float = 0.6
     memory: bool = False
     approach_limit: ApproachLimitParams = field(
-        default_factory=lambda: ApproachLimitParams(intrusion_gain=1.0,
-                                                    std_margin=2.0))
+        default_factory=lambda: ApproachLimitParams(
+            intrusion_gain=1.0, std_margin=2.0, unknown_vertical_scale=1.5))
     free_space: FreeSpaceParams = field(default_factory=FreeSpaceParams)
-    planner: LocalPlannerParams = field(default_factory=LocalPlannerParams)
+    planner: LocalPlannerParams = field(
+        default_factory=lambda: LocalPlannerParams(clearance=0.45,
+                                                   vertical_clearance=0.3))
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,

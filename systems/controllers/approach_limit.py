@@ -107,6 +107,9 @@ class ApproachLimitParams:
         none).
     unknown_stop_distance: the stop distance to an unknown voxel's centre
         [m] (``unknown_points`` input).
+    unknown_vertical_scale: k >= 1, an unknown voxel's vertical offset
+        from the drone counts k times (the hull is flat: the stop distance
+        up and down is unknown_stop_distance / k; 1: a sphere).
     unknown_sectors: azimuth sectors braked for separately in the unknown
         space.
     unobserved_speed: the approach speed always allowed toward voxels the
@@ -132,6 +135,7 @@ class ApproachLimitParams:
     view_half_angle: float = 0.6
     max_speed: float = math.inf
     unknown_stop_distance: float = 0.45
+    unknown_vertical_scale: float = 1.0
     unknown_sectors: int = 8
     unobserved_speed: float = 0.0
     std_margin: float = 0.0
@@ -145,6 +149,9 @@ class ApproachLimitParams:
             require(math.isfinite(value) and value > 0, name, "must be > 0")
         require(math.isfinite(self.reaction_time) and self.reaction_time >= 0,
                 "reaction_time", "must be >= 0 s")
+        require(math.isfinite(self.unknown_vertical_scale)
+                and self.unknown_vertical_scale >= 1.0,
+                "unknown_vertical_scale", "must be >= 1 (1: a sphere)")
         require(self.range > max(self.stop_distance,
                                  self.unknown_stop_distance), "range",
                 "must be > stop_distance and unknown_stop_distance")
@@ -452,8 +459,13 @@ class ApproachLimit(LeafSystem):
                                           blind)
         if e_view > 0.0:
             found.append((e_view, u_view, math.nan, 2))
+        k = self._params.unknown_vertical_scale
         for cloud, floor in zip(clouds[1:], (
                 0.0, self._params.unobserved_speed)):
+            if cloud is not None and k != 1.0 and len(cloud):
+                # the flat hull: vertical offsets count k times
+                cloud = x[0:3] + (np.asarray(cloud, float) - x[0:3]) \
+                    * np.array([1.0, 1.0, k])
             if cloud is not None:
                 found += [(*c, 3) for c in sector_violations(
                     cloud, x[0:3], x[6:9], self._unknown_params, margin,

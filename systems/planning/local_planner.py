@@ -16,8 +16,8 @@ free and ``clearance`` from every non-free voxel):
 - otherwise a path is planned (`voxel_search.plan_path`: Dijkstra on the
   26-connected passable voxels) from the drone to the earliest passable
   and reachable S_k past the first blocked one (past S_0 when only the
-  segment to it is blocked), "the next reachable point of the
-  reference"; when
+  segment to it is blocked) and at most ``max_skip`` past it, "the next
+  reachable point of the reference"; when
   none is, to the reachable voxel nearest the first blocked S_k (the
   edge of the known space toward it: go as far as is known and look),
   and when not even that, the drone holds where it is (the safe stop).
@@ -75,12 +75,19 @@ class LocalPlannerParams:
     clearance: a passable voxel's distance to every non-free voxel's
         centre [m] (the hull 0.265 m and a margin: the braking filter's
         unknown_stop_distance 0.45 m).
+    vertical_clearance: the clearance up and down [m] (the hull is
+        flat; at most ``clearance``; 0: ``clearance``).
     start_radius: a drone in no passable voxel starts from one this near
         [m].
     horizon: the reference is sampled this far ahead [s].
     sample_step: h, the samples' spacing [s].
     clear_ahead: the reference is flown while this much of it ahead is
         passable [s].
+    max_skip: a detour's goal is at most this far (in the reference's
+        time) past the first blocked sample [s]: a farther one would skip
+        a stretch of the route (the lemniscate's crossing point, reachable
+        from the start, is always a few seconds ahead); farther, the edge
+        of the known space toward the blocked sample is the goal.
     look_time: the look target when all is clear: the reference this far
         ahead [s].
     speed: the carrot's speed along a detour [m/s].
@@ -92,10 +99,12 @@ class LocalPlannerParams:
     """
 
     clearance: float = 0.5
+    vertical_clearance: float = 0.0
     start_radius: float = 0.6
     horizon: float = 6.0
     sample_step: float = 0.1
     clear_ahead: float = 1.0
+    max_skip: float = 2.5
     look_time: float = 1.5
     speed: float = 0.5
     lead: float = 0.6
@@ -108,10 +117,14 @@ class LocalPlannerParams:
                      "speed", "lead", "rate", "step_rate"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, "must be > 0")
-        for name in ("clear_ahead", "look_time"):
+        for name in ("clear_ahead", "look_time", "max_skip"):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, name,
                     "must be >= 0 s")
+        require(math.isfinite(self.vertical_clearance)
+                and 0 <= self.vertical_clearance <= self.clearance,
+                "vertical_clearance", f"must be in [0, clearance "
+                f"{self.clearance:g}] m")
         require(self.clear_ahead <= self.horizon, "clear_ahead",
                 f"must be <= horizon {self.horizon:g} s")
         require(self.step_rate >= self.rate, "step_rate",
@@ -157,7 +170,8 @@ def plan_step(state: PlannerState, params: LocalPlannerParams, free, grid,
     the new state (the carrot and counter untouched)."""
     s = PlannerState(ticks=state.ticks)
     p = np.asarray(position, float)
-    mask = passable(free, grid.voxel, params.clearance)
+    mask = passable(free, grid.voxel, params.clearance,
+                    params.vertical_clearance or None)
     kb = first_blocked(samples, mask, grid)
     straight = segment_passable(free, grid, p, samples[0])
     if kb > steps_clear and straight:
@@ -169,6 +183,8 @@ def plan_step(state: PlannerState, params: LocalPlannerParams, free, grid,
     allowed = np.flatnonzero(in_mask(samples, mask, grid))
     if kb <= steps_clear:
         allowed = allowed[allowed > kb]
+    allowed = allowed[allowed <= kb + int(round(
+        params.max_skip / params.sample_step))]
     found = plan_path(free, grid, p, samples[allowed], params.clearance,
                       params.start_radius, fallback=True, mask=mask,
                       toward=samples[min(kb, len(samples) - 1)])

@@ -10,7 +10,9 @@ centre (the hull and the braking filter's stop distance):
 
     passable(v) = free(v) and EDT_free(v) * voxel >= clearance,
 
-with EDT the Euclidean distance transform (scipy.ndimage). The passable
+with EDT the Euclidean distance transform (scipy.ndimage); the hull is
+flat, so the clearance may be an ellipsoid (``vertical`` up and down).
+The passable
 voxels are the nodes of a graph, each joined to its 26 neighbours by an
 edge of length voxel * |offset| (1, sqrt 2, sqrt 3 voxels), and Dijkstra's
 algorithm (scipy.sparse.csgraph: A* without its heuristic, every goal at
@@ -42,18 +44,23 @@ _HALF = np.array([o for o in np.ndindex(3, 3, 3)
                   if (np.array(o) - 1).tolist() > [0, 0, 0]]) - 1
 
 
-def passable(free: np.ndarray, voxel: float, clearance: float
-             ) -> np.ndarray:
+def passable(free: np.ndarray, voxel: float, clearance: float,
+             vertical: float | None = None) -> np.ndarray:
     """The passable voxels (bool, the grid's shape): free and at least
     ``clearance`` [m] from every non-free voxel's centre and from the
-    grid's outside (module doc)."""
+    grid's outside (module doc); with ``vertical`` (0 < vertical <=
+    clearance), the clearance is an ellipsoid, ``vertical`` [m] up and
+    down (the hull is flat): the distance along z counts
+    clearance / vertical times (the EDT's sampling per axis)."""
     from scipy.ndimage import distance_transform_edt
 
     free = np.asarray(free, bool)
     if clearance <= 0.0:
         return free.copy()
+    scale = 1.0 if vertical is None else clearance / vertical
     padded = np.pad(free, 1, constant_values=False)
-    dist = distance_transform_edt(padded)[1:-1, 1:-1, 1:-1] * voxel
+    dist = distance_transform_edt(padded, sampling=(
+        voxel, voxel, voxel * scale))[1:-1, 1:-1, 1:-1]
     return free & (dist >= clearance - 1e-9)
 
 
@@ -153,20 +160,20 @@ class PlannedPath:
 
 def plan_path(free: np.ndarray, grid, start, goals, clearance: float,
               start_radius: float = 0.6, fallback: bool = False,
-              mask: np.ndarray | None = None, toward=None
-              ) -> PlannedPath | None:
+              mask: np.ndarray | None = None, toward=None,
+              vertical: float | None = None) -> PlannedPath | None:
     """The shortest path through passable voxels (module doc) from the
     world point ``start`` to the first of ``goals`` (M, 3, world, in
     order of preference) whose voxel is passable and reachable; with
     ``fallback``, when none is, to the reachable voxel nearest ``toward``
     (default: the first goal; ``goal`` -1). ``mask``: `passable`'s, when
-    the caller has it. None when the start has no passable voxel within
+    the caller has it; ``vertical``: `passable`'s. None when the start has no passable voxel within
     ``start_radius`` joined to it through free voxels, or nothing is
     reachable. The path begins at ``start`` itself and ends at the goal
     (or the fallback voxel's centre)."""
     free = np.asarray(free, bool)
     if mask is None:
-        mask = passable(free, grid.voxel, clearance)
+        mask = passable(free, grid.voxel, clearance, vertical)
     start = np.asarray(start, float).reshape(3)
     idx, inside = grid.index(start.reshape(1, 3))
     if not inside[0] or not mask.any():

@@ -355,3 +355,35 @@ def test_reused_violation_equals_a_fresh_evaluation():
         got = limit_and_command(reused, ctx, y, cloud, valid)
         assert np.array_equal(got, expected, equal_nan=True)
     assert cases[0][0][6] != cases[3][0][6]
+
+
+def test_unknown_vertical_scale_treats_the_hull_as_flat():
+    """Unknown voxels 0.3 m above the drone, which climbs at 0.3 m/s:
+    within the 0.45 m stop distance of a sphere they bind (the climb is
+    braked); with unknown_vertical_scale 2 they count as 0.6 m up and the
+    climb is free, while the same voxels ahead still bind."""
+    grid = np.array([[x, y, 1.3] for x in (-0.1, 0.0, 0.1)
+                     for y in (-0.1, 0.0, 0.1)])
+    x = np.zeros(12)
+    x[2], x[8] = 1.0, 0.3
+
+    def binding(points, scale):
+        system = dut.ApproachLimit(dut.ApproachLimitParams(
+            unknown_vertical_scale=scale, unknown_sectors=1))
+        ctx = system.CreateDefaultContext()
+        system.GetInputPort("command").FixValue(ctx, [0, 0, 0.3, 0])
+        system.GetInputPort("sparse_map").FixValue(
+            ctx, AbstractValue.Make(np.zeros((0, 3))))
+        system.GetInputPort("unknown_points").FixValue(
+            ctx, AbstractValue.Make(points))
+        system.GetInputPort("estimated_state").FixValue(ctx, x)
+        return system.GetOutputPort("limit").Eval(ctx)[2]
+
+    assert binding(grid, 1.0) == 3.0
+    assert binding(grid, 2.0) == 0.0
+    # the same patch turned to stand 0.3 m ahead (x), the drone flying at it
+    ahead = np.column_stack((grid[:, 2] - 1.0, grid[:, 1], grid[:, 0] + 1.0))
+    x[6], x[8] = 0.3, 0.0
+    assert binding(ahead, 2.0) == 3.0
+    with pytest.raises(ValueError, match="unknown_vertical_scale"):
+        dut.ApproachLimitParams(unknown_vertical_scale=0.5)

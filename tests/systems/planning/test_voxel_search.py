@@ -121,3 +121,15 @@ def test_prune_keeps_the_ends_and_only_passable_shortcuts():
     assert len(out) < len(pts)
     for a, b in zip(out[:-1], out[1:]):
         assert dut.segment_passable(mask, GRID, a, b)
+
+
+def test_vertical_clearance_is_an_ellipsoid():
+    # a free slab 0.4 m tall (z in [0.5, 0.9)): no voxel centre is 0.3 m
+    # from the non-free voxels' centres in every direction, but with 0.2 m
+    # up and down the slab's middle two are passable
+    free = np.zeros(GRID.shape, bool)
+    free[:, :, 5:9] = True
+    assert not dut.passable(free, 0.1, 0.3).any()
+    mask = dut.passable(free, 0.1, 0.3, vertical=0.2)
+    z = GRID.centres(np.argwhere(mask))[:, 2]
+    assert len(z) and np.allclose(np.unique(np.round(z, 2)), [0.65, 0.75])
