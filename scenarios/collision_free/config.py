@@ -134,12 +134,16 @@ class AvoidanceConfig:
         occupied space, to its next reachable point; the travel heading
         looks at the unknown space ahead); with the free space on the
         SLAM's map only, and off with the governed pace or the weave;
-        logged as ``planner/*``. Its passable voxels keep 0.45 m from
+        logged as ``planner/*``. Its passable voxels keep 0.55 m from
         every voxel not known free, 0.3 m up and down (the hull is flat;
         measured on seed 0's carving after 20 s: 17 passable voxels with
-        0.5 m all round, 296 with 0.45/0.3 m), and the braking filter's
-        ``unknown_vertical_scale`` 1.5 counts the unknown space the same
-        way.
+        0.5 m all round, 296 with 0.45/0.3 m), and the braking filter
+        counts the unknown space the same way (``unknown_stop_distance``
+        0.55 m, ``unknown_vertical_scale`` 0.55/0.3). With 0.45 m (and
+        the filter's 0.45 m) seed 0 met a crate twice (min body clearance
+        -0.04 m at 31 s: a voxel a line of sight grazed counts as free,
+        so the surface may lie a voxel's diagonal nearer than the nearest
+        unknown voxel's centre).
     """
 
     source: Literal["map", "truth"] = "map"
@@ -158,10 +162,11 @@ class AvoidanceConfig:
     memory: bool = False
     approach_limit: ApproachLimitParams = field(
         default_factory=lambda: ApproachLimitParams(
-            intrusion_gain=1.0, std_margin=2.0, unknown_vertical_scale=1.5))
+            intrusion_gain=1.0, std_margin=2.0, unknown_stop_distance=0.55,
+            unknown_vertical_scale=0.55 / 0.3))
     free_space: FreeSpaceParams = field(default_factory=FreeSpaceParams)
     planner: LocalPlannerParams = field(
-        default_factory=lambda: LocalPlannerParams(clearance=0.45,
+        default_factory=lambda: LocalPlannerParams(clearance=0.55,
                                                    vertical_clearance=0.3))
 
     def __post_init__(self):
