@@ -143,7 +143,12 @@ class AvoidanceConfig:
         the filter's 0.45 m) seed 0 met a crate twice (min body clearance
         -0.04 m at 31 s: a voxel a line of sight grazed counts as free,
         so the surface may lie a voxel's diagonal nearer than the nearest
-        unknown voxel's centre).
+        unknown voxel's centre). Not adopted (seeds 0/1/2, 45 s, route
+        progress; defaults 0.10/0.52/0.52): the route clock
+        (``planner.max_lead`` 1 s: the reference waits for the drone)
+        0.08/0.33/0.07 (3 s: 0.08/0.07/0.07; the SLAM never lost, but the
+        drone kept on detours); ``approach_limit.unobserved_speed`` 0.15
+        0.15/0.55/0.50 (0 contacts; min clearance 0.13-0.21 m).
     """
 
     source: Literal["map", "truth"] = "map"
@@ -166,8 +171,8 @@ class AvoidanceConfig:
             unknown_vertical_scale=0.55 / 0.3))
     free_space: FreeSpaceParams = field(default_factory=FreeSpaceParams)
     planner: LocalPlannerParams = field(
-        default_factory=lambda: LocalPlannerParams(clearance=0.55,
-                                                   vertical_clearance=0.3))
+        default_factory=lambda: LocalPlannerParams(
+            clearance=0.55, vertical_clearance=0.3))
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,

@@ -148,7 +148,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
 def log_planner(b, rec, planner, period: float) -> None:
     """``planner/*``: detour (0/1), status (0 the reference, 1 a detour
     to a reference point, 2 to the edge of the known space, 3 holding),
-    goal (3), path_length, carrot [m], the flown reference (position,
+    goal (3), path_length, carrot [m], route_time (the route clock's
+    tau [s]), the flown reference (position,
     velocity), look_target (x, y, z, mode) and path (1 + 3
     `MAX_VERTICES`: the active path's vertex count, then its vertices)."""
     from pydrake.systems.primitives import Multiplexer
@@ -156,15 +157,16 @@ def log_planner(b, rec, planner, period: float) -> None:
     from systems.planning.local_planner import MAX_VERTICES
 
     n_path = 1 + 3 * MAX_VERTICES
-    mux = b.AddNamedSystem("planner_log", Multiplexer([7, 9, 4, n_path]))
+    mux = b.AddNamedSystem("planner_log", Multiplexer([8, 9, 4, n_path]))
     for i, name in enumerate(("status", "reference", "look_target",
                               "path")):
         b.Connect(planner.GetOutputPort(name), mux.get_input_port(i))
     rec.add("planner", mux.get_output_port(),
             {"detour": 0, "status": 1, "goal": slice(2, 5),
-             "path_length": 5, "carrot": 6, "position": slice(7, 10),
-             "velocity": slice(10, 13), "look_target": slice(16, 20),
-             "path": slice(20, 20 + n_path)}, period=period)
+             "path_length": 5, "carrot": 6, "route_time": 7,
+             "position": slice(8, 11), "velocity": slice(11, 14),
+             "look_target": slice(17, 21),
+             "path": slice(21, 21 + n_path)}, period=period)
 
 
 def _with_free_voxels(collect, free_space):

@@ -33,6 +33,19 @@ checks the flown command: a safe stop is always available (FASTER's
 "safe in known free space, optimistic in unknown": Tordesillas et al.,
 IEEE T-RO 2021, with the unknown left to the braking filter).
 
+With ``max_lead`` finite, the reference is flown on a route clock
+instead of the wall clock (the route in order, at the drone's pace): the
+route time tau advances to the latest reference time in [tau, tau +
+``route_window``] whose point lies within ``route_tolerance`` of the
+drone (never past t), and the reference flown, and sampled, is
+
+    r(sigma),   sigma = min(t, tau + max_lead),
+
+so it never runs more than max_lead ahead of where the drone has got
+along the route (a drone held back by the unknown space otherwise chases
+a reference that has gone on, and looks where it went); its velocity is
+scaled by tau's rate while it waits.
+
 The ``look_target`` output is where the one camera should look
 (perception-aware yaw, as in Falanga et al.'s PAMPC, IROS 2018): the
 unknown space the drone is about to enter. Flying the reference, the first
@@ -93,6 +106,11 @@ class LocalPlannerParams:
     speed: the carrot's speed along a detour [m/s].
     lead: the carrot at most this far (arc length) ahead of the drone's
         projection on the path [m].
+    max_lead: the reference flown at most this far ahead of the route
+        clock [s] (module doc; inf: the wall clock, r(t)).
+    route_window: the route clock looks this far ahead [s].
+    route_tolerance: a route point this near the drone counts as reached
+        [m].
     rate: re-planning rate [Hz].
     step_rate: the carrot's update rate [Hz].
     enabled: False: the reference passes through, nothing is planned.
@@ -108,13 +126,19 @@ class LocalPlannerParams:
     look_time: float = 1.5
     speed: float = 0.5
     lead: float = 0.6
+    max_lead: float = math.inf
+    route_window: float = 3.0
+    route_tolerance: float = 0.5
     rate: float = 4.0
     step_rate: float = 20.0
     enabled: bool = True
+    _ALLOW_INF = ("max_lead",)
 
     def __post_init__(self):
+        require(self.max_lead > 0, "max_lead", "must be > 0 s (inf: off)")
         for name in ("clearance", "start_radius", "horizon", "sample_step",
-                     "speed", "lead", "rate", "step_rate"):
+                     "speed", "lead", "rate", "step_rate", "route_window",
+                     "route_tolerance"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, "must be > 0")
         for name in ("clear_ahead", "look_time", "max_skip"):
@@ -147,6 +171,8 @@ class PlannerState:
         [np.nan, np.nan, np.nan, 0.0]))
     hold: np.ndarray | None = None
     ticks: int = 0
+    route: float = 0.0
+    route_rate: float = 1.0
 
 
 def in_mask(samples: np.ndarray, mask: np.ndarray, grid) -> np.ndarray:
@@ -207,6 +233,24 @@ def plan_step(state: PlannerState, params: LocalPlannerParams, free, grid,
         s.goal = found.points[-1].copy()
         s.look = np.array([*blocked, 2.0])
     return s
+
+
+def route_clock(reference, tau: float, t: float, position,
+                window: float, step: float, tolerance: float) -> float:
+    """The route time (module doc): the latest reference time in [tau,
+    min(t, tau + window)] (every ``step``) whose point lies within
+    ``tolerance`` of ``position``; ``tau`` when none does."""
+    p = np.asarray(position, float)
+    hi = min(t, tau + window)
+    if hi <= tau:
+        return tau
+    times = tau + np.arange(1, int(math.floor((hi - tau) / step + 1e-9))
+                            + 1) * step
+    if len(times) == 0:
+        return tau
+    pts = np.array([reference.evaluate(float(u))[0] for u in times])
+    near = np.flatnonzero(np.linalg.norm(pts - p, axis=1) < tolerance)
+    return float(times[near[-1]]) if len(near) else tau
 
 
 def advance_carrot(state: PlannerState, position, params: LocalPlannerParams,
@@ -283,7 +327,7 @@ class LocalPlanner(LeafSystem):
         self.DeclareVectorOutputPort(
             "look_target", 4, lambda c, o: o.SetFromVector(
                 self.planner(c).look), prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("status", 7, self._calc_status,
+        self.DeclareVectorOutputPort("status", 8, self._calc_status,
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("path", 1 + 3 * MAX_VERTICES,
                                      self._calc_path,
@@ -308,18 +352,26 @@ class LocalPlanner(LeafSystem):
         if not np.all(np.isfinite(p)):
             return
         free = np.asarray(self._free.Eval(context), bool)
+        prm = self._params
+        t = context.get_time()
+        route = s.route
+        if not math.isinf(prm.max_lead):
+            route = route_clock(self._path, s.route, t, p, prm.route_window,
+                                prm.sample_step, prm.route_tolerance)
         if s.ticks % self._every == 0 and free.shape == self._grid.shape \
                 and free.any():
-            new = plan_step(s, self._params, free, self._grid, p,
-                            self.samples(context.get_time()),
+            new = plan_step(s, prm, free, self._grid, p,
+                            self.samples(min(t, route + prm.max_lead)),
                             self._steps_clear, self._look_index)
         else:
             new = PlannerState(
                 path=s.path, carrot=s.carrot, moving=s.moving,
                 status=s.status, goal=s.goal, look=s.look, hold=s.hold,
                 ticks=s.ticks)
-        advance_carrot(new, p, self._params, self._dt)
+        advance_carrot(new, p, prm, self._dt)
         new.ticks = s.ticks + 1
+        new.route = route
+        new.route_rate = min(1.0, max(0.0, (route - s.route) / self._dt))
         state.get_mutable_abstract_state(self._held).set_value(new)
 
     def _calc_reference(self, context, output):
@@ -328,8 +380,15 @@ class LocalPlanner(LeafSystem):
             output.SetFromVector(np.concatenate((s.hold, np.zeros(6))))
             return
         if s.path is None:
-            pos, vel, acc = self._path.evaluate(context.get_time())
-            output.SetFromVector([*pos, *vel, *acc])
+            t = context.get_time()
+            cap = s.route + self._params.max_lead
+            if t <= cap:
+                pos, vel, acc = self._path.evaluate(t)
+                output.SetFromVector([*pos, *vel, *acc])
+            else:  # waiting for the drone: on the route clock
+                pos, vel, _ = self._path.evaluate(cap)
+                output.SetFromVector([*pos, *(s.route_rate * np.asarray(
+                    vel)), 0.0, 0.0, 0.0])
             return
         pos, tangent = point_at(s.path, s.carrot)
         vel = self._params.speed * tangent if s.moving else np.zeros(3)
@@ -340,7 +399,7 @@ class LocalPlanner(LeafSystem):
         length = float(arc_lengths(s.path)[-1]) if s.path is not None \
             else 0.0
         output.SetFromVector([float(s.status != NOMINAL), float(s.status),
-                              *s.goal, length, s.carrot])
+                              *s.goal, length, s.carrot, s.route])
 
     def _calc_path(self, context, output):
         s = self.planner(context)

@@ -252,7 +252,9 @@ def test_cluttered_free_space_is_wired(tmp_path):
     assert log["planner/look_target"].shape == (n, 4)
     status = np.asarray(log["planner/status"])
     assert set(np.unique(status)) <= {0.0, 1.0, 2.0, 3.0}
-    nominal = status == 0
+    # (on the wall clock: the route clock's tau within max_lead of t)
+    nominal = (status == 0) & (np.asarray(log["planner/t"]) <= np.asarray(
+        log["planner/route_time"]) + config.avoidance.planner.max_lead)
     ref = np.asarray(log["reference/position"])
     assert np.allclose(np.asarray(log["planner/position"])[nominal],
                        ref[nominal])

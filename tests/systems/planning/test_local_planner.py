@@ -118,3 +118,25 @@ def test_bad_parameters_name_the_field():
         dut.LocalPlannerParams(clearance=0.0)
     with pytest.raises(ValueError, match="clear_ahead"):
         dut.LocalPlannerParams(clear_ahead=10.0, horizon=6.0)
+
+
+def test_route_clock_waits_for_a_held_drone():
+    # max_lead 1 s: a drone held at x = 0.8 (r(1) = 0.8) sees the flown
+    # reference stop 1 s of route ahead of it, r(2) at x = 1.1, at rest
+    params = dut.LocalPlannerParams(clearance=0.3, rate=20.0, max_lead=1.0)
+    system, ctx = make(np.ones(GRID.shape, bool), params)
+    for k in range(100):  # 5 s
+        s = step(system, ctx, [0.8, 1.0, 0.75], 0.05 * k)
+    assert s.route == pytest.approx(1.0 + 0.5 / 0.3, abs=0.11)
+    ctx.SetTime(5.0)
+    ref = system.GetOutputPort("reference").Eval(ctx)
+    assert ref[0] == pytest.approx(0.5 + 0.3 * (s.route + 1.0))
+    assert np.allclose(ref[3:], 0.0)  # tau no longer moves
+    # the latest point within the window and the tolerance (x 1.4 at 3 s)
+    assert dut.route_clock(Line(), 0.0, 10.0, [1.3, 1.0, 0.75], 3.0, 0.1,
+                           0.3) == pytest.approx(3.0)
+    # never past t
+    assert dut.route_clock(Line(), 0.0, 2.0, [1.3, 1.0, 0.75], 3.0, 0.1,
+                           0.3) == pytest.approx(2.0)
+    assert dut.route_clock(Line(), 0.0, 10.0, [9.0, 1.0, 0.75], 3.0, 0.1,
+                           0.3) == 0.0
