@@ -23,6 +23,7 @@ from systems.controllers.sliding_mode import (
     SlidingModeParams,
     TwistingGains,
 )
+from systems.planning.local_planner import LocalPlannerParams
 from systems.plants.ardrone import ArDroneParams
 from systems.references import ReferenceConfig, long_axis_yaw
 from systems.references.governor import GovernorParams
@@ -96,7 +97,7 @@ class AvoidanceConfig:
     free_space: the 3-D pair on the SLAM's map also brakes before the
         space no line of sight of the SLAM has crossed
         (`systems.vision.free_space.FreeSpaceMap` in the room's bounding
-        box, 0.15 m voxels; the filter's ``unknown_stop_distance`` 0.45 m
+        box, 0.15 m voxels; the filter's ``unknown_stop_distance`` 0.55 m
         to a voxel's centre, each of 8 azimuth sectors braked for); logged
         as ``free_space/*``, the carved voxels as ``free_space/voxels``
         (grey in the top view), metric ``free_space_false_free``. On by
@@ -106,13 +107,30 @@ class AvoidanceConfig:
         the reference's path (``flown_path_ratio``) and gives the
         reference up most of the run (a forward camera sees a cone: the
         space beside, above and below the drone that it has not looked at
-        stays unknown, and the hull is kept 0.45 m plus the margin from
-        it). The unknown space's sectors must be braked for at once
-        (applied one after another, a drone was pushed through a pole);
+        stays unknown, and the hull is kept 0.55 m plus the margin from
+        it, see ``planner``). The unknown space's sectors must be braked
+        for at once (applied one after another, a drone was pushed
+        through a pole);
         the margin, the intrusion term and leaving the drone's own ball
         unknown each removed contacts. ``unobserved_speed`` (creeping
         into never-observed space, 0 by default) flies more of the path
         but collides. The per-seed figures: ``bench/RESULTS.md``.
+    planner: the local planner in the carved map
+        (`systems.planning.local_planner.LocalPlanner`: a detour through
+        known free space where the lemniscate runs through unknown or
+        occupied space, to its next reachable point; the travel heading
+        looks at the unknown space ahead); with the free space on the
+        SLAM's map only, and off with the governed pace or the weave;
+        logged as ``planner/*``. Its passable voxels keep 0.55 m from
+        every voxel not known free, 0.3 m up and down (the hull is flat:
+        with one clearance all round few voxels stay passable), and the
+        braking filter counts the unknown space the same way
+        (``unknown_stop_distance`` 0.55 m, ``unknown_vertical_scale``
+        0.55/0.3). Not less than 0.55 m: a voxel a line of sight grazed
+        counts as free, so the surface may lie a voxel's diagonal nearer
+        than the nearest unknown voxel's centre. The route clock
+        (``planner.max_lead``) is off: measured worse. The per-seed
+        figures: ``bench/RESULTS.md``.
     """
 
     source: Literal["map", "truth"] = "map"
@@ -130,9 +148,13 @@ class AvoidanceConfig:
     yield_distance: float = 0.6
     memory: bool = False
     approach_limit: ApproachLimitParams = field(
-        default_factory=lambda: ApproachLimitParams(intrusion_gain=1.0,
-                                                    std_margin=2.0))
+        default_factory=lambda: ApproachLimitParams(
+            intrusion_gain=1.0, std_margin=2.0, unknown_stop_distance=0.55,
+            unknown_vertical_scale=0.55 / 0.3))
     free_space: FreeSpaceParams = field(default_factory=FreeSpaceParams)
+    planner: LocalPlannerParams = field(
+        default_factory=lambda: LocalPlannerParams(
+            clearance=0.55, vertical_clearance=0.3))
 
     def __post_init__(self):
         require(math.isfinite(self.climb_unit) and self.climb_unit >= 0,

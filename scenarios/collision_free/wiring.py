@@ -27,8 +27,10 @@ from diagrams.collision_free import (
     add_localization,
     add_scene,
     add_snapshots,
+    add_planner,
     add_travel_heading,
     connect_governor,
+    planned,
 )
 from scenarios.collision_free.config import CollisionFreeConfig
 from systems.controllers.potential_field import Repulsion3dParams
@@ -55,12 +57,22 @@ def build_diagram(c: CollisionFreeConfig, frames_dir=None) -> CollisionFreeHandl
     ref = add_flown_reference(
         b, path, governor=c.governor.params if c.governed else None,
         weave=c.weave)
+    a = c.avoidance
+    planner = a.planner if (a.planner.enabled and not c.governed
+                            and c.weave.amplitude == 0) else None
+    plan = planned(planner=planner, governed=c.governed,
+                   weaving=c.weave.amplitude > 0,
+                   avoidance_mode=c.avoidance_mode, map_source=a.source,
+                   approach_limit=a.approach_limit.enabled,
+                   free_space=a.free_space.enabled)
     smc = add_sliding_mode(b, replace(
         c.controller, mass=c.ardrone.mass, yaw_d=yaw,
         max_tilt=min(c.controller.max_tilt, c.ardrone.euler_angle_max)),
-        feedback=None, reference=ref["reference"]).system("controller")
-    heading = (add_travel_heading(b, c.yaw.travel, path=ref["path"], yaw=yaw,
-                                  controller=smc)
+        feedback=None, reference=None if plan else ref["reference"]
+    ).system("controller")
+    heading = (add_travel_heading(b, c.yaw.travel,
+                                  path=None if plan else ref["path"],
+                                  yaw=yaw, controller=smc)
                if c.yaw_mode == "travel" else None)
     geometry = add_drone_geometry(b, scene_graph, drone["state"])
     true_distance = b.AddNamedSystem("true_distance", WorldDistance(
@@ -78,7 +90,6 @@ def build_diagram(c: CollisionFreeConfig, frames_dir=None) -> CollisionFreeHandl
     b.Connect(h.feedback, smc.GetInputPort("estimated_state"))
     if heading is not None:  # its speed (turn_per_metre)
         b.Connect(h.feedback, heading.GetInputPort("estimated_state"))
-    a = c.avoidance
     if c.avoidance_mode == "3d":
         h.clearance = b.AddNamedSystem("true_clearance", WorldClearance(
             room, rate=c.camera.rate))
@@ -97,6 +108,8 @@ def build_diagram(c: CollisionFreeConfig, frames_dir=None) -> CollisionFreeHandl
             free_space=a.free_space if a.free_space.enabled else None,
             feedback_std=(h.visual["position_std"]
                           if c.estimator == "slam" else None))
+        if plan:
+            add_planner(b, h, path, planner)
     else:
         add_avoidance_frontal(b, h, distance=a.distance,
                               repulsion=a.repulsion, rate=c.camera.rate,
@@ -151,6 +164,8 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
     if h.free_space is not None:
         rec.add("free_space", h.free_space.GetOutputPort("free_space"),
                 {"free_fraction": 0, "unknown_near": 1}, period=period)
+    if h.planner is not None:
+        log_planner(b, rec, h.planner, period)
     if h.heading is not None:
         rec.add("heading", h.heading.GetOutputPort("yaw_reference"),
                 {"psi_d": 0, "psidot_d": 1}, period=period)
@@ -198,6 +213,30 @@ def build(config: CollisionFreeConfig, session) -> BuiltRun:
                     check=truth_check(h.plant), collect=collect, handles=h)
 
 
+
+
+def log_planner(b, rec, planner, period: float) -> None:
+    """``planner/*``: detour (0/1), status (0 the reference, 1 a detour
+    to a reference point, 2 to the edge of the known space, 3 holding),
+    goal (3), path_length, carrot [m], route_time (the route clock's
+    tau [s]), the flown reference (position,
+    velocity), look_target (x, y, z, mode) and path (1 + 3
+    `MAX_VERTICES`: the active path's vertex count, then its vertices)."""
+    from pydrake.systems.primitives import Multiplexer
+
+    from systems.planning.local_planner import MAX_VERTICES
+
+    n_path = 1 + 3 * MAX_VERTICES
+    mux = b.AddNamedSystem("planner_log", Multiplexer([8, 9, 4, n_path]))
+    for i, name in enumerate(("status", "reference", "look_target",
+                              "path")):
+        b.Connect(planner.GetOutputPort(name), mux.get_input_port(i))
+    rec.add("planner", mux.get_output_port(),
+            {"detour": 0, "status": 1, "goal": slice(2, 5),
+             "path_length": 5, "carrot": 6, "route_time": 7,
+             "position": slice(8, 11), "velocity": slice(11, 14),
+             "look_target": slice(17, 21),
+             "path": slice(21, 21 + n_path)}, period=period)
 
 
 def _with_free_voxels(collect, free_space):

@@ -208,7 +208,8 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     unseen_speed: .inf  # the horizontal speed allowed in a direction the camera does n... [m/s]
     view_half_angle: 0.6  # a direction more than this off the heading counts as not look... [rad]
     max_speed: .inf  # the horizontal speed allowed in any direction (inf: none) [m/s]
-    unknown_stop_distance: 0.45  # the stop distance to an unknown voxel's centre (`unknown_poin... [m]
+    unknown_stop_distance: 0.55  # the stop distance to an unknown voxel's centre (`unknown_poin... [m]
+    unknown_vertical_scale: 1.8333333333333335  # k >= 1, an unknown voxel's vertical offset from the drone cou...
     unknown_sectors: 8  # azimuth sectors braked for separately in the unknown space
     unobserved_speed: 0.0  # the approach speed always allowed toward voxels the camera ne... [m/s]
     std_margin: 2.0  # k, the stop distance's growth per metre of the position estim...
@@ -223,6 +224,23 @@ avoidance:  # the distance and repulsion pair (`avoidance.mode`)
     min_rays: 20  # a view with fewer points is not carved
     rate: 10.0  # carving rate [Hz]
     enabled: true  # False: nothing carved, nothing output
+  planner:  # the local planner in the carved map (`systems.planning.local_...
+    clearance: 0.55  # a passable voxel's distance to every non-free voxel's centre... [m]
+    vertical_clearance: 0.3  # the clearance up and down (the hull is flat [m]
+    start_radius: 0.6  # a drone in no passable voxel starts from one this near [m]
+    horizon: 6.0  # the reference is sampled this far ahead [s]
+    sample_step: 0.1  # h, the samples' spacing [s]
+    clear_ahead: 1.0  # the reference is flown while this much of it ahead is passable [s]
+    max_skip: 2.5  # a detour's goal is at most this far (in the reference's time)... [s]
+    look_time: 1.5  # the look target when all is clear: the reference this far ahead [s]
+    speed: 0.5  # the carrot's speed along a detour [m/s]
+    lead: 0.6  # the carrot at most this far (arc length) ahead of the drone's... [m]
+    max_lead: .inf  # the reference flown at most this far ahead of the route clock... [s]
+    route_window: 3.0  # the route clock looks this far ahead [s]
+    route_tolerance: 0.5  # a route point this near the drone counts as reached [m]
+    rate: 4.0  # re-planning rate [Hz]
+    step_rate: 20.0  # the carrot's update rate [Hz]
+    enabled: true  # False: the reference passes through, nothing is planned
 yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
   mode: auto  # fixed (the thesis's constant psi_d (4.20): the camera on the...
   travel:  # the travel heading's lead, lag and rate limits
@@ -236,6 +254,10 @@ yaw:  # the camera's heading (`yaw.mode`: fixed on the front wall, or...
     min_rate: 0.0  # the floor of that speed-scaled limit [rad/s]
     chase_distance: 0.0  # farther than this from the reference, the target is the headi... [m]
     rate: 100.0  # update rate (the sliding mode's 100 Hz) [Hz]
+    look_min_distance: 0.3  # the look target counts when farther than this (module doc [m]
+    look_min_rate: 0.2  # the rate limit's floor while looking [rad/s]
+    scan_amplitude: 0.5  # A, the scan's half sweep [rad]
+    scan_period: 4.0  # T_scan, the scan's period [s]
 governor:  # the reference's pace (`governor.mode`: nominal, or slowed whe...
   mode: nominal  # nominal (the thesis's reference, its own pace) | governed (sl...
   params:  # the governor's factors
