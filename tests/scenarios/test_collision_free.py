@@ -295,3 +295,22 @@ def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
         load_config(dut.CollisionFreeConfig, None, [
             "world.layout=cluttered", "weave.amplitude=0.1",
             "governor.mode=governed", *_truth_overrides()])
+
+
+def test_planner_wired_only_with_free_space_on_the_slam_map():
+    from blocks.wiring import CompositionError
+    from diagrams.collision_free import planned
+    from systems.planning.local_planner import LocalPlannerParams
+
+    on = dict(planner=LocalPlannerParams(), governed=False, weaving=False,
+              avoidance_mode="3d", map_source="map", approach_limit=True,
+              free_space=True)
+    assert planned(**on)
+    assert not planned(**{**on, "planner": None})
+    assert not planned(**{**on, "free_space": False})
+    assert not planned(**{**on, "map_source": "truth"})
+    assert not planned(**{**on, "avoidance_mode": "frontal"})
+    with pytest.raises(CompositionError, match="nominal pace"):
+        planned(**{**on, "governed": True})
+    with pytest.raises(CompositionError, match="no weave"):
+        planned(**{**on, "weaving": True})
