@@ -43,7 +43,8 @@ def _loop(builder, name: str, controller, feedback, reference, state_input,
     c = builder.AddNamedSystem(name, controller)
     if feedback is not None:
         builder.Connect(feedback, c.GetInputPort(state_input))
-    builder.Connect(reference, c.GetInputPort("reference"))
+    if reference is not None:  # else connected by the caller
+        builder.Connect(reference, c.GetInputPort("reference"))
     return Block(systems={"controller": c},
                  outputs={n: c.GetOutputPort(n) for n in outputs})
 
@@ -51,8 +52,9 @@ def _loop(builder, name: str, controller, feedback, reference, state_input,
 def add_sliding_mode(builder, params: SlidingModeParams, *, feedback,
                      reference, name: str = "sliding_mode") -> Block:
     """`SlidingModeController` (system ``name``) on ``feedback`` (12) and
-    ``reference`` (9). Signals: ``attitude_setpoint`` (5, the outdoor
-    PD's set-point), ``ardrone_command`` (4), ``attitude_command`` (4),
+    ``reference`` (9; None: either connected later). Signals:
+    ``attitude_setpoint`` (5, the outdoor PD's set-point),
+    ``ardrone_command`` (4), ``attitude_command`` (4),
     ``virtual_control`` (3)."""
     return _loop(builder, name, SlidingModeController(params), feedback,
                  reference, "estimated_state",

@@ -26,6 +26,10 @@
             voxels--> ApproachLimit (brakes before unseen space too)]
         [heading given: lemniscate --> travel heading --yaw_reference-->
         sliding mode: the camera turned toward the direction of travel]
+        [planner given, with the free space: FreeSpaceMap --free_voxels-->
+            LocalPlanner --reference (the lemniscate, or a detour through
+            known free space)--> sliding mode and travel heading;
+            --look_target--> travel heading (look before you go)]
 
 Built from `blocks`. ``estimator`` picks the controller's feedback: the
 visual EKF (``slam``), the true state (``truth``) or a registered chapter-3
@@ -82,6 +86,7 @@ from systems.controllers.potential_field import (
     Repulsion3dParams,
 )
 from systems.controllers.sliding_mode import SlidingModeController
+from systems.planning.local_planner import LocalPlanner, LocalPlannerParams
 from systems.plants.ardrone import ArDrone
 from systems.plants.world import World, WorldClearance, WorldDistance
 from systems.references import ReferenceConfig, ReferenceSource, long_axis_yaw
@@ -128,6 +133,7 @@ class CollisionFreeHandles:
     reference_port: Any = None  # the flown (p, v, a): source or governor
     approach_limit: Any = None  # ApproachLimit, when given (3-D mode)
     free_space: Any = None  # FreeSpaceMap, when given (3-D mode, SLAM map)
+    planner: Any = None  # LocalPlanner, when given (with the free space)
 
 
 def add_scene(builder, world: RoomParams, reference: ReferenceConfig,
@@ -178,12 +184,14 @@ def add_flown_reference(builder, path, *,
 
 def add_travel_heading(builder, params: TravelHeadingParams, *, path,
                        yaw: float, controller) -> TravelHeading:
-    """`TravelHeading` (system ``travel_heading``) on ``path`` into the
-    sliding mode's ``yaw_reference``; connect its ``estimated_state``
-    once the feedback exists."""
+    """`TravelHeading` (system ``travel_heading``) on ``path`` (None: the
+    planner's reference, `add_planner`) into the sliding mode's
+    ``yaw_reference``; connect its ``estimated_state`` once the feedback
+    exists."""
     heading = builder.AddNamedSystem("travel_heading",
                                      TravelHeading(params, initial_yaw=yaw))
-    builder.Connect(path, heading.GetInputPort("reference"))
+    if path is not None:
+        builder.Connect(path, heading.GetInputPort("reference"))
     builder.Connect(heading.GetOutputPort("yaw_reference"),
                     controller.GetInputPort("yaw_reference"))
     return heading
@@ -364,6 +372,40 @@ def add_avoidance_3d(builder, h: CollisionFreeHandles,
                                 h.approach_limit.GetInputPort(name))
         h.drone_command = h.approach_limit.GetOutputPort("command")
     builder.Connect(h.drone_command, plant.GetInputPort("command"))
+
+
+def planned(*, planner: LocalPlannerParams | None, governed: bool,
+            weaving: bool, avoidance_mode: str, map_source: str,
+            approach_limit: bool, free_space: bool) -> bool:
+    """True when `add_planner` is wired: ``planner`` given, with the free
+    space and the braking filter of the 3-D pair on the SLAM's map;
+    CompositionError with the governed pace or the weave."""
+    wired = (planner is not None and free_space and avoidance_mode == "3d"
+             and map_source == "map" and approach_limit)
+    if wired and (governed or weaving):
+        raise CompositionError("the local planner needs the nominal pace "
+                               "(governor.mode=nominal) and no weave")
+    return wired
+
+
+def add_planner(builder, h: CollisionFreeHandles, path,
+                params: LocalPlannerParams) -> None:
+    """The `LocalPlanner` (system ``local_planner``) on the free-space
+    map's carved voxels and the feedback; its reference into the sliding
+    mode (and the travel heading), its look target into the travel
+    heading (built with their ``reference`` left unconnected)."""
+    h.planner = builder.AddNamedSystem(
+        "local_planner", LocalPlanner(path, h.free_space.grid, params))
+    builder.Connect(h.free_space.GetOutputPort("free_voxels"),
+                    h.planner.GetInputPort("free_voxels"))
+    builder.Connect(h.feedback, h.planner.GetInputPort("estimated_state"))
+    builder.Connect(h.planner.GetOutputPort("reference"),
+                    h.controller.GetInputPort("reference"))
+    if h.heading is not None:
+        builder.Connect(h.planner.GetOutputPort("reference"),
+                        h.heading.GetInputPort("reference"))
+        builder.Connect(h.planner.GetOutputPort("look_target"),
+                        h.heading.GetInputPort("look_target"))
 
 
 def surface_points(world: World, obstacle_spacing: float = 0.05,
