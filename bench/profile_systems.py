@@ -10,9 +10,9 @@ A sampling profile (pyinstrument) of one `uavlab.runner.run_scenario`
   of the same class counts with it, an upstream output computed through
   `Eval` goes to its own system); samples outside every Python callback
   are the simulator's own C++ work (events, C++ systems, state copies);
-- by kernel: to the innermost function of the project (``systems/``,
-  ``blocks/``, ``diagrams/``, ``uavlab/``) on the stack, so numpy and
-  Drake's port calls count with the project function that made them.
+- by kernel: to the innermost function of the project (``uavlab/``) on
+  the stack, so numpy and Drake's port calls count with the project
+  function that made them.
 
 `profile_scenario` is the importable part. pyinstrument is a bench-only
 package (the ``bench`` extra: ``pip install -e ".[bench]"``);
@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-PROJECT_DIRS = ("systems", "blocks", "diagrams", "uavlab", "scenarios")
+PROJECT_DIRS = ("uavlab",)  # the package: systems, blocks, diagrams, ...
 SIMULATOR = "(Drake C++: simulator, events, C++ systems)"
 
 

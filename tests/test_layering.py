@@ -1,13 +1,14 @@
 """The import layers: systems < blocks < diagrams < scenarios, the framework
-(`uavlab`) beside them.
+(`uavlab`'s own modules) beside them; all live in the one package `uavlab`
+(``uavlab.systems``, ``uavlab.blocks``, ...); `top` names a module's layer.
 
 Imports are read with `ast` from the source (module-level and inside
 functions), so a lazy import counts as much as a top-level one:
 
-- ``systems/`` imports none of ``uavlab``, ``blocks``, ``diagrams``,
-  ``scenarios``;
-- ``uavlab/`` imports ``scenarios``/``diagrams`` only in
-  `uavlab.discovery`, inside functions; nothing imports `uavlab.cli`;
+- the systems import none of the framework, the blocks, the diagrams,
+  the scenarios;
+- the framework imports scenarios/diagrams only in `uavlab.discovery`,
+  inside functions; nothing imports `uavlab.cli`;
 - a scenario imports no other scenario (a scenario's own modules import
   each other: a package's ``scenarios/<name>/*.py`` and its private helpers
   ``scenarios/_<name>_*.py``);
@@ -25,8 +26,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("uavlab", "systems", "blocks", "diagrams", "scenarios",
-            "examples", "envs")
+PACKAGES = ("uavlab", "examples")
+LAYERS = ("systems", "blocks", "diagrams", "scenarios", "envs")
 
 
 def module_of(path: Path) -> str:
@@ -92,7 +93,13 @@ IMPORTS = {name: imports_of(name) for name in MODULES}
 
 
 def top(name: str) -> str:
-    return name.split(".")[0]
+    """The layer of a module: ``uavlab.systems.x`` -> ``systems``,
+    ``uavlab.runner`` -> ``uavlab`` (the framework), ``examples.x`` ->
+    ``examples``."""
+    parts = name.split(".")
+    if parts[0] == "uavlab" and len(parts) > 1 and parts[1] in LAYERS:
+        return parts[1]
+    return parts[0]
 
 
 def where(name: str, line: int) -> str:
@@ -112,6 +119,21 @@ def test_the_parser_sees_lazy_and_relative_imports():
     v.visit(ast.parse(source))
     assert v.found == [("os", 1, False), ("pkg.sub", 2, False),
                        ("pkg.a", 3, False), ("scenarios.tracking", 5, True)]
+
+
+def test_the_layer_of_a_module():
+    assert top("uavlab.systems.sensors.imu") == "systems"
+    assert top("uavlab.scenarios") == "scenarios"
+    assert top("uavlab.runner") == top("uavlab") == "uavlab"
+    assert top("uavlab.live.controls") == "uavlab"
+    assert top("examples.two_drones") == "examples"
+
+
+@pytest.mark.parametrize("layer", ("uavlab",) + LAYERS + ("examples",))
+def test_every_layer_is_seen(layer):
+    """The rules below read the layers through `top`: each has modules
+    (a moved or renamed folder cannot make them pass on nothing)."""
+    assert any(top(name) == layer for name in MODULES), layer
 
 
 def test_systems_do_not_import_the_framework_or_above():
@@ -245,17 +267,29 @@ def test_no_modules_import_each_other_in_a_cycle():
 
 
 def scenario_of(name: str) -> str:
-    """The scenario a module belongs to: ``scenarios.collision_free.report``
-    and ``scenarios._tracking_station`` (a private helper) belong to
-    ``scenarios.collision_free`` and ``scenarios.tracking``."""
-    own = ".".join(name.split(".")[:2])
-    if own.startswith("scenarios._"):
-        helper = own.removeprefix("scenarios._")
+    """The scenario a module belongs to:
+    ``uavlab.scenarios.collision_free.report`` and
+    ``uavlab.scenarios._tracking_station`` (a private helper) belong to
+    ``uavlab.scenarios.collision_free`` and ``uavlab.scenarios.tracking``."""
+    prefix = "uavlab.scenarios."
+    own = ".".join(name.split(".")[:3])
+    if own.startswith(prefix + "_"):
+        helper = own.removeprefix(prefix + "_")
         for scenario in sorted(MODULES, key=len, reverse=True):
-            if scenario.count(".") == 1 and helper.startswith(
-                    scenario.removeprefix("scenarios.") + "_"):
+            if (scenario.startswith(prefix) and scenario.count(".") == 2
+                    and helper.startswith(
+                        scenario.removeprefix(prefix) + "_")):
                 return scenario
     return own
+
+
+def test_a_scenario_owns_its_package_and_private_helpers():
+    assert scenario_of("uavlab.scenarios.collision_free.report") == (
+        "uavlab.scenarios.collision_free")
+    assert scenario_of("uavlab.scenarios._tracking_station") == (
+        "uavlab.scenarios.tracking")
+    assert scenario_of("uavlab.scenarios.tracking") == (
+        "uavlab.scenarios.tracking")
 
 
 def test_no_scenario_imports_another_scenario():
@@ -263,6 +297,7 @@ def test_no_scenario_imports_another_scenario():
                   for name, found in IMPORTS.items()
                   if top(name) == "scenarios"
                   for target, line, _ in found
-                  if top(target) == "scenarios" and target != "scenarios"
+                  if top(target) == "scenarios"
+                  and target != "uavlab.scenarios"
                   and scenario_of(target) != scenario_of(name)})
     assert not bad, "\n".join(bad)

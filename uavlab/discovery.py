@@ -81,7 +81,8 @@ def get_scenario(name: str) -> Scenario:
     try:
         module = importlib.import_module(module_name(name))
     except ModuleNotFoundError as e:
-        if e.name in (module_name(name), "scenarios"):
+        package = module_name(name).rpartition(".")[0]
+        if e.name in (module_name(name), package):
             known = [n for n, s in discover().items()
                      if isinstance(s, Scenario)]
             names = "|".join(known) + ", " if known else ""

@@ -155,10 +155,12 @@ def _imports(path: Path):
 
 
 def test_layering_nothing_imports_envs_and_envs_no_scenario():
-    for package in ("uavlab", "systems", "blocks", "diagrams", "scenarios"):
-        for path in (ROOT / package).rglob("*.py"):
-            assert not any(m == "envs" or m.startswith("envs.")
+    envs_dir = ROOT / "uavlab" / "envs"
+    assert (envs_dir / "__init__.py").is_file()
+    for path in (ROOT / "uavlab").rglob("*.py"):
+        if envs_dir not in path.parents:
+            assert not any(m.split(".")[:2] == ["uavlab", "envs"]
                            for m in _imports(path)), path
-    for path in (ROOT / "envs").rglob("*.py"):
-        assert not any(m.split(".")[0] == "scenarios"
+    for path in envs_dir.rglob("*.py"):
+        assert not any(m.split(".")[:2] == ["uavlab", "scenarios"]
                        for m in _imports(path)), path

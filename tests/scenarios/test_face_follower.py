@@ -105,7 +105,8 @@ def test_no_scenario_import_and_no_cycle():
                 modules.add(node.module)
             elif isinstance(node, ast.Import):
                 modules.update(a.name for a in node.names)
-        scenarios = {m for m in modules if m.split(".")[0] == "scenarios"}
+        scenarios = {m for m in modules
+                     if m.split(".")[:2] == ["uavlab", "scenarios"]}
         assert not scenarios, (path, scenarios)
 
 
