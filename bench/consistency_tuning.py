@@ -12,7 +12,7 @@ at the filters' own tick (the same period and phase, a discrete update, so
 it sees what the estimators see), every port of the estimator contract and
 the true state; the rows are cached in ``--cache`` (``<seed>_<T>.npz``).
 ``replay`` runs the adapter's bookkeeping of
-`systems.estimators.fusion_system` (the (3.12) blocks, new samples, the
+`uavlab.systems.estimators.fusion_system` (the (3.12) blocks, new samples, the
 (3.15) pseudo-fix) and one filter core on them, and returns the errors,
 covariances and innovations; the table gives, per filter, the position
 RMSE (max over the seeds), the time-averaged position and velocity NEES
@@ -69,16 +69,16 @@ from pydrake.systems.framework import LeafSystem
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import blocks.estimators as be  # noqa: E402
-import diagrams.gps_fusion as dg  # noqa: E402
-from scenarios.gps_fusion import GpsFusionConfig  # noqa: E402
-from systems.estimators.fusion_model import (  # noqa: E402
+import uavlab.blocks.estimators as be  # noqa: E402
+import uavlab.diagrams.gps_fusion as dg  # noqa: E402
+from uavlab.consistency import monte_carlo_band  # noqa: E402
+from uavlab.scenarios.gps_fusion import GpsFusionConfig  # noqa: E402
+from uavlab.systems.estimators.fusion_model import (  # noqa: E402
     BLOCK_SIZE,
     PLANT_FROM_THESIS,
     yaw_rows,
 )
-from systems.estimators.fusion_system import Measurements  # noqa: E402
-from uavlab.consistency import monte_carlo_band  # noqa: E402
+from uavlab.systems.estimators.fusion_system import Measurements  # noqa: E402
 
 PORTS = (("thrust_torque", 4), ("imu_rpy", 3), ("imu_euler_rates", 3),
          ("optic_flow", 2), ("altitude", 1), ("altitude_valid", 1),
@@ -261,7 +261,7 @@ def measurements(system, rows):
 
 def replay(system, rows, block_stats=None, meas_list=None):
     """Runs ``system``'s filter (a fusion estimator built by
-    `blocks.estimators.make_fusion_estimator`) on ``rows``.
+    `uavlab.blocks.estimators.make_fusion_estimator`) on ``rows``.
 
     Returns a dict of arrays at the ticks: ``t``, ``x`` (plant order 12),
     ``std`` (12), ``P`` (the 12x12 covariance, plant order, position and

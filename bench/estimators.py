@@ -34,22 +34,25 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from systems.estimators.ekf import EkfCore, ekf_process_noise  # noqa: E402
-from systems.estimators.fusion_model import (  # noqa: E402
+from uavlab.systems.estimators.ekf import (  # noqa: E402
+    EkfCore,
+    ekf_process_noise,
+)
+from uavlab.systems.estimators.fusion_model import (  # noqa: E402
     FusionModel,
     systematic_resample,
 )
-from systems.estimators.fusion_system import (  # noqa: E402
+from uavlab.systems.estimators.fusion_system import (  # noqa: E402
     FusionParams,
     Measurements,
 )
-from systems.estimators.particle_filter import (  # noqa: E402
+from uavlab.systems.estimators.particle_filter import (  # noqa: E402
     ParticleFilterParams,
     make_core,
 )
-from systems.plants.quadrotor import QuadrotorParams  # noqa: E402
-from systems.sensors.gps import GpsErrorModel, GpsParams  # noqa: E402
-from systems.sensors.noise import gauss_markov_coefficients  # noqa: E402
+from uavlab.systems.plants.quadrotor import QuadrotorParams  # noqa: E402
+from uavlab.systems.sensors.gps import GpsErrorModel, GpsParams  # noqa: E402
+from uavlab.systems.sensors.noise import gauss_markov_coefficients  # noqa: E402
 
 
 def tick_measurements(rng) -> Measurements:
@@ -88,8 +91,8 @@ def tick_rows(name, core, state, thrust, gamma, meas, repeat):
 
 def scenario_cpu(name, overrides, duration, kernel: bool) -> float:
     """CPU seconds of one simulation, the EKFs' kernel on or off."""
-    from systems import native
-    from systems.estimators import ekf
+    from uavlab.systems import native
+    from uavlab.systems.estimators import ekf
     from uavlab.discovery import resolve_scenario
     from uavlab.runner import resolve_config
     from uavlab.scenario import Session

@@ -34,18 +34,21 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from blocks.camera_rig import (  # noqa: E402
+from uavlab.blocks.camera_rig import (  # noqa: E402
     build_camera_rig,
     drone_state_facing,
 )
-from systems.estimators.kalman import (  # noqa: E402
+from uavlab.systems.estimators.kalman import (  # noqa: E402
     FaceTrackerParams,
     model_matrices,
     tracker_step,
 )
-from systems.plants.walker import WalkerParams, face_position  # noqa: E402
-from systems.vision import face_detection as fd  # noqa: E402
-from systems.vision.relative_position import (  # noqa: E402
+from uavlab.systems.plants.walker import (  # noqa: E402
+    WalkerParams,
+    face_position,
+)
+from uavlab.systems.vision import face_detection as fd  # noqa: E402
+from uavlab.systems.vision.relative_position import (  # noqa: E402
     RelativePositionParams,
     camera_to_thesis,
     face_circle,
@@ -71,8 +74,8 @@ def poses(n: int, seed: int = 0):
 def true_circle(state, camera):
     from pydrake.math import RigidTransform, RollPitchYaw
 
-    from systems.sensors.cameras import world_to_camera
-    from systems.vision.relative_position import Intrinsics
+    from uavlab.systems.sensors.cameras import world_to_camera
+    from uavlab.systems.vision.relative_position import Intrinsics
 
     face = face_position(0.0, WalkerParams())
     X_WB = RigidTransform(RollPitchYaw(*state[3:6]), state[0:3])
@@ -96,7 +99,7 @@ def render_costs(frames: int):
 
 
 def detection_quality(frames: int):
-    from systems.sensors.cameras import FORWARD_CAMERA
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA
 
     print("2. detection (target found within d/4; other detections per "
           "frame; CPU ms per pass)")
@@ -163,7 +166,7 @@ def tracker_cost():
 def scenario_rates(duration: float):
     import tempfile
 
-    from scenarios.face_follower import SCENARIO
+    from uavlab.scenarios.face_follower import SCENARIO
     from uavlab.runner import run_scenario
 
     print(f"4. scenario, {duration:g} s simulated (30 Hz camera, the frames "

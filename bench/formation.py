@@ -10,7 +10,7 @@ is shared, so quote medians and the load):
    median / max over ``--frames`` renders): the full 640x360 frame (what a
    full-frame search, i.e. acquisition, needs) and the window the default
    renders while tracking (the detector's ROI around the prediction,
-   `systems.sensors.cameras.WindowedColorCamera`);
+   `uavlab.systems.sensors.cameras.WindowedColorCamera`);
 2. milliseconds per detection pass on that frame: the ROI pass (while
    tracking) and the full-frame pass (while lost), min / median / max;
 3. microseconds per Kalman tracking step (5.1)-(5.3);
@@ -65,7 +65,7 @@ def _timed(fn, n: int):
 def _scene():
     """The default formation's diagram, a context at t = 0 and follower 1's
     camera and detector parameters."""
-    from scenarios.formation import FormationConfig, build
+    from uavlab.scenarios.formation import FormationConfig, build
 
     config = FormationConfig()
     built = build(config)
@@ -81,9 +81,9 @@ def render_and_detection_costs(frames: int):
     )
     from pydrake.math import RigidTransform
 
-    from systems.sensors.cameras import render_window, window_camera_info
-    from systems.vision import face_detection as fd
-    from systems.vision.relative_position import face_circle
+    from uavlab.systems.sensors.cameras import render_window, window_camera_info
+    from uavlab.systems.vision import face_detection as fd
+    from uavlab.systems.vision.relative_position import face_circle
 
     config, built, context = _scene()
     h = built.handles
@@ -146,7 +146,7 @@ def render_and_detection_costs(frames: int):
 
 
 def tracker_cost():
-    from systems.estimators.kalman import (
+    from uavlab.systems.estimators.kalman import (
         FaceTrackerParams,
         model_matrices,
         tracker_step,
@@ -168,32 +168,32 @@ def tracker_cost():
 
 # Where each profiled function's cumulative time goes (module path, name).
 GROUPS = [
-    ("renders (WindowedColorCamera)", "systems/sensors/cameras.py",
+    ("renders (WindowedColorCamera)", "uavlab/systems/sensors/cameras.py",
      "_render"),
-    ("Haar detection (FaceDetection)", "systems/vision/face_detection.py",
+    ("Haar detection (FaceDetection)", "uavlab/systems/vision/face_detection.py",
      "_update"),
-    ("Kalman tracker (FaceTracker)", "systems/estimators/kalman.py",
+    ("Kalman tracker (FaceTracker)", "uavlab/systems/estimators/kalman.py",
      "_update"),
-    ("drones' plants (ArDrone, 100 Hz)", "systems/plants/ardrone.py",
+    ("drones' plants (ArDrone, 100 Hz)", "uavlab/systems/plants/ardrone.py",
      "_update"),
-    ("IMUs (200 Hz)", "systems/sensors/imu.py", "_update"),
-    ("optic flow", "systems/sensors/optic_flow.py", "_update"),
-    ("ultrasonic", "systems/sensors/altimeter.py", "_update"),
-    ("altitude rate (Luenberger)", "systems/estimators/luenberger.py",
+    ("IMUs (200 Hz)", "uavlab/systems/sensors/imu.py", "_update"),
+    ("optic flow", "uavlab/systems/sensors/optic_flow.py", "_update"),
+    ("ultrasonic", "uavlab/systems/sensors/altimeter.py", "_update"),
+    ("altitude rate (Luenberger)", "uavlab/systems/estimators/luenberger.py",
      "_update"),
-    ("altitude rate (Chebyshev)", "systems/estimators/lowpass.py",
+    ("altitude rate (Chebyshev)", "uavlab/systems/estimators/lowpass.py",
      "_update"),
     ("face-following PD (5.13)-(5.15)",
-     "systems/controllers/face_following.py", "_update"),
-    ("leader PD", "systems/controllers/pd.py", "_update"),
-    ("separations (update)", "systems/controllers/formation.py", "_update"),
-    ("separations (outputs)", "systems/controllers/formation.py",
+     "uavlab/systems/controllers/face_following.py", "_update"),
+    ("leader PD", "uavlab/systems/controllers/pd.py", "_update"),
+    ("separations (update)", "uavlab/systems/controllers/formation.py", "_update"),
+    ("separations (outputs)", "uavlab/systems/controllers/formation.py",
      "_calc_tree"),
-    ("repulsion (4.23)-(4.25)", "systems/controllers/formation.py",
+    ("repulsion (4.23)-(4.25)", "uavlab/systems/controllers/formation.py",
      "_calc_command"),
-    ("feed-forward (face velocity)", "systems/vision/relative_position.py",
+    ("feed-forward (face velocity)", "uavlab/systems/vision/relative_position.py",
      "_update"),
-    ("true relative position (log)", "systems/vision/relative_position.py",
+    ("true relative position (log)", "uavlab/systems/vision/relative_position.py",
      "_relative"),
 ]
 

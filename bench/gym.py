@@ -49,7 +49,7 @@ def env_episode(duration: float, env=None):
     alone, steps)."""
     import gymnasium
 
-    import envs  # noqa: F401
+    import uavlab.envs  # noqa: F401
     from gym_pd_policy import pd_policy
 
     policy = pd_policy()

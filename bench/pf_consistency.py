@@ -6,7 +6,7 @@ line per seed (the measurements of the PF-consistency work).
 
 Runs gps-fusion (no plots, no replay, one process) with the literal thesis
 PF ``pf_literal`` registered beside the built-in estimators
-(`blocks.estimators.register`, in this process only): gps-fusion builds,
+(`uavlab.blocks.estimators.register`, in this process only): gps-fusion builds,
 logs (``<est>_nis`` too) and scores every registered estimator. ``UAVLAB_NATIVE=0`` runs the PFs' numpy references instead
 of their C kernels (compare the two ``--out`` files). Then prints Bar-Shalom's Monte-Carlo test
 over the seeds (`uavlab.consistency.monte_carlo_nees`).
@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import blocks.estimators as be  # noqa: E402
-import scenarios.gps_fusion as sg  # noqa: E402
+import uavlab.blocks.estimators as be  # noqa: E402
+import uavlab.scenarios.gps_fusion as sg  # noqa: E402
 from uavlab import consistency as cons  # noqa: E402
 from uavlab.metrics import position_errors, rmse  # noqa: E402
 from uavlab.runner import run_scenario  # noqa: E402

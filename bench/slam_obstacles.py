@@ -16,10 +16,10 @@ usefulness). It prints
 * per map: its points at its end and those on the clutter (within 10 cm
   of an obstacle box);
 * every 0.2 s, the 3-D corridor distance
-  (`systems.vision.obstacle_distance.nearest_in_travel` at the true state,
+  (`uavlab.systems.vision.obstacle_distance.nearest_in_travel` at the true state,
   the scenario's ``avoidance.distance_3d`` with ``--distance key=value``
   overrides) on the aligned SLAM map against the same on the perfect map
-  (`diagrams.collision_free.surface_points`): **phantom** (the SLAM map's
+  (`uavlab.diagrams.collision_free.surface_points`): **phantom** (the SLAM map's
   distance under 1.5 m and 0.25 m short of the true one), **miss** (an
   obstacle within 1.2 m, the SLAM's distance invalid or 0.3 m beyond it)
   and **hit** (the other frames with an obstacle within 1.2 m).
@@ -67,12 +67,15 @@ def _similarity(A, B):
 
 
 def measure(folder: str, overrides, min_found: int, distance) -> None:
-    from diagrams.collision_free import surface_points
-    from scenarios.collision_free.config import CollisionFreeConfig, world_of
-    from systems.plants.world import box_signed_distance
-    from systems.sensors.cameras import FORWARD_CAMERA as cam
-    from systems.vision.monocular_slam import MonocularSlam, Tracking
-    from systems.vision.obstacle_distance import (
+    from uavlab.diagrams.collision_free import surface_points
+    from uavlab.scenarios.collision_free.config import (
+        CollisionFreeConfig,
+        world_of,
+    )
+    from uavlab.systems.plants.world import box_signed_distance
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA as cam
+    from uavlab.systems.vision.monocular_slam import MonocularSlam, Tracking
+    from uavlab.systems.vision.obstacle_distance import (
         body_rotation,
         nearest_in_travel,
     )

@@ -45,8 +45,8 @@ def record(path: str, seed: int, overrides, keep_run: str | None = None
     """Run collision-free (seed, overrides) and save the frames the SLAM
     processed to ``path``; ``keep_run``: also keep the run's folder there
     (config, log), else it is a temporary one."""
-    from systems.vision import monocular_slam
-    from systems.vision.features import to_gray
+    from uavlab.systems.vision import monocular_slam
+    from uavlab.systems.vision.features import to_gray
     from uavlab.runner import run_scenario
 
     frames, times, priors = [], [], []
@@ -81,7 +81,7 @@ def _value(text: str):
 
 
 def _params(overrides):
-    from scenarios.collision_free.config import SlamConfig
+    from uavlab.scenarios.collision_free.config import SlamConfig
 
     base = SlamConfig().slam
     orb, top = {}, {}
@@ -96,8 +96,8 @@ def _params(overrides):
 
 
 def replay(path: str, overrides) -> None:
-    from systems.sensors.cameras import FORWARD_CAMERA
-    from systems.vision.monocular_slam import MonocularSlam
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA
+    from uavlab.systems.vision.monocular_slam import MonocularSlam
 
     rec = np.load(path)
     cam = FORWARD_CAMERA

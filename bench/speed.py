@@ -250,7 +250,7 @@ def _child(args: list[str]) -> dict:
 _STARTUP_CHILD = r"""
 import json, sys, time
 first = {}
-import systems.plants.ardrone as ardrone
+import uavlab.systems.plants.ardrone as ardrone
 _update = ardrone.ArDrone._update
 def timed_update(self, context, state):
     if not first:

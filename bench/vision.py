@@ -52,9 +52,9 @@ def _room_with_drone(camera_kind: str, room: bool = True):
     from pydrake.geometry import SceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    from systems.plants.drone_geometry import add_drone_geometry
-    from systems.plants.world import World, WorldParams
-    from systems.sensors.cameras import (
+    from uavlab.systems.plants.drone_geometry import add_drone_geometry
+    from uavlab.systems.plants.world import World, WorldParams
+    from uavlab.systems.sensors.cameras import (
         FORWARD_CAMERA,
         add_camera,
         add_color_camera,
@@ -82,7 +82,7 @@ def _room_with_drone(camera_kind: str, room: bool = True):
 
 def _poses(n: int, rate: float = 30.0):
     """Drone states along the lemniscate, facing the wall (+y)."""
-    from systems.references import Lemniscate
+    from uavlab.systems.references import Lemniscate
 
     ref = Lemniscate(size=3.0, period=20.0, altitude=1.0)
     states = []
@@ -119,8 +119,8 @@ def render_ms(kind: str, n: int, room: bool = True) -> tuple[float, list]:
 
 def slam_ms(frames) -> dict:
     """Median ms of the SLAM stages over the sequence, and tracking ratio."""
-    from systems.sensors.cameras import FORWARD_CAMERA
-    from systems.vision.monocular_slam import MonocularSlam, Tracking
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA
+    from uavlab.systems.vision.monocular_slam import MonocularSlam, Tracking
 
     slam = MonocularSlam(FORWARD_CAMERA.intrinsic_matrix(),
                          (FORWARD_CAMERA.width, FORWARD_CAMERA.height))
@@ -158,8 +158,8 @@ def record_kernel_inputs(path: str, duration: float, seed: int = 0) -> None:
     update and every ApproachLimit evaluation (module doc)."""
     import pickle
 
-    from systems.controllers.approach_limit import ApproachLimit
-    from systems.vision.free_space import FreeSpaceMap
+    from uavlab.systems.controllers.approach_limit import ApproachLimit
+    from uavlab.systems.vision.free_space import FreeSpaceMap
     from uavlab.runner import run_scenario
 
     clouds, index = [], {}
@@ -225,8 +225,8 @@ def kernel_ms(path: str) -> dict:
 
     from pydrake.common.value import AbstractValue
 
-    from systems.controllers.approach_limit import ApproachLimit
-    from systems.vision.free_space import FreeSpaceMap
+    from uavlab.systems.controllers.approach_limit import ApproachLimit
+    from uavlab.systems.vision.free_space import FreeSpaceMap
 
     with open(path, "rb") as f:
         rec = pickle.load(f)
@@ -302,7 +302,7 @@ def floor(duration: float, overrides) -> dict:
     (module doc); returns seconds per label and the yardstick."""
     import speed
 
-    from systems.vision import bundle_adjustment, monocular_slam
+    from uavlab.systems.vision import bundle_adjustment, monocular_slam
     from uavlab.runner import run_scenario
 
     clocks = _Clocks()

@@ -17,25 +17,29 @@ from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer
 
-from blocks import seeded
-from blocks.camera_rig import add_drone_camera, initial_drone_state
-from blocks.estimators import RigidBody, add_fusion_estimator
-from blocks.face import add_face_tracking, add_true_relative_position
-from blocks.logs import log_estimate, log_truth
-from blocks.sensors import add_gps, add_inertial_sensors
-from systems.controllers.face_following import (
-    FaceFollowingController,
-    FaceFollowingParams,
-)
-from systems.plants.ardrone import ArDrone, ArDroneParams
-from systems.plants.walker import WalkerParams, add_room_renderer, add_walker
-from systems.plants.wind import GustyWind, WindParams
-from systems.sensors.altimeter import BarometerParams
-from systems.sensors.cameras import FORWARD_CAMERA
+from uavlab.blocks import seeded
+from uavlab.blocks.camera_rig import add_drone_camera, initial_drone_state
+from uavlab.blocks.estimators import RigidBody, add_fusion_estimator
+from uavlab.blocks.face import add_face_tracking, add_true_relative_position
+from uavlab.blocks.logs import log_estimate, log_truth
+from uavlab.blocks.sensors import add_gps, add_inertial_sensors
 from uavlab.metrics import metric
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
+from uavlab.systems.controllers.face_following import (
+    FaceFollowingController,
+    FaceFollowingParams,
+)
+from uavlab.systems.plants.ardrone import ArDrone, ArDroneParams
+from uavlab.systems.plants.walker import (
+    WalkerParams,
+    add_room_renderer,
+    add_walker,
+)
+from uavlab.systems.plants.wind import GustyWind, WindParams
+from uavlab.systems.sensors.altimeter import BarometerParams
+from uavlab.systems.sensors.cameras import FORWARD_CAMERA
 
 
 def _light_wind() -> WindParams:

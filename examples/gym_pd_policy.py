@@ -1,7 +1,7 @@
 """The thesis's PD (5.13)-(5.15) as a Gymnasium policy on ``uavlab/Tracking-v0``.
 
 The policy reads only the observation (the EKF's estimate and the
-reference), computes `systems.controllers.pd.pd_position_command` with the
+reference), computes `uavlab.systems.controllers.pd.pd_position_command` with the
 tracking scenario's gains and returns it normalised by the firmware
 limits; a zero policy (hover command) is the baseline. Prints the return,
 the true tracking RMSE after the settle time and the wall time per
@@ -18,15 +18,15 @@ import time
 import gymnasium
 import numpy as np
 
-import envs  # noqa: F401 - registers the environments
-from envs.base import normalise_command
-from systems.controllers.pd import PDGains, pd_position_command
+import uavlab.envs  # noqa: F401 - registers the environments
+from uavlab.envs.base import normalise_command
+from uavlab.systems.controllers.pd import PDGains, pd_position_command
 
 
 def pd_policy(gains: PDGains = PDGains(), drone=None):
     """observation -> action: (5.13)-(5.15) on the estimate and the
     reference, normalised to [-1, 1]."""
-    from systems.plants.ardrone import ArDroneParams
+    from uavlab.systems.plants.ardrone import ArDroneParams
 
     drone = drone or ArDroneParams()
 

@@ -3,14 +3,14 @@ the bias EKF beside it (``--set estimators=[pf_bias,ekf]``): blocks only."""
 
 from dataclasses import dataclass, field
 
-from blocks import block, control, fusion, logs, sensors, vehicles
-from blocks.estimators import RigidBody
-from blocks.wiring import Builder
-from systems.controllers.sliding_mode import SlidingModeParams
-from systems.references import ReferenceConfig
+from uavlab.blocks import block, control, fusion, logs, sensors, vehicles
+from uavlab.blocks.estimators import RigidBody
+from uavlab.blocks.wiring import Builder
 from uavlab.metrics import metric, position_errors, rmse
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
+from uavlab.systems.controllers.sliding_mode import SlidingModeParams
+from uavlab.systems.references import ReferenceConfig
 
 
 @dataclass(frozen=True)

@@ -17,18 +17,26 @@ import numpy as np
 from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 
-from blocks.estimators import RigidBody, add_fusion_estimator, estimator_choice
-from blocks.logs import log_estimate, log_reference, log_truth
-from blocks.sensors import add_inertial_sensors
-from blocks.visual import RoomParams, add_room, add_visual_localization
-from systems.controllers.pd import PDGains, PDPositionController
-from systems.plants.ardrone import ArDrone, ArDroneParams
-from systems.plants.drone_geometry import add_drone_geometry
-from systems.references import ReferenceConfig, ReferenceSource, make_reference
+from uavlab.blocks.estimators import (
+    RigidBody,
+    add_fusion_estimator,
+    estimator_choice,
+)
+from uavlab.blocks.logs import log_estimate, log_reference, log_truth
+from uavlab.blocks.sensors import add_inertial_sensors
+from uavlab.blocks.visual import RoomParams, add_room, add_visual_localization
 from uavlab.metrics import metric, position_errors, rmse
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
+from uavlab.systems.controllers.pd import PDGains, PDPositionController
+from uavlab.systems.plants.ardrone import ArDrone, ArDroneParams
+from uavlab.systems.plants.drone_geometry import add_drone_geometry
+from uavlab.systems.references import (
+    ReferenceConfig,
+    ReferenceSource,
+    make_reference,
+)
 
 Estimator = estimator_choice()  # the registered names
 

@@ -14,18 +14,31 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from blocks.estimators import RigidBody, add_fusion_estimator, estimator_choice
-from blocks.logs import ARDRONE_COMMAND, log_command, log_estimate, log_truth
-from blocks.sensors import add_inertial_sensors, add_motion_capture
-from systems.controllers.pd import PDGains, PDPositionController
-from systems.plants.ardrone import ArDrone, ArDroneParams
-from systems.references import ReferenceConfig, ReferenceSource, make_reference
-from systems.references.follow import FollowParams, FollowReference
+from uavlab.blocks.estimators import (
+    RigidBody,
+    add_fusion_estimator,
+    estimator_choice,
+)
+from uavlab.blocks.logs import (
+    ARDRONE_COMMAND,
+    log_command,
+    log_estimate,
+    log_truth,
+)
+from uavlab.blocks.sensors import add_inertial_sensors, add_motion_capture
 from uavlab.metrics import metric, rmse
 from uavlab.recording import SignalRecorder
 from uavlab.replay import BLUE, ORANGE
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
+from uavlab.systems.controllers.pd import PDGains, PDPositionController
+from uavlab.systems.plants.ardrone import ArDrone, ArDroneParams
+from uavlab.systems.references import (
+    ReferenceConfig,
+    ReferenceSource,
+    make_reference,
+)
+from uavlab.systems.references.follow import FollowParams, FollowReference
 
 Estimator = estimator_choice()  # the registered names
 

@@ -4,7 +4,7 @@
 #   libEGL.so.1 (libegl1), libEGL_mesa.so.0 (libegl-mesa0),
 #   dri/swrast_dri.so (libgl1-mesa-dri), libgbm1, libgomp1;
 # - every run draws its diagram.svg with Graphviz's `dot` (graphviz);
-# - the fast-loop kernels (systems/native.py) are built with `cc` (gcc;
+# - the fast-loop kernels (uavlab/systems/native.py) are built with `cc` (gcc;
 #   without it the systems run their slower Python references);
 # - the test suite opens the --live ground station page in Debian's
 #   headless Chromium through Selenium (chromium, chromium-driver).

@@ -53,9 +53,9 @@ SCENARIOS = [(name, SECONDS.get(name, DEFAULT_SECONDS))
 
 # signal -> why it is tolerated for now (its owner's fix)
 KNOWN = {
-    "vision/detections": "systems/vision/face_detection.py: 0 detections "
+    "vision/detections": "uavlab/systems/vision/face_detection.py: 0 detections "
                          "before its first frame (not NaN)",
-    "vision/roi": "systems/vision/face_detection.py: a zero ROI before its "
+    "vision/roi": "uavlab/systems/vision/face_detection.py: a zero ROI before its "
                   "first frame",
     "vision/timings_ms": "the vision chain's timings are 0 before its "
                          "first frame",

@@ -7,14 +7,14 @@ functions), so a lazy import counts as much as a top-level one:
 
 - the systems import none of the framework, the blocks, the diagrams,
   the scenarios;
-- the framework imports scenarios/diagrams only in `uavlab.discovery`,
+- the framework imports uavlab/scenarios/diagrams only in `uavlab.discovery`,
   inside functions; nothing imports `uavlab.cli`;
 - a scenario imports no other scenario (a scenario's own modules import
-  each other: a package's ``scenarios/<name>/*.py`` and its private helpers
-  ``scenarios/_<name>_*.py``);
+  each other: a package's ``uavlab/scenarios/<name>/*.py`` and its private helpers
+  ``uavlab/scenarios/_<name>_*.py``);
 - no modules import each other, over any number of them (lazy imports
   included): the framework's runner -> discovery -> scenario and
-  runner -> ground_station run one way (``python -m scenarios.<name>``
+  runner -> ground_station run one way (``python -m uavlab.scenarios.<name>``
   calls the runner from the scenario module, not from `Scenario`).
 """
 
@@ -76,7 +76,7 @@ class _Imports(ast.NodeVisitor):
             parts = parts[:len(parts) - node.level + 1]
             base = ".".join(p for p in parts + [base] if p)
         for alias in node.names:
-            # ``from scenarios import tracking`` imports scenarios.tracking
+            # ``from uavlab.scenarios import tracking`` imports uavlab.scenarios.tracking
             sub = f"{base}.{alias.name}"
             target = sub if sub in MODULES else base
             self.found.append((target, node.lineno, self.depth > 0))
@@ -114,11 +114,11 @@ def project_edges() -> dict[str, set[str]]:
 
 def test_the_parser_sees_lazy_and_relative_imports():
     source = ("import os\nfrom . import x\nfrom ..a import b\n"
-              "def f():\n    from scenarios.tracking import y\n")
+              "def f():\n    from uavlab.scenarios.tracking import y\n")
     v = _Imports("pkg.sub.mod", False)
     v.visit(ast.parse(source))
     assert v.found == [("os", 1, False), ("pkg.sub", 2, False),
-                       ("pkg.a", 3, False), ("scenarios.tracking", 5, True)]
+                       ("pkg.a", 3, False), ("uavlab.scenarios.tracking", 5, True)]
 
 
 def test_the_layer_of_a_module():

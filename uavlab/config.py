@@ -5,7 +5,7 @@ the thesis's values. `load_config` layers, in order: the dataclass defaults,
 a YAML file, dotted ``key=value`` overrides (``--set reference.shape=circle``)
 and returns a new instance, type-checked field by field. Anything wrong raises
 `ConfigError`, whose message is one line naming the field and what is allowed.
-`ConfigError` and the ``require*`` helpers live in `systems.validation` (the
+`ConfigError` and the ``require*`` helpers live in `uavlab.systems.validation` (the
 systems' parameter dataclasses use them) and are re-exported here.
 
 One rule for values (BUILD.md, "Values"):
@@ -15,7 +15,7 @@ One rule for values (BUILD.md, "Values"):
   a class attribute ``_ALLOW_INF = ("field", ...)`` (e.g. ``ImuParams``'s
   ``*_bias_tau_s``: inf is a constant bias); NaN is never allowed;
 - the top-level ``seed`` is an integer in ``[0, MAX_SEED]``: the stream
-  seeds ``1000 * seed + 100 * instance + stream`` (`blocks.seeding`) plus a
+  seeds ``1000 * seed + 100 * instance + stream`` (`uavlab.blocks.seeding`) plus a
   frame index must fit OpenCV's 32-bit ``cv2.setRNGSeed``; numpy's
   generators take any non-negative integer;
 - a nested ``seed`` is a stream id, an integer in ``[0, MAX_STREAM)``;
@@ -51,7 +51,7 @@ from typing import Any, Literal, get_args, get_origin
 
 import yaml
 
-from systems.validation import (  # noqa: F401 - re-exported
+from uavlab.systems.validation import (  # noqa: F401 - re-exported
     ConfigError,
     require,
     require_nonnegative,
@@ -75,7 +75,7 @@ _PERIOD = re.compile(r"(^|_)period(_s)?$|time_step$|physics_step$")
 _PATH = re.compile(r"(^|_)path$")
 # 1000 * MAX_SEED + 999 + a frame index < 2**31: cv2.setRNGSeed's int.
 MAX_SEED = 2_000_000
-MAX_STREAM = 100  # blocks.seeding.MAX_STREAM: stream ids of nested seeds
+MAX_STREAM = 100  # uavlab.blocks.seeding.MAX_STREAM: stream ids of nested seeds
 
 
 def _allows_inf(cls) -> tuple:
@@ -414,7 +414,7 @@ def _check_seed(seed: int, field: str, top_level: bool) -> None:
                               "generator the run uses)")
     elif not 0 <= seed < MAX_STREAM:
         raise ConfigError(field, f"got {seed}; expected a noise stream id, "
-                          f"an integer in [0, {MAX_STREAM}) (blocks/"
+                          f"an integer in [0, {MAX_STREAM}) (uavlab/blocks/"
                           "seeding.py)")
 
 

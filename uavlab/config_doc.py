@@ -12,7 +12,7 @@ unit and one-line doc, read from the config dataclasses themselves.
   prints after its options (`add_scenario_help`).
 - `default_yaml(scenario)`: the complete default YAML with the docs as
   comments: what ``uavlab config <scenario>`` prints and what
-  ``scenarios/configs/<name>.yaml`` holds (``python -m uavlab.config_doc
+  ``uavlab/scenarios/configs/<name>.yaml`` holds (``python -m uavlab.config_doc
   --write`` regenerates them, ``--check`` exits 1 when one is stale;
   `tests/uavlab/test_config_doc.py` checks they are current).
 """
@@ -45,7 +45,7 @@ _UNIT_TOKEN = re.compile(r"^[A-Za-z0-9/^*.\-²°%]+(?: ?[A-Za-z0-9/^*.\-²°%]+)
 _TOP_LEVEL = {  # every scenario's two, where its dataclass says nothing
     "duration": ("simulated seconds (--duration)", "s"),
     "seed": ("the run seed of every noise source (--seed; "
-             "blocks/seeding.py)", ""),
+             "uavlab/blocks/seeding.py)", ""),
 }
 
 
@@ -331,7 +331,7 @@ def add_scenario_help(parser, argv) -> None:
 
 
 def shipped_configs() -> dict[str, tuple[Path, str]]:
-    """``{scenario name: (its scenarios/configs YAML, generated text)}``
+    """``{scenario name: (its uavlab/scenarios/configs YAML, generated text)}``
     for the built-in scenarios."""
     from uavlab.discovery import default_config_path, discover
     from uavlab.scenario import Scenario
@@ -344,7 +344,7 @@ def shipped_configs() -> dict[str, tuple[Path, str]]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m uavlab.config_doc",
-        description="Regenerates or checks scenarios/configs/*.yaml.")
+        description="Regenerates or checks uavlab/scenarios/configs/*.yaml.")
     p.add_argument("--write", action="store_true", help="write the files")
     p.add_argument("--check", action="store_true",
                    help="exit 1 when a file differs from the dataclasses")

@@ -2,7 +2,7 @@
 
 Pure numpy/scipy on the log dict (``log.npz`` groups), so any run with a
 ``truth`` group and estimator groups of the estimator contract
-(`blocks.logs.log_estimate`: ``<est>/{position, velocity, position_std,
+(`uavlab.blocks.logs.log_estimate`: ``<est>/{position, velocity, position_std,
 velocity_std, valid}``) is checked alike.
 
 NEES (normalised estimation error squared), per sample k:
@@ -36,7 +36,7 @@ A consistent filter has eps_k ~ chi2(d). Two summaries per run:
   about the width; the per-sample fraction needs no such correction.
 
 NIS (normalised innovation squared): estimators that output ``nis`` (the
-fusion filters of `systems.estimators.fusion_system`: value and its degrees
+fusion filters of `uavlab.systems.estimators.fusion_system`: value and its degrees
 of freedom per tick, real measurements only) are logged as
 ``<est>_nis/{nis, dof}``; each sample is checked against chi2(dof) (the
 dof varies from tick to tick with the sensors that delivered) by its

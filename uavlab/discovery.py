@@ -2,7 +2,7 @@
 
 A spec is one of:
 
-- a built-in scenario's name, ``gps-fusion`` (``scenarios/gps_fusion.py``'s
+- a built-in scenario's name, ``gps-fusion`` (``uavlab/scenarios/gps_fusion.py``'s
   ``SCENARIO``);
 - a Python file, ``path/to/my_scenario.py`` (its module-level
   ``SCENARIO``) or ``path/to/my_scenario.py:ATTR``;
@@ -43,22 +43,22 @@ class ScenarioError(ConfigError):
 
 
 def module_name(scenario_name: str) -> str:
-    """``gps-fusion`` lives in ``scenarios/gps_fusion.py``."""
-    return "scenarios." + scenario_name.replace("-", "_")
+    """``gps-fusion`` lives in ``uavlab/scenarios/gps_fusion.py``."""
+    return "uavlab.scenarios." + scenario_name.replace("-", "_")
 
 
 def discover() -> dict[str, Scenario | Exception]:
     """Every built-in scenario module's `SCENARIO`, or the error importing
     it."""
-    import scenarios
+    import uavlab.scenarios
 
     found: dict[str, Scenario | Exception] = {}
-    for info in sorted(pkgutil.iter_modules(scenarios.__path__),
+    for info in sorted(pkgutil.iter_modules(uavlab.scenarios.__path__),
                        key=lambda i: i.name):
         if info.name.startswith("_"):
             continue
         try:
-            module = importlib.import_module(f"scenarios.{info.name}")
+            module = importlib.import_module(f"uavlab.scenarios.{info.name}")
         except Exception as e:  # a broken module must not hide the others
             found[info.name.replace("_", "-")] = e
             continue
@@ -99,11 +99,11 @@ def get_scenario(name: str) -> Scenario:
 
 def default_config_path(scenario: Scenario) -> Path:
     """A built-in scenario's documented defaults,
-    ``scenarios/configs/<name>.yaml``. The file need not exist (a user
+    ``uavlab/scenarios/configs/<name>.yaml``. The file need not exist (a user
     scenario has none): the defaults are always the config dataclass's."""
-    import scenarios
+    import uavlab.scenarios
 
-    return Path(scenarios.__file__).parent / "configs" / f"{scenario.name}.yaml"
+    return Path(uavlab.scenarios.__file__).parent / "configs" / f"{scenario.name}.yaml"
 
 
 def _first_line(error: BaseException) -> str:

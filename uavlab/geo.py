@@ -8,7 +8,7 @@ map-style PNG that needs no tiles (no network).
 
 The simulation's world frame is local ENU (x east, y north, z up),
 anchored at a configurable `GeoOrigin`; the exact WGS-84 conversions live
-in `systems.geodesy` and are re-exported here.
+in `uavlab.systems.geodesy` and are re-exported here.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from systems.geodesy import (  # noqa: F401 - re-exported
+from uavlab.systems.geodesy import (  # noqa: F401 - re-exported
     WGS84_A,
     WGS84_B,
     WGS84_E2,

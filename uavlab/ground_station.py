@@ -21,9 +21,9 @@ holds what the thesis's Qt ground station held in three tabs, side by side:
 - the run's simulated clock and its real-time factor.
 
 Inputs come from this page only. The live systems (`uavlab.live`,
-`systems.operators.meshcat_handle`) read their sliders, buttons and
+`uavlab.systems.operators.meshcat_handle`) read their sliders, buttons and
 gamepad from their Meshcat's `ControlPanel`
-(`systems.operators.control_panel`: every Meshcat a live system is given
+(`uavlab.systems.operators.control_panel`: every Meshcat a live system is given
 gets one, whoever made it), not from Meshcat: Drake's Meshcat server
 takes a websocket from any page in the user's browser (it checks no
 token, ``Host`` or ``Origin``), and its slider, button and gamepad
@@ -89,10 +89,10 @@ from urllib.parse import parse_qs, urlparse
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from systems.operators.control_panel import attach_panel, inputs_of
 from uavlab import station_http as http
 from uavlab.config import ConfigError
 from uavlab.scenario import live_capable  # noqa: F401 - re-exported
+from uavlab.systems.operators.control_panel import attach_panel, inputs_of
 
 # ------------------------------------------------------------------ specs
 

@@ -211,7 +211,7 @@ def estimate_groups(log: dict) -> list[str]:
 
 def saved_frames(frames_dir) -> dict[str, list[tuple[float, Path]]]:
     """``{prefix: [(t, path), ...]}`` of the camera frames a run saved as
-    ``<prefix>_<t>.png`` (`systems.sensors.cameras.ImageSnapshots`)."""
+    ``<prefix>_<t>.png`` (`uavlab.systems.sensors.cameras.ImageSnapshots`)."""
     out: dict[str, list] = {}
     folder = Path(frames_dir) if frames_dir is not None else None
     if folder is None or not folder.is_dir():

@@ -8,7 +8,7 @@ build, drawing, simulation, log, metrics, plots, maps, replay.
 
 The command line of one run lives here too: `add_run_options` (shared with
 ``uavlab sweep``), `add_run_parser` (``uavlab run``) and `main`, which
-``python -m scenarios.<name>`` calls (``main(SCENARIO)``). `uavlab.cli`
+``python -m uavlab.scenarios.<name>`` calls (``main(SCENARIO)``). `uavlab.cli`
 gathers the commands; nothing imports it.
 """
 
@@ -1033,7 +1033,7 @@ def _run_in(scenario, config, folder: RunFolder, out_dir: Path, *, plots,
         raise
     except SystemExit as e:  # a Drake assertion (e.g. a system name twice)
         raise ConfigError("build", f"Drake refused the diagram: "
-                          f"{_first_line(e)} (build on blocks.wiring."
+                          f"{_first_line(e)} (build on uavlab.blocks.wiring."
                           "Builder to be told which adders)") from None
     except Exception as e:  # noqa: BLE001 - recorded, exit 1
         status, error = "failed", e
@@ -1232,7 +1232,7 @@ def exit_code(command, args) -> int:
 
 
 def main(scenario: Scenario, argv=None) -> int:
-    """``python -m scenarios.<name> [options]``: ``uavlab run <name>
+    """``python -m uavlab.scenarios.<name> [options]``: ``uavlab run <name>
     [options]`` for one `Scenario`."""
     p = OneLineParser(prog=f"uavlab run {scenario.name}",
                       description=scenario.description)

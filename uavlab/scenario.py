@@ -1,13 +1,13 @@
 """What a scenario is: a config type, a diagram builder and its reports.
 
-A scenario module (``scenarios/<name>.py``, or any file or module that
+A scenario module (``uavlab/scenarios/<name>.py``, or any file or module that
 ``uavlab run FILE.py`` / ``package.module:ATTR`` names) defines one
 `Scenario`:
 
 - ``config_type``: a frozen dataclass with the thesis's defaults and the
   top-level fields ``duration`` and ``seed``;
 - ``build(config, session) -> BuiltRun``: the diagram (made by the builder in
-  ``diagrams/``), its `SignalRecorder` and a divergence check;
+  ``uavlab/diagrams/``), its `SignalRecorder` and a divergence check;
 - ``metrics(config, log) -> {name: {"value", "thesis", "unit"}}``;
 - ``plots(config, log, folder) -> [paths]`` and ``replay(config, log,
   replay)``: the thesis's figures and the Meshcat scene.

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 from pydrake.systems.analysis import Simulator
 
-from systems.state import PITCH, ROLL, X, Y, Z
+from uavlab.systems.state import PITCH, ROLL, X, Y, Z
 
 
 class SimulationStopped(RuntimeError):

@@ -8,8 +8,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from blocks.block import Block
-from blocks.estimators import (
+from uavlab.blocks.block import Block
+from uavlab.blocks.estimators import (
     ESTIMATORS as REGISTRY,
     EstimatorEntry,
     RigidBody,
@@ -19,12 +19,16 @@ from blocks.estimators import (
     make_fusion_estimator,
     register,
 )
-from blocks.sensors import add_gps, add_inertial_sensors, add_motion_capture
-from systems.estimators.contract import contract_problems
-from systems.estimators.fusion_system import FusionParams
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.estimators.visual_ekf import VisualEkfSystem
-from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
+from uavlab.blocks.sensors import (
+    add_gps,
+    add_inertial_sensors,
+    add_motion_capture,
+)
+from uavlab.systems.estimators.contract import contract_problems
+from uavlab.systems.estimators.fusion_system import FusionParams
+from uavlab.systems.estimators.particle_filter import ParticleFilterParams
+from uavlab.systems.estimators.visual_ekf import VisualEkfSystem
+from uavlab.systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
 
 BODY = RigidBody.of(QuadrotorParams())
 X0 = np.array([0.0, 0.0, 2.0] + [0.0] * 9)
@@ -126,10 +130,10 @@ def test_a_registry_entry_says_what_its_system_has(kind):
 
 
 def test_every_scenario_taking_an_estimator_accepts_every_registered_one():
-    from scenarios.collision_free import CollisionFreeConfig
-    from scenarios.gps_fusion import GpsFusionConfig
-    from scenarios.payload_transport import PayloadTransportConfig
-    from scenarios.tracking import TrackingConfig
+    from uavlab.scenarios.collision_free import CollisionFreeConfig
+    from uavlab.scenarios.gps_fusion import GpsFusionConfig
+    from uavlab.scenarios.payload_transport import PayloadTransportConfig
+    from uavlab.scenarios.tracking import TrackingConfig
 
     for config in (GpsFusionConfig, TrackingConfig, CollisionFreeConfig,
                    PayloadTransportConfig):
@@ -142,11 +146,11 @@ def test_every_scenario_taking_an_estimator_accepts_every_registered_one():
 def test_a_new_estimator_is_one_class_and_one_entry():
     """Registered (as BUILD.md shows), it is a config choice and flies in a
     diagram."""
-    from blocks.estimators import measurement_noise
-    from diagrams.tracking import TrackingDiagramConfig, build_tracking
-    from systems.estimators.ekf import ExtendedKalmanFilter
-    from systems.estimators.fusion_model import FusionModel
-    from systems.references import ReferenceConfig
+    from uavlab.blocks.estimators import measurement_noise
+    from uavlab.diagrams.tracking import TrackingDiagramConfig, build_tracking
+    from uavlab.systems.estimators.ekf import ExtendedKalmanFilter
+    from uavlab.systems.estimators.fusion_model import FusionModel
+    from uavlab.systems.references import ReferenceConfig
 
     class GpsTrustingEkf(ExtendedKalmanFilter):
         """The EKF taking the position source's white noise as its std."""
@@ -174,7 +178,7 @@ def test_a_new_estimator_is_one_class_and_one_entry():
 
 
 def test_an_unknown_estimator_in_a_config_lists_the_registered_ones():
-    from scenarios.tracking import TrackingConfig
+    from uavlab.scenarios.tracking import TrackingConfig
     from uavlab.config import ConfigError, load_config
 
     with pytest.raises(ConfigError) as e:

@@ -12,25 +12,25 @@ from pydrake.systems.primitives import (
 )
 from pydrake.systems.sensors import ImageRgba8U
 
-from blocks.camera_rig import add_drone_camera, drone_state_facing
-from blocks.face import (
+from uavlab.blocks.camera_rig import add_drone_camera, drone_state_facing
+from uavlab.blocks.face import (
     add_altitude_rate_estimators,
     add_face_tracking,
     face_tracker_params,
     frames_read_every,
     set_point_circle,
 )
-from systems.estimators.lowpass import ChebyshevParams
-from systems.estimators.luenberger import LuenbergerParams
-from systems.plants.walker import (
+from uavlab.systems.estimators.lowpass import ChebyshevParams
+from uavlab.systems.estimators.luenberger import LuenbergerParams
+from uavlab.systems.plants.walker import (
     WalkerParams,
     add_room_renderer,
     add_walker,
     face_position,
 )
-from systems.sensors.cameras import FORWARD_CAMERA
-from systems.validation import ConfigError
-from systems.vision.face_detection import FaceDetectionParams
+from uavlab.systems.sensors.cameras import FORWARD_CAMERA
+from uavlab.systems.validation import ConfigError
+from uavlab.systems.vision.face_detection import FaceDetectionParams
 
 SIGNALS = {"detections", "detection_count", "searched_roi", "face_circle",
            "predicted_circle", "tracker_state", "tracker_status",
@@ -127,7 +127,7 @@ def test_detection_seed_follows_the_run_seed(run_seed, instance, expected):
     face = add_face_tracking(b, _image_port(b), camera=FORWARD_CAMERA,
                              detection=FaceDetectionParams(seed=7),
                              run_seed=run_seed, instance=instance)
-    # 1000 run_seed + 100 instance + stream id (blocks.seeding); the
+    # 1000 run_seed + 100 instance + stream id (uavlab.blocks.seeding); the
     # detector runs on the seeded parameters.
     assert face.params["detection"].seed == expected
     assert face.system("detector")._params.seed == expected

@@ -1,10 +1,10 @@
-"""The one seeding rule of `blocks.seeding`."""
+"""The one seeding rule of `uavlab.blocks.seeding`."""
 
 import pytest
 
-from blocks.seeding import seeded, stream_seed
-from systems.sensors.gps import GpsParams
-from systems.sensors.imu import ImuParams
+from uavlab.blocks.seeding import seeded, stream_seed
+from uavlab.systems.sensors.gps import GpsParams
+from uavlab.systems.sensors.imu import ImuParams
 
 
 def test_run_seed_zero_keeps_the_stream_ids():

@@ -5,9 +5,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from blocks.sensors import add_gps, add_inertial_sensors, add_motion_capture
-from systems.estimators.contract import INPUTS
-from systems.sensors.altimeter import BarometerParams
+from uavlab.blocks.sensors import (
+    add_gps,
+    add_inertial_sensors,
+    add_motion_capture,
+)
+from uavlab.systems.estimators.contract import INPUTS
+from uavlab.systems.sensors.altimeter import BarometerParams
 
 STATE = np.array([1.0, 2.0, 1.5, 0, 0, 0.3, 0.2, 0, 0, 0, 0, 0])
 

@@ -6,17 +6,17 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import ConstantVectorSource
 
-from blocks.sensors import InertialSensorsConfig
-from blocks.vehicles import (
+from uavlab.blocks.sensors import InertialSensorsConfig
+from uavlab.blocks.vehicles import (
     ArDroneConfig,
     OutdoorQuadrotorConfig,
     add_ardrone,
     add_outdoor_quadrotor,
     outdoor_sliding_mode,
 )
-from blocks.wiring import Builder, CompositionError
-from systems.plants.wind import WindParams
+from uavlab.blocks.wiring import Builder, CompositionError
 from uavlab.config import ConfigError, load_config
+from uavlab.systems.plants.wind import WindParams
 
 
 def _hover(run_seed=0, sensors=None, config=OutdoorQuadrotorConfig()):
@@ -89,7 +89,7 @@ def test_the_section_checks_its_field():
 
 
 def test_outdoor_sliding_mode_is_the_gps_fusion_default():
-    from scenarios.gps_fusion import GpsFusionConfig
+    from uavlab.scenarios.gps_fusion import GpsFusionConfig
 
     p = outdoor_sliding_mode()
     assert p.vertical == "external" and p.twisting.k2 == (3.0, 3.0, 3.0)
@@ -108,7 +108,7 @@ def test_one_name_from_the_yaml_key_to_the_system(scenario, fields):
     import dataclasses
     import importlib
 
-    module = importlib.import_module(f"scenarios.{scenario}")
+    module = importlib.import_module(f"uavlab.scenarios.{scenario}")
     config = module.SCENARIO.config_type()
     keys = {f.name for f in dataclasses.fields(config)}
     built = module.SCENARIO.build(config, None)

@@ -1,4 +1,4 @@
-"""blocks.visual: the visual localization block's signals and sizes, its
+"""uavlab.blocks.visual: the visual localization block's signals and sizes, its
 seeding from the run seed, and a fusion filter on its position fix."""
 
 import math
@@ -10,9 +10,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from blocks.estimators import RigidBody, add_fusion_estimator
-from blocks.sensors import add_inertial_sensors
-from blocks.visual import (
+from uavlab.blocks.estimators import RigidBody, add_fusion_estimator
+from uavlab.blocks.sensors import add_inertial_sensors
+from uavlab.blocks.visual import (
     ForwardCameraParams,
     RoomParams,
     VisualLocalizationParams,
@@ -20,10 +20,10 @@ from blocks.visual import (
     add_visual_localization,
     visual_position_noise,
 )
-from systems.estimators.contract import OUTPUTS, contract_problems
-from systems.plants.drone_geometry import add_drone_geometry
-from systems.sensors.gps import GpsNoise
-from systems.validation import ConfigError
+from uavlab.systems.estimators.contract import OUTPUTS, contract_problems
+from uavlab.systems.plants.drone_geometry import add_drone_geometry
+from uavlab.systems.sensors.gps import GpsNoise
+from uavlab.systems.validation import ConfigError
 
 X0 = np.array([0.0, 0.0, 1.0, 0, 0, math.pi / 2, 0, 0, 0, 0, 0, 0])
 
@@ -109,7 +109,7 @@ def test_fusion_filter_on_the_visual_position_fix():
     on the inertial block, the AR.Drone's thrust and the visual EKF's
     position fix. The map initialises (the drone sways on its autopilot's
     small commands), the fix becomes valid and the EKF follows the truth."""
-    from systems.plants.ardrone import ArDrone, ArDroneParams
+    from uavlab.systems.plants.ardrone import ArDrone, ArDroneParams
 
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("ardrone", ArDrone(ArDroneParams(), X0))

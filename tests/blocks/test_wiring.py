@@ -8,12 +8,16 @@ import numpy as np
 import pytest
 from pydrake.systems.primitives import ConstantVectorSource
 
-from blocks.fusion import FusionConfig, apply_fusion_estimators
-from blocks.estimators import RigidBody
-from blocks.sensors import InertialSensorsConfig, MocapConfig, apply_motion_capture
-from blocks.vehicles import ArDroneConfig, add_ardrone
-from blocks.wiring import Builder, CompositionError, require_signals
 from uavlab import cli
+from uavlab.blocks.estimators import RigidBody
+from uavlab.blocks.fusion import FusionConfig, apply_fusion_estimators
+from uavlab.blocks.sensors import (
+    InertialSensorsConfig,
+    MocapConfig,
+    apply_motion_capture,
+)
+from uavlab.blocks.vehicles import ArDroneConfig, add_ardrone
+from uavlab.blocks.wiring import Builder, CompositionError, require_signals
 from uavlab.config import ConfigError
 
 
@@ -88,8 +92,8 @@ def test_require_signals_accepts_a_mapping():
 SCENARIO_FILE = """
 from dataclasses import dataclass
 import numpy as np
-from blocks.vehicles import ArDroneConfig, add_ardrone
-from blocks.wiring import Builder
+from uavlab.blocks.vehicles import ArDroneConfig, add_ardrone
+from uavlab.blocks.wiring import Builder
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 
@@ -125,7 +129,7 @@ def test_through_the_runner_one_line_exit_2_and_no_folder(tmp_path, capsys):
 
 
 PLAIN_BUILDER_FILE = SCENARIO_FILE.replace(
-    "from blocks.wiring import Builder",
+    "from uavlab.blocks.wiring import Builder",
     "from pydrake.systems.framework import DiagramBuilder as Builder")
 
 

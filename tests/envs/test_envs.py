@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import envs  # noqa: F401 - registers
-from envs.base import command_limits, normalise_command
-from envs.tracking import TrackingEnv
-from systems.plants.ardrone import ArDroneParams
+import uavlab.envs  # noqa: F401 - registers
+from uavlab.envs.base import command_limits, normalise_command
+from uavlab.envs.tracking import TrackingEnv
+from uavlab.systems.plants.ardrone import ArDroneParams
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "examples"))
@@ -84,7 +84,7 @@ def test_a_recorded_episode_is_replayed_exactly():
     tolerance only allows another BLAS's last bits in the estimator. The
     recording's EKF started from the 0.5 m prior (the default then;
     `FusionParams` now defaults to 0.05 m)."""
-    from systems.estimators.fusion_system import FusionParams
+    from uavlab.systems.estimators.fusion_system import FusionParams
 
     data = np.load(ROOT / "tests" / "envs" / "data"
                    / "tracking_seed0_episode.npz")

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-import scenarios.collision_free as dut
-from scenarios.collision_free.config import world_of
+import uavlab.scenarios.collision_free as dut
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import default_config_path, run_scenario
+from uavlab.scenarios.collision_free.config import world_of
 
 
 def test_yaml_defaults_equal_the_dataclass():
@@ -269,7 +269,7 @@ def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
     the governed pace the config is refused, naming the field (true
     feedback, the repulsion and the approach limit off so that only the
     weave moves the drone off the path, 10 s)."""
-    from systems.references import make_reference
+    from uavlab.systems.references import make_reference
 
     config = load_config(dut.CollisionFreeConfig, None, [
         "world.layout=cluttered", "yaw.mode=travel", "weave.amplitude=0.12",
@@ -298,9 +298,9 @@ def test_cluttered_weave_flies_across_the_path_heading_on_it(tmp_path):
 
 
 def test_planner_wired_only_with_free_space_on_the_slam_map():
-    from blocks.wiring import CompositionError
-    from diagrams.collision_free import planned
-    from systems.planning.local_planner import LocalPlannerParams
+    from uavlab.blocks.wiring import CompositionError
+    from uavlab.diagrams.collision_free import planned
+    from uavlab.systems.planning.local_planner import LocalPlannerParams
 
     on = dict(planner=LocalPlannerParams(), governed=False, weaving=False,
               avoidance_mode="3d", map_source="map", approach_limit=True,

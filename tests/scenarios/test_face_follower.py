@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-import scenarios.face_follower as dut
+import uavlab.scenarios.face_follower as dut
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import resolve_config, run_scenario
 
-YAML = "scenarios/configs/face-follower.yaml"
+YAML = "uavlab/scenarios/configs/face-follower.yaml"
 
 
 def test_short_run_writes_logs_metrics_and_plots(tmp_path):
@@ -78,7 +78,7 @@ def test_chi_init_is_the_set_point_circle():
 
 
 def test_seed_reaches_every_noise_source():
-    """Optic flow, ultrasonic and detector follow --seed (blocks.seeding);
+    """Optic flow, ultrasonic and detector follow --seed (uavlab.blocks.seeding);
     at seed 0 they keep their stream ids."""
     for seed in (0, 3):
         h = dut.build(dut.FaceFollowerConfig(seed=seed)).handles
@@ -96,9 +96,9 @@ def test_no_scenario_import_and_no_cycle():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    for path in ("scenarios/face_follower.py", "blocks/face_figures.py",
-                 "diagrams/face_follower.py", "blocks/face.py",
-                 "blocks/camera_rig.py"):
+    for path in ("uavlab/scenarios/face_follower.py", "uavlab/blocks/face_figures.py",
+                 "uavlab/diagrams/face_follower.py", "uavlab/blocks/face.py",
+                 "uavlab/blocks/camera_rig.py"):
         modules = set()
         for node in ast.walk(ast.parse((root / path).read_text())):
             if isinstance(node, ast.ImportFrom) and node.module:
@@ -111,7 +111,7 @@ def test_no_scenario_import_and_no_cycle():
 
 
 def test_min_duration_is_the_walkers_programme_and_the_seed_matters():
-    from scenarios.face_follower import SCENARIO, FaceFollowerConfig
+    from uavlab.scenarios.face_follower import SCENARIO, FaceFollowerConfig
 
     c = FaceFollowerConfig()
     assert SCENARIO.phases_duration(c) == pytest.approx(c.walker.duration)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-import scenarios.formation as dut
+import uavlab.scenarios.formation as dut
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import run_scenario
 
-YAML = "scenarios/configs/formation.yaml"
+YAML = "uavlab/scenarios/configs/formation.yaml"
 
 
 def test_short_run_keeps_the_chain(tmp_path):

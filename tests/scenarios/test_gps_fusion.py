@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-import scenarios.gps_fusion as dut
+import uavlab.scenarios.gps_fusion as dut
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import default_config_path, run_scenario
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-import scenarios.haptic_teleop as dut
+import uavlab.scenarios.haptic_teleop as dut
 from uavlab.cli import main as cli_main
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import default_config_path, load_log, run_scenario
@@ -79,8 +79,8 @@ def test_feedback_prevents_the_crash_that_happens_without_it(tmp_path):
     # The attempt windows start when the pilot went (the jittered starts
     # of `pilot_variability`, seen within two log periods), not when the
     # script says (up to ~0.3 s apart).
-    from blocks.seeding import seeded
-    from systems.operators.pilot import pilot_variability
+    from uavlab.blocks.seeding import seeded
+    from uavlab.systems.operators.pilot import pilot_variability
 
     config = dut.HapticTeleopConfig()
     went = pilot_variability(seeded(config.pilot, config.seed)).starts
@@ -129,8 +129,8 @@ def test_other_intents_and_walls_stay_clear(tmp_path):
 def test_live_mode_flies_from_browser_keys_without_a_browser():
     from pydrake.geometry import Meshcat
 
-    from systems.operators.control_panel import inputs_of
-    from systems.operators.meshcat_handle import FORCE_READOUT
+    from uavlab.systems.operators.control_panel import inputs_of
+    from uavlab.systems.operators.meshcat_handle import FORCE_READOUT
 
     meshcat = Meshcat()  # a Meshcat of one's own: the live systems' panel
     config = load_config(dut.HapticTeleopConfig, None, ["wall.face_x=1.5"])

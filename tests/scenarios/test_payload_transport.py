@@ -4,9 +4,9 @@ comparisons, config errors."""
 import numpy as np
 import pytest
 
-from scenarios.payload_transport import PayloadTransportConfig
 from uavlab.config import ConfigError, load_config
 from uavlab.runner import load_log, run_scenario
+from uavlab.scenarios.payload_transport import PayloadTransportConfig
 
 # The first corner: 6 s hold, 2 s transfer, then the hold at the corner.
 SHORT = 15.0
@@ -97,7 +97,7 @@ def test_bad_config_names_the_field(key, value, field):
 def test_replay_draws_the_rod_from_drone_to_load():
     from pydrake.math import RollPitchYaw
 
-    from scenarios.payload_transport import rod_poses
+    from uavlab.scenarios.payload_transport import rod_poses
 
     drone = np.array([[0.0, 0.0, 1.0], [1.0, 2.0, 0.8]])
     d = np.array([[0.0, 0.0, -0.4], [0.1, -0.2, -0.3]])
@@ -111,7 +111,7 @@ def test_replay_draws_the_rod_from_drone_to_load():
 
 
 def test_replay_has_the_drone_rod_and_payload(tmp_path):
-    from scenarios.payload_transport import replay
+    from uavlab.scenarios.payload_transport import replay
     from uavlab.replay import Replay
 
     r = _run(tmp_path, "rep", [], duration=2.0)
@@ -176,7 +176,7 @@ def test_flexible_cable_short_run(tmp_path):
                                log["payload_position/position"], atol=1e-9)
     assert (tmp_path / "flex" / "plots" / "fig6_8_swing.png").exists()
     from uavlab.replay import Replay
-    from scenarios import payload_transport as dut
+    from uavlab.scenarios import payload_transport as dut
 
     rep = Replay()
     dut.replay(load_config(PayloadTransportConfig, None, [

@@ -1,4 +1,4 @@
-"""systems.native: builds a C kernel once into the cache (keyed by its
+"""uavlab.systems.native: builds a C kernel once into the cache (keyed by its
 source), loads it, binds buffers; without a compiler it returns None."""
 
 import ctypes
@@ -6,7 +6,7 @@ import ctypes
 import numpy as np
 import pytest
 
-from systems import native
+from uavlab.systems import native
 
 SOURCE = "void twice(const double *x, double *y, int n) {\n" \
          "  for (int i = 0; i < n; i++) y[i] = 2.0 * x[i];\n}\n"

@@ -1,8 +1,8 @@
-"""systems.state: the two 12-state orders and the reference, named once."""
+"""uavlab.systems.state: the two 12-state orders and the reference, named once."""
 
 import numpy as np
 
-from systems import state as dut
+from uavlab.systems import state as dut
 
 
 def test_the_orders_convert_both_ways():
@@ -30,7 +30,11 @@ def test_the_scalar_names_lie_in_their_blocks():
 
 
 def test_the_logs_use_the_same_layout():
-    from blocks.logs import ESTIMATE_SIGNALS, REFERENCE_SIGNALS, STATE_SIGNALS
+    from uavlab.blocks.logs import (
+        ESTIMATE_SIGNALS,
+        REFERENCE_SIGNALS,
+        STATE_SIGNALS,
+    )
 
     assert STATE_SIGNALS == {"position": dut.POSITION, "rpy": dut.RPY,
                              "velocity": dut.VELOCITY,

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from systems.vectors import row_norm
+from uavlab.systems.vectors import row_norm
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 3, 7, 8, 9, 100, 5000])

@@ -46,7 +46,7 @@ def test_run_short_tracking(tmp_path):
 
 
 def test_module_entry_point_is_the_same_run(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "scenarios.tracking",
+    r = subprocess.run([sys.executable, "-m", "uavlab.scenarios.tracking",
                         "--duration", "1", "--out", str(tmp_path),
                         "--no-replay", "--no-plots", "--quiet"],
                        capture_output=True, text=True, timeout=300)

@@ -101,7 +101,7 @@ def test_require_positive_and_nonnegative_name_the_first_bad_field():
 
 def test_inf_only_where_a_field_documents_it():
     from uavlab.config import ConfigError
-    from systems.sensors.imu import ImuParams
+    from uavlab.systems.sensors.imu import ImuParams
     from uavlab.config import load_config
 
     c = load_config(ImuParams, overrides=["gyro_bias_tau_s=.inf"])

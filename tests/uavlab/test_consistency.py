@@ -153,9 +153,12 @@ def _pf_log(preset, steps=1500, seed=0):
     """Hover at 50 Hz, the PF on IMU + flow (0.1 m/s) + white GPS (1 m at
     5 Hz): the truth is a random walk in velocity matching the filter's
     process model; logged as the estimator contract."""
-    from systems.estimators import particle_filter as pfm
-    from systems.estimators.fusion_model import FusionModel
-    from systems.estimators.fusion_system import FusionParams, Measurements
+    from uavlab.systems.estimators import particle_filter as pfm
+    from uavlab.systems.estimators.fusion_model import FusionModel
+    from uavlab.systems.estimators.fusion_system import (
+        FusionParams,
+        Measurements,
+    )
 
     fusion = FusionParams(rate_hz=50.0, initial_position_std=0.1,
                           initial_velocity_std=0.1)

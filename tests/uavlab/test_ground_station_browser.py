@@ -90,7 +90,7 @@ def _wait(predicate, timeout: float, what: str, step: float = 0.1):
     raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
 
 
-def _live_run(out: Path, module: str = "scenarios.tracking",
+def _live_run(out: Path, module: str = "uavlab.scenarios.tracking",
               args=("--duration", str(SIM_SECONDS))):
     env = dict(os.environ, UAVLAB_GROUND_STATION_WAIT="90",
                PYTHONUNBUFFERED="1")
@@ -229,7 +229,7 @@ def test_gps_fusion_live_map_shows_the_three_tracks_updating(tmp_path):
     from selenium.webdriver.common.by import By
 
     out = tmp_path / "run"
-    proc, url, output = _live_run(out, "scenarios.gps_fusion",
+    proc, url, output = _live_run(out, "uavlab.scenarios.gps_fusion",
                                   ("--set", f"duration={GPS_SECONDS}"))
     driver = None
     try:

@@ -12,15 +12,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from scenarios._gps_fusion_station import TunableSlidingMode
-from scenarios._tracking_station import (
-    TRACKING_GAINS,
-    add_tracking_ground_station,
-)
-from systems.controllers.pd import PDGains
-from systems.operators.control_panel import ControlPanel, inputs_of
-from systems.plants.ardrone import ArDrone
-from systems.references import Hold, ReferenceSource
 from uavlab.config import ConfigError
 from uavlab.ground_station import live_capable, live_meshcat
 from uavlab.live.adapters import CommandSwitch, ControlLaw, TunableLaw
@@ -41,6 +32,15 @@ from uavlab.live.view import VIEW_ASPECT, VIEW_FOV_DEG, fit_camera
 from uavlab.recording import SignalRecorder
 from uavlab.runner import load_log, run_scenario
 from uavlab.scenario import BuiltRun, Scenario
+from uavlab.scenarios._gps_fusion_station import TunableSlidingMode
+from uavlab.scenarios._tracking_station import (
+    TRACKING_GAINS,
+    add_tracking_ground_station,
+)
+from uavlab.systems.controllers.pd import PDGains
+from uavlab.systems.operators.control_panel import ControlPanel, inputs_of
+from uavlab.systems.plants.ardrone import ArDrone
+from uavlab.systems.references import Hold, ReferenceSource
 
 PERIOD = 0.01
 
@@ -344,7 +344,7 @@ def test_live_run_logs_the_change_in_the_run_folder(meshcat, tmp_path):
 def test_live_tracking_run_logs_a_gain_change(meshcat, tmp_path):
     import dataclasses
 
-    from scenarios.tracking import SCENARIO
+    from uavlab.scenarios.tracking import SCENARIO
 
     @live_capable
     def build(config, session):
@@ -608,7 +608,7 @@ def test_page_gamepad_reaches_the_pilot_and_the_live_log(meshcat):
 def test_page_gamepad_moves_the_haptic_hand_point(meshcat):
     """haptic-teleop's handle reads the page's gamepad too; a run that
     reads none refuses it."""
-    from systems.operators.meshcat_handle import (
+    from uavlab.systems.operators.meshcat_handle import (
         MeshcatHandle,
         MeshcatHandleParams,
     )
@@ -648,7 +648,7 @@ def test_gps_ground_station_tunes_lands_and_maps(meshcat):
     grounds the flown reference, the map gets every track in degrees."""
     import json
 
-    from scenarios import gps_fusion
+    from uavlab.scenarios import gps_fusion
     from uavlab.config import load_config
     from uavlab.geo import GeoOrigin
     from uavlab.scenario import Session
@@ -722,7 +722,7 @@ def test_haptic_live_flies_from_the_page_keys_not_meshcats(meshcat):
     """haptic-teleop in live mode with the live Meshcat: the handle keys
     clicked on the page push the drone toward the wall; the same clicks
     sent as Meshcat's own button messages reach nothing."""
-    import scenarios.haptic_teleop as haptic
+    import uavlab.scenarios.haptic_teleop as haptic
     from uavlab import ground_station as gs
     from uavlab.config import load_config
     from uavlab.scenario import Session
@@ -737,7 +737,7 @@ def test_haptic_live_flies_from_the_page_keys_not_meshcats(meshcat):
     for _ in range(4):  # a foreign page's clicks: nothing
         meshcat._InjectWebsocketMessage(msgpack.packb(
             {"type": "button", "name": "handle forward (W)"}))
-    from systems.operators.meshcat_handle import MeshcatHandle
+    from uavlab.systems.operators.meshcat_handle import MeshcatHandle
 
     handle, = [s for s in built.diagram.GetSystems()
                if isinstance(s, MeshcatHandle)]

@@ -1,7 +1,7 @@
 """A live station only its user can drive (issue 24, items 6 and 8).
 
 - **a real ``--live`` run** (`test_live_run_refuses_other_pages`):
-  ``python -m scenarios.tracking --live`` as a subprocess; its page server
+  ``python -m uavlab.scenarios.tracking --live`` as a subprocess; its page server
   and Meshcat listen on 127.0.0.1 only; a cross-site ``text/plain`` POST,
   a foreign ``Host``, requests without or with a wrong token, an
   out-of-range gamepad index, a ``true`` for a gain, a negative, missing,
@@ -125,7 +125,7 @@ def _start_live(out: Path, seconds: float):
     env = dict(os.environ, UAVLAB_GROUND_STATION_WAIT="120",
                PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "scenarios.tracking", "--live", "--quiet",
+        [sys.executable, "-m", "uavlab.scenarios.tracking", "--live", "--quiet",
          "--no-plots", "--no-replay", "--duration", str(seconds),
          "--out", str(out)],
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -371,7 +371,7 @@ def _reached(page) -> tuple[list, object]:
 
 def _hand_over(pad) -> None:
     """What `StationRelay` does with a drained gamepad state."""
-    from systems.operators.control_panel import ControlPanel
+    from uavlab.systems.operators.control_panel import ControlPanel
 
     ControlPanel().SetGamepad(pad.get("index"), pad.get("axes", ()),
                               pad.get("button_values", ()))

@@ -1,4 +1,4 @@
-"""Scenarios from outside ``scenarios/``: ``uavlab run FILE.py``,
+"""Scenarios from outside ``uavlab/scenarios/``: ``uavlab run FILE.py``,
 ``module:ATTR``, ``uavlab sweep`` on them, and bad specs (one line, exit 2)."""
 
 import json
@@ -28,7 +28,7 @@ def assert_valid_svg(path: Path) -> None:
 
 def test_run_file_from_another_folder_writes_every_output(tmp_path):
     """A subprocess started elsewhere: the file is found by its path, its
-    defaults come from its dataclass (it has no scenarios/configs YAML)."""
+    defaults come from its dataclass (it has no uavlab/scenarios/configs YAML)."""
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "uavlab.cli", "run",
                         str(EXAMPLE), "--duration", "1.5", "--out", str(out),

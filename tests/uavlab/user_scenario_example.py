@@ -1,4 +1,4 @@
-"""A scenario written outside ``scenarios/``: the AR.Drone on a circle.
+"""A scenario written outside ``uavlab/scenarios/``: the AR.Drone on a circle.
 
 Only public pieces: a `ReferenceSource`, the `ArDrone` and the
 `PDPositionController`, wired here, plus the framework's recorder. Run it
@@ -13,12 +13,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.controllers.pd import PDGains, PDPositionController
-from systems.plants.ardrone import ArDrone
-from systems.references import ReferenceConfig, ReferenceSource, make_reference
 from uavlab.recording import SignalRecorder
 from uavlab.scenario import BuiltRun, Scenario
 from uavlab.simulate import truth_check
+from uavlab.systems.controllers.pd import PDGains, PDPositionController
+from uavlab.systems.plants.ardrone import ArDrone
+from uavlab.systems.references import (
+    ReferenceConfig,
+    ReferenceSource,
+    make_reference,
+)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ when ``session.live`` is true:
 - `uavlab.live.page_plots`: the page's position, tracking-error and
   attitude plots.
 
-A scenario's own station sits beside it: `scenarios._tracking_station`
-(``tracking``), `scenarios._gps_fusion_station` (``gps-fusion``),
-`scenarios._haptic_teleop_station` (``haptic-teleop``).
+A scenario's own station sits beside it: `uavlab.scenarios._tracking_station`
+(``tracking``), `uavlab.scenarios._gps_fusion_station` (``gps-fusion``),
+`uavlab.scenarios._haptic_teleop_station` (``haptic-teleop``).
 """

@@ -35,8 +35,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from systems.operators.control_panel import inputs_of
 from uavlab.config import ConfigError
+from uavlab.systems.operators.control_panel import inputs_of
 
 
 @dataclass(frozen=True)
@@ -101,7 +101,7 @@ class LiveButton:
 @dataclass(frozen=True)
 class PilotParams:
     """Manual piloting limits: a full stick is the AR.Drone's limit
-    (`systems.plants.ardrone.ArDroneParams`, the ROS driver's defaults).
+    (`uavlab.systems.plants.ardrone.ArDroneParams`, the ROS driver's defaults).
 
     max_tilt: roll/pitch command at full stick [rad] (0.21 rad, 12 deg).
     max_climb_rate: climb command at full stick [m/s] (0.7).

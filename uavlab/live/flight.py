@@ -12,7 +12,6 @@ from typing import Sequence
 
 from pydrake.systems.framework import LeafSystem
 
-from systems.operators.meshcat_drawing import LiveDrone
 from uavlab.live.adapters import CommandSwitch, LiveReference
 from uavlab.live.controls import (
     PILOT_GAMEPAD_DOC,
@@ -23,6 +22,7 @@ from uavlab.live.controls import (
     PilotParams,
     register_live_parameters,
 )
+from uavlab.systems.operators.meshcat_drawing import LiveDrone
 
 
 @dataclass

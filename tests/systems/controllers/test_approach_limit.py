@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 
-import systems.controllers.approach_limit as dut
+import uavlab.systems.controllers.approach_limit as dut
 
 P = dut.ApproachLimitParams()
 

@@ -7,8 +7,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.controllers import attitude as dut
-from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
+from uavlab.systems.controllers import attitude as dut
+from uavlab.systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
 
 P = QuadrotorParams()
 G = dut.AttitudeGains()
@@ -123,7 +123,7 @@ def test_ports():
 
 
 def test_nan_check_finds_nans_only():
-    from systems.controllers.attitude import _has_nan
+    from uavlab.systems.controllers.attitude import _has_nan
 
     inf = float("inf")
     assert not _has_nan([0.0, 1.0, -2.0])

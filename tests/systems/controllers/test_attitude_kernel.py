@@ -11,15 +11,15 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from systems import native
-from systems.controllers.attitude import (
+from uavlab.systems import native
+from uavlab.systems.controllers.attitude import (
     KERNEL,
     AttitudeAltitudeController,
     AttitudeGains,
     attitude_altitude_pd,
     gains_array,
 )
-from systems.plants.quadrotor import QuadrotorParams
+from uavlab.systems.plants.quadrotor import QuadrotorParams
 
 LIB = native.load(KERNEL)
 

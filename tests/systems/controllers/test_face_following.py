@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-import systems.controllers.face_following as dut
+import uavlab.systems.controllers.face_following as dut
 
 P = dut.FaceFollowingParams()
 

@@ -9,9 +9,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from systems.controllers import flight_modes as dut
-from systems.controllers.attitude import AttitudeAltitudeController
-from systems.plants.quadrotor import QuadrotorPlant
+from uavlab.systems.controllers import flight_modes as dut
+from uavlab.systems.controllers.attitude import AttitudeAltitudeController
+from uavlab.systems.plants.quadrotor import QuadrotorPlant
 
 PARAMS = dut.FlightModeParams(
     takeoff_time=1.0, land_time=10.0, hover_altitude=1.5

@@ -7,11 +7,11 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from systems.controllers.face_following import (
+from uavlab.systems.controllers.face_following import (
     FaceFollowingParams,
     face_following_command,
 )
-from systems.controllers.formation import (
+from uavlab.systems.controllers.formation import (
     FormationSeparations,
     FormationSlot,
     SeparationRepulsion,
@@ -24,8 +24,8 @@ from systems.controllers.formation import (
     slot_relative_position,
     tree_positions,
 )
-from systems.sensors.cameras import FORWARD_CAMERA
-from systems.validation import ConfigError
+from uavlab.systems.sensors.cameras import FORWARD_CAMERA
+from uavlab.systems.validation import ConfigError
 
 P_BF = (-0.25, 0.0, 0.0)
 
@@ -207,7 +207,7 @@ def _neighbour_offsets_before(positions, valid, k):
 
 
 def _separation_vector_before(neighbours, valid, params):
-    from systems.controllers.potential_field import repulsion_vector
+    from uavlab.systems.controllers.potential_field import repulsion_vector
 
     f = np.zeros(3)
     for s, v in zip(np.asarray(neighbours, float).reshape(-1, 3), valid):
@@ -231,7 +231,7 @@ def _slot_before(relative_position, face_valid, params):
 
 
 def test_kernels_give_the_bits_of_their_reference_formulas():
-    from systems.controllers.formation import separation_vector
+    from uavlab.systems.controllers.formation import separation_vector
 
     rng = np.random.default_rng(7)
     repulsion = SeparationRepulsionParams()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-import systems.controllers.haptic as dut
+import uavlab.systems.controllers.haptic as dut
 from uavlab.config import ConfigError
 
 PARAMS = dut.HapticTeleopParams()
@@ -140,7 +140,7 @@ def test_pushing_the_handle_flies_the_ardrone_that_way(handle, axis, sign):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from systems.plants.ardrone import ArDrone
+    from uavlab.systems.plants.ardrone import ArDrone
 
     builder = DiagramBuilder()
     start = [0.0] * 12

@@ -8,9 +8,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import systems.controllers.ida_pbc as dut
-from systems.controllers.payload_baseline import PayloadBaselineController
-from systems.plants.cable_payload import (
+import uavlab.systems.controllers.ida_pbc as dut
+from uavlab.systems.controllers.payload_baseline import (
+    PayloadBaselineController,
+)
+from uavlab.systems.plants.cable_payload import (
     AddCablePayloadQuadrotor,
     CablePayloadParams,
 )

@@ -7,9 +7,13 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from systems.controllers import pd as dut
-from systems.plants.ardrone import ArDrone, ArDroneModel
-from systems.references import ReferenceConfig, ReferenceSource, make_reference
+from uavlab.systems.controllers import pd as dut
+from uavlab.systems.plants.ardrone import ArDrone, ArDroneModel
+from uavlab.systems.references import (
+    ReferenceConfig,
+    ReferenceSource,
+    make_reference,
+)
 
 G = dut.PDGains()
 

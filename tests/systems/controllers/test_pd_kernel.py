@@ -7,8 +7,8 @@ import ctypes
 import numpy as np
 import pytest
 
-from systems import native
-from systems.controllers.pd import (
+from uavlab.systems import native
+from uavlab.systems.controllers.pd import (
     KERNEL,
     PDGains,
     PDPositionController,

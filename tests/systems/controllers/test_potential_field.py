@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-import systems.controllers.potential_field as dut
+import uavlab.systems.controllers.potential_field as dut
 
 
 def test_zero_beyond_safe_distance_and_continuous_at_it():

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from systems.controllers import sliding_mode as dut
-from systems.sensors.kinematics import rotation_matrix
 from uavlab.config import ConfigError
+from uavlab.systems.controllers import sliding_mode as dut
+from uavlab.systems.sensors.kinematics import rotation_matrix
 
 M, G = 1.38, 9.81
 

@@ -12,8 +12,8 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from systems import native
-from systems.controllers.sliding_mode import (
+from uavlab.systems import native
+from uavlab.systems.controllers.sliding_mode import (
     KERNEL,
     SlidingModeController,
     SlidingModeParams,

@@ -9,8 +9,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import systems.controllers.swing_free_3d as dut
-from systems.plants.cable_payload import (
+import uavlab.systems.controllers.swing_free_3d as dut
+from uavlab.systems.plants.cable_payload import (
     AddCablePayloadQuadrotor,
     CablePayloadParams,
 )

@@ -2,10 +2,10 @@
 the quadrotor's constants, the sensors' measurement noise, and a drone
 hovering at 3 m as fixed filter inputs."""
 
-from systems.estimators.fusion_model import FusionModel, MeasurementNoise
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
+from uavlab.systems.estimators.fusion_model import FusionModel, MeasurementNoise
+from uavlab.systems.sensors.altimeter import BarometerParams, UltrasonicParams
+from uavlab.systems.sensors.imu import ImuParams
+from uavlab.systems.sensors.optic_flow import OpticFlowParams
 
 MASS, G, J = 1.38, 9.81, (0.016, 0.016, 0.03)
 GPS_STD = (5.0, 5.0, 8.0)  # [m]

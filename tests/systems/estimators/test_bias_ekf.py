@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.estimators import bias_ekf as dut
-from systems.estimators.ekf import ExtendedKalmanFilter
-from systems.estimators.fusion_system import FusionParams
-from systems.sensors.gps import GpsNoise
+from uavlab.systems.estimators import bias_ekf as dut
+from uavlab.systems.estimators.ekf import ExtendedKalmanFilter
+from uavlab.systems.estimators.fusion_system import FusionParams
+from uavlab.systems.sensors.gps import GpsNoise
 from tests.systems.estimators.fusion_helpers import (
     MASS,
     G,
@@ -107,6 +107,6 @@ def test_own_process_noise_overrides_the_shared_one():
 
 
 def test_negative_process_noise_is_a_config_error():
-    from systems.validation import ConfigError
+    from uavlab.systems.validation import ConfigError
     with pytest.raises(ConfigError, match="position_noise_std"):
         dut.BiasEkfParams(position_noise_std=-0.01)

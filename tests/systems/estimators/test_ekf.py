@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.estimators import ekf as dut
-from systems.estimators.fusion_system import FusionParams, Measurements
+from uavlab.systems.estimators import ekf as dut
+from uavlab.systems.estimators.fusion_system import FusionParams, Measurements
 from tests.systems.estimators.fusion_helpers import (
     MASS,
     G,

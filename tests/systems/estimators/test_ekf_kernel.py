@@ -14,9 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from systems.estimators import ekf as dut
-from systems.estimators.fusion_model import BLOCK_SIZE, FusionModel
-from systems.estimators.fusion_system import Measurements
+from uavlab.systems.estimators import ekf as dut
+from uavlab.systems.estimators.fusion_model import BLOCK_SIZE, FusionModel
+from uavlab.systems.estimators.fusion_system import Measurements
 
 RTOL = 1e-12
 NAMES = ("rpy", "rates", "flow", "range", "baro", "gps")
@@ -161,7 +161,7 @@ def test_disabled_native_is_the_reference():
 def test_a_model_past_the_kernels_fixed_sizes_runs_the_reference():
     from types import SimpleNamespace
 
-    from systems.estimators.ekf import KERNEL_MAX_STATES, EkfCore
+    from uavlab.systems.estimators.ekf import KERNEL_MAX_STATES, EkfCore
 
     n = KERNEL_MAX_STATES + 1
     core = EkfCore(SimpleNamespace(n=n), np.ones(n))

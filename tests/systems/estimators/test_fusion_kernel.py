@@ -15,19 +15,19 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from blocks.estimators import RigidBody, estimator_names, \
+from uavlab.blocks.estimators import RigidBody, estimator_names, \
     make_fusion_estimator
-from blocks.sensors import add_gps, add_inertial_sensors
-from systems import native
-from systems.estimators.ekf import BLOCK_CODE
-from systems.estimators.fusion_system import (
+from uavlab.blocks.sensors import add_gps, add_inertial_sensors
+from uavlab.systems import native
+from uavlab.systems.estimators.ekf import BLOCK_CODE
+from uavlab.systems.estimators.fusion_system import (
     KERNEL,
     READINGS_OPTIONAL,
     SENSOR_READINGS,
     FusionParams,
 )
-from systems.estimators.particle_filter import ParticleFilterParams
-from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
+from uavlab.systems.estimators.particle_filter import ParticleFilterParams
+from uavlab.systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
 
 LIB = native.load(KERNEL)
 X0 = np.array([0.0, 0.0, 2.0] + [0.0] * 9)
@@ -84,7 +84,7 @@ def _random_case(f, rng):
         f.GetInputPort(name).FixValue(ctx, v)
         fixed[name] = v
     if "thrust_torque" in fixed and rng.random() < 0.5:
-        # the muxed copy of the same inputs (blocks.estimators): a missing
+        # the muxed copy of the same inputs (uavlab.blocks.estimators): a missing
         # optional source reads NaN, its flag 0
         f.GetInputPort("sensor_readings").FixValue(ctx, np.concatenate(
             [fixed.get(n, np.full(size, np.nan))

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from systems.estimators import fusion_model as dut
+from uavlab.systems.estimators import fusion_model as dut
 
 BLOCKS = ("rpy", "rates", "flow", "range", "baro", "gps")
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from systems.estimators import ekf as dut
-from systems.estimators.fusion_model import BLOCK_SIZE, FusionModel
-from systems.estimators.fusion_system import FusionParams, Measurements
+from uavlab.systems.estimators import ekf as dut
+from uavlab.systems.estimators.fusion_model import BLOCK_SIZE, FusionModel
+from uavlab.systems.estimators.fusion_system import FusionParams, Measurements
 
 BLOCKS = ("rpy", "rates", "flow", "baro", "gps")
 
@@ -81,8 +81,8 @@ def test_pseudo_fix_is_not_gated():
 def test_gate_setting():
     assert FusionParams().gate_sigma == 0.0  # "profile" unresolved: off
     assert FusionParams(gps_gate="always").gate_sigma == 5.0
-    from blocks.fusion import FusionConfig, resolved_fusion
-    from blocks.sensors import SensorsConfig
+    from uavlab.blocks.fusion import FusionConfig, resolved_fusion
+    from uavlab.blocks.sensors import SensorsConfig
 
     assert resolved_fusion(FusionConfig()).gps_gate == "never"
     assert resolved_fusion(FusionConfig(
@@ -93,7 +93,7 @@ def test_gate_setting():
 
 
 def test_pf_test_ratio_is_the_cloud_moment_nis():
-    from systems.estimators import particle_filter as pfm
+    from uavlab.systems.estimators import particle_filter as pfm
 
     model = FusionModel(1.38, 9.81, (0.016, 0.016, 0.03), 0.01)
     params = pfm.ParticleFilterParams(particles=200)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-import systems.estimators.kalman as dut
+import uavlab.systems.estimators.kalman as dut
 
 PARAMS = dut.FaceTrackerParams()
 MATRICES = dut.model_matrices(PARAMS)

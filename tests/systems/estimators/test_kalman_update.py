@@ -4,7 +4,7 @@ well posed, a symmetric positive semi-definite P where it is not."""
 import numpy as np
 import pytest
 
-from systems.estimators.kalman_update import (
+from uavlab.systems.estimators.kalman_update import (
     joseph_update,
     solve_spd,
     textbook_update,
@@ -83,7 +83,7 @@ def test_every_filter_calls_the_one_kernel():
     (explicit inverse, bit-identical SLAM logs) and agrees to round-off."""
     from types import SimpleNamespace
 
-    from systems.estimators import fusion_model, kalman, visual_ekf
+    from uavlab.systems.estimators import fusion_model, kalman, visual_ekf
 
     rng = np.random.default_rng(3)
     x, P = rng.standard_normal(6), _spd(rng, 6)

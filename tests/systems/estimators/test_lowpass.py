@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-import systems.estimators.lowpass as dut
+import uavlab.systems.estimators.lowpass as dut
 
 
 def test_design_has_order_4_and_cutoff_8hz():

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-import systems.estimators.luenberger as dut
+import uavlab.systems.estimators.luenberger as dut
 
 
 def test_default_gains_eigenvalues_inside_unit_circle():

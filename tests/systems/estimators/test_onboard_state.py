@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 
-from systems.estimators.onboard_state import OnboardState, onboard_state
+from uavlab.systems.estimators.onboard_state import OnboardState, onboard_state
 
 
 def test_attitude_from_the_imu_position_from_the_estimate():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.estimators import particle_filter as dut
-from systems.estimators.fusion_system import FusionParams, Measurements
+from uavlab.systems.estimators import particle_filter as dut
+from uavlab.systems.estimators.fusion_system import FusionParams, Measurements
 from tests.systems.estimators.fusion_helpers import (
     G,
     fix_hover_inputs,
@@ -174,7 +174,7 @@ def _hover_flow_run(params, steps=1500, seed=1):
     """Hover at 50 Hz on IMU attitude + optic flow only (position
     unobservable: pure dead reckoning); the position std at the end and the
     Kalman filter's for the same linear model."""
-    from systems.estimators.fusion_model import FusionModel
+    from uavlab.systems.estimators.fusion_model import FusionModel
     fusion = FusionParams(rate_hz=50.0)
     m = FusionModel(1.38, G, (0.016, 0.016, 0.03), fusion.period)
     pf = dut.make_core(m, fusion.process_noise_std(), params)
@@ -245,8 +245,8 @@ def test_regularisation_keeps_mean_and_covariance_through_resampling():
 def test_gps_bias_pf_separates_a_constant_gps_offset():
     """A hover with a 4 m GPS offset: the bias PF reads it as bias and
     stays at the take-off point, its std covering its error."""
-    from systems.sensors.gps import GpsNoise
-    from systems.estimators.fusion_model import FusionModel
+    from uavlab.systems.sensors.gps import GpsNoise
+    from uavlab.systems.estimators.fusion_model import FusionModel
     fusion = FusionParams(rate_hz=50.0, initial_position_std=0.05)
     m = FusionModel(1.38, G, (0.016, 0.016, 0.03), fusion.period)
     gps = GpsNoise(total_std=(4.0, 4.0, 8.0), white_std=(0.4, 0.4, 0.9),
@@ -281,7 +281,7 @@ def test_gps_bias_pf_separates_a_constant_gps_offset():
 
 
 def test_gps_bias_pf_adapter_outputs_nis_and_bias():
-    from systems.sensors.gps import GpsNoise
+    from uavlab.systems.sensors.gps import GpsNoise
     gps = GpsNoise(total_std=(4.0, 4.0, 8.0), white_std=(0.4, 0.4, 0.9),
                    bias_std=(4.0, 4.0, 8.0), bias_tau_s=60.0)
     x0 = np.zeros(12)
@@ -302,11 +302,11 @@ def test_gps_bias_pf_adapter_outputs_nis_and_bias():
 def test_pf_bias_is_built_by_name_and_keeps_the_contract():
     from pydrake.systems.framework import DiagramBuilder
 
-    from blocks.estimators import RigidBody, estimator_names, \
+    from uavlab.blocks.estimators import RigidBody, estimator_names, \
         make_fusion_estimator
-    from blocks.sensors import add_gps, add_inertial_sensors
-    from systems.estimators.contract import contract_problems
-    from systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
+    from uavlab.blocks.sensors import add_gps, add_inertial_sensors
+    from uavlab.systems.estimators.contract import contract_problems
+    from uavlab.systems.plants.quadrotor import QuadrotorParams, QuadrotorPlant
 
     x0 = np.array([0.0, 0.0, 2.0] + [0.0] * 9)
     b = DiagramBuilder()
@@ -349,7 +349,7 @@ def test_honest_pf_vertical_acceleration_noise_is_its_own():
     """The honest PF's vertical-velocity noise is ``vertical_accel_noise_std``
     (None: the horizontal ``accel_noise_std``); negative values are
     rejected; the literal preset ignores both."""
-    from systems.validation import ConfigError
+    from uavlab.systems.validation import ConfigError
 
     fusion = FusionParams(rate_hz=50.0)
     s = math.sqrt(fusion.period)

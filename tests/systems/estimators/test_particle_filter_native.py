@@ -17,10 +17,10 @@ import math
 import numpy as np
 import pytest
 
-from systems import native
-from systems.estimators import particle_filter as dut
-from systems.estimators.fusion_system import FusionParams, Measurements
-from systems.sensors.gps import GpsNoise
+from uavlab.systems import native
+from uavlab.systems.estimators import particle_filter as dut
+from uavlab.systems.estimators.fusion_system import FusionParams, Measurements
+from uavlab.systems.sensors.gps import GpsNoise
 from tests.systems.estimators.fusion_helpers import model
 
 RTOL = 1e-12

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from systems.estimators import scale_estimator as dut
+from uavlab.systems.estimators import scale_estimator as dut
 
 
 def pairs(rng, n, scale, sigma_x, sigma_y, length=0.4):

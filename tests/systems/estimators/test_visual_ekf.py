@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from systems.estimators import visual_ekf as dut
-from systems.sensors.kinematics import rotation_matrix, wrap_angle
+from uavlab.systems.estimators import visual_ekf as dut
+from uavlab.systems.sensors.kinematics import rotation_matrix, wrap_angle
 
 RATE = 60.0
 LAMBDA = 2.7  # true metres per map unit
@@ -269,9 +269,9 @@ def test_end_to_end_slam_on_synthetic_views_with_sensor_models():
     from pydrake.systems.primitives import VectorLogSink
     from pydrake.systems.sensors import ImageRgba8U
 
-    from blocks.sensors import add_inertial_sensors
-    from blocks.visual import add_visual_estimator
-    from systems.sensors.cameras import CameraParams
+    from uavlab.blocks.sensors import add_inertial_sensors
+    from uavlab.blocks.visual import add_visual_estimator
+    from uavlab.systems.sensors.cameras import CameraParams
     from tests.systems.vision import synthetic_views as sv
 
     camera = CameraParams(name="test", width=640, height=360,

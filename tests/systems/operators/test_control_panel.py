@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.geometry import Meshcat
 
-from systems.operators.control_panel import (
+from uavlab.systems.operators.control_panel import (
     ControlPanel,
     attach_panel,
     inputs_of,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-import systems.operators.haptic_device as dut
+import uavlab.systems.operators.haptic_device as dut
 from uavlab.config import ConfigError
 
 

@@ -3,8 +3,8 @@ import pytest
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-import systems.operators.meshcat_handle as dut
-from systems.operators.control_panel import inputs_of
+import uavlab.systems.operators.meshcat_handle as dut
+from uavlab.systems.operators.control_panel import inputs_of
 
 
 @pytest.fixture(scope="module")

@@ -6,10 +6,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import systems.operators.pilot as dut
-from systems.controllers.haptic import HapticTeleoperation
-from systems.operators.haptic_device import FalconParams, NovintFalcon
+import uavlab.systems.operators.pilot as dut
 from uavlab.config import ConfigError
+from uavlab.systems.controllers.haptic import HapticTeleoperation
+from uavlab.systems.operators.haptic_device import FalconParams, NovintFalcon
 
 HOLD = (dut.IntentSegment(0.0, (0.0, 0.0, 1.0), 0.5),)
 # the thesis's scripted pilot, without the seeded variability

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import systems.planning.local_planner as dut
-from systems.planning.polyline import arc_lengths, point_at, project
-from systems.vision.free_space import VoxelGrid
+import uavlab.systems.planning.local_planner as dut
+from uavlab.systems.planning.polyline import arc_lengths, point_at, project
+from uavlab.systems.vision.free_space import VoxelGrid
 
 GRID = VoxelGrid.from_bounds([0.0, 0.0, 0.0], [4.0, 4.0, 1.5], 0.1)
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import systems.planning.voxel_search as dut
-from systems.vision.free_space import VoxelGrid
+import uavlab.systems.planning.voxel_search as dut
+from uavlab.systems.vision.free_space import VoxelGrid
 
 GRID = VoxelGrid.from_bounds([0.0, 0.0, 0.0], [4.0, 4.0, 1.5], 0.1)
 

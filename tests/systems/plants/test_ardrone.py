@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.plants import ardrone as dut
+from uavlab.systems.plants import ardrone as dut
 
 P = dut.ArDroneParams()
 HOVER = [0.0] * 12

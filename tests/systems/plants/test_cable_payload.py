@@ -8,7 +8,7 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import systems.plants.cable_payload as dut
+import uavlab.systems.plants.cable_payload as dut
 from uavlab.config import ConfigError
 
 PARAMS = dut.CablePayloadParams()

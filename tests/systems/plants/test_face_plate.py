@@ -9,21 +9,21 @@ from pydrake.geometry import SceneGraph
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from blocks.camera_rig import add_drone_camera
-from systems.plants.drone_geometry import add_drone_geometry
-from systems.plants.face_plate import (
+from uavlab.blocks.camera_rig import add_drone_camera
+from uavlab.systems.plants.drone_geometry import add_drone_geometry
+from uavlab.systems.plants.face_plate import (
     FacePlateParams,
     add_face_plate,
     face_plate_position,
 )
-from systems.plants.walker import add_room_renderer
-from systems.sensors.cameras import FORWARD_CAMERA
-from systems.validation import ConfigError
-from systems.vision.face_detection import (
+from uavlab.systems.plants.walker import add_room_renderer
+from uavlab.systems.sensors.cameras import FORWARD_CAMERA
+from uavlab.systems.validation import ConfigError
+from uavlab.systems.vision.face_detection import (
     FaceDetectionParams,
     detect_full_frame,
 )
-from systems.vision.relative_position import (
+from uavlab.systems.vision.relative_position import (
     RelativePositionParams,
     relative_position,
 )

@@ -10,7 +10,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from systems.plants import quadrotor as dut
+from uavlab.systems.plants import quadrotor as dut
 
 FREE = dut.QuadrotorParams(ground=False)
 

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems import native
-from systems.plants.ardrone import (
+from uavlab.systems import native
+from uavlab.systems.plants.ardrone import (
     ArDrone,
     ArDroneModel,
     ArDroneParams,
     autopilot_array,
     clip_command,
 )
-from systems.plants.quadrotor import (
+from uavlab.systems.plants.quadrotor import (
     KERNELS,
     QuadrotorParams,
     QuadrotorPlant,

@@ -5,7 +5,7 @@ import numpy as np
 from pydrake.geometry import Box, RenderLabel, Rgba
 from pydrake.math import RigidTransform
 
-from systems.plants import visuals as dut
+from uavlab.systems.plants import visuals as dut
 
 
 def test_coloured_instance_has_both_roles():

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-import systems.plants.walker as dut
+import uavlab.systems.plants.walker as dut
 from uavlab.config import ConfigError
 
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from systems.plants.wall_contact import (
+from uavlab.systems.plants.wall_contact import (
     WallContact,
     WallContactParams,
     wall_contact_force,
 )
-from systems.sensors.wall_distance import FrontalWall
-from systems.validation import ConfigError
+from uavlab.systems.sensors.wall_distance import FrontalWall
+from uavlab.systems.validation import ConfigError
 
 WALL = FrontalWall(face_x=2.0)
 P = WallContactParams(hull_radius=0.25, stiffness=200.0, damping=4.0)

@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from systems.plants import wind as dut
+from uavlab.systems.plants import wind as dut
 
 
 def forces(params, n):

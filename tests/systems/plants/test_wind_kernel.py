@@ -6,8 +6,8 @@ it."""
 import numpy as np
 import pytest
 
-from systems import native
-from systems.plants.wind import (
+from uavlab.systems import native
+from uavlab.systems.plants.wind import (
     KERNEL,
     GustyWind,
     GustyWindModel,

@@ -11,9 +11,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import systems.plants.world as dut
-from systems.plants.drone_geometry import add_drone_geometry
-from systems.sensors.cameras import (
+import uavlab.systems.plants.world as dut
+from uavlab.systems.plants.drone_geometry import add_drone_geometry
+from uavlab.systems.sensors.cameras import (
     FORWARD_CAMERA,
     add_color_camera,
     image_to_array,
@@ -133,9 +133,9 @@ def test_wall_layout_is_the_room_alone():
 
 
 def test_lemniscate_room_path_matches_the_reference():
-    """The collision-free lemniscate (systems.references) seen in the room
+    """The collision-free lemniscate (uavlab.systems.references) seen in the room
     frame: x along the wall direction, y left."""
-    from systems.references import Lemniscate
+    from uavlab.systems.references import Lemniscate
 
     for rotation in (0.0, 0.7):
         ref = Lemniscate(center=(1.0, -2.0), rotation=rotation)

@@ -3,12 +3,12 @@ import math
 import numpy as np
 import pytest
 
-from systems.references.follow import (
+from uavlab.systems.references.follow import (
     FollowParams,
     FollowReference,
     follow_reference,
 )
-from systems.validation import ConfigError
+from uavlab.systems.validation import ConfigError
 
 
 def _leader(yaw=0.0, yaw_rate=0.0):

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-import systems.references.governor as dut
-from systems.references import Lemniscate, TimeShifted
-from systems.validation import ConfigError
+import uavlab.systems.references.governor as dut
+from uavlab.systems.references import Lemniscate, TimeShifted
+from uavlab.systems.validation import ConfigError
 
 
 def test_factors():

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-import systems.references.heading as dut
-from systems.references import Lemniscate, ReferenceSource
-from systems.validation import ConfigError
+import uavlab.systems.references.heading as dut
+from uavlab.systems.references import Lemniscate, ReferenceSource
+from uavlab.systems.validation import ConfigError
 
 
 def test_target_is_the_heading_of_the_velocity_ahead():

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-import systems.references as dut
+import uavlab.systems.references as dut
 from uavlab.config import ConfigError, load_config
 
 CONFIGS = {

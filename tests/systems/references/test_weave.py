@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from systems.references import Hold, Lemniscate
-from systems.references.weave import Weave, WeaveParams
-from systems.validation import ConfigError
+from uavlab.systems.references import Hold, Lemniscate
+from uavlab.systems.references.weave import Weave, WeaveParams
+from uavlab.systems.validation import ConfigError
 
 LEM = Lemniscate(size=3.0, period=20.0, ramp_time=3.0)
 

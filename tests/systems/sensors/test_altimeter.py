@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.sensors import altimeter as dut
 from uavlab.config import ConfigError
+from uavlab.systems.sensors import altimeter as dut
 
 
 def run(system, x, duration):

@@ -17,8 +17,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-import systems.sensors.cameras as dut
-from systems.plants.drone_geometry import add_drone_geometry
+import uavlab.systems.sensors.cameras as dut
+from uavlab.systems.plants.drone_geometry import add_drone_geometry
 
 
 def test_fov_from_diagonal_matches_spec():
@@ -97,7 +97,7 @@ def _render_marker(cam, state, p_W_marker, color_only=False,
 def test_rendered_marker_lands_on_pinhole_projection(cam, color_only):
     state = np.zeros(12)
     state[:6] = [0.3, -0.2, 1.5, 0.05, -0.08, 0.4]  # tilted, yawed drone
-    from systems.plants.drone_geometry import pose_from_state
+    from uavlab.systems.plants.drone_geometry import pose_from_state
 
     X_WB = pose_from_state(state)
     # A point 2.5 m ahead along the optical axis, offset in the image.
@@ -147,7 +147,7 @@ def test_snapshots_written_with_keypoints(tmp_path):
 def test_drone_geometry_pose_follows_state():
     from pydrake.geometry import SceneGraph as SG
 
-    from systems.plants.drone_geometry import (
+    from uavlab.systems.plants.drone_geometry import (
         DroneGeometrySystem,
         pose_from_state,
     )
@@ -248,7 +248,7 @@ def test_windowed_camera_renders_the_full_frame_pixels_of_its_window():
 
 
 def pose_from_state_for_test(state):
-    from systems.plants.drone_geometry import pose_from_state
+    from uavlab.systems.plants.drone_geometry import pose_from_state
 
     return pose_from_state(state)
 
@@ -268,7 +268,11 @@ def test_color_camera_reading_every_other_frame_renders_those_frames():
     """With read_every=2 the image held between frames 2k and 2k+2 is frame
     2k's, pixel for pixel the one a camera rendering every frame holds
     then; frame 2k+1 is never rendered (the walker has moved by then)."""
-    from systems.plants.walker import WalkerParams, add_walker, face_position
+    from uavlab.systems.plants.walker import (
+        WalkerParams,
+        add_walker,
+        face_position,
+    )
 
     walker = WalkerParams(pause=0.0, speed=2.0)
     state = np.zeros(12)

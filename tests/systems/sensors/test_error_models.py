@@ -12,8 +12,11 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.sensors import altimeter, gps, imu, optic_flow
-from systems.sensors.noise import CounterNoise, markov_dropout_probabilities
+from uavlab.systems.sensors import altimeter, gps, imu, optic_flow
+from uavlab.systems.sensors.noise import (
+    CounterNoise,
+    markov_dropout_probabilities,
+)
 
 # --- helpers -----------------------------------------------------------
 

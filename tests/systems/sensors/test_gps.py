@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.sensors import gps as dut
 from uavlab.config import ConfigError
+from uavlab.systems.sensors import gps as dut
 
 
 def synthetic_error(params, n):

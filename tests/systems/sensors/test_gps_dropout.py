@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from systems.sensors import gps_dropout as dut
 from uavlab.config import ConfigError
+from uavlab.systems.sensors import gps_dropout as dut
 
 
 def eval_at(system, context, t):

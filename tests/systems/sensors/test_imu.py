@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from systems.sensors import imu as dut
-from systems.sensors import kinematics
 from uavlab.config import ConfigError
+from uavlab.systems.sensors import imu as dut
+from uavlab.systems.sensors import kinematics
 
 
 def sample(system, x, duration, ports):

@@ -8,8 +8,8 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from systems import native
-from systems.sensors.imu import (
+from uavlab.systems import native
+from uavlab.systems.sensors.imu import (
     KERNEL,
     Imu,
     ImuModel,

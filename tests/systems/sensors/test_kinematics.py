@@ -1,6 +1,6 @@
 import numpy as np
 
-from systems.sensors.kinematics import rotation_columns, rotation_matrix
+from uavlab.systems.sensors.kinematics import rotation_columns, rotation_matrix
 
 
 def test_rotation_columns_are_the_rotation_matrix_columns_bit_for_bit():

@@ -9,8 +9,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Sine, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from systems.sensors import mocap as dut
 from uavlab.config import ConfigError
+from uavlab.systems.sensors import mocap as dut
 
 PORTS = ("position", "rpy", "valid")
 

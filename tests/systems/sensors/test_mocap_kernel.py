@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from systems import native
-from systems.sensors.mocap import (
+from uavlab.systems import native
+from uavlab.systems.sensors.mocap import (
     _SLOT,
     KERNEL,
     Mocap,

@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from systems.sensors import optic_flow as dut
+from uavlab.systems.sensors import optic_flow as dut
 
 
 def test_rate_and_body_frame_velocity():
@@ -43,8 +43,8 @@ def test_plain_float_flow_gives_the_bits_of_the_matrix_product():
     states (the same sums as this machine's matmul, left to right)."""
     import numpy as np
 
-    from systems.sensors.kinematics import rotation_matrix
-    from systems.sensors.optic_flow import (
+    from uavlab.systems.sensors.kinematics import rotation_matrix
+    from uavlab.systems.sensors.optic_flow import (
         OpticFlowParams,
         optic_flow_measurement,
     )

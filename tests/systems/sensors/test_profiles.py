@@ -5,13 +5,13 @@ import dataclasses
 
 import pytest
 
-from systems.sensors import profiles as dut
-from systems.sensors.altimeter import BarometerParams, UltrasonicParams
-from systems.sensors.gps import GpsParams
-from systems.sensors.gps_dropout import GpsDropoutParams
-from systems.sensors.imu import ImuParams
-from systems.sensors.optic_flow import OpticFlowParams
 from uavlab.config import ConfigError
+from uavlab.systems.sensors import profiles as dut
+from uavlab.systems.sensors.altimeter import BarometerParams, UltrasonicParams
+from uavlab.systems.sensors.gps import GpsParams
+from uavlab.systems.sensors.gps_dropout import GpsDropoutParams
+from uavlab.systems.sensors.imu import ImuParams
+from uavlab.systems.sensors.optic_flow import OpticFlowParams
 
 
 def test_defaults_are_the_thesis_models():

@@ -11,15 +11,18 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from blocks.seeding import seeded
-from systems.operators.haptic_device import FalconParams, quantize
-from systems.sensors.altimeter import UltrasonicParams, ultrasonic_reading
-from systems.sensors.gps import GlitchModel, GpsErrorModel, GpsParams
-from systems.sensors.imu import ImuModel, ImuParams
-from systems.sensors.mocap import MocapModel, MocapParams
-from systems.sensors.noise import gauss_markov_coefficients
-from systems.sensors.optic_flow import OpticFlowModel, OpticFlowParams
-from systems.sensors.profiles import profile_params
+from uavlab.blocks.seeding import seeded
+from uavlab.systems.operators.haptic_device import FalconParams, quantize
+from uavlab.systems.sensors.altimeter import (
+    UltrasonicParams,
+    ultrasonic_reading,
+)
+from uavlab.systems.sensors.gps import GlitchModel, GpsErrorModel, GpsParams
+from uavlab.systems.sensors.imu import ImuModel, ImuParams
+from uavlab.systems.sensors.mocap import MocapModel, MocapParams
+from uavlab.systems.sensors.noise import gauss_markov_coefficients
+from uavlab.systems.sensors.optic_flow import OpticFlowModel, OpticFlowParams
+from uavlab.systems.sensors.profiles import profile_params
 
 
 def _simulate_gm(a, s, n, seed):
@@ -126,7 +129,7 @@ def test_gps_system_logs_injected_glitches():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from systems.sensors.gps import Gps
+    from uavlab.systems.sensors.gps import Gps
 
     b = DiagramBuilder()
     gps = b.AddSystem(Gps(GpsParams(glitch_rate_hz=0.5, seed=5)))
@@ -234,7 +237,7 @@ def test_mocap_jitter_fraction_and_profile():
 
 
 def test_falcon_encoder_noise():
-    from systems.operators.haptic_device import NovintFalcon
+    from uavlab.systems.operators.haptic_device import NovintFalcon
 
     dev = NovintFalcon(FalconParams())
     quiet = dev.CreateDefaultContext()

@@ -3,7 +3,7 @@ import math
 import pytest
 from pydrake.systems.analysis import Simulator
 
-import systems.sensors.wall_distance as dut
+import uavlab.systems.sensors.wall_distance as dut
 from uavlab.config import ConfigError
 
 WALL = dut.FrontalWall(face_x=2.5, center_y=0.0, width=4.0, height=2.5)

@@ -15,7 +15,7 @@ import numpy as np
 
 # Camera-in-body rotation of the forward camera: optical axis along body +x,
 # image-up along body +z (FORWARD_CAMERA.rpy_BC = (-pi/2, 0, -pi/2),
-# systems/sensors/cameras.py).
+# uavlab/systems/sensors/cameras.py).
 R_BC_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 

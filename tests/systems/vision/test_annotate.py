@@ -1,6 +1,6 @@
 import numpy as np
 
-import systems.vision.annotate as dut
+import uavlab.systems.vision.annotate as dut
 
 
 def test_detections_dotted_red_and_track_solid_yellow():

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from systems.vision import bundle_adjustment as dut
+from uavlab.systems.vision import bundle_adjustment as dut
 
 K = np.array([[560.0, 0, 320], [0, 560.0, 180], [0, 0, 1]])
 

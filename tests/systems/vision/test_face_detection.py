@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-import systems.vision.face_detection as dut
+import uavlab.systems.vision.face_detection as dut
 from uavlab.config import ConfigError
 
 F_PX = 354.6  # forward camera focal length
@@ -12,8 +12,8 @@ D_F = 0.16  # the walker's face box
 def frames():
     """Rendered frames of the walker's face 1, 2 and 3 m away (drone level,
     face centred), and one looking away from every face."""
-    from blocks.camera_rig import build_camera_rig, drone_state_facing
-    from systems.plants.walker import WalkerParams, face_position
+    from uavlab.blocks.camera_rig import build_camera_rig, drone_state_facing
+    from uavlab.systems.plants.walker import WalkerParams, face_position
 
     rig = build_camera_rig()
     face = face_position(0.0, WalkerParams())

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from systems.validation import ConfigError
+from uavlab.systems.validation import ConfigError
 from fractions import Fraction
 
-from systems.vision.features import (
+from uavlab.systems.vision.features import (
     OrbExtractor,
     OrbParams,
     _strongest_first,

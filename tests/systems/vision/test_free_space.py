@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 
-import systems.controllers.approach_limit as approach
-import systems.vision.free_space as dut
+import uavlab.systems.controllers.approach_limit as approach
+import uavlab.systems.vision.free_space as dut
 
 GRID = dut.VoxelGrid.from_bounds([-1.0, -2.0, 0.0], [4.0, 2.0, 2.0], 0.1)
 CAMERA = np.array([0.0, 0.0, 1.0])
@@ -232,7 +232,7 @@ def test_mark_observed_is_the_camera_frustum():
 
 
 def test_system_splits_observed_from_never_observed_unknown_space():
-    from systems.sensors.cameras import FORWARD_CAMERA
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA
 
     system = dut.FreeSpaceMap(dut.FreeSpaceParams(voxel=0.1),
                               [-1.0, -2.0, 0.0], [4.0, 2.0, 2.0],
@@ -290,7 +290,7 @@ def test_kernels_equal_their_references_on_random_views(seed):
     references' voxels exactly."""
     from pydrake.math import RollPitchYaw
 
-    from systems.sensors.cameras import FORWARD_CAMERA
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA
 
     rng = np.random.default_rng(seed)
     K = FORWARD_CAMERA.intrinsic_matrix()

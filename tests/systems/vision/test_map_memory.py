@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from systems.validation import ConfigError
-from systems.vision import map_memory as dut
+from uavlab.systems.validation import ConfigError
+from uavlab.systems.vision import map_memory as dut
 
 
 def test_voxel_thin_keeps_one_point_per_cube_in_order():

@@ -4,8 +4,8 @@ import copy
 import numpy as np
 import pytest
 
-from systems.vision import monocular_slam as dut
-from systems.vision.features import (
+from uavlab.systems.vision import monocular_slam as dut
+from uavlab.systems.vision.features import (
     FeatureFrame,
     hamming,
     match_by_projection,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 
-import systems.vision.obstacle_distance as dut
+import uavlab.systems.vision.obstacle_distance as dut
 
 
 def _wall(x_face, n=200, seed=0, lateral=4.0):
@@ -113,7 +113,7 @@ def _state(p=(0.0, 0.0, 1.0), rpy=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0)):
 
 
 def test_forward_camera_fields_of_view():
-    from systems.sensors.cameras import FORWARD_CAMERA as cam
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA as cam
 
     assert dut.FORWARD_VFOV == pytest.approx(cam.fov_y)
     hfov = 2 * math.atan(math.tan(cam.fov_y / 2) * cam.width / cam.height)

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-import systems.vision.relative_position as dut
+import uavlab.systems.vision.relative_position as dut
 
 
 def test_inverts_the_pinhole_projection_of_known_points():
@@ -63,7 +63,7 @@ def test_bad_params_are_rejected():
 
 
 def test_true_relative_position_in_the_thesis_axes():
-    from systems.sensors.cameras import FORWARD_CAMERA
+    from uavlab.systems.sensors.cameras import FORWARD_CAMERA
 
     for period in (None, 0.1):
         system = dut.TrueRelativePosition(FORWARD_CAMERA, period=period)
