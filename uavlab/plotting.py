@@ -97,9 +97,10 @@ def figure(rows: int = 1, cols: int = 1, *, size=(8.0, 4.5), **kwargs):
 
 def save(fig, folder, name: str) -> Path:
     """Writes `fig` as ``folder/name.png`` and closes it (also a pyplot
-    figure). Laid out once, at the resolution it is drawn at, and drawn
-    once: the tight layout is applied and then removed, so that `savefig`
-    does not draw a second time for a layout engine. Inside `claiming`,
+    figure). Laid out at the resolution it is drawn at, and drawn once:
+    the tight layout is applied (two passes, so that every label is
+    inside the figure) and then removed, so that `savefig` does not draw
+    a second time for a layout engine. Inside `claiming`,
     only when no other process has created the file."""
     path = Path(folder) / f"{name}.png"
     if fig is ELSEWHERE:
@@ -107,6 +108,10 @@ def save(fig, folder, name: str) -> Path:
     try:
         with open(path, "xb" if _claims is not None else "wb") as file:
             fig.set_dpi(DPI)
+            # twice: the first pass resizes the axes, which can change
+            # their ticks (more fit) and so the width of their labels; the
+            # second lays those out (Fig. 4-8's z-rate label was cut)
+            fig.tight_layout()
             fig.tight_layout()
             fig.set_layout_engine(None)  # no placeholder engine: one draw
             fig.savefig(file, dpi=DPI, format="png")
