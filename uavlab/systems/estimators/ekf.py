@@ -33,11 +33,11 @@ import numpy as np
 
 from uavlab.systems import native
 from uavlab.systems.estimators.fusion_model import (
-    BLOCK_SIZE,
     FusionModel,
     MeasurementNoise,
     ekf_predict,
     ekf_update,
+    without_block,
     yaw_rows,
 )
 from uavlab.systems.estimators.fusion_system import (
@@ -163,11 +163,7 @@ class EkfCore:
         c = math.cos(chi[6]) * math.cos(chi[7])
         if 0.0 < chi[2] <= self._range_reach * c and c >= self._range_cos:
             return meas
-        i = meas.blocks.index("range")
-        row = sum(BLOCK_SIZE[b] for b in meas.blocks[:i])
-        keep = np.r_[0:row, row + 1:len(meas.z)]
-        return Measurements(meas.blocks[:i] + meas.blocks[i + 1:],
-                            meas.z[keep], meas.std[keep], meas.pseudo_fix)
+        return without_block(meas, "range")
 
     def predict(self, chi, P, thrust, gamma):
         return ekf_predict(chi, P, self.model, thrust, gamma, self.Q)

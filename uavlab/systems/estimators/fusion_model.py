@@ -364,6 +364,23 @@ class FusionModel:
         return np.concatenate(cols, axis=1)
 
 
+def block_rows(blocks, name: str) -> slice:
+    """The rows of block ``name`` in a measurement stacked from
+    ``blocks`` (in order, `BLOCK_SIZE` rows each)."""
+    row = sum(BLOCK_SIZE[b] for b in blocks[:blocks.index(name)])
+    return slice(row, row + BLOCK_SIZE[name])
+
+
+def without_block(meas, name: str):
+    """``meas`` (blocks, z, std, pseudo_fix) with block ``name`` left
+    out."""
+    rows = block_rows(meas.blocks, name)
+    keep = np.r_[0:rows.start, rows.stop:len(meas.z)]
+    i = meas.blocks.index(name)
+    return type(meas)(meas.blocks[:i] + meas.blocks[i + 1:], meas.z[keep],
+                      meas.std[keep], meas.pseudo_fix)
+
+
 def yaw_rows(blocks) -> list[int]:
     """Rows of the stacked measurement holding the yaw (wrapped residual)."""
     rows, row = [], 0

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from uavlab.systems.estimators.fusion_model import BLOCK_SIZE
+from uavlab.systems.estimators.fusion_model import block_rows, without_block
 
 MAX_REJECTED_IN_A_ROW = 5
 
@@ -50,18 +50,12 @@ def gps_rows(meas) -> slice | None:
     when the GPS block is the (3.15) pseudo-fix)."""
     if "gps" not in meas.blocks or meas.pseudo_fix:
         return None
-    i = meas.blocks.index("gps")
-    row = sum(BLOCK_SIZE[b] for b in meas.blocks[:i])
-    return slice(row, row + 3)
+    return block_rows(meas.blocks, "gps")
 
 
 def without_gps(meas):
     """``meas`` with its GPS block left out."""
-    rows = gps_rows(meas)
-    keep = np.r_[0:rows.start, rows.stop:len(meas.z)]
-    i = meas.blocks.index("gps")
-    return type(meas)(meas.blocks[:i] + meas.blocks[i + 1:], meas.z[keep],
-                      meas.std[keep], meas.pseudo_fix)
+    return without_block(meas, "gps")
 
 
 def gate_may_reject(state, index) -> bool:

@@ -85,6 +85,7 @@ from uavlab.systems.estimators.fusion_model import (
     THESIS_FROM_PLANT,
     FusionModel,
     MeasurementNoise,
+    block_rows,
     effective_sample_size,
     systematic_resample,
     to_thesis_order,
@@ -399,8 +400,7 @@ class ParticleFilterCore:
         r /= meas.std * self.params.likelihood_inflation
         if self.params.gps_likelihood == "student_t" and \
                 "gps" in meas.blocks:
-            g0 = sum(BLOCK_SIZE[b] for b in
-                     meas.blocks[:meas.blocks.index("gps")])
+            g0 = block_rows(meas.blocks, "gps").start
             gps = r[:, g0:g0 + 3]
             nu = self.params.student_dof
             ll_gps = -0.5 * (nu + 1.0) * np.log1p(gps * gps / nu).sum(axis=1)
@@ -419,7 +419,7 @@ class ParticleFilterCore:
         zp = self.model.h_batch(X, blocks, attitude)
         extra = np.zeros(len(z))
         if self.gps_bias and "gps" in blocks:
-            g0 = sum(BLOCK_SIZE[b] for b in blocks[:blocks.index("gps")])
+            g0 = block_rows(blocks, "gps").start
             zp[:, g0:g0 + 3] += X[:, 12:15]
             extra[g0:g0 + 3] = w @ X[:, 15:18]
         zbar = w @ zp
@@ -461,8 +461,7 @@ class ParticleFilterCore:
         place). Returns (log-likelihood, the other blocks)."""
         if "gps" not in meas.blocks:
             return np.zeros(len(X)), meas
-        g0 = sum(BLOCK_SIZE[b] for b in meas.blocks[:meas.blocks.index(
-            "gps")])
+        g0 = block_rows(meas.blocks, "gps").start
         z = meas.z[g0:g0 + 3]
         R = (meas.std[g0:g0 + 3] * self.params.likelihood_inflation) ** 2
         y = z - X[:, 0:3] - X[:, 12:15]
@@ -596,7 +595,7 @@ def real_blocks(meas: Measurements):
     """(blocks, z, std) without the (3.15) pseudo-fix."""
     if not getattr(meas, "pseudo_fix", False) or "gps" not in meas.blocks:
         return meas.blocks, meas.z, meas.std
-    g0 = sum(BLOCK_SIZE[b] for b in meas.blocks[:meas.blocks.index("gps")])
+    g0 = block_rows(meas.blocks, "gps").start
     blocks = tuple(b for b in meas.blocks if b != "gps")
     if g0 + 3 == len(meas.z):  # stacked last (the adapter's order)
         return blocks, meas.z[:g0], meas.std[:g0]
